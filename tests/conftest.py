@@ -1,0 +1,23 @@
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import shutil  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def experiments_file(tmp_path: Path) -> Path:
+    """A copy of the repository's experiments.toml in a scratch folder."""
+    dst = tmp_path / "experiments.toml"
+    shutil.copy(ROOT / "experiments.toml", dst)
+    return dst
+
+
+@pytest.fixture
+def db_url(tmp_path: Path) -> str:
+    return f"sqlite:///{tmp_path / 'results' / 'tram.db'}"

@@ -1,0 +1,80 @@
+"""experiments.toml validation: one-line errors naming file, key and the valid choices."""
+
+from pathlib import Path
+
+import pytest
+
+from tram.config import load_experiments
+from tram.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+
+BASE = """
+[profiles.smoke]
+eval_episodes = 4
+[scenarios.s]
+env = "paperD"
+params = { n_cars = 2 }
+[agents.a]
+kind = "always_yield"
+[experiments.e]
+agents = ["a"]
+scenarios = ["s"]
+seeds = [0]
+profile = "smoke"
+"""
+
+
+def write(tmp_path, text):
+    p = tmp_path / "experiments.toml"
+    p.write_text(text)
+    return p
+
+
+def test_repository_file_is_valid():
+    f = load_experiments(ROOT / "experiments.toml")
+    assert {"smoke", "paperD"} <= set(f.experiments)
+    assert {"smoke", "quick", "paper"} <= set(f.profiles)
+
+
+def test_minimal_file_loads(tmp_path):
+    f = load_experiments(write(tmp_path, BASE))
+    assert f.experiments["e"].agents == ["a"]
+    assert f.scenarios["s"].params == {"n_cars": 2}
+
+
+@pytest.mark.parametrize("edit, expect", [
+    (("[agents.a]", "[agents.a]\ncolour = 1"), ["agents.a.colour", "valid keys"]),
+    (("eval_episodes = 4", "eval_episodes = \"four\""), ["profiles.smoke.eval_episodes", "integer"]),
+    (('agents = ["a"]', 'agents = ["nobody"]'), ["experiments.e.agents", "nobody", "valid: a"]),
+    (('scenarios = ["s"]', 'scenarios = ["nowhere"]'), ["nowhere", "valid: s"]),
+    (('kind = "always_yield"', 'kind = "teleport"'), ["agents.a.kind", "teleport", "always_yield"]),
+    (("n_cars = 2", "n_cars = 2, warp = 3"), ["scenarios.s.params", "warp"]),
+    (('profile = "smoke"', 'profile = "huge"'), ["huge", "valid: smoke"]),
+    (("seeds = [0]", "seeds = [-1]"), ["experiments.e.seeds"]),
+    (("[profiles.smoke]", "[profile.smoke]"), ["top-level", "profile"]),
+    (("seeds = [0]", "seeds = [0]\nthresholds = { zeta_threshold = [0.5] }"),
+     ["thresholds.zeta_threshold", "none of the experiment's agents"]),
+])
+def test_bad_input_names_the_problem(tmp_path, edit, expect):
+    old, new = edit
+    assert old in BASE
+    path = write(tmp_path, BASE.replace(old, new, 1))
+    with pytest.raises(ConfigError) as info:
+        load_experiments(path)
+    line = info.value.line()
+    assert "\n" not in line
+    assert str(path) in line
+    for word in expect:
+        assert word in line
+
+
+def test_toml_syntax_error_is_one_line(tmp_path):
+    with pytest.raises(ConfigError) as info:
+        load_experiments(write(tmp_path, BASE + "\n[agents.b\n"))
+    assert "not valid TOML" in info.value.line()
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="file not found"):
+        load_experiments(tmp_path / "nope.toml")

@@ -1,0 +1,152 @@
+"""End to end: sweep, resume after kill -9, failures, bad input leaves the database intact."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from sqlalchemy import create_engine, text
+from typer.testing import CliRunner
+
+from tram.cli import app
+
+SWEEP_TOML = """
+[profiles.tiny]
+eval_episodes = {episodes}
+eval_batch = 32
+[scenarios.s]
+env = "paperD"
+params = {{ n_cars = 2 }}
+[agents.yield]
+kind = "always_yield"
+[agents.go]
+kind = "always_take_way"
+[agents.gap]
+kind = "time_gap"
+[experiments.e]
+agents = ["yield", "go", "gap"]
+scenarios = ["s"]
+seeds = {seeds}
+profile = "tiny"
+"""
+
+runner = CliRunner()
+
+
+def write(tmp_path, episodes=8, seeds="[0, 1]"):
+    p = tmp_path / "experiments.toml"
+    p.write_text(SWEEP_TOML.format(episodes=episodes, seeds=seeds))
+    return p
+
+
+def query(db_url, sql):
+    eng = create_engine(db_url)
+    with eng.connect() as c:
+        rows = c.execute(text(sql)).all()
+    eng.dispose()
+    return rows
+
+
+def tram(*args):
+    return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
+
+
+def test_sweep_runs_then_reruns_nothing(tmp_path, db_url):
+    exp = write(tmp_path)
+    r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
+    assert r.exit_code == 0, r.output
+    assert query(db_url, "select status, count(*) from runs group by status") == [("done", 6)]
+    assert query(db_url, "select count(*) from episodes")[0][0] == 6 * 8
+    ended = query(db_url, "select key, ended_at from runs order by key")
+    r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
+    assert r.exit_code == 0 and "6 already done, 0 ran" in r.output
+    assert query(db_url, "select key, ended_at from runs order by key") == ended
+    assert query(db_url, "select count(*) from episodes")[0][0] == 6 * 8
+    # Each run carries provenance.
+    (row,) = query(db_url, "select code_version, packages, host from runs limit 1")
+    assert row[0] and "numpy" in row[1] and row[2]
+
+
+def test_dry_run_prints_plan_without_running(tmp_path, db_url):
+    exp = write(tmp_path)
+    r = tram("sweep", "e", "-e", exp, "--db", db_url, "--dry-run")
+    assert r.exit_code == 0
+    assert "6 jobs" in r.output and "yield" in r.output
+    assert query(db_url, "select count(*) from runs")[0][0] == 0
+
+
+def test_bad_input_exit_2_and_database_intact(tmp_path, db_url):
+    exp = write(tmp_path)
+    assert tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0").exit_code == 0
+    path = Path(db_url.removeprefix("sqlite:///"))
+    before = path.read_bytes()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(exp.read_text().replace('kind = "time_gap"', 'kind = "warp_drive"'))
+    r = tram("sweep", "e", "-e", bad, "--db", db_url)
+    assert r.exit_code == 2
+    assert "warp_drive" in r.output and "valid:" in r.output
+    r = tram("sweep", "nope", "-e", exp, "--db", db_url)
+    assert r.exit_code == 2 and "unknown experiment 'nope'" in r.output
+    assert path.read_bytes() == before
+
+
+def test_failing_job_is_recorded_and_sweep_goes_on(tmp_path, db_url, monkeypatch):
+    from tram.runner import jobs
+
+    real = jobs.run_eval
+
+    def flaky(config, *a, **k):
+        if config["agent"]["name"] == "gap":
+            raise RuntimeError("injected failure")
+        return real(config, *a, **k)
+
+    monkeypatch.setattr(jobs, "run_eval", flaky)
+    exp = write(tmp_path)
+    r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
+    assert r.exit_code == 1
+    assert "injected failure" in r.output
+    assert dict(query(db_url, "select status, count(*) from runs group by status")) == \
+        {"done": 4, "failed": 2}
+    (err,) = query(db_url, "select error from runs where status = 'failed' limit 1")
+    assert "Traceback" in err[0] and "injected failure" in err[0]
+    # Not retried unless asked.
+    r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
+    assert r.exit_code == 1 and "0 ran" in r.output
+    monkeypatch.setattr(jobs, "run_eval", real)
+    r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0", "--retry-failed")
+    assert r.exit_code == 0, r.output
+    assert query(db_url, "select status, count(*) from runs group by status") == [("done", 6)]
+
+
+def test_resume_after_sigkill(tmp_path, db_url):
+    """kill -9 the coordinator mid-sweep; the re-run finishes with nothing lost or redone."""
+    exp = write(tmp_path, episodes=300, seeds="[0, 1, 2, 3, 4, 5]")
+    cmd = [sys.executable, "-m", "tram.cli", "sweep", "e", "-e", str(exp), "--db", db_url,
+           "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            cwd=tmp_path)
+    deadline = time.time() + 120
+    done = 0
+    while time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+        try:
+            done = query(db_url, "select count(*) from runs where status = 'done'")[0][0]
+        except Exception:  # noqa: BLE001 - the database may not exist yet
+            continue
+        if done >= 2:
+            break
+    assert proc.poll() is None, "sweep finished before it could be killed: make jobs longer"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = dict(query(db_url, "select key, ended_at from runs where status = 'done'"))
+    assert 2 <= len(before) < 18
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert query(db_url, "select status, count(*) from runs group by status") == [("done", 18)]
+    after = dict(query(db_url, "select key, ended_at from runs"))
+    assert all(after[k] == v for k, v in before.items()), "a finished job was recomputed"
+    assert query(db_url, "select count(*) from episodes")[0][0] == 18 * 300
+    assert query(db_url, "select count(*) from (select run_key, \"index\" from episodes "
+                         "group by run_key, \"index\" having count(*) > 1)")[0][0] == 0

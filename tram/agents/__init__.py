@@ -1,0 +1,1 @@
+"""Policies: scripted baselines, deep Q-learning agents, belief-based agents."""

@@ -1,0 +1,142 @@
+"""Agent kinds that experiments.toml may name.
+
+A kind knows how to validate and resolve its parameters (filling every default so run keys
+are canonical), whether it trains, which evaluation-time thresholds it accepts, and how to
+build a batched `Agent` for evaluation from a checkpoint.
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+
+@dataclass
+class TrainOutput:
+    """What a training job hands back to the coordinator (workers never touch the database)."""
+
+    checkpoint: Path
+    metrics: list[tuple[int, str, float]] = field(default_factory=list)
+    wall_time_s: float = 0.0
+    env_steps: int = 0
+    grad_steps: int = 0
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class AgentKind:
+    name: str
+    description: str
+    trainable: bool
+    resolve: Callable[[dict, dict], tuple[dict, dict]]
+    build: Callable[..., Any]  # (params, layout, checkpoint, thresholds) -> Agent
+    observation: Callable[[dict], str]
+    thresholds: tuple[str, ...] = ()
+    train: Callable[..., TrainOutput] | None = None
+    #: True when the agent evaluates another agent's trained weights (QMDP, QMDP-IE).
+    uses_weights_from: bool = False
+
+
+def _kwargs_resolver(cls_path: str) -> Callable[[dict, dict], tuple[dict, dict]]:
+    """Resolve keyword params of a scripted agent against its constructor's defaults."""
+
+    def resolve(params: dict, train: dict) -> tuple[dict, dict]:
+        cls = _import(cls_path)
+        sig = inspect.signature(cls.__init__)
+        accepted = {n: p.default for n, p in sig.parameters.items()
+                    if n not in ("self", "layout") and p.default is not p.empty
+                    and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        for key in params:
+            if key not in accepted:
+                raise ValueError(f"unknown param '{key}' (valid: {', '.join(accepted) or 'none'})")
+        if train:
+            raise ValueError("scripted agents take no 'train' table")
+        return {**accepted, **params}, {}
+
+    return resolve
+
+
+def _import(path: str):
+    module, _, attr = path.rpartition(".")
+    return getattr(__import__(module, fromlist=[attr]), attr)
+
+
+def _scripted_build(cls_path: str):
+    def build(params: dict, layout, checkpoint=None, thresholds=None):
+        return _import(cls_path)(layout=layout, **params)
+
+    return build
+
+
+def _scripted(name: str, cls_path: str, description: str) -> AgentKind:
+    return AgentKind(name=name, description=description, trainable=False,
+                     resolve=_kwargs_resolver(cls_path), build=_scripted_build(cls_path),
+                     observation=lambda params: "observed")
+
+
+# --- deep Q-learning -------------------------------------------------------------------
+
+_DQN_OBSERVATIONS = ("observed", "oracle")
+
+
+def _dqn_resolve(params: dict, train: dict) -> tuple[dict, dict]:
+    from tram.agents.dqn.config import DQNConfig
+
+    params = dict(params)
+    observation = params.pop("observation", "observed")
+    if observation not in _DQN_OBSERVATIONS:
+        raise ValueError(f"param 'observation' must be one of {_DQN_OBSERVATIONS}, "
+                         f"got {observation!r}")
+    merged = DQNConfig.from_dict({**params, **train}).to_dict()
+    return {"observation": observation, **{k: merged[k] for k in merged if k in params}}, merged
+
+
+def _dqn_build(params: dict, layout, checkpoint=None, thresholds=None):
+    from tram.agents.dqn.agent import DQNAgent
+
+    if checkpoint is None:
+        raise ValueError("a dqn agent needs a trained checkpoint")
+    return DQNAgent.load(checkpoint)
+
+
+def _dqn_train(params: dict, train: dict, *, env_params: dict, seed: int, total_env_steps: int,
+               checkpoint_path: Path, on_progress=None) -> TrainOutput:
+    from tram.agents.dqn.config import DQNConfig
+    from tram.agents.dqn.train import train as train_dqn
+    from tram.sim.params import IntersectionParams
+
+    result = train_dqn(DQNConfig.from_dict(train), IntersectionParams.from_dict(env_params),
+                       seed=seed, observation=params["observation"],
+                       total_env_steps=total_env_steps, checkpoint_path=checkpoint_path,
+                       on_progress=on_progress)
+    return TrainOutput(checkpoint=Path(checkpoint_path), metrics=list(result.metrics),
+                       wall_time_s=result.wall_time_s, env_steps=result.env_steps,
+                       grad_steps=result.grad_steps,
+                       summary={k: v for k, v in getattr(result, "stage_times", {}).items()})
+
+
+AGENT_KINDS: dict[str, AgentKind] = {
+    k.name: k
+    for k in (
+        _scripted("always_take_way", "tram.agents.scripted.AlwaysTakeWay",
+                  "always choose take way (a = a_free, eq. D.10)"),
+        _scripted("always_yield", "tram.agents.scripted.AlwaysYield",
+                  "always choose yield (stop at the intersection, eq. D.9)"),
+        _scripted("time_gap", "tram.agents.scripted.TimeGapRule",
+                  "take way only if no observed car's arrival window overlaps ego's"),
+        AgentKind(name="dqn", description="double DQN (Paper D Alg. 5, Fig. 2 network)",
+                  trainable=True, resolve=_dqn_resolve, build=_dqn_build,
+                  observation=lambda params: params.get("observation", "observed"),
+                  train=_dqn_train),
+    )
+}
+
+
+def agent_kinds() -> dict[str, AgentKind]:
+    return AGENT_KINDS
+
+
+def validate_agent(kind: str, params: dict, train: dict) -> tuple[dict, dict]:
+    return AGENT_KINDS[kind].resolve(params, train)

@@ -1,0 +1,329 @@
+"""The `tram` command line: plan and run sweeps, inspect runs, regenerate thesis tables."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import time
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                           TimeElapsedColumn, TimeRemainingColumn)
+from rich.table import Table
+
+from tram.errors import TramError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="tram: learning when to drive in uncertain intersection scenarios.")
+console = Console()
+err_console = Console(stderr=True)
+
+DB_HELP = "SQLAlchemy URL of the results database (default: $TRAM_DB or sqlite:///results/tram.db)"
+EXP_HELP = "Path of experiments.toml"
+
+
+def _fail(exc: TramError) -> None:
+    err_console.print(f"[bold red]error:[/] {exc.line()}", highlight=False, soft_wrap=True)
+    raise typer.Exit(exc.exit_code)
+
+
+def _cpu_count() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+@app.command()
+def sweep(
+    name: str = typer.Argument(..., help="Experiment name in experiments.toml (e.g. smoke, paperD)"),
+    profile: Optional[str] = typer.Option(None, "--profile", "-p",
+                                          help="Budget profile (smoke, quick, paper)"),
+    workers: Optional[int] = typer.Option(None, "--workers", "-w",
+                                          help="Worker processes (default: one per core; "
+                                          "0 = run in this process)"),
+    db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
+    experiments: Path = typer.Option(Path("experiments.toml"), "--experiments", "-e",
+                                     help=EXP_HELP),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan and exit"),
+    retry_failed: bool = typer.Option(False, "--retry-failed", help="Rerun failed jobs"),
+    eval_batch: Optional[int] = typer.Option(None, "--eval-batch",
+                                             help="Environments per evaluation batch"),
+) -> None:
+    """Run every job of an experiment that is not done yet (resumable, idempotent)."""
+    from tram.config import load_experiments
+    from tram.runner.coordinator import run_jobs
+    from tram.runner.plan import plan
+    from tram.runner.provenance import code_version
+    from tram.store import open_store
+
+    try:
+        file = load_experiments(experiments)  # validated before the database is touched
+        jobs = plan(file, name, profile)
+        prof = file.profile(profile or file.experiment(name).profile)
+        store = open_store(db)
+    except TramError as exc:
+        _fail(exc)
+    if dry_run:
+        _print_plan(jobs, store.statuses(j.key for j in jobs), name, prof.name)
+        return
+    sha = hashlib.sha256(experiments.read_bytes()).hexdigest()
+    store.add_sweep(name, prof.name, sha, code_version()[0], [j.row() for j in jobs])
+    n_workers = _cpu_count() if workers is None else max(workers, 0)
+    summary = _run_with_progress(store, jobs, n_workers, eval_batch or prof.eval_batch)
+    _print_summary(summary, store.url)
+    if summary.interrupted:
+        raise typer.Exit(130)
+    if not summary.ok:
+        raise typer.Exit(1)
+
+
+def _run_with_progress(store, jobs, workers, eval_batch):
+    from tram.runner.coordinator import run_jobs
+
+    state = {"running": 0, "episodes": 0, "env_steps": 0, "failed": 0, "t0": time.perf_counter()}
+    columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TextColumn("ETA"),
+               TimeRemainingColumn()]
+    with Progress(*columns, console=console, transient=False) as progress:
+        task = progress.add_task("jobs", total=len(jobs), info="")
+
+        def refresh() -> None:
+            dt = max(time.perf_counter() - state["t0"], 1e-9)
+            info = (f"running {state['running']} · {state['episodes'] / dt:,.0f} episodes/s"
+                    f" · {state['env_steps'] / dt:,.0f} train steps/s"
+                    f" · failed {state['failed']}")
+            progress.update(task, info=info)
+
+        def events(name: str, data: dict) -> None:
+            if name == "start":
+                progress.update(task, completed=data["done"])
+            elif name == "submitted":
+                state["running"] = data["running"]
+            elif name in ("done", "failed"):
+                state["running"] = data["running"]
+                progress.advance(task)
+                if name == "failed":
+                    state["failed"] += 1
+                    j = data["job"]
+                    last = data["error"].strip().splitlines()[-1]
+                    progress.console.print(f"[red]failed[/] {j.kind} {j.agent} / {j.scenario} "
+                                           f"seed {j.seed} ({j.key[:12]}): {last}",
+                                           highlight=False)
+            elif name == "blocked":
+                progress.advance(task)
+            elif name == "episodes":
+                state["episodes"] += data["n"]
+            elif name == "env_steps":
+                state["env_steps"] += data["n"]
+            elif name == "interrupted":
+                progress.console.print("[yellow]interrupted: unfinished jobs stay pending; "
+                                       "rerun the same command to resume[/]")
+            refresh()
+
+        return run_jobs(store, jobs, workers=workers, eval_batch=eval_batch,
+                        checkpoint_dir=_checkpoint_dir(store.url), events=events)
+
+
+def _checkpoint_dir(url: str) -> Path:
+    """Checkpoints live beside an SQLite database (results/checkpoints by default)."""
+    if url.startswith("sqlite:///") and url != "sqlite:///:memory:":
+        return Path(url.removeprefix("sqlite:///")).parent / "checkpoints"
+    return Path("results") / "checkpoints"
+
+
+def _print_plan(jobs, statuses, name: str, profile: str) -> None:
+    from collections import Counter
+
+    counts: Counter = Counter()
+    for j in jobs:
+        counts[(j.agent, j.scenario, j.kind, statuses.get(j.key, "new"))] += 1
+    t = Table(title=f"plan: experiment {name}, profile {profile} ({len(jobs)} jobs)")
+    for c in ("agent", "scenario", "kind", "done", "pending", "failed", "running"):
+        t.add_column(c, justify="right" if c in ("done", "pending", "failed", "running") else "left")
+    keys = sorted({k[:3] for k in counts})
+    for agent, scen, kind in keys:
+        get = lambda s: counts[(agent, scen, kind, s)]  # noqa: E731
+        t.add_row(agent, scen, kind, str(get("done")), str(get("pending") + get("new")),
+                  str(get("failed")), str(get("running")))
+    console.print(t)
+
+
+def _print_summary(summary, url: str) -> None:
+    console.print(f"{summary.total} jobs: {summary.already_done} already done, {summary.ran} ran, "
+                  f"{len(summary.failed)} failed, {len(summary.blocked)} blocked by failed "
+                  f"dependencies, {summary.skipped_failed} failed earlier (not retried) · {url}",
+                  highlight=False)
+    if summary.failed or summary.skipped_failed:
+        err_console.print("some jobs failed: inspect with `tram runs --status failed` and "
+                          "`tram show RUN`; rerun them with `--retry-failed`", highlight=False)
+
+
+class Fmt(str, Enum):
+    terminal = "terminal"
+    md = "md"
+    latex = "latex"
+    csv = "csv"
+
+
+@app.command()
+def report(
+    table: Optional[str] = typer.Option(None, "--table", "-t", help="Thesis table number (3, 4)"),
+    list_tables: bool = typer.Option(False, "--list", help="List the tables tram can regenerate"),
+    fmt: Fmt = typer.Option(Fmt.terminal, "--format", "-f", help="Output format"),
+    output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write to this file"),
+    profile: Optional[str] = typer.Option(None, "--profile", "-p", help="Only runs of this profile"),
+    scenario: Optional[str] = typer.Option(None, "--scenario", help="Override the table's scenario"),
+    db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
+    experiments: Path = typer.Option(Path("experiments.toml"), "--experiments", "-e", help=EXP_HELP),
+) -> None:
+    """Regenerate a thesis table from the database, with intervals and the paper's values."""
+    from tram.report.render import to_csv, to_latex, to_markdown, to_rich
+    from tram.report.tables import TABLES, build_outcome_table
+    from tram.store import open_store
+
+    if list_tables or table is None:
+        t = Table(title="tables")
+        t.add_column("--table")
+        t.add_column("title")
+        t.add_column("scenario")
+        for spec in TABLES.values():
+            t.add_row(spec.number, spec.title, spec.scenario)
+        console.print(t)
+        return
+    try:
+        if table not in TABLES:
+            raise TramError(f"unknown table {table!r}", f"valid: {', '.join(TABLES)}")
+        store = open_store(db, create=False)
+        labels = _paper_labels(experiments)
+        result = build_outcome_table(store, TABLES[table], scenario=scenario, profile=profile,
+                                     paper_labels=labels)
+    except TramError as exc:
+        _fail(exc)
+    if not result.rows:
+        err_console.print(f"no finished evaluation runs on scenario {result.scenario!r} in "
+                          f"{store.url} (run `tram sweep smoke` or `tram sweep paperD` first)",
+                          highlight=False)
+        raise typer.Exit(1)
+    if fmt is Fmt.terminal and output is None:
+        console.print(to_rich(result))
+        return
+    text = {Fmt.md: to_markdown, Fmt.latex: to_latex, Fmt.csv: to_csv,
+            Fmt.terminal: to_markdown}[fmt](result)
+    if output:
+        output.parent.mkdir(parents=True, exist_ok=True)
+        output.write_text(text)
+        console.print(f"wrote {output}")
+    else:
+        sys.stdout.write(text)
+
+
+def _paper_labels(path: Path) -> dict[str, str]:
+    """Agent name -> the thesis's row label, from experiments.toml when it is readable."""
+    from tram.config import load_experiments
+
+    try:
+        file = load_experiments(path)
+    except TramError:
+        return {}
+    return {a.name: a.paper_label for a in file.agents.values() if a.paper_label}
+
+
+@app.command()
+def runs(
+    agent: Optional[str] = typer.Option(None, help="Filter by agent name"),
+    scenario: Optional[str] = typer.Option(None, help="Filter by scenario"),
+    status: Optional[str] = typer.Option(None, help="pending, running, done or failed"),
+    kind: Optional[str] = typer.Option(None, help="train or eval"),
+    experiment: Optional[str] = typer.Option(None, help="Filter by the sweep that planned it"),
+    limit: int = typer.Option(50, help="Show at most this many runs"),
+    db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
+) -> None:
+    """List runs in the database (newest first)."""
+    from sqlalchemy import select
+
+    from tram.store import open_store
+    from tram.store.models import Run, Sweep, SweepRun
+
+    try:
+        store = open_store(db, create=False)
+    except TramError as exc:
+        _fail(exc)
+    q = select(Run)
+    for col, val in ((Run.agent, agent), (Run.scenario, scenario), (Run.status, status),
+                     (Run.kind, kind)):
+        if val is not None:
+            q = q.where(col == val)
+    if experiment:
+        q = q.where(Run.key.in_(select(SweepRun.run_key).join(Sweep, Sweep.id == SweepRun.sweep_id)
+                                .where(Sweep.name == experiment)))
+    q = q.order_by(Run.ended_at.desc().nulls_last(), Run.key).limit(limit)
+    t = Table(title=f"runs ({store.url})")
+    for c in ("key", "kind", "status", "agent", "scenario", "seed", "thresholds", "episodes",
+              "wall s", "ended"):
+        t.add_column(c)
+    with store.session() as s:
+        for r in s.scalars(q):
+            eps = (r.summary or {}).get("episodes", "")
+            t.add_row(r.key[:12], r.kind, r.status, r.agent, r.scenario, str(r.seed),
+                      json.dumps(r.thresholds) if r.thresholds else "", str(eps),
+                      f"{r.wall_time_s:.1f}" if r.wall_time_s else "",
+                      r.ended_at.strftime("%Y-%m-%d %H:%M") if r.ended_at else "")
+    console.print(t)
+
+
+@app.command()
+def show(run: str = typer.Argument(..., help="Run key or a unique prefix of it"),
+         db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> None:
+    """Show one run: its config, provenance, outcomes and checkpoint."""
+    from sqlalchemy import func, select
+
+    from tram.store import open_store
+    from tram.store.models import Checkpoint, Episode, Metric, Run
+
+    try:
+        store = open_store(db, create=False)
+        with store.session() as s:
+            found = s.scalars(select(Run).where(Run.key.like(f"{run}%")).limit(2)).all()
+            if len(found) != 1:
+                raise TramError(f"{'no run' if not found else 'more than one run'} matches "
+                                f"{run!r}", "pass a longer key prefix; list keys with `tram runs`")
+            r = found[0]
+            outcomes = dict(s.execute(select(Episode.outcome, func.count())
+                                      .where(Episode.run_key == r.key)
+                                      .group_by(Episode.outcome)).all())
+            n_metrics = s.scalar(select(func.count()).where(Metric.run_key == r.key))
+            cks = s.scalars(select(Checkpoint).where(Checkpoint.run_key == r.key)).all()
+    except TramError as exc:
+        _fail(exc)
+    console.print(f"[bold]run {r.key}[/] ({r.kind}, {r.status})")
+    for k in ("agent", "agent_kind", "scenario", "seed", "thresholds", "depends_on",
+              "code_version", "code_dirty", "host", "attempts", "started_at", "ended_at",
+              "wall_time_s"):
+        console.print(f"  {k}: {getattr(r, k)}", highlight=False)
+    console.print(f"  packages: {json.dumps(r.packages)}", highlight=False)
+    if outcomes:
+        n = sum(outcomes.values())
+        console.print("  outcomes: " + ", ".join(f"{o} {c} ({100 * c / n:.1f} %)"
+                                                 for o, c in sorted(outcomes.items())))
+    if n_metrics:
+        console.print(f"  metrics: {n_metrics} points")
+    for ck in cks:
+        console.print(f"  checkpoint: {ck.path} sha256 {ck.sha256[:16]} ({ck.bytes} bytes)")
+    if r.summary:
+        console.print(f"  summary: {json.dumps(r.summary)}", highlight=False)
+    console.print("  config:")
+    console.print_json(json.dumps(r.config))
+    if r.error:
+        console.print("[red]error:[/]")
+        console.print(r.error, highlight=False, markup=False)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    app()

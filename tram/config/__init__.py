@@ -1,0 +1,10 @@
+"""experiments.toml: loading, validation and resolution into canonical configs."""
+
+from tram.config.experiments import (  # noqa: F401
+    AgentSpec,
+    ExperimentSpec,
+    ExperimentsFile,
+    ProfileSpec,
+    ScenarioSpec,
+    load_experiments,
+)

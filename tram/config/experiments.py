@@ -1,0 +1,243 @@
+"""Load and validate experiments.toml.
+
+The file has four tables: `profiles` (budgets), `scenarios` (environment configurations),
+`agents` (policies and their hyperparameters) and `experiments` (grids over those). Every
+error names the file, the key and what would be valid, so a typo costs one line to fix.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tram.errors import ConfigError
+
+#: Budget fields a profile may override, with their types and defaults.
+PROFILE_FIELDS: dict[str, tuple[type, Any]] = {
+    "description": (str, ""),
+    "eval_episodes": (int, 100),  # final evaluation episodes per (agent, scenario, seed)
+    "eval_batch": (int, 256),  # environments stepped in lockstep during evaluation
+    "train_env_steps": (int, 10_000),  # environment steps per training run
+    "max_seeds": (int, 0),  # 0 = all seeds of the experiment; n = the first n
+    "train": (dict, {}),  # overrides for every trainable agent's `train` table
+}
+
+SCENARIO_FIELDS = {"env": str, "params": dict, "trained_on": str, "description": str}
+AGENT_FIELDS = {"kind": str, "params": dict, "train": dict, "paper_label": str,
+                "description": str, "weights_from": str}
+EXPERIMENT_FIELDS = {"agents": list, "scenarios": list, "seeds": list, "profile": str,
+                     "thresholds": dict, "description": str}
+TOP_LEVEL = ("profiles", "scenarios", "agents", "experiments")
+
+
+@dataclass(frozen=True)
+class ProfileSpec:
+    name: str
+    description: str = ""
+    eval_episodes: int = 100
+    eval_batch: int = 256
+    train_env_steps: int = 10_000
+    max_seeds: int = 0
+    train: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ScenarioSpec:
+    name: str
+    env: str
+    params: dict[str, Any]
+    trained_on: str | None = None
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    name: str
+    kind: str
+    params: dict[str, Any]
+    train: dict[str, Any]
+    paper_label: str | None = None
+    weights_from: str | None = None
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    name: str
+    agents: list[str]
+    scenarios: list[str]
+    seeds: list[int]
+    profile: str = "quick"
+    thresholds: dict[str, list[float]] = field(default_factory=dict)
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class ExperimentsFile:
+    path: Path
+    profiles: dict[str, ProfileSpec]
+    scenarios: dict[str, ScenarioSpec]
+    agents: dict[str, AgentSpec]
+    experiments: dict[str, ExperimentSpec]
+
+    def experiment(self, name: str) -> ExperimentSpec:
+        if name not in self.experiments:
+            raise ConfigError(
+                f"{self.path}: unknown experiment '{name}'",
+                f"valid: {', '.join(sorted(self.experiments))}",
+            )
+        return self.experiments[name]
+
+    def profile(self, name: str) -> ProfileSpec:
+        if name not in self.profiles:
+            raise ConfigError(
+                f"{self.path}: unknown profile '{name}'",
+                f"valid: {', '.join(sorted(self.profiles))}",
+            )
+        return self.profiles[name]
+
+
+def _type_name(t: type) -> str:
+    return {dict: "table", list: "array", str: "string", int: "integer", float: "number"}.get(
+        t, t.__name__
+    )
+
+
+def _check_table(path: Path, where: str, table: Any, fields: dict[str, type],
+                 required: tuple[str, ...] = ()) -> None:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path}: [{where}] must be a table")
+    for key, value in table.items():
+        if key not in fields:
+            raise ConfigError(
+                f"{path}: unknown key '{where}.{key}'", f"valid keys: {', '.join(fields)}"
+            )
+        want = fields[key]
+        ok = isinstance(value, want) and not (want is int and isinstance(value, bool))
+        if not ok:
+            raise ConfigError(
+                f"{path}: '{where}.{key}' must be a {_type_name(want)}, "
+                f"got {type(value).__name__} {value!r}"
+            )
+    for key in required:
+        if key not in table:
+            raise ConfigError(f"{path}: missing key '{where}.{key}'", "add it to the table")
+
+
+def _check_names(path: Path, where: str, names: list[Any], known: dict[str, Any],
+                 what: str) -> None:
+    for n in names:
+        if not isinstance(n, str) or n not in known:
+            raise ConfigError(
+                f"{path}: '{where}' names unknown {what} {n!r}",
+                f"valid: {', '.join(sorted(known)) or '(none defined)'}",
+            )
+
+
+def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
+    """Validate a parsed TOML document; raise ConfigError on the first problem."""
+    from tram.agents.registry import agent_kinds, validate_agent
+    from tram.runner.envs import env_kinds, validate_scenario_params
+
+    for key in data:
+        if key not in TOP_LEVEL:
+            raise ConfigError(f"{path}: unknown top-level table '{key}'",
+                              f"valid: {', '.join(TOP_LEVEL)}")
+
+    profiles: dict[str, ProfileSpec] = {}
+    for name, table in data.get("profiles", {}).items():
+        _check_table(path, f"profiles.{name}", table, {k: t for k, (t, _) in PROFILE_FIELDS.items()})
+        for k in ("eval_episodes", "eval_batch", "train_env_steps"):
+            if k in table and table[k] <= 0:
+                raise ConfigError(f"{path}: 'profiles.{name}.{k}' must be positive, got {table[k]}")
+        profiles[name] = ProfileSpec(name=name, **table)
+
+    scenarios: dict[str, ScenarioSpec] = {}
+    for name, table in data.get("scenarios", {}).items():
+        _check_table(path, f"scenarios.{name}", table, SCENARIO_FIELDS, required=("env",))
+        if table["env"] not in env_kinds():
+            raise ConfigError(f"{path}: 'scenarios.{name}.env' is unknown env {table['env']!r}",
+                              f"valid: {', '.join(env_kinds())}")
+        try:
+            validate_scenario_params(table["env"], table.get("params", {}))
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(f"{path}: 'scenarios.{name}.params': {exc}") from None
+        scenarios[name] = ScenarioSpec(name=name, env=table["env"],
+                                       params=dict(table.get("params", {})),
+                                       trained_on=table.get("trained_on"),
+                                       description=table.get("description", ""))
+    for s in scenarios.values():
+        if s.trained_on is not None and s.trained_on not in scenarios:
+            raise ConfigError(f"{path}: 'scenarios.{s.name}.trained_on' names unknown scenario "
+                              f"{s.trained_on!r}", f"valid: {', '.join(sorted(scenarios))}")
+
+    agents: dict[str, AgentSpec] = {}
+    for name, table in data.get("agents", {}).items():
+        _check_table(path, f"agents.{name}", table, AGENT_FIELDS, required=("kind",))
+        if table["kind"] not in agent_kinds():
+            raise ConfigError(f"{path}: 'agents.{name}.kind' is unknown agent kind "
+                              f"{table['kind']!r}", f"valid: {', '.join(agent_kinds())}")
+        try:
+            validate_agent(table["kind"], table.get("params", {}), table.get("train", {}))
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(f"{path}: 'agents.{name}': {exc}") from None
+        agents[name] = AgentSpec(name=name, kind=table["kind"],
+                                 params=dict(table.get("params", {})),
+                                 train=dict(table.get("train", {})),
+                                 paper_label=table.get("paper_label"),
+                                 weights_from=table.get("weights_from"),
+                                 description=table.get("description", ""))
+    for a in agents.values():
+        if a.weights_from is not None and a.weights_from not in agents:
+            raise ConfigError(f"{path}: 'agents.{a.name}.weights_from' names unknown agent "
+                              f"{a.weights_from!r}", f"valid: {', '.join(sorted(agents))}")
+
+    experiments: dict[str, ExperimentSpec] = {}
+    for name, table in data.get("experiments", {}).items():
+        where = f"experiments.{name}"
+        _check_table(path, where, table, EXPERIMENT_FIELDS,
+                     required=("agents", "scenarios", "seeds"))
+        _check_names(path, f"{where}.agents", table["agents"], agents, "agent")
+        _check_names(path, f"{where}.scenarios", table["scenarios"], scenarios, "scenario")
+        if not table["seeds"] or not all(isinstance(s, int) and not isinstance(s, bool)
+                                         and s >= 0 for s in table["seeds"]):
+            raise ConfigError(f"{path}: '{where}.seeds' must be a non-empty array of "
+                              f"non-negative integers, got {table['seeds']!r}")
+        profile = table.get("profile", "quick")
+        if profile not in profiles:
+            raise ConfigError(f"{path}: '{where}.profile' names unknown profile {profile!r}",
+                              f"valid: {', '.join(sorted(profiles))}")
+        thresholds = table.get("thresholds", {})
+        for axis, values in thresholds.items():
+            if not isinstance(values, list) or not values or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+                raise ConfigError(f"{path}: '{where}.thresholds.{axis}' must be a non-empty "
+                                  f"array of numbers, got {values!r}")
+            known_axes = {ax for a in table["agents"] for ax in
+                          agent_kinds()[agents[a].kind].thresholds}
+            if axis not in known_axes:
+                raise ConfigError(
+                    f"{path}: '{where}.thresholds.{axis}' is accepted by none of the "
+                    f"experiment's agents",
+                    f"their threshold axes: {', '.join(sorted(known_axes)) or '(none)'}")
+        experiments[name] = ExperimentSpec(
+            name=name, agents=list(table["agents"]), scenarios=list(table["scenarios"]),
+            seeds=list(table["seeds"]), profile=profile,
+            thresholds={k: [float(x) for x in v] for k, v in thresholds.items()},
+            description=table.get("description", ""))
+    return ExperimentsFile(path=path, profiles=profiles, scenarios=scenarios, agents=agents,
+                           experiments=experiments)
+
+
+def load_experiments(path: str | Path) -> ExperimentsFile:
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{path}: file not found",
+                          "run from the tram checkout or pass --experiments PATH")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}", "fix the syntax at that line") from None
+    return parse_experiments(data, path)

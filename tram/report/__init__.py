@@ -1,0 +1,1 @@
+"""Thesis tables and figures regenerated from the results database."""

@@ -1,0 +1,129 @@
+"""Render outcome tables to the terminal (rich), Markdown, LaTeX and CSV."""
+
+from __future__ import annotations
+
+import io
+import math
+
+import pandas as pd
+from rich.table import Table
+
+from tram.report.tables import OUTCOMES, OutcomeTable, Row
+
+HEAD = {"goal": "Goal reached %", "safe_stop": "Safe stop %", "collision": "Collision %",
+        "deadlock": "Deadlock %", "timeout": "Timeout %"}
+
+
+def _fmt(x: float | None, digits: int = 2) -> str:
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def _rate_cell(r) -> str:
+    s = f"{r.value:.2f} [{r.lo:.1f}, {r.hi:.1f}]"
+    return s + ("" if math.isnan(r.seed_sd) else f" ±{r.seed_sd:.1f}")
+
+
+def _thr(row: Row) -> str:
+    return ", ".join(f"{k}={v:g}" for k, v in row.thresholds.items()) or "—"
+
+
+def display_rows(table: OutcomeTable) -> tuple[list[str], list[tuple[str, list[str]]]]:
+    """Header and (style, cells) rows: ours, then the paper's row labelled as such."""
+    cols = ["Agent", "Profile", "Thresholds", "Seeds", "Episodes", *HEAD.values(),
+            "Success time s"]
+    if table.spec.training_time:
+        cols.append("Training time h")
+    rows: list[tuple[str, list[str]]] = []
+    for r in table.rows:
+        st = _fmt(r.success_time) + ("" if math.isnan(r.success_time_sd)
+                                     else f" ±{r.success_time_sd:.2f}")
+        cells = [r.agent, r.profile, _thr(r), str(r.seeds), str(r.episodes),
+                 *(_rate_cell(r.rates[o]) for o in OUTCOMES), st]
+        if table.spec.training_time:
+            cells.append(_fmt(r.training_time_h, 3))
+        rows.append(("ours", cells))
+        if r.paper:
+            p = r.paper
+            pc = [f"paper: {r.paper_label}", "thesis", "", "", "2000",
+                  *(_fmt(p.get(o)) for o in OUTCOMES), _fmt(p.get("success_time"))]
+            if table.spec.training_time:
+                pc.append(_fmt(p.get("training_time_h"), 0))
+            rows.append(("paper", pc))
+    return cols, rows
+
+
+LEGEND = ("rates: ours pooled over seeds [Wilson 95 % interval] ±sd over seeds; "
+          "'paper:' rows are the thesis's values")
+
+
+def to_rich(table: OutcomeTable) -> Table:
+    cols, rows = display_rows(table)
+    t = Table(title=f"{table.spec.title} — scenario {table.scenario}", caption=LEGEND)
+    for c in cols:
+        t.add_column(c, overflow="fold")
+    for style, cells in rows:
+        t.add_row(*cells, style="dim italic" if style == "paper" else None)
+    return t
+
+
+def to_markdown(table: OutcomeTable) -> str:
+    cols, rows = display_rows(table)
+    out = [f"**{table.spec.title}** (scenario `{table.scenario}`)", "",
+           "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for style, cells in rows:
+        cells = [f"*{c}*" if style == "paper" and c else c for c in cells]
+        out.append("| " + " | ".join(cells) + " |")
+    out += ["", f"_{LEGEND}_"]
+    return "\n".join(out) + "\n"
+
+
+def _tex(s: str) -> str:
+    for a, b in (("\\", r"\textbackslash{}"), ("%", r"\%"), ("_", r"\_"), ("&", r"\&"),
+                 ("#", r"\#"), ("±", r"$\pm$"), ("—", "--")):
+        s = s.replace(a, b)
+    return s
+
+
+def to_latex(table: OutcomeTable) -> str:
+    cols, rows = display_rows(table)
+    lines = [r"\begin{table}", r"\centering", r"\small",
+             r"\caption{" + _tex(f"{table.spec.title} ({table.scenario}). {LEGEND}.") + "}",
+             r"\begin{tabular}{" + "l" * 3 + "r" * (len(cols) - 3) + "}", r"\toprule",
+             " & ".join(_tex(c) for c in cols) + r" \\", r"\midrule"]
+    for style, cells in rows:
+        cells = [_tex(c) for c in cells]
+        if style == "paper":
+            cells = [r"\textit{" + c + "}" if c else c for c in cells]
+        lines.append(" & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"
+
+
+def to_frame(table: OutcomeTable) -> pd.DataFrame:
+    """Tidy numbers for machines: one line per row, ours and the paper's."""
+    recs = []
+    for r in table.rows:
+        rec = {"source": "ours", "agent": r.agent, "profile": r.profile,
+               "thresholds": _thr(r), "scenario": table.scenario, "seeds": r.seeds,
+               "episodes": r.episodes}
+        for o in OUTCOMES:
+            q = r.rates[o]
+            rec.update({f"{o}_pct": q.value, f"{o}_wilson_lo": q.lo, f"{o}_wilson_hi": q.hi,
+                        f"{o}_seed_sd": q.seed_sd})
+        rec.update({"success_time_s": r.success_time, "success_time_seed_sd": r.success_time_sd,
+                    "training_time_h": r.training_time_h, "code_versions": " ".join(r.code_versions),
+                    "run_keys": " ".join(k[:12] for k in r.run_keys)})
+        recs.append(rec)
+        if r.paper:
+            p = {"source": "paper", "agent": r.paper_label, "scenario": table.scenario,
+                 "episodes": 2000, "success_time_s": r.paper.get("success_time"),
+                 "training_time_h": r.paper.get("training_time_h")}
+            p.update({f"{o}_pct": r.paper.get(o) for o in OUTCOMES})
+            recs.append(p)
+    return pd.DataFrame.from_records(recs)
+
+
+def to_csv(table: OutcomeTable) -> str:
+    buf = io.StringIO()
+    to_frame(table).to_csv(buf, index=False)
+    return buf.getvalue()

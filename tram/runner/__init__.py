@@ -1,0 +1,1 @@
+"""Sweep planning, job execution and rollouts."""

@@ -1,0 +1,82 @@
+"""What a worker process does with one job. Workers compute; only the coordinator writes."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tram.agents.registry import agent_kinds
+from tram.errors import TramError
+from tram.runner.envs import env_kinds
+from tram.runner.rollout import evaluate
+
+
+def single_thread() -> None:
+    """One thread per process: threads oversubscribe a 2-core machine badly."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ[var] = "1"
+    torch = sys.modules.get("torch")  # importing torch costs seconds: only if already loaded
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def outcome_names(codes: np.ndarray) -> list[str]:
+    from tram.sim.outcomes import Outcome
+
+    return [Outcome(int(c)).name.lower() for c in codes]
+
+
+def run_train(config: dict[str, Any], key: str, checkpoint_dir: Path, on_progress=None) -> dict:
+    agent, env = config["agent"], config["env"]
+    kind = agent_kinds()[agent["kind"]]
+    checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    final = checkpoint_dir / f"{key}.pt"
+    partial = checkpoint_dir / f"{key}.pt.partial"
+    out = kind.train(agent["params"], agent["train"], env_params=env["params"],
+                     seed=config["seed"], total_env_steps=config["total_env_steps"],
+                     checkpoint_path=partial, on_progress=on_progress)
+    os.replace(partial, final)  # atomic: a checkpoint file is either whole or absent
+    return {"wall_time_s": out.wall_time_s, "metrics": out.metrics,
+            "checkpoints": [{"path": str(final), "sha256": file_sha256(final),
+                             "bytes": final.stat().st_size}],
+            "summary": {"env_steps": out.env_steps, "grad_steps": out.grad_steps,
+                        "train_time_s": out.wall_time_s, **out.summary}}
+
+
+def run_eval(config: dict[str, Any], checkpoint: str | None, eval_batch: int,
+             on_progress=None) -> dict:
+    agent_cfg, env = config["agent"], config["env"]
+    kind = agent_kinds()[agent_cfg["kind"]]
+    env_kind = env_kinds()[env["kind"]]
+    observation = kind.observation(agent_cfg["params"])
+    if config.get("weights") is not None:
+        if checkpoint is None or not Path(checkpoint).exists():
+            raise TramError(f"checkpoint of run {config['weights'][:12]} is missing "
+                            f"({checkpoint})", "rerun the sweep with --retry-failed after "
+                            "restoring results/checkpoints, or delete that train run")
+    layout = env_kind.layout(env["params"], observation)
+    agent = kind.build(agent_cfg["params"], layout, checkpoint, config.get("thresholds", {}))
+    seed = config["episode_seed"]
+    res = evaluate(agent, lambda n: env_kind.make_vec(env["params"], n, seed, observation),
+                   n_episodes=config["episodes"], batch_size=eval_batch, on_progress=on_progress)
+    names = outcome_names(res.outcome)
+    counts = {n: names.count(n) for n in sorted(set(names))}
+    return {"wall_time_s": res.wall_time_s,
+            "episodes": {"seed": seed, "index": res.index.tolist(), "outcome": names,
+                         "return": res.episode_return.tolist(), "steps": res.steps.tolist(),
+                         "time": res.time.tolist()},
+            "summary": {"episodes": len(res), "outcomes": counts, "env_steps": res.env_steps,
+                        "env_steps_per_s": res.env_steps / max(res.wall_time_s, 1e-9)}}

@@ -1,0 +1,111 @@
+"""Expand an experiment into jobs, each keyed by the sha256 of its canonical config.
+
+Train jobs produce checkpoints; eval jobs consume them. A threshold axis (zeta_threshold,
+c_v_safe) multiplies eval jobs only: one checkpoint is evaluated at many thresholds and never
+retrained for one. Two experiments that need the same job share its key, hence its result.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from tram.agents.registry import agent_kinds
+from tram.config.experiments import AgentSpec, ExperimentsFile, ProfileSpec, ScenarioSpec
+from tram.errors import ConfigError
+from tram.runner.envs import env_kinds
+
+#: Evaluation episodes are drawn from a stream disjoint from any training seed, shared by
+#: every agent of the same seed so that agents are compared on the same episodes.
+EVAL_SEED_OFFSET = 1_000_003
+
+
+def canonical_json(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+
+
+def config_key(config: dict[str, Any]) -> str:
+    return hashlib.sha256(canonical_json(config).encode()).hexdigest()
+
+
+def eval_seed(seed: int) -> int:
+    return EVAL_SEED_OFFSET + seed
+
+
+@dataclass(frozen=True)
+class Job:
+    key: str
+    kind: str  # "train" | "eval"
+    experiment: str
+    agent: str
+    agent_kind: str
+    scenario: str
+    seed: int
+    config: dict[str, Any]
+    thresholds: dict[str, float] = field(default_factory=dict)
+    depends_on: str | None = None
+
+    def row(self) -> dict[str, Any]:
+        """Columns of the runs table."""
+        return {"key": self.key, "kind": self.kind, "experiment": self.experiment,
+                "agent": self.agent, "agent_kind": self.agent_kind, "scenario": self.scenario,
+                "seed": self.seed, "thresholds": self.thresholds, "config": self.config,
+                "depends_on": self.depends_on}
+
+
+def _resolved_env(s: ScenarioSpec) -> dict[str, Any]:
+    return {"kind": s.env, "params": env_kinds()[s.env].resolve(s.params)}
+
+
+def _resolved_agent(a: AgentSpec, profile: ProfileSpec) -> dict[str, Any]:
+    kind = agent_kinds()[a.kind]
+    train = {**a.train, **profile.train} if kind.trainable else dict(a.train)
+    try:
+        params, train = kind.resolve(a.params, train)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"agent '{a.name}' with profile '{profile.name}': {exc}") from None
+    return {"name": a.name, "kind": a.kind, "params": params, "train": train}
+
+
+def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> list[Job]:
+    """All jobs of an experiment under a profile, train jobs first, in a stable order."""
+    exp = file.experiment(experiment)
+    prof = file.profile(profile or exp.profile)
+    seeds = exp.seeds[: prof.max_seeds] if prof.max_seeds else exp.seeds
+    train_jobs: dict[str, Job] = {}
+    eval_jobs: list[Job] = []
+
+    def train_job(agent: AgentSpec, scenario: ScenarioSpec, seed: int) -> Job:
+        source = file.scenarios[scenario.trained_on] if scenario.trained_on else scenario
+        resolved = _resolved_agent(agent, prof)
+        config = {"job": "train", "agent": resolved, "env": _resolved_env(source), "seed": seed,
+                  "total_env_steps": prof.train_env_steps}
+        job = Job(key=config_key(config), kind="train", experiment=exp.name, agent=agent.name,
+                  agent_kind=agent.kind, scenario=source.name, seed=seed, config=config)
+        return train_jobs.setdefault(job.key, job)
+
+    for agent_name, scen_name, seed in itertools.product(exp.agents, exp.scenarios, seeds):
+        agent, scenario = file.agents[agent_name], file.scenarios[scen_name]
+        kind = agent_kinds()[agent.kind]
+        weights_agent = file.agents[agent.weights_from] if agent.weights_from else agent
+        if kind.uses_weights_from and agent.weights_from is None:
+            raise ConfigError(f"{file.path}: agent '{agent.name}' of kind '{agent.kind}' needs "
+                              "'weights_from'", "name the trained agent whose weights it uses")
+        needs_weights = kind.trainable or kind.uses_weights_from
+        dep = train_job(weights_agent, scenario, seed) if needs_weights else None
+        axes = [ax for ax in kind.thresholds if ax in exp.thresholds]
+        for values in itertools.product(*(exp.thresholds[ax] for ax in axes)):
+            thresholds = dict(zip(axes, values))
+            config = {"job": "eval", "agent": _resolved_agent(agent, prof),
+                      "env": _resolved_env(scenario), "seed": seed,
+                      "episode_seed": eval_seed(seed), "episodes": prof.eval_episodes,
+                      "thresholds": thresholds, "weights": dep.key if dep else None}
+            eval_jobs.append(Job(key=config_key(config), kind="eval", experiment=exp.name,
+                                 agent=agent.name, agent_kind=agent.kind, scenario=scenario.name,
+                                 seed=seed, config=config, thresholds=thresholds,
+                                 depends_on=dep.key if dep else None))
+    unique_evals = list({j.key: j for j in eval_jobs}.values())
+    return list(train_jobs.values()) + unique_evals
