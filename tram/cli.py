@@ -180,14 +180,22 @@ def report(
     output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write to this file"),
     profile: Optional[str] = typer.Option(None, "--profile", "-p", help="Only runs of this profile"),
     scenario: Optional[str] = typer.Option(None, "--scenario", help="Override the table's scenario"),
+    figure: Optional[str] = typer.Option(None, "--figure", help="Thesis figure number (5)"),
+    agent: str = typer.Option("dqn", "--agent", help="Agent plotted by --figure 5"),
+    curves: Optional[list[str]] = typer.Option(None, "--curves",
+                                               help="Plot learning curves of these train runs"),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
     experiments: Path = typer.Option(Path("experiments.toml"), "--experiments", "-e", help=EXP_HELP),
 ) -> None:
-    """Regenerate a thesis table from the database, with intervals and the paper's values."""
+    """Regenerate a thesis table or figure from the database, with intervals and the paper's
+    values."""
     from tram.report.render import to_csv, to_latex, to_markdown, to_rich
     from tram.report.tables import TABLES, build_outcome_table
     from tram.store import open_store
 
+    if figure is not None or curves:
+        _report_figure(figure, agent, curves, profile, output, fmt, db)
+        return
     if list_tables or table is None:
         t = Table(title="tables")
         t.add_column("--table")
@@ -222,6 +230,50 @@ def report(
         console.print(f"wrote {output}")
     else:
         sys.stdout.write(text)
+
+
+FIGURES = {"5": "Paper D Fig. 5: DQN without intention against traffic density (1-4 cars)"}
+
+
+def _report_figure(figure, agent, curves, profile, output, fmt, db) -> None:
+    from tram.report.figures import curves_frame, density_frame, figure_curves, figure_density
+    from tram.store import open_store
+
+    try:
+        store = open_store(db, create=False)
+        if curves:
+            df = curves_frame(store, curves)
+            if df.empty:
+                raise TramError("those runs have no metrics", "learning curves come from "
+                                "train runs: list them with `tram runs --kind train`")
+            path = figure_curves(df, output or Path("results") / "figures" / "curves.png")
+            console.print(f"wrote {path}")
+            return
+        if figure not in FIGURES:
+            raise TramError(f"unknown figure {figure!r}", f"valid: {', '.join(FIGURES)}")
+        df = density_frame(store, agent, profile)
+        if df.empty:
+            raise TramError(f"no finished evaluation runs of agent {agent!r} on the density "
+                            "scenarios", "run `tram sweep density` first, or pass --agent")
+    except TramError as exc:
+        _fail(exc)
+    path = figure_density(df, output or Path("results") / "figures" / "figure5.png",
+                          FIGURES[figure])
+    console.print(f"wrote {path}")
+    numbers = path.with_suffix(".csv")
+    df.to_csv(numbers, index=False)
+    console.print(f"wrote {numbers} (the numbers behind the figure)")
+    if fmt is Fmt.csv:
+        sys.stdout.write(df.to_csv(index=False))
+    else:
+        t = Table(title=FIGURES[figure])
+        shown = ["n_cars", "seeds", "episodes", "goal_pct", "safe_stop_pct", "collision_pct",
+                 "deadlock_pct", "timeout_pct", "success_time_s"]
+        for c in shown:
+            t.add_column(c)
+        for _, r in df.iterrows():
+            t.add_row(*(f"{r[c]:.2f}" if isinstance(r[c], float) else str(r[c]) for c in shown))
+        console.print(t)
 
 
 def _paper_labels(path: Path) -> dict[str, str]:
