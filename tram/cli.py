@@ -76,7 +76,8 @@ def sweep(
     sha = hashlib.sha256(experiments.read_bytes()).hexdigest()
     store.add_sweep(name, prof.name, sha, code_version()[0], [j.row() for j in jobs])
     n_workers = _cpu_count() if workers is None else max(workers, 0)
-    summary = _run_with_progress(store, jobs, n_workers, eval_batch or prof.eval_batch)
+    summary = _run_with_progress(store, jobs, n_workers, eval_batch or prof.eval_batch,
+                                 retry_failed)
     _print_summary(summary, store.url)
     if summary.interrupted:
         raise typer.Exit(130)
@@ -84,7 +85,7 @@ def sweep(
         raise typer.Exit(1)
 
 
-def _run_with_progress(store, jobs, workers, eval_batch):
+def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False):
     from tram.runner.coordinator import run_jobs
 
     state = {"running": 0, "episodes": 0, "env_steps": 0, "failed": 0, "t0": time.perf_counter()}
@@ -128,7 +129,8 @@ def _run_with_progress(store, jobs, workers, eval_batch):
             refresh()
 
         return run_jobs(store, jobs, workers=workers, eval_batch=eval_batch,
-                        checkpoint_dir=_checkpoint_dir(store.url), events=events)
+                        checkpoint_dir=_checkpoint_dir(store.url), retry_failed=retry_failed,
+                        events=events)
 
 
 def _checkpoint_dir(url: str) -> Path:

@@ -114,7 +114,7 @@ def _dqn_train(params: dict, train: dict, *, env_params: dict, seed: int, total_
     return TrainOutput(checkpoint=Path(checkpoint_path), metrics=list(result.metrics),
                        wall_time_s=result.wall_time_s, env_steps=result.env_steps,
                        grad_steps=result.grad_steps,
-                       summary={k: v for k, v in getattr(result, "stage_times", {}).items()})
+                       summary={"stage_seconds": dict(result.timing), "episodes": result.episodes})
 
 
 AGENT_KINDS: dict[str, AgentKind] = {

@@ -7,6 +7,7 @@ import math
 
 import pandas as pd
 from rich.table import Table
+from rich.text import Text
 
 from tram.report.tables import OUTCOMES, OutcomeTable, Row
 
@@ -56,13 +57,32 @@ LEGEND = ("rates: ours pooled over seeds [Wilson 95 % interval] ±sd over seeds;
           "'paper:' rows are the thesis's values")
 
 
+SHORT = {"Goal reached %": "Goal %", "Safe stop %": "Safe stop %", "Collision %": "Collision %",
+         "Deadlock %": "Deadlock %", "Timeout %": "Timeout %", "Success time s": "Success s",
+         "Training time h": "Train h"}
+
+
 def to_rich(table: OutcomeTable) -> Table:
+    """Compact for terminals: interval on a second line, profile under the agent name."""
     cols, rows = display_rows(table)
-    t = Table(title=f"{table.spec.title} — scenario {table.scenario}", caption=LEGEND)
-    for c in cols:
-        t.add_column(c, overflow="fold")
+    show_thr = any(r.thresholds for r in table.rows)
+    t = Table(title=f"{table.spec.title} — scenario {table.scenario}", caption=LEGEND,
+              show_lines=True)
+    t.add_column("Agent (profile)")
+    if show_thr:
+        t.add_column("Thresholds")
+    t.add_column("Episodes (seeds)", justify="right")
+    for c in cols[5:]:
+        t.add_column(SHORT.get(c, c), justify="right")
     for style, cells in rows:
-        t.add_row(*cells, style="dim italic" if style == "paper" else None)
+        agent, prof, thr, seeds, eps, *rest = cells
+        rest = [c.replace(" [", "\n[", 1) if "[" in c else c for c in rest]
+        first = [f"{agent}\n({prof})" if prof else agent]
+        if show_thr:
+            first.append(thr)
+        first.append(f"{eps} ({seeds})" if seeds else eps)
+        t.add_row(*(Text(c) for c in (*first, *rest)),  # Text: brackets are not markup
+                  style="dim italic" if style == "paper" else None)
     return t
 
 

@@ -1,0 +1,91 @@
+"""Benchmark the DQN learner on one core.
+
+    OMP_NUM_THREADS=1 python bench/bench_dqn.py [--repeats 5] [--train-steps 20000]
+
+1. gradient steps/s at batch 128 (synthetic replay, Paper D network, observed and oracle widths);
+2. training throughput on the real environment (env steps/s, grad steps/s) with the
+   simulate / act / learn split, if tram.sim.vector_env is importable.
+Prints medians over repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from tram.agents.dqn import DQNConfig, DQNLearner, ReplayBuffer, build_network  # noqa: E402
+
+
+def grad_steps_per_s(cfg: DQNConfig, car_features: int, n_steps: int, repeats: int) -> float:
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    dim = 4 + 4 * car_features
+    learner = DQNLearner(cfg, build_network(cfg, 4, car_features, 4))
+    buf = ReplayBuffer(cfg.replay_size, dim)
+    n = cfg.replay_size
+    buf.add_batch(rng.normal(size=(n, dim)).astype(np.float32), rng.integers(0, 2, n), rng.normal(size=n),
+                  rng.normal(size=(n, dim)).astype(np.float32), rng.random(n) < 0.1)
+    for _ in range(200):
+        learner.update(buf.sample(cfg.batch_size, rng))
+    rates = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(n_steps):
+            learner.update(buf.sample(cfg.batch_size, rng))
+        rates.append(n_steps / (time.perf_counter() - t))
+    return statistics.median(rates)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--grad-steps", type=int, default=1000)
+    ap.add_argument("--train-steps", type=int, default=20_000)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, batch 128")
+    variants = {
+        "paper-D default (double, MSE)": DQNConfig(),
+        "dueling + huber": DQNConfig(dueling=True, huber=True),
+        "dropout 0.2": DQNConfig(dropout=0.2),
+        "max-pool over cars": DQNConfig(car_reduce="max"),
+    }
+    for name, cfg in variants.items():
+        for feats, obs in ((2, "observed"), (4, "oracle")):
+            r = grad_steps_per_s(cfg, feats, args.grad_steps, args.repeats)
+            print(f"grad steps/s  {name:32s} {obs:8s}: {r:8.0f}")
+
+    try:
+        from tram.sim.params import IntersectionParams
+    except ImportError:
+        print("tram.sim not available: skipping training throughput")
+        return
+    from tram.agents.dqn.train import train
+
+    for ratio in (1.0, 0.25):
+        cfg = DQNConfig(grad_steps_per_env_step=ratio, eval_every=10**12, eval_episodes=20, eval_batch=20)
+        rows = []
+        for rep in range(max(1, args.repeats // 2)):
+            with tempfile.TemporaryDirectory() as d:
+                res = train(cfg, IntersectionParams(), seed=rep, observation="observed",
+                            total_env_steps=args.train_steps, checkpoint_path=f"{d}/b.pt")
+            loop = sum(res.timing[k] for k in ("simulate", "act", "learn", "store"))
+            rows.append((res.env_steps / loop, res.grad_steps / loop, res.timing))
+        med = lambda i: statistics.median(r[i] for r in rows)  # noqa: E731
+        split = {k: statistics.median(r[2][k] for r in rows) for k in ("simulate", "act", "learn", "store")}
+        total = sum(split.values())
+        print(f"train (num_envs={cfg.num_envs}, grad/env step {ratio}): {med(0):8.0f} env steps/s, "
+              f"{med(1):6.0f} grad steps/s; split "
+              + ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in split.items()))
+
+
+if __name__ == "__main__":
+    main()

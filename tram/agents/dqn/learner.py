@@ -1,0 +1,143 @@
+"""Double deep Q-learning (Paper D, Algorithm 5 and eq. D.22; van Hasselt et al. 2016).
+
+    y = r + gamma * (1 - terminated) * Q(s', argmax_a' Q(s', a'; theta); theta^-)     (double)
+    y = r + gamma * (1 - terminated) * max_a' Q(s', a'; theta^-)                     (eq. D.6)
+    J(theta) = mean (y - Q(s, a; theta))^2     or the Huber loss of Paper C
+
+The target network theta^- is a hard copy of theta every `target_update` gradient steps.
+Q-masking (Paper B, eq. B.15): unavailable actions get -inf before every argmax / max, in acting
+and in the target. Truncated (timed-out) transitions are stored with terminated = 0, so they
+bootstrap; only true terminal states cut the return.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from tram.agents.dqn.config import DQNConfig
+from tram.agents.dqn.replay import ReplayBatch
+
+
+def masked_argmax(q: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """argmax over the last axis among available actions (`mask` True = available)."""
+    if mask is None:
+        return q.argmax(-1)
+    return q.masked_fill(~mask, float("-inf")).argmax(-1)
+
+
+@torch.no_grad()
+def td_targets(
+    online: nn.Module,
+    target: nn.Module,
+    next_obs: torch.Tensor,
+    reward: torch.Tensor,
+    terminated: torch.Tensor,
+    gamma: float,
+    double: bool = True,
+    next_mask: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Bootstrapped targets y of eq. D.22 (double) or eq. D.6 (double=False), shape (B,)."""
+    q_next_target = target(next_obs)
+    if double:
+        was_training = online.training
+        if was_training:
+            online.eval()  # the action choice of the target does not see dropout noise
+        a_star = masked_argmax(online(next_obs), next_mask)
+        if was_training:
+            online.train()
+    else:
+        a_star = masked_argmax(q_next_target, next_mask)
+    q_next = q_next_target.gather(-1, a_star.unsqueeze(-1)).squeeze(-1)
+    return reward + gamma * (1.0 - terminated) * q_next
+
+
+class DQNLearner:
+    """Owns the online / target networks and the optimiser; `update` is one gradient step."""
+
+    def __init__(self, config: DQNConfig, network: nn.Module):
+        self.config = config
+        self.device = torch.device(config.device)
+        self.online = network.to(self.device)
+        self.target = copy.deepcopy(self.online)
+        self.target.eval()
+        for p in self.target.parameters():
+            p.requires_grad_(False)
+        fused = self.device.type in ("cpu", "cuda")  # fused kernel: ~4x faster than the per-tensor loop
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.learning_rate, fused=fused)
+        # dropout makes the online network stochastic: then Q(s', .) for the argmax is taken in eval mode
+        self._stochastic = any(isinstance(m, nn.Dropout) and m.p > 0 for m in self.online.modules())
+        self.grad_steps = 0
+        self._concat = True
+
+    def sync_target(self) -> None:
+        """theta^- <- theta (Algorithm 5 line 18)."""
+        self.target.load_state_dict(self.online.state_dict())
+
+    @torch.no_grad()
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Greedy-mode Q(obs, .) of the online network as numpy, (E, A)."""
+        if self._stochastic:
+            self.online.eval()
+        q = self.online(torch.as_tensor(obs, dtype=torch.float32, device=self.device))
+        if self._stochastic:
+            self.online.train()
+        return q.cpu().numpy()
+
+    def act(
+        self,
+        obs: np.ndarray,
+        epsilon: float,
+        rng: np.random.Generator,
+        action_mask: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Epsilon-greedy actions (E,) int64; random actions are drawn among available ones."""
+        q = self.q_values(obs)
+        if action_mask is not None and self.config.q_masking:
+            q = np.where(action_mask, q, -np.inf)
+        actions = q.argmax(-1).astype(np.int64)
+        if epsilon > 0:
+            explore = rng.random(len(actions)) < epsilon
+            if explore.any():
+                scores = rng.random(q.shape)
+                if action_mask is not None and self.config.q_masking:
+                    scores = np.where(action_mask, scores, -1.0)
+                actions[explore] = scores[explore].argmax(-1)
+        return actions
+
+    def update(self, batch: ReplayBatch) -> float:
+        """One gradient step on a mini-batch (Algorithm 5 line 16); returns the loss."""
+        cfg, dev = self.config, self.device
+        obs = torch.from_numpy(batch.obs).to(dev)
+        next_obs = torch.from_numpy(batch.next_obs).to(dev)
+        action = torch.from_numpy(batch.action).to(dev)
+        reward = torch.from_numpy(batch.reward).to(dev)
+        terminated = torch.from_numpy(batch.terminated).to(dev)
+        next_mask = None
+        if cfg.q_masking and batch.next_mask is not None:
+            next_mask = torch.from_numpy(batch.next_mask).to(dev)
+        if cfg.double and not self._stochastic and self._concat:
+            # Same targets as td_targets(), with the online network run once on [s; s'] (speed).
+            q_both = self.online(torch.cat([obs, next_obs]))
+            q_all, q_next_online = q_both[: len(obs)], q_both[len(obs) :].detach()
+            with torch.no_grad():
+                q_next = self.target(next_obs).gather(-1, masked_argmax(q_next_online, next_mask).unsqueeze(-1))
+                y = reward + cfg.gamma * (1.0 - terminated) * q_next.squeeze(-1)
+        else:
+            y = td_targets(self.online, self.target, next_obs, reward, terminated, cfg.gamma, cfg.double, next_mask)
+            q_all = self.online(obs)
+        q = q_all.gather(-1, action.unsqueeze(-1)).squeeze(-1)
+        loss = F.huber_loss(q, y, delta=cfg.huber_delta) if cfg.huber else F.mse_loss(q, y)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.max_grad_norm > 0:
+            nn.utils.clip_grad_norm_(self.online.parameters(), cfg.max_grad_norm)
+        self.optimizer.step()
+        self.grad_steps += 1
+        if self.grad_steps % cfg.target_update == 0:
+            self.sync_target()
+        return float(loss.detach())

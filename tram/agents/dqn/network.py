@@ -1,0 +1,262 @@
+"""The common network of Paper D, Fig. 2, as composable blocks.
+
+    ego features  (.., ego_dim)  -> EgoEncoder (FC, ReLU)            -> (.., H_ego)
+    car features  (.., N, F)     -> SharedCarEncoder (Conv1d k=1)    -> (.., N, H_car)
+                                 -> CarPool (flatten = CONCAT | max | mean)
+    concat -> joint FC layers (ReLU) -> QHead (plain or dueling)     -> (.., n_actions)
+
+Every block works on arbitrary leading axes, so the same network evaluates a batch (B, ...),
+a batch of particle sets (B, Z, ...) for QPF / QMDP (followed by `DepthMean`, the depth-reducing
+layer of Fig. 3), or an ensemble member of Paper C. The per-car encoder applies one set of weights
+to every car slot (Papers A-C: "shared weights"; Paper C: a 1-D convolution with kernel and stride
+equal to the per-car feature count); it is written as an affine layer over the last axis, which is the
+same operation as `Conv1d(kernel_size=1)` over the car axis and is faster on CPU.
+
+Input scaling to about [-1, 1] (Papers B, C) is done once per observation by `InputScaler`
+(numpy, outside the network), so replayed mini-batches are not rescaled at every gradient step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from tram.agents.dqn.config import DQNConfig
+
+
+class Dense(nn.Module):
+    """Affine layer y = x W + b over the last axis, any leading axes.
+
+    Same maths and initialisation as `nn.Linear`; the weight is stored (in, out) so that the
+    weight gradient is the fast `x^T g` product on CPU (4x faster for the narrow car input).
+    """
+
+    def __init__(self, in_dim: int, out_dim: int):
+        super().__init__()
+        bound = 1.0 / math.sqrt(in_dim)
+        self.weight = nn.Parameter(torch.empty(in_dim, out_dim).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(out_dim).uniform_(-bound, bound))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        lead = x.shape[:-1]
+        return torch.addmm(self.bias, x.reshape(-1, x.shape[-1]), self.weight).view(*lead, -1)
+
+
+class MLP(nn.Module):
+    """Dense + ReLU (+ dropout) layers; written as one loop to keep per-call overhead low."""
+
+    def __init__(self, in_dim: int, widths: Sequence[int], dropout: float = 0.0):
+        super().__init__()
+        self.layers = nn.ModuleList()
+        for w in widths:
+            self.layers.append(Dense(in_dim, w))
+            in_dim = w
+        self.out_dim = in_dim
+        self.dropout = float(dropout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for layer in self.layers:
+            lead = x.shape[:-1]
+            x = torch.relu(torch.addmm(layer.bias, x.reshape(-1, x.shape[-1]), layer.weight)).view(*lead, -1)
+            if self.dropout > 0:
+                x = F.dropout(x, self.dropout, self.training)
+        return x
+
+
+class EgoEncoder(nn.Module):
+    """Fully connected layers on the ego features, (.., ego_dim) -> (.., out_dim)."""
+
+    def __init__(self, ego_dim: int, hidden: Sequence[int] = (16,), dropout: float = 0.0):
+        super().__init__()
+        self.body = MLP(ego_dim, hidden, dropout)
+        self.out_dim = self.body.out_dim
+
+    def forward(self, ego: torch.Tensor) -> torch.Tensor:
+        return self.body(ego)
+
+
+class SharedCarEncoder(nn.Module):
+    """The same layers applied to every car slot, (.., N, F) -> (.., N, out_dim).
+
+    Equivalent to a stack of Conv1d(kernel_size=1) over the car axis; permutation-equivariant
+    over car slots by construction.
+    """
+
+    def __init__(self, car_features: int, hidden: Sequence[int] = (32,), dropout: float = 0.0):
+        super().__init__()
+        self.body = MLP(car_features, hidden, dropout)
+        self.out_dim = self.body.out_dim
+
+    def forward(self, cars: torch.Tensor) -> torch.Tensor:
+        return self.body(cars)
+
+
+class CarPool(nn.Module):
+    """Join per-car encodings (.., N, H) into one vector.
+
+    "flatten": concatenate the slots in order (Fig. 2 CONCAT; slots are sorted nearest first, so
+    each slot keeps its own downstream weights as W_3i in eqs. A.12/B.12) -> (.., N*H).
+    "max" / "mean": symmetric pooling over slots (permutation-invariant) -> (.., H).
+    `present` (.., N) bool, when given, removes absent slots: zeros for flatten, ignored by mean,
+    -inf for max (an all-absent set pools to 0).
+    """
+
+    def __init__(self, mode: str, n_cars: int, width: int):
+        super().__init__()
+        if mode not in ("flatten", "max", "mean"):
+            raise ValueError(f"unknown car pooling {mode!r}")
+        self.mode = mode
+        self.out_dim = n_cars * width if mode == "flatten" else width
+
+    def forward(self, h: torch.Tensor, present: torch.Tensor | None = None) -> torch.Tensor:
+        if self.mode == "flatten":
+            if present is not None:
+                h = h * present.unsqueeze(-1).to(h.dtype)
+            return h.flatten(-2)
+        if self.mode == "mean":
+            if present is None:
+                return h.mean(-2)
+            w = present.unsqueeze(-1).to(h.dtype)
+            return (h * w).sum(-2) / w.sum(-2).clamp_min(1.0)
+        if present is None:
+            return h.amax(-2)
+        pooled = h.masked_fill(~present.unsqueeze(-1), float("-inf")).amax(-2)
+        return torch.where(torch.isfinite(pooled), pooled, torch.zeros_like(pooled))
+
+
+class QHead(nn.Module):
+    """One Q-value per action: linear, or dueling V(s) + A(s,a) - mean_a A(s,a) (Wang 2016)."""
+
+    def __init__(self, in_dim: int, n_actions: int, dueling: bool = False):
+        super().__init__()
+        self.dueling = dueling
+        self.advantage = Dense(in_dim, n_actions)
+        self.value = Dense(in_dim, 1) if dueling else None
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        a = self.advantage(h)
+        if self.value is None:
+            return a
+        return self.value(h) + a - a.mean(-1, keepdim=True)
+
+
+class DepthMean(nn.Module):
+    """Depth-reducing layer of QPF (Fig. 3): mean of Q over the depth (particle) axis, (B, Z, A) -> (B, A)."""
+
+    def __init__(self, dim: int = -2):
+        super().__init__()
+        self.dim = dim
+
+    def forward(self, q: torch.Tensor) -> torch.Tensor:
+        return q.mean(self.dim)
+
+
+class CarSetNet(nn.Module):
+    """The Fig. 2 network: Q(ego, cars) for any leading axes.
+
+    `forward(obs)` takes the flat, already scaled (see `InputScaler`) observation
+    (.., ego_dim + n_cars * car_features); `forward_split(ego, cars)` takes (.., ego_dim) and
+    (.., N, F). Absent car slots (all features equal to `absent_value`) go through the shared
+    encoder as they are ("fill", the papers' -1) or are removed in the pooling ("mask").
+    """
+
+    def __init__(
+        self,
+        ego_dim: int,
+        car_features: int,
+        n_cars: int,
+        n_actions: int = 2,
+        *,
+        ego_hidden: Sequence[int] = (16,),
+        car_hidden: Sequence[int] = (32,),
+        joint_hidden: Sequence[int] = (64,),
+        car_reduce: str = "flatten",
+        empty_cars: str = "fill",
+        dueling: bool = False,
+        dropout: float = 0.0,
+        absent_value: float = -1.0,
+    ):
+        super().__init__()
+        self.ego_dim, self.car_features, self.n_cars, self.n_actions = ego_dim, car_features, n_cars, n_actions
+        self.empty_cars = empty_cars
+        self.absent_value = float(absent_value)
+        self.ego = EgoEncoder(ego_dim, ego_hidden, dropout)
+        self.car = SharedCarEncoder(car_features, car_hidden, dropout)
+        self.pool = CarPool(car_reduce, n_cars, self.car.out_dim)
+        self.joint = MLP(self.ego.out_dim + self.pool.out_dim, joint_hidden, dropout)
+        self.head = QHead(self.joint.out_dim, n_actions, dueling)
+
+    @property
+    def obs_dim(self) -> int:
+        return self.ego_dim + self.n_cars * self.car_features
+
+    def split(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        ego = obs[..., : self.ego_dim]
+        cars = obs[..., self.ego_dim : self.obs_dim].unflatten(-1, (self.n_cars, self.car_features))
+        return ego, cars
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.forward_split(*self.split(obs))
+
+    def forward_split(self, ego: torch.Tensor, cars: torch.Tensor) -> torch.Tensor:
+        present = (cars != self.absent_value).any(-1) if self.empty_cars == "mask" else None
+        h = torch.cat([self.ego(ego), self.pool(self.car(cars), present)], dim=-1)
+        return self.head(self.joint(h))
+
+
+def build_network(config: DQNConfig, ego_dim: int, car_features: int, n_cars: int, n_actions: int = 2) -> CarSetNet:
+    """The CarSetNet that `config` describes."""
+    return CarSetNet(
+        ego_dim,
+        car_features,
+        n_cars,
+        n_actions,
+        ego_hidden=config.ego_hidden,
+        car_hidden=config.car_hidden,
+        joint_hidden=config.joint_hidden,
+        car_reduce=config.car_reduce,
+        empty_cars=config.empty_cars,
+        dueling=config.dueling,
+        dropout=config.dropout,
+    )
+
+
+@dataclass(frozen=True)
+class InputScaler:
+    """Divide ego features and present-car features by fixed scales; absent slots stay -1.
+
+    Papers B, C: "the input vector is normalized to the range [-1, 1]" and empty slots are -1.
+    """
+
+    ego_scale: tuple[float, ...]
+    car_scale: tuple[float, ...]
+    n_cars: int
+    absent_value: float = -1.0
+
+    @classmethod
+    def identity(cls, ego_dim: int, car_features: int, n_cars: int) -> "InputScaler":
+        return cls((1.0,) * ego_dim, (1.0,) * car_features, n_cars)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        ego_dim, F_ = len(self.ego_scale), len(self.car_scale)
+        ego = obs[..., :ego_dim] / np.asarray(self.ego_scale, np.float32)
+        cars = obs[..., ego_dim:].reshape(obs.shape[:-1] + (self.n_cars, F_))
+        present = (cars != self.absent_value).any(-1, keepdims=True)
+        cars = np.where(present, cars / np.asarray(self.car_scale, np.float32), np.float32(self.absent_value))
+        return np.concatenate([ego, cars.reshape(obs.shape[:-1] + (-1,))], axis=-1).astype(np.float32)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"ego_scale": list(self.ego_scale), "car_scale": list(self.car_scale),
+                "n_cars": self.n_cars, "absent_value": self.absent_value}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "InputScaler":
+        return cls(tuple(float(x) for x in d["ego_scale"]), tuple(float(x) for x in d["car_scale"]),
+                   int(d["n_cars"]), float(d.get("absent_value", -1.0)))
