@@ -1,0 +1,235 @@
+"""Episodes, seeding, gymnasium API, observation layout and the reference equivalence."""
+
+from collections import Counter
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from tram.agents.scripted import AlwaysTakeWay, AlwaysYield, TimeGapRule
+from tram.sim import (INTERSECTION_ID, OVERTAKE_ID, IntersectionEnv, IntersectionParams, IntersectionVecEnv,
+                      ObservationLayout, Outcome, ReferenceVecEnv, split_observation)
+
+P = IntersectionParams()
+
+
+def run(env, policy, n_steps, seed=None):
+    obs, info = env.reset(seed=seed)
+    finished = {}
+    for _ in range(n_steps):
+        obs, rew, term, trunc, info = env.step(policy(obs, info))
+        done = info["outcome"] != 0
+        assert np.array_equal(done, term | trunc)
+        for i in np.nonzero(done)[0]:
+            ep = int(info["episode_index"][i])
+            assert ep not in finished, "an episode finished twice"
+            finished[ep] = (int(info["outcome"][i]), float(info["episode_time"][i]),
+                            round(float(info["episode_return"][i]), 9), int(info["episode_steps"][i]))
+    return finished, info
+
+
+def random_policy(E, seed=0):
+    g = np.random.default_rng(seed)
+    return lambda obs, info: (g.random(E) < 0.35).astype(np.int64)
+
+
+def test_one_outcome_per_episode_and_counter(backend):
+    E = 16
+    env = IntersectionVecEnv(P, E, seed=3, backend=backend)
+    finished, info = run(env, random_policy(E), 120)
+    assert len(finished) > 50
+    idx = sorted(finished)
+    # indices are handed out in order: every index below the largest running one finished or runs
+    running = set(info["next_episode_index"].tolist())
+    assert set(range(max(running) + 1)) == set(idx) | running
+    for out, t, ret, steps in finished.values():
+        assert out in (1, 2, 3, 4, 5)
+        assert 0 < t <= P.time_limit and steps >= 1
+        assert ret == pytest.approx(P.r_step * (steps - 1) + [0, 8, -10, 0.4, -0.6, -0.01][out])
+    outs = Counter(o for o, *_ in finished.values())
+    assert outs[Outcome.GOAL] > 0 and outs[Outcome.COLLISION] > 0
+
+
+def test_seed_determinism_and_batch_size_independence():
+    layout = ObservationLayout.for_mode("observed")
+    agent = TimeGapRule(layout)
+    pol = lambda o, i: agent.act(o, i)  # noqa: E731
+    a, _ = run(IntersectionVecEnv(P, 7, seed=11, backend="numpy"), pol, 60)
+    b, _ = run(IntersectionVecEnv(P, 7, seed=11, backend="numpy"), pol, 60)
+    assert a == b
+    c, _ = run(IntersectionVecEnv(P, 1, seed=11, backend="numpy"), pol, 150)
+    common = set(a) & set(c)
+    assert len(common) >= 10
+    assert all(a[k] == c[k] for k in common)
+    d, _ = run(IntersectionVecEnv(P, 7, seed=12, backend="numpy"), pol, 60)
+    assert a != d
+
+
+def test_single_env_episode_equals_vector_episode():
+    agent = AlwaysTakeWay(ObservationLayout.for_mode("observed"))
+    v = IntersectionVecEnv(P, 3, seed=5)
+    obs_v, _ = v.reset()
+    env = IntersectionEnv(P, seed=5)
+    for k in range(3):
+        obs, info = env.reset(seed=5 if k == 0 else None)
+        np.testing.assert_allclose(obs, obs_v[k], rtol=1e-6)
+        assert info["episode_index"] == k
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("overrides", [{}, {"overtake": True}, {"n_cars": 2, "respawn_delay_max": 0.5}])
+def test_vectorised_equals_reference(seed, overrides, all_backends):
+    prm = IntersectionParams(**overrides)
+    E = 6
+    envs = [IntersectionVecEnv(prm, E, seed=seed, backend=b) for b in all_backends]
+    ref = ReferenceVecEnv(prm, E, seed=seed)
+    obs = [e.reset()[0] for e in envs]
+    r_obs, r_info = ref.reset()
+    for o in obs:
+        np.testing.assert_allclose(o, r_obs, rtol=1e-6, atol=1e-5)
+    g = np.random.default_rng(seed)
+    n_done = 0
+    for _ in range(60):
+        act = (g.random(E) < 0.35).astype(np.int64)
+        r_obs, r_rew, r_term, r_trunc, r_info = ref.step(act)
+        n_done += int((r_info["outcome"] != 0).sum())
+        for e in envs:
+            obs, rew, term, trunc, info = e.step(act)
+            np.testing.assert_array_equal(info["outcome"], r_info["outcome"])
+            np.testing.assert_array_equal(info["episode_index"], r_info["episode_index"])
+            np.testing.assert_array_equal(info["car_id"], r_info["car_id"])
+            np.testing.assert_allclose(info["episode_time"], r_info["episode_time"])
+            np.testing.assert_allclose(rew, r_rew)
+            np.testing.assert_allclose(obs, r_obs, rtol=1e-6, atol=1e-5)
+            np.testing.assert_allclose(info["oracle_obs"], r_info["oracle_obs"], rtol=1e-6, atol=1e-5)
+            for i in np.nonzero(info["outcome"])[0]:
+                np.testing.assert_allclose(info["final_obs"][i], r_info["final_obs"][i], rtol=1e-6, atol=1e-5)
+    assert n_done > 10
+    if len(envs) == 2:  # numba and numpy agree bit for bit
+        np.testing.assert_array_equal(envs[0].sim.state.p, envs[1].sim.state.p)
+
+
+def test_always_yield_never_collides(backend):
+    E = 64
+    env = IntersectionVecEnv(P, E, seed=0, backend=backend)
+    agent = AlwaysYield(env.layout)
+    finished, _ = run(env, lambda o, i: agent.act(o, i), 40)
+    outs = Counter(o for o, *_ in finished.values())
+    assert sum(outs.values()) > 100
+    assert set(outs) <= {Outcome.SAFE_STOP, Outcome.DEADLOCK}
+    assert outs[Outcome.DEADLOCK] > 0 and outs[Outcome.SAFE_STOP] > 0
+
+
+def test_timeout_is_truncation():
+    prm = IntersectionParams(time_limit=4.0, ego_start_min=60.0)
+    env = IntersectionVecEnv(prm, 4, seed=0)
+    env.reset()
+    env.step(np.ones(4, int))
+    obs, rew, term, trunc, info = env.step(np.ones(4, int))
+    assert trunc.all() and not term.any()
+    assert (info["outcome"] == Outcome.TIMEOUT).all()
+    assert np.allclose(info["episode_time"], 4.0) and np.allclose(rew, prm.r_step)
+
+
+def test_respawned_cars_get_new_ids_and_enter_at_p_lim():
+    env = IntersectionVecEnv(P, 8, seed=2)
+    agent = AlwaysYield(env.layout)
+    obs, info = env.reset()
+    known = {}
+    new_cars = 0
+    for _ in range(12):
+        ids_before = set(info["car_id"][info["car_id"] >= 0].tolist())
+        obs, _, _, _, info = env.step(agent.act(obs, info))
+        _, cars = split_observation(info["oracle_obs"], ObservationLayout.for_mode("oracle"))
+        for i in np.nonzero(~info["new_episode"])[0]:
+            for n in np.nonzero(info["car_mask"][i])[0]:
+                cid = int(info["car_id"][i, n])
+                if cid not in ids_before and (cid & 0xFFFF) > 0:  # a respawned generation
+                    new_cars += 1
+                    assert P.p_lim - 2 * P.dt_decision * 7.0 < cars[i, n, 0] <= P.p_lim
+                known[cid] = int(info["intention"][i, n])
+    assert new_cars > 0
+    assert len(set(known)) == len(known)
+
+
+def test_observation_layout_and_info_keys(backend):
+    E, N = 5, P.n_obs_cars
+    env = IntersectionVecEnv(P, E, seed=0, backend=backend)
+    obs, info = env.reset()
+    for _ in range(8):
+        obs, rew, term, trunc, info = env.step(np.zeros(E, int))
+    assert obs.shape == (E, 4 + 2 * N) and obs.dtype == np.float32
+    assert info["oracle_obs"].shape == (E, 4 + 4 * N)
+    expect = {"outcome": (np.int8, (E,)), "episode_index": (np.int64, (E,)), "episode_time": (np.float64, (E,)),
+              "episode_return": (np.float64, (E,)), "episode_steps": (np.int64, (E,)), "car_mask": (bool, (E, N)),
+              "car_id": (np.int64, (E, N)), "intention": (np.int8, (E, N)), "final_obs": (np.float32, obs.shape)}
+    for k, (dt, shape) in expect.items():
+        assert info[k].dtype == dt and info[k].shape == shape, k
+    layout = env.layout
+    ego, cars = split_observation(obs, layout)
+    assert ego.shape == (E, 4) and cars.shape == (E, N, 2)
+    mask = info["car_mask"]
+    assert np.all(cars[~mask] == -1.0) and np.all(info["car_id"][~mask] == -1)
+    assert np.all(info["intention"][~mask] == -1) and np.all(np.isin(info["intention"][mask], [0, 1]))
+    for i in range(E):  # nearest (observed) first, present slots first
+        p = cars[i, mask[i], 0]
+        assert np.all(np.diff(p) >= 0)
+        assert mask[i].tolist() == sorted(mask[i].tolist(), reverse=True)
+    _, ocars = split_observation(info["oracle_obs"], ObservationLayout.for_mode("oracle"))
+    assert np.array_equal(ocars[..., 3][mask] == 1.0, info["intention"][mask] == 1)
+    np.testing.assert_allclose(ego[:, 0] - ego[:, 1], P.lane_width + P.goal_distance, rtol=1e-5)
+    assert layout.feature_names[:6] == ("p_goal", "p_int", "v_ego", "t_stop", "car0_p_hat", "car0_v_hat")
+
+
+def test_oracle_observation_mode():
+    env = IntersectionVecEnv(P, 3, seed=0, observation="oracle")
+    obs, info = env.reset()
+    assert obs.shape == (3, 4 + 4 * P.n_obs_cars)
+    np.testing.assert_array_equal(obs, info["oracle_obs"])
+
+
+def test_check_env_single():
+    env = IntersectionEnv(P, seed=0)
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    total = 0
+    while True:
+        obs, r, term, trunc, info = env.step(0)
+        total += 1
+        if term or trunc:
+            break
+    assert info["outcome"] != 0 and info["outcome_label"] in ("goal", "collision")
+
+
+def test_gymnasium_registration():
+    env = gym.make(INTERSECTION_ID)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (4 + 2 * 4,)
+    vec = gym.make_vec(INTERSECTION_ID, num_envs=5, vectorization_mode="vector_entry_point")
+    assert isinstance(vec.unwrapped, IntersectionVecEnv) and vec.num_envs == 5
+    assert vec.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+    obs, info = vec.reset(seed=0)
+    assert obs.shape == (5, 12)
+    vec.step(np.zeros(5, int))
+    over = gym.make_vec(OVERTAKE_ID, num_envs=2, vectorization_mode="vector_entry_point")
+    assert over.unwrapped.params.overtake
+    assert gym.make(OVERTAKE_ID).unwrapped.params.overtake
+    dens = gym.make_vec(INTERSECTION_ID, num_envs=2, vectorization_mode="vector_entry_point", params={"n_cars": 1})
+    assert dens.unwrapped.params.n_cars == 1
+
+
+def test_final_obs_semantics():
+    E = 8
+    env = IntersectionVecEnv(P, E, seed=4)
+    env.reset()
+    for _ in range(30):
+        obs, _, term, trunc, info = env.step(np.zeros(E, int))
+        done = term | trunc
+        assert np.array_equal(info["_final_obs"], done)
+        np.testing.assert_array_equal(info["final_obs"][~done], obs[~done])
+        assert np.all(obs[done, 3] == 0.0)  # fresh episodes start with t_stop = 0
+        assert np.all(info["next_episode_index"][done] > info["episode_index"][done])
+    with pytest.raises(ValueError):
+        env.step(np.full(E, 2))

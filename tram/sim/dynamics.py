@@ -1,0 +1,209 @@
+"""Vectorised physics of the Paper D intersection (numpy; batch axis E, car axis C).
+
+One decision step (dt_decision, Table 2) is `n_substeps` physics substeps. Each substep:
+accelerations (IDM, eqs. D.8-D.10, behaviour of section 3.1), integration (D.7), swept
+collision test, traffic (removal and respawn, section 4.1), termination (sections 3.1, 4.2).
+An environment freezes at the first terminal event inside its decision step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .idm import idm_free_pre, idm_interaction_pre, inv_two_sqrt_ab
+from .outcomes import Outcome
+from .params import IntersectionParams
+from .state import SimState
+
+_SPAWN_EPS = 1e-9  # s, float tolerance of the respawn countdown
+
+
+def leaders(p: np.ndarray, alive: np.ndarray, leader_ok: np.ndarray):
+    """Index of each car's leader (nearest car ahead in the lane) and whether one exists.
+
+    Cars are ordered in the lane by (p, slot index): car j is ahead of car i if p_j < p_i, or
+    p_j == p_i and j < i. The leader is the last leader-capable (`leader_ok`) car ahead in that
+    order. Returns (lead (E, C) int, has_lead (E, C) bool).
+    """
+    C = p.shape[1]
+    idx = np.arange(C)
+    pi, pj = p[:, :, None], p[:, None, :]
+    ahead = leader_ok[:, None, :] & ((pj < pi) | ((pj == pi) & (idx[None, None, :] < idx[None, :, None])))
+    cand = np.where(ahead, pj, -np.inf)
+    lead = (C - 1) - cand[:, :, ::-1].argmax(axis=2)  # among equal p the higher slot is nearer
+    return lead, ahead.any(axis=2) & alive
+
+
+def car_accelerations(s: SimState, ego_cleared: np.ndarray, prm: IntersectionParams) -> np.ndarray:
+    """Accelerations of the crossing cars, (E, C).
+
+    Take way: a_free (D.10) plus the interaction with the leader (D.9), i.e. D.8.
+    Yield: D.9 against the stop line (d = p, v_leader = 0), min with the leader term (sec. 3.1).
+    A yielding car drives on (take way) once ego has cleared the conflict zone
+    (yield_release = "ego_cleared"). Overtake scenario (sec. 5.6): the conflict car uses D.10
+    only and is no leader for the others (it passes on the opposite lane).
+    """
+    L, eps = prm.car_length, prm.gap_eps
+    leader_ok = s.alive & ~s.overtaker if prm.overtake else s.alive
+    lead, has_lead = leaders(s.p, s.alive, leader_ok)
+    lp = np.take_along_axis(s.p, lead, axis=1)
+    lv = np.take_along_axis(s.v, lead, axis=1)
+    gap = np.maximum(s.p - lp - L, eps)
+    k = inv_two_sqrt_ab(prm.a_max, s.ab)
+    a_free = idm_free_pre(s.v, 1.0 / s.vdes, prm.a_max, prm.delta)
+    a_lead = np.where(has_lead, idm_interaction_pre(s.v, s.v - lv, gap, prm.a_max, k, prm.d0, prm.T_gap), 0.0)
+    a_stop = idm_interaction_pre(s.v, s.v, np.maximum(s.p, eps), prm.a_max, k, prm.d0, prm.T_gap)
+    a_yield = np.where(has_lead, np.minimum(a_stop, a_lead), a_stop)
+    yielding = yielding_mask(s, ego_cleared, prm)
+    a = np.where(yielding, a_yield, a_free + a_lead)
+    if prm.overtake:
+        a = np.where(s.overtaker, a_free, a)
+    return np.maximum(a, -prm.b_max)
+
+
+def yielding_mask(s: SimState, ego_cleared: np.ndarray, prm: IntersectionParams) -> np.ndarray:
+    """Cars that currently follow the yield behaviour (yield intention, not yet released)."""
+    y = s.yld & s.alive
+    if prm.yield_release == "ego_cleared":
+        y = y & ~ego_cleared[:, None]
+    return y
+
+
+def ego_acceleration(ego_p: np.ndarray, ego_v: np.ndarray, action: np.ndarray, prm: IntersectionParams) -> np.ndarray:
+    """Ego acceleration for action 0 = take way (a_free, D.10) and 1 = yield (D.9 with
+    d = p_ego_int and v_leader = 0, sec. 3.1). Ego has no car ahead in its lane."""
+    a_tw = idm_free_pre(ego_v, 1.0 / prm.ego_v_desired, prm.a_max, prm.delta)
+    k = inv_two_sqrt_ab(prm.a_max, prm.ego_alpha_b)
+    a_yd = idm_interaction_pre(ego_v, ego_v, np.maximum(ego_p, prm.gap_eps), prm.a_max, k, prm.d0, prm.T_gap)
+    return np.maximum(np.where(action == 1, a_yd, a_tw), -prm.b_max)
+
+
+def integrate(p: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float):
+    """Eq. D.7 over one substep (ballistic/trapezoidal): v' = max(v + a dt, 0),
+    p' = p - (v + v') dt / 2 (positions count down towards the intersection)."""
+    v1 = np.maximum(v + a * dt, 0.0)
+    return p - 0.5 * (v + v1) * dt, v1
+
+
+def zone_interval(p0: np.ndarray, p1: np.ndarray, exit_: float):
+    """Fraction [lo, hi) of a substep during which a vehicle moving linearly from p0 to p1
+    occupies the conflict zone, i.e. exit_ < p < 0. Empty when lo >= hi."""
+    dp = p0 - p1
+    moving = dp > 0.0
+    safe = np.where(moving, dp, 1.0)
+    inside0 = (p0 > exit_) & (p0 < 0.0)
+    s_in = np.where(moving, p0 / safe, np.where(inside0, 0.0, 1.0))
+    s_out = np.where(moving, (p0 - exit_) / safe, np.where(inside0, 1.0, 0.0))
+    return np.maximum(s_in, 0.0), np.minimum(s_out, 1.0)
+
+
+def collisions(ego_p0, ego_p1, p0, p1, alive, prm: IntersectionParams) -> np.ndarray:
+    """Swept collision test: ego and an alive car occupy the conflict zone at the same time
+    during the substep (exact for linear motion within the substep; vehicle lengths counted)."""
+    ex = prm.zone_exit
+    elo, ehi = zone_interval(ego_p0, ego_p1, ex)
+    clo, chi = zone_interval(p0, p1, ex)
+    hit = alive & (np.maximum(clo, elo[:, None]) < np.minimum(chi, ehi[:, None]))
+    return hit.any(axis=1)
+
+
+def traffic(s: SimState, p1: np.ndarray, prm: IntersectionParams):
+    """Removal of cars that passed the intersection and respawn at p_lim (section 4.1).
+
+    A car whose rear left the conflict zone is removed; its slot counts down the pre-drawn
+    delay and then spawns the pre-drawn next generation at p_lim, at most one car per lane and
+    substep, and only if the bumper gap to the last car is at least d0 + v0 * T_gap.
+    Returns (alive, p, v, vdes, ab, yld, overtaker, gen, timer, spawned).
+    """
+    dt, L = prm.dt_physics, prm.car_length
+    dead0 = ~s.alive
+    timer = np.where(dead0, s.timer - dt, s.timer)
+    passed = s.alive & (p1 <= prm.zone_exit)
+    alive = s.alive & ~passed
+    timer = np.where(passed, s.pend_delay, timer)
+    ready = dead0 & (timer <= _SPAWN_EPS)
+    first = ready.argmax(axis=1)
+    any_ready = ready.any(axis=1)
+    last = np.where(alive, p1, -np.inf).max(axis=1)
+    v_new = np.take_along_axis(s.pend_v, first[:, None], axis=1)[:, 0]
+    room = (prm.p_lim - (last + L)) >= (prm.d0 + v_new * prm.T_gap)
+    go = any_ready & room
+    spawned = np.zeros_like(ready)
+    spawned[np.nonzero(go)[0], first[go]] = True
+    alive = alive | spawned
+    p = np.where(spawned, prm.p_lim, p1)
+    v = np.where(spawned, s.pend_v, s.v)  # caller replaces v of the moved cars before
+    return (
+        alive, p, v,
+        np.where(spawned, s.pend_vdes, s.vdes),
+        np.where(spawned, s.pend_ab, s.ab),
+        np.where(spawned, s.pend_yld, s.yld),
+        s.overtaker & ~passed & ~spawned,
+        s.gen + spawned,
+        timer,
+        spawned,
+    )
+
+
+def stop_outcome(s: SimState, ego_cleared: np.ndarray, prm: IntersectionParams) -> np.ndarray:
+    """After T_stop of ego standstill (sec. 3.1): deadlock if some yielding car stands still
+    waiting for ego, safe stop otherwise (the crossing traffic keeps moving)."""
+    waiting = (yielding_mask(s, ego_cleared, prm) & (s.v <= prm.v_stop)).any(axis=1)
+    return np.where(waiting, Outcome.DEADLOCK, Outcome.SAFE_STOP).astype(np.int8)
+
+
+def physics_substep(s: SimState, action: np.ndarray, prm: IntersectionParams):
+    """One physics substep for every environment. Returns (new state, outcome (E,) int8)."""
+    dt = prm.dt_physics
+    ego_cleared0 = s.ego_p <= prm.zone_exit
+    a = car_accelerations(s, ego_cleared0, prm)
+    a_e = ego_acceleration(s.ego_p, s.ego_v, action, prm)
+    p1, v1 = integrate(s.p, s.v, a, dt)
+    p1 = np.where(s.alive, p1, s.p)
+    v1 = np.where(s.alive, v1, s.v)
+    ego_p1, ego_v1 = integrate(s.ego_p, s.ego_v, a_e, dt)
+    hit = collisions(s.ego_p, ego_p1, s.p, p1, s.alive, prm)
+    alive, p, v, vdes, ab, yld, ovt, gen, timer, _ = traffic(s.replace(v=v1), p1, prm)
+    stop_count = np.where(ego_v1 <= prm.v_stop, s.stop_count + 1, 0)
+    n = s.replace(
+        ego_p=ego_p1, ego_v=ego_v1, stop_count=stop_count, substep=s.substep + 1,
+        alive=alive, p=p, v=v, vdes=vdes, ab=ab, yld=yld, overtaker=ovt, gen=gen, timer=timer,
+    )
+    ego_cleared = ego_p1 <= prm.zone_exit
+    goal = ego_p1 <= -(prm.lane_width + prm.goal_distance)
+    stopped = stop_count >= prm.stop_substeps
+    out = np.where(
+        hit, np.int8(Outcome.COLLISION),
+        np.where(goal, np.int8(Outcome.GOAL), np.where(stopped, stop_outcome(n, ego_cleared, prm), np.int8(0))),
+    ).astype(np.int8)
+    return n, out
+
+
+def reward_table(prm: IntersectionParams) -> np.ndarray:
+    """Reward per outcome code (sec. 4.2); NONE and TIMEOUT get the step reward."""
+    return np.array([prm.r_step, prm.r_goal, prm.r_collision, prm.r_safe_stop, prm.r_deadlock, prm.r_step])
+
+
+def decision_step(s: SimState, action: np.ndarray, prm: IntersectionParams):
+    """All physics substeps of one decision step (numpy path).
+
+    Returns (state, outcome (E,) int8, reward (E,), spawned (E, C) bool: slots whose car
+    generation changed, so the caller draws their next pending generation).
+    """
+    E = s.ego_p.shape[0]
+    action = np.asarray(action)
+    outcome = np.zeros(E, dtype=np.int8)
+    active = np.ones(E, dtype=bool)
+    gen0 = s.gen
+    for _ in range(prm.n_substeps):
+        n, out = physics_substep(s, action, prm)
+        s = n.select(active, s)
+        outcome = np.where(active, out, outcome)
+        active = active & (out == 0)
+        if not active.any():
+            break
+    timeout = (outcome == 0) & (s.substep >= prm.limit_substeps)
+    outcome = np.where(timeout, np.int8(Outcome.TIMEOUT), outcome).astype(np.int8)
+    reward = reward_table(prm)[outcome]
+    s = s.replace(steps=s.steps + 1, ep_return=s.ep_return + reward)
+    return s, outcome, reward, s.gen != gen0

@@ -1,0 +1,417 @@
+"""Optional numba kernel for the physics substeps of a decision step.
+
+Same semantics and the same floating-point operations as dynamics.decision_step (numpy) and
+reference.RefEnv; one compiled loop over environments, substeps and cars instead of a few
+hundred small array operations. Importing this module raises ImportError without numba, and
+the simulator then falls back to numpy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from . import rng as _rng
+from .dynamics import reward_table
+from .outcomes import Outcome
+from .params import IntersectionParams
+from .state import SimState
+
+_SPAWN_EPS = 1e-9
+_S30, _S27, _S31, _S32, _S11, _S56 = (np.uint64(k) for k in (30, 27, 31, 32, 11, 56))
+_M1, _M2, _GOLD, _LOW32 = np.uint64(_rng.M1), np.uint64(_rng.M2), np.uint64(_rng.GOLDEN), np.uint64(0xFFFFFFFF)
+_TWO_M53, _TWO_M32, _TWO_PI = 2.0**-53, 2.0**-32, 2.0 * math.pi
+_T_INIT_P, _T_V0, _T_VDES, _T_AB, _T_YIELD, _T_DELAY, _T_CONFLICT, _T_NOISE = (
+    np.uint64(t) for t in (_rng.T_INIT_P, _rng.T_V0, _rng.T_VDES, _rng.T_ALPHA_B, _rng.T_YIELD, _rng.T_DELAY,
+                           _rng.T_CONFLICT, _rng.T_NOISE))
+
+
+# --- counter RNG (bit-identical to rng.py) -----------------------------------------------------
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _mix(z):
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _bits(key, tag, a, b):
+    w = (tag << _S56) | (np.uint64(a) << _S32) | np.uint64(b)
+    return _mix(key + w * _GOLD)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _uniform(key, tag, a, b):
+    return np.float64(_bits(key, tag, a, b) >> _S11) * _TWO_M53
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _normal_pair(key, tag, a, b):
+    h = _bits(key, tag, a, b)
+    u1 = (np.float64(h >> _S32) + 1.0) * _TWO_M32
+    u2 = np.float64(h & _LOW32) * _TWO_M32
+    r = math.sqrt(-2.0 * math.log(u1))
+    th = _TWO_PI * u2
+    return r * math.cos(th), r * math.sin(th)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _draw_pending(e, j, key, gen, pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, rp):
+    # rp: v0_min, v0_max, vd_min, vd_max, ab_min, ab_max, p_yield, delay_min, delay_max
+    g = gen + 1
+    pend_v[e, j] = rp[0] + (rp[1] - rp[0]) * _uniform(key, _T_V0, j, g)
+    pend_vdes[e, j] = rp[2] + (rp[3] - rp[2]) * _uniform(key, _T_VDES, j, g)
+    pend_ab[e, j] = rp[4] + (rp[5] - rp[4]) * _uniform(key, _T_AB, j, g)
+    pend_yld[e, j] = _uniform(key, _T_YIELD, j, g) < rp[6]
+    pend_delay[e, j] = rp[7] + (rp[8] - rp[7]) * _uniform(key, _T_DELAY, j, g)
+_COLLISION, _GOAL, _SAFE_STOP, _DEADLOCK, _TIMEOUT = (
+    int(Outcome.COLLISION), int(Outcome.GOAL), int(Outcome.SAFE_STOP), int(Outcome.DEADLOCK), int(Outcome.TIMEOUT))
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _pow_delta(x, delta):
+    if delta == 4.0:
+        x2 = x * x
+        return x2 * x2
+    return x**delta
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _free(v, inv_vdes, a_max, delta):  # eq. D.10, inv_vdes = 1 / v_des
+    return a_max * (1.0 - _pow_delta(v * inv_vdes, delta))
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _inter(v, dv, d, a_max, k, d0, T_gap):  # eq. D.9, k = 1 / (2 sqrt(a_max alpha_b))
+    dyn = v * T_gap + v * dv * k
+    q = (d0 + max(dyn, 0.0)) / d
+    return -a_max * (q * q)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _interval(p0, p1, ex):
+    dp = p0 - p1
+    if dp > 0.0:
+        return max(p0 / dp, 0.0), min((p0 - ex) / dp, 1.0)
+    if p0 > ex and p0 < 0.0:
+        return 0.0, 1.0
+    return 1.0, 0.0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab, yld, overtaker, gen, timer,
+            pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, action, outcome,
+            n_sub, dt, ex, goal_p, a_max, delta, d0, T_gap, L, b_max, eps, ego_vdes, ego_ab,
+            v_stop, stop_sub, limit_sub, p_lim, overtake, release):
+    E, C = p.shape
+    acc = np.zeros(C)
+    inv_vd = np.empty(C)
+    kab = np.empty(C)
+    cp = np.empty(C)  # per-env working copies (kept out of the big arrays in the inner loop)
+    cv = np.empty(C)
+    cal = np.empty(C, dtype=np.bool_)
+    cyl = np.empty(C, dtype=np.bool_)
+    cov = np.empty(C, dtype=np.bool_)
+    order = np.empty(C, dtype=np.int64)
+    ego_inv_vd = 1.0 / ego_vdes
+    ego_k = 1.0 / (2.0 * math.sqrt(a_max * ego_ab))
+    for e in range(E):
+        out = 0
+        ep = ego_p[e]
+        ev = ego_v[e]
+        sc = stop_count[e]
+        ss = substep[e]
+        yield_action = action[e] == 1
+        for i in range(C):
+            cp[i] = p[e, i]
+            cv[i] = v[e, i]
+            cal[i] = alive[e, i]
+            cyl[i] = yld[e, i]
+            cov[i] = overtake and overtaker[e, i]
+            inv_vd[i] = 1.0 / vdes[e, i]
+            kab[i] = 1.0 / (2.0 * math.sqrt(a_max * ab[e, i]))
+        for _k in range(n_sub):
+            yielding_on = not (release and ep <= ex)
+            # accelerations (eqs. D.8-D.10, sec. 3.1); lane order by (p, slot), insertion sort
+            n = 0
+            for i in range(C):
+                if cal[i]:
+                    pi = cp[i]
+                    m = n
+                    while m > 0 and cp[order[m - 1]] > pi:
+                        order[m] = order[m - 1]
+                        m -= 1
+                    order[m] = i
+                    n += 1
+            prev = -1  # nearest car ahead that can be a leader
+            for r in range(n):
+                i = order[r]
+                lead = prev
+                if not cov[i]:
+                    prev = i
+                vi = cv[i]
+                a_free = _free(vi, inv_vd[i], a_max, delta)
+                a_lead = 0.0
+                if lead >= 0:
+                    gap = max(cp[i] - cp[lead] - L, eps)
+                    a_lead = _inter(vi, vi - cv[lead], gap, a_max, kab[i], d0, T_gap)
+                if cov[i]:
+                    a = a_free
+                elif cyl[i] and yielding_on:
+                    a = _inter(vi, vi, max(cp[i], eps), a_max, kab[i], d0, T_gap)
+                    if lead >= 0:
+                        a = min(a, a_lead)
+                else:
+                    a = a_free + a_lead
+                acc[i] = max(a, -b_max)
+            if yield_action:
+                a_e = _inter(ev, ev, max(ep, eps), a_max, ego_k, d0, T_gap)
+            else:
+                a_e = _free(ev, ego_inv_vd, a_max, delta)
+            a_e = max(a_e, -b_max)
+            # integration (eq. D.7) and swept collision test
+            ev1 = max(ev + a_e * dt, 0.0)
+            ep1 = ep - 0.5 * (ev + ev1) * dt
+            if ep1 >= 0.0 or ep <= ex:  # ego not in the zone during this substep
+                elo, ehi = 1.0, 0.0
+            else:
+                elo, ehi = _interval(ep, ep1, ex)
+            ego_in = elo < ehi
+            hit = False
+            first = -1
+            for i in range(C):
+                if cal[i]:
+                    v1 = max(cv[i] + acc[i] * dt, 0.0)
+                    p1 = cp[i] - 0.5 * (cv[i] + v1) * dt
+                    if ego_in:
+                        clo, chi = _interval(cp[i], p1, ex)
+                        if max(clo, elo) < min(chi, ehi):
+                            hit = True
+                    cp[i] = p1
+                    cv[i] = v1
+                    if p1 <= ex:  # traffic: the car passed the intersection (sec. 4.1)
+                        cal[i] = False
+                        cov[i] = False
+                        timer[e, i] = pend_delay[e, i]
+                else:
+                    timer[e, i] -= dt
+                    if first < 0 and timer[e, i] <= _SPAWN_EPS:
+                        first = i
+            if first >= 0:  # respawn at p_lim if there is room behind the last car
+                last = -np.inf
+                for i in range(C):
+                    if cal[i] and cp[i] > last:
+                        last = cp[i]
+                if p_lim - (last + L) >= d0 + pend_v[e, first] * T_gap:
+                    cal[first] = True
+                    cp[first] = p_lim
+                    cv[first] = pend_v[e, first]
+                    vdes[e, first] = pend_vdes[e, first]
+                    ab[e, first] = pend_ab[e, first]
+                    cyl[first] = pend_yld[e, first]
+                    gen[e, first] += 1
+                    inv_vd[first] = 1.0 / vdes[e, first]
+                    kab[first] = 1.0 / (2.0 * math.sqrt(a_max * ab[e, first]))
+                    _draw_pending(e, first, ep_key[e], gen[e, first], pend_delay, pend_v, pend_vdes, pend_ab,
+                                  pend_yld, rp)
+            ep = ep1
+            ev = ev1
+            sc = sc + 1 if ev1 <= v_stop else 0
+            ss += 1
+            # termination (secs. 3.1, 4.2)
+            if hit:
+                out = _COLLISION
+            elif ep1 <= goal_p:
+                out = _GOAL
+            elif sc >= stop_sub:
+                still_yielding = not (release and ep1 <= ex)
+                out = _SAFE_STOP
+                for i in range(C):
+                    if cal[i] and cyl[i] and still_yielding and cv[i] <= v_stop:
+                        out = _DEADLOCK
+            if out != 0:
+                break
+        if out == 0 and ss >= limit_sub:
+            out = _TIMEOUT
+        outcome[e] = out
+        ego_p[e] = ep
+        ego_v[e] = ev
+        stop_count[e] = sc
+        substep[e] = ss
+        for i in range(C):
+            p[e, i] = cp[i]
+            v[e, i] = cv[i]
+            alive[e, i] = cal[i]
+            yld[e, i] = cyl[i]
+            overtaker[e, i] = overtaker[e, i] and cov[i]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _reset_kernel(env, episodes, seed_mix, rp, geo, overtake, ego_p, ego_v, stop_count, substep, steps, ep_index,
+                  ep_key, ep_return, alive, p, v, vdes, ab, yld, overtaker, gen, timer, pend_delay, pend_v,
+                  pend_vdes, pend_ab, pend_yld):
+    # geo: p_spawn_min, spacing, span, ego_v0, ego_start_min, ego_start_max
+    C = p.shape[1]
+    xs = np.empty(C)
+    for k in range(env.shape[0]):
+        e = env[k]
+        key = _mix(seed_mix ^ np.uint64(episodes[k]))
+        for j in range(C):  # sorted uniforms (insertion sort)
+            x = _uniform(key, _T_INIT_P, j, 0) * geo[2]
+            m = j
+            while m > 0 and xs[m - 1] > x:
+                xs[m] = xs[m - 1]
+                m -= 1
+            xs[m] = x
+        for j in range(C):
+            alive[e, j] = True
+            p[e, j] = geo[0] + xs[j] + j * geo[1]
+            v[e, j] = rp[0] + (rp[1] - rp[0]) * _uniform(key, _T_V0, j, 0)
+            vdes[e, j] = rp[2] + (rp[3] - rp[2]) * _uniform(key, _T_VDES, j, 0)
+            ab[e, j] = rp[4] + (rp[5] - rp[4]) * _uniform(key, _T_AB, j, 0)
+            yld[e, j] = _uniform(key, _T_YIELD, j, 0) < rp[6]
+            overtaker[e, j] = False
+            gen[e, j] = 0
+            timer[e, j] = 0.0
+            _draw_pending(e, j, key, 0, pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, rp)
+        c = min(np.int64(_uniform(key, _T_CONFLICT, 0, 0) * C), C - 1)
+        if overtake:
+            overtaker[e, c] = True
+            yld[e, c] = False
+        tti = p[e, c] / v[e, c]
+        ego_p[e] = min(max(geo[3] * tti, geo[4]), geo[5])
+        ego_v[e] = geo[3]
+        stop_count[e] = 0
+        substep[e] = 0
+        steps[e] = 0
+        ep_index[e] = episodes[k]
+        ep_key[e] = key
+        ep_return[e] = 0.0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _observe_kernel(rows, observed, sig_p, sig_v, ego_off, dt, ep_index, ep_key, steps, ego_p, ego_v, stop_count,
+                    alive, p, v, yld, gen, obs, oracle, mask, car_id, intention):
+    C = p.shape[1]
+    N = mask.shape[1]
+    F = 2 if observed else 4
+    ph = np.empty(C)
+    vh = np.empty(C)
+    sk = np.empty(C)
+    order = np.empty(C, dtype=np.int64)
+    for r in range(rows.shape[0]):
+        e = rows[r]
+        key = ep_key[e]
+        n = 0
+        for j in range(C):
+            if not alive[e, j]:
+                continue
+            if observed:
+                zp, zv = _normal_pair(key, _T_NOISE, steps[e], j)
+                ph[j] = p[e, j] + sig_p * zp
+                vh[j] = v[e, j] + sig_v * zv
+                x = ph[j]
+            else:
+                x = p[e, j]
+            m = n  # stable insertion sort by (x, j)
+            while m > 0 and sk[m - 1] > x:
+                sk[m] = sk[m - 1]
+                order[m] = order[m - 1]
+                m -= 1
+            sk[m] = x
+            order[m] = j
+            n += 1
+        t_stop = stop_count[e] * dt
+        ego = (ego_p[e] + ego_off, ego_p[e], ego_v[e], t_stop)
+        for f in range(4):
+            obs[r, f] = ego[f]
+            oracle[r, f] = ego[f]
+        for m in range(N):
+            if m < n:
+                j = order[m]
+                y = yld[e, j]
+                o = 4 + 4 * m
+                oracle[r, o] = p[e, j]
+                oracle[r, o + 1] = v[e, j]
+                oracle[r, o + 2] = 0.0 if y else 1.0
+                oracle[r, o + 3] = 1.0 if y else 0.0
+                q = 4 + F * m
+                if observed:
+                    obs[r, q] = ph[j]
+                    obs[r, q + 1] = vh[j]
+                else:
+                    for f in range(4):
+                        obs[r, q + f] = oracle[r, o + f]
+                mask[r, m] = True
+                car_id[r, m] = (ep_index[e] << 20) | (j << 16) | gen[e, j]
+                intention[r, m] = 1 if y else 0
+            else:
+                for f in range(4):
+                    oracle[r, 4 + 4 * m + f] = -1.0
+                for f in range(F):
+                    obs[r, 4 + F * m + f] = -1.0
+                mask[r, m] = False
+                car_id[r, m] = -1
+                intention[r, m] = -1
+
+
+def _rand_params(prm: IntersectionParams) -> np.ndarray:
+    return np.array([prm.v0_min, prm.v0_max, prm.v_desired_min, prm.v_desired_max, prm.alpha_b_min,
+                     prm.alpha_b_max, prm.p_yield, prm.respawn_delay_min, prm.respawn_delay_max])
+
+
+def decision_step_numba(s: SimState, action: np.ndarray, prm: IntersectionParams, inplace: bool = False):
+    """Drop-in replacement of dynamics.decision_step (on a copy of the state unless inplace).
+
+    The next pending generation of a spawned slot is drawn inside the kernel, so the returned
+    `spawned` mask is all False (nothing left for the caller to draw)."""
+    if not inplace:
+        s = s.copy()
+    E = s.ego_p.shape[0]
+    action = np.ascontiguousarray(np.asarray(action, dtype=np.int64).reshape(E))
+    outcome = np.zeros(E, dtype=np.int8)
+    _kernel(s.ep_key, _rand_params(prm), s.ego_p, s.ego_v, s.stop_count, s.substep, s.alive, s.p, s.v, s.vdes,
+            s.ab, s.yld, s.overtaker, s.gen, s.timer, s.pend_delay, s.pend_v, s.pend_vdes, s.pend_ab, s.pend_yld,
+            action, outcome,
+            prm.n_substeps, prm.dt_physics, prm.zone_exit, -(prm.lane_width + prm.goal_distance), prm.a_max,
+            prm.delta, prm.d0, prm.T_gap, prm.car_length, prm.b_max, prm.gap_eps, prm.ego_v_desired,
+            prm.ego_alpha_b, prm.v_stop, prm.stop_substeps, prm.limit_substeps, prm.p_lim, prm.overtake,
+            prm.yield_release == "ego_cleared")
+    reward = reward_table(prm)[outcome]
+    s.steps += 1
+    s.ep_return += reward
+    return s, outcome, reward, np.zeros(s.gen.shape, dtype=bool)
+
+
+def reset_slots_numba(s: SimState, env: np.ndarray, episodes: np.ndarray, seed: int, prm: IntersectionParams) -> None:
+    """Same as spawn.reset_slots, in place."""
+    C = prm.n_cars
+    spacing = prm.car_length + prm.d0
+    geo = np.array([prm.p_spawn_min, spacing, prm.p_lim - prm.p_spawn_min - (C - 1) * spacing, prm.ego_v0,
+                    prm.ego_start_min, prm.ego_start_max])
+    seed_mix = np.uint64(_rng.mix64_scalar(seed + _rng.GOLDEN))
+    _reset_kernel(np.ascontiguousarray(env, dtype=np.int64), np.ascontiguousarray(episodes, dtype=np.int64),
+                  seed_mix, _rand_params(prm), geo, prm.overtake, s.ego_p, s.ego_v, s.stop_count, s.substep,
+                  s.steps, s.ep_index, s.ep_key, s.ep_return, s.alive, s.p, s.v, s.vdes, s.ab, s.yld, s.overtaker,
+                  s.gen, s.timer, s.pend_delay, s.pend_v, s.pend_vdes, s.pend_ab, s.pend_yld)
+
+
+def observe_numba(s: SimState, prm: IntersectionParams, mode: str, rows: np.ndarray | None = None):
+    """Same as observation.observe for the environments `rows` (all when None)."""
+    E = s.ego_p.shape[0]
+    rows = np.arange(E) if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
+    n, N = rows.shape[0], prm.n_obs_cars
+    F = 2 if mode == "observed" else 4
+    obs = np.empty((n, 4 + N * F), dtype=np.float32)
+    oracle = obs if mode == "oracle" else np.empty((n, 4 + N * 4), dtype=np.float32)
+    mask = np.empty((n, N), dtype=bool)
+    car_id = np.empty((n, N), dtype=np.int64)
+    intention = np.empty((n, N), dtype=np.int8)
+    _observe_kernel(rows, mode == "observed", prm.sigma_p, prm.sigma_v, prm.lane_width + prm.goal_distance,
+                    prm.dt_physics, s.ep_index, s.ep_key, s.steps, s.ego_p, s.ego_v, s.stop_count, s.alive, s.p,
+                    s.v, s.yld, s.gen, obs, oracle, mask, car_id, intention)
+    if mode == "oracle":
+        oracle = obs.copy()
+    return obs, oracle, mask, car_id, intention

@@ -1,0 +1,115 @@
+"""Observations of the Paper D intersection: noisy D.12-D.14 and the oracle state D.11.
+
+Flat float32 vector: ego features then N car slots of F features each. Car slots are sorted by
+(observed) distance to the intersection, nearest first; absent slots hold -1 (as in the
+papers) and are reported in a mask.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import rng
+from .params import IntersectionParams
+from .state import SimState
+
+EGO_FEATURES = ("p_goal", "p_int", "v_ego", "t_stop")
+OBSERVED_CAR_FEATURES = ("p_hat", "v_hat")
+ORACLE_CAR_FEATURES = ("p", "v", "zeta_tw", "zeta_yd")
+ABSENT = -1.0
+MODES = ("observed", "oracle")
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Where each feature lives in the flat observation vector."""
+
+    ego_dim: int
+    n_cars: int
+    car_features: int
+    ego_names: tuple[str, ...]
+    car_names: tuple[str, ...]
+
+    @classmethod
+    def for_mode(cls, mode: str, n_cars: int = 4) -> "ObservationLayout":
+        if mode not in MODES:
+            raise ValueError(f"observation must be one of {MODES}, got {mode!r}")
+        names = OBSERVED_CAR_FEATURES if mode == "observed" else ORACLE_CAR_FEATURES
+        return cls(len(EGO_FEATURES), n_cars, len(names), EGO_FEATURES, names)
+
+    @property
+    def dim(self) -> int:
+        return self.ego_dim + self.n_cars * self.car_features
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        cars = tuple(f"car{n}_{f}" for n in range(self.n_cars) for f in self.car_names)
+        return self.ego_names + cars
+
+    def index(self, name: str) -> int:
+        return self.feature_names.index(name)
+
+
+def split_observation(obs: np.ndarray, layout: ObservationLayout):
+    """(E, dim) -> ego (E, ego_dim), cars (E, n_cars, car_features) (views, no copy)."""
+    obs = np.asarray(obs)
+    ego = obs[..., : layout.ego_dim]
+    cars = obs[..., layout.ego_dim :].reshape(obs.shape[:-1] + (layout.n_cars, layout.car_features))
+    return ego, cars
+
+
+def ego_features(s: SimState, prm: IntersectionParams) -> np.ndarray:
+    """Exact ego part (E, 4) of D.11/D.12: [p_goal, p_int, v_ego, t_stop]."""
+    p_goal = s.ego_p + (prm.lane_width + prm.goal_distance)
+    return np.stack([p_goal, s.ego_p, s.ego_v, s.stop_count * prm.dt_physics], axis=1)
+
+
+def noisy_cars(s: SimState, prm: IntersectionParams):
+    """Eqs. D.13-D.14: p_hat = p + eps_p, v_hat = v + eps_v, keyed by (decision step, slot)."""
+    C = s.p.shape[1]
+    j = np.arange(C)[None, :]
+    t = s.steps[:, None]
+    key = s.ep_key[:, None]
+    zp, zv = rng.normal_pair(key, rng.T_NOISE, t, j)
+    return s.p + prm.sigma_p * zp, s.v + prm.sigma_v * zv
+
+
+def observe(s: SimState, prm: IntersectionParams, mode: str):
+    """Build (obs, oracle_obs, car_mask, car_id, intention), all with the same slot order.
+
+    Slots are sorted by the distance the agent sees: observed (noisy) for mode "observed",
+    true for "oracle". car_id = episode << 20 | slot << 16 | generation; intention is
+    0 = take way, 1 = yield, -1 = absent.
+    """
+    E, C = s.p.shape
+    N = prm.n_obs_cars
+    ego = ego_features(s, prm)
+    if mode == "observed":
+        p_hat, v_hat = noisy_cars(s, prm)
+        sort_key = np.where(s.alive, p_hat, np.inf)
+    else:
+        sort_key = np.where(s.alive, s.p, np.inf)
+    order = np.argsort(sort_key, axis=1, kind="stable")
+    take = lambda a: np.take_along_axis(a, order, axis=1)  # noqa: E731
+    mask = take(s.alive)
+    yld = take(s.yld)
+    cars_true = np.stack([take(s.p), take(s.v), (~yld).astype(np.float64), yld.astype(np.float64)], axis=2)
+    oracle = np.full((E, N, 4), ABSENT)
+    oracle[:, :C] = np.where(mask[:, :, None], cars_true, ABSENT)
+    car_mask = np.zeros((E, N), dtype=bool)
+    car_mask[:, :C] = mask
+    ids = (s.ep_index[:, None] << 20) | (np.arange(C)[None, :] << 16) | s.gen
+    car_id = np.full((E, N), -1, dtype=np.int64)
+    car_id[:, :C] = np.where(mask, take(ids), -1)
+    intention = np.full((E, N), -1, dtype=np.int8)
+    intention[:, :C] = np.where(mask, yld, -1)
+    oracle_obs = np.concatenate([ego, oracle.reshape(E, N * 4)], axis=1).astype(np.float32)
+    if mode == "observed":
+        cars = np.full((E, N, 2), ABSENT)
+        cars[:, :C] = np.where(mask[:, :, None], np.stack([take(p_hat), take(v_hat)], axis=2), ABSENT)
+        obs = np.concatenate([ego, cars.reshape(E, N * 2)], axis=1).astype(np.float32)
+    else:
+        obs = oracle_obs
+    return obs, oracle_obs, car_mask, car_id, intention

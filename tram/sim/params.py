@@ -1,0 +1,150 @@
+"""Parameters of the Paper D intersection simulator.
+
+Defaults come from Paper D, Table 2 ("Hyperparameters of Simulator") and sections 3.1, 4.1,
+4.2 and 5.6. Values the thesis leaves open are marked "choice" and documented in
+docs/assumptions.md, section "Simulation (Paper D)".
+
+Geometry (one dimension per lane). Every vehicle's position is the distance from its *front
+bumper* to the near edge of the conflict zone, positive before the intersection. The conflict
+zone is the square where the two lanes cross, `lane_width` long along each lane. A vehicle of
+length `car_length` occupies the zone while ``-(lane_width + car_length) < p < 0``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+
+@dataclass(frozen=True)
+class IntersectionParams:
+    """Frozen simulator parameters (thesis defaults; units in comments)."""
+
+    # --- time ---------------------------------------------------------------------------
+    dt_decision: float = 2.0  # s, decision time dt (Table 2)
+    dt_physics: float = 0.25  # s, physics substep (choice: 8 substeps per decision)
+    time_limit: float = 60.0  # s, episode truncation -> outcome "timeout" (choice)
+
+    # --- crossing traffic (Table 2, section 4.1) ---------------------------------------
+    n_cars: int = 4  # cars in the crossing lane = traffic density, 1..4 (sec. 5.1)
+    n_obs_cars: int = 4  # N, max observed vehicles = car slots in the observation (Table 2)
+    p_lim: float = 50.0  # m, maximum initial distance / respawn position (Table 2)
+    p_spawn_min: float = 10.0  # m, nearest initial car position (choice)
+    v0_min: float = 2.0  # m/s, initial speed range v_n^0 (Table 2)
+    v0_max: float = 7.0  # m/s
+    v_desired_min: float = 2.0  # m/s, desired speed range v_n^desired (Table 2)
+    v_desired_max: float = 7.0  # m/s
+    alpha_b_min: float = 0.5  # m/s^2, IDM comfortable deceleration range, per car (Table 2)
+    alpha_b_max: float = 4.0  # m/s^2
+    p_yield: float = 0.5  # probability that a spawned car has intention "yield" (choice)
+    respawn_delay_min: float = 0.0  # s, delay before a passed car re-enters at p_lim (choice)
+    respawn_delay_max: float = 4.0  # s
+    yield_release: str = "ego_cleared"  # when a yielding car drives on: "ego_cleared"|"never" (choice)
+    overtake: bool = False  # sec. 5.6: the conflict car uses only the free-road term D.10
+
+    # --- IDM (eqs. D.7-D.10, Table 2) ----------------------------------------------------
+    a_max: float = 0.73  # m/s^2, IDM maximum acceleration (Table 2)
+    delta: float = 4.0  # IDM acceleration exponent (Table 2)
+    d0: float = 2.0  # m, IDM minimum distance (Table 2)
+    T_gap: float = 1.5  # s, IDM desired time gap (Table 2)
+    car_length: float = 4.0  # m, vehicle length l_n (Table 2), ego included
+    b_max: float = 9.0  # m/s^2, physical braking limit on every IDM deceleration (choice)
+    gap_eps: float = 0.1  # m, smallest distance used in the D.9 denominator (choice)
+
+    # --- ego vehicle (Table 2, sections 3.1, 4.1) ---------------------------------------
+    ego_v0: float = 5.0  # m/s, ego initial speed (Table 2)
+    ego_v_desired: float = 5.0  # m/s, ego desired speed (Table 2)
+    ego_alpha_b: float = 2.0  # m/s^2, ego IDM deceleration parameter (choice)
+    ego_start_min: float = 10.0  # m, clip of the conflict-spawned start distance (choice)
+    ego_start_max: float = 80.0  # m
+    lane_width: float = 3.5  # m, conflict-zone length along each lane (choice)
+    goal_distance: float = 10.0  # m, goal past the far edge of the conflict zone (choice)
+
+    # --- stopping (sections 3.1, 4.2) ---------------------------------------------------
+    T_stop: float = 10.0  # s, stop time limit (Table 2)
+    v_stop: float = 0.1  # m/s, speed below which a vehicle counts as standing still (choice)
+
+    # --- observation noise (eqs. D.13, D.14, Table 2) -------------------------------------
+    sigma_p: float = 2.0  # m, position noise
+    sigma_v: float = 1.0  # m/s, velocity noise
+
+    # --- rewards (section 4.2) ----------------------------------------------------------
+    r_goal: float = 8.0
+    r_collision: float = -10.0
+    r_safe_stop: float = 0.4
+    r_deadlock: float = -0.6
+    r_step: float = -0.01  # every non-terminal decision step (and the truncating one)
+
+    def __post_init__(self) -> None:
+        ratio = self.dt_decision / self.dt_physics
+        if self.dt_physics <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError("dt_decision must be a positive integer multiple of dt_physics")
+        if not 1 <= self.n_cars <= self.n_obs_cars:
+            raise ValueError("need 1 <= n_cars <= n_obs_cars")
+        if self.n_cars > 15:
+            raise ValueError("n_cars must be <= 15 (car ids reserve 4 bits for the slot)")
+        for lo, hi in [
+            ("v0_min", "v0_max"),
+            ("v_desired_min", "v_desired_max"),
+            ("alpha_b_min", "alpha_b_max"),
+            ("respawn_delay_min", "respawn_delay_max"),
+            ("ego_start_min", "ego_start_max"),
+            ("p_spawn_min", "p_lim"),
+        ]:
+            if getattr(self, lo) > getattr(self, hi):
+                raise ValueError(f"{lo} must be <= {hi}")
+        if self.v_desired_min <= 0 or self.ego_v_desired <= 0:
+            raise ValueError("desired speeds must be positive")
+        span = self.p_lim - self.p_spawn_min
+        if span < (self.n_cars - 1) * (self.car_length + self.d0):
+            raise ValueError("p_lim - p_spawn_min too short for n_cars with gap car_length + d0")
+        if self.yield_release not in ("ego_cleared", "never"):
+            raise ValueError("yield_release must be 'ego_cleared' or 'never'")
+        if not 0.0 <= self.p_yield <= 1.0:
+            raise ValueError("p_yield must be in [0, 1]")
+
+    # --- derived quantities -------------------------------------------------------------
+    @property
+    def n_substeps(self) -> int:
+        """Physics substeps per decision step."""
+        return int(round(self.dt_decision / self.dt_physics))
+
+    @property
+    def zone_exit(self) -> float:
+        """Position (m) at which a vehicle's rear leaves the conflict zone: -(W + L)."""
+        return -(self.lane_width + self.car_length)
+
+    @property
+    def stop_substeps(self) -> int:
+        """Consecutive standstill substeps that make T_stop."""
+        return int(round(self.T_stop / self.dt_physics))
+
+    @property
+    def limit_substeps(self) -> int:
+        """Substeps in the time limit (rounded up to whole decisions)."""
+        n = self.n_substeps
+        return int(-(-round(self.time_limit / self.dt_physics) // n) * n)
+
+    # --- (de)serialisation ----------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def field_names(cls) -> list[str]:
+        return [f.name for f in dataclasses.fields(cls)]
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any] | None = None) -> "IntersectionParams":
+        """Build from a mapping of overrides; unknown keys raise ValueError."""
+        d = dict(d or {})
+        valid = cls.field_names()
+        for key in d:
+            if key not in valid:
+                raise ValueError(
+                    f"unknown IntersectionParams key {key!r}; valid keys: {', '.join(valid)}"
+                )
+        return cls(**d)
+
+    def replace(self, **changes: Any) -> "IntersectionParams":
+        return self.from_dict({**self.to_dict(), **changes})

@@ -1,0 +1,276 @@
+"""Reference implementation: one Python object per environment, loops over vehicles.
+
+It implements the same step as the vectorised simulator (same parameters, same counter-RNG
+draws, called with scalars) in the most direct way, and serves as (a) the baseline of
+bench/bench_env.py and (b) the oracle of the equivalence test. Nothing here is vectorised.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from . import rng
+from .observation import ObservationLayout
+from .outcomes import Outcome
+from .params import IntersectionParams
+
+_SPAWN_EPS = 1e-9
+
+
+def _pow_delta(x: float, delta: float) -> float:
+    if delta == 4.0:
+        x2 = x * x
+        return x2 * x2
+    return x**delta
+
+
+def idm_free(v: float, v_des: float, a_max: float, delta: float) -> float:
+    """Eq. D.10 (1 / v_des as a factor, as in the vectorised code)."""
+    return a_max * (1.0 - _pow_delta(v * (1.0 / v_des), delta))
+
+
+def idm_interaction(v: float, dv: float, d: float, a_max: float, alpha_b: float, d0: float, T_gap: float) -> float:
+    """Eq. D.9 (d* of D.8 with its dynamic part floored at 0)."""
+    dyn = v * T_gap + v * dv * (1.0 / (2.0 * math.sqrt(a_max * alpha_b)))
+    q = (d0 + max(dyn, 0.0)) / d
+    return -a_max * (q * q)
+
+
+def _interval(p0: float, p1: float, exit_: float) -> tuple[float, float]:
+    dp = p0 - p1
+    if dp > 0.0:
+        return max(p0 / dp, 0.0), min((p0 - exit_) / dp, 1.0)
+    if exit_ < p0 < 0.0:
+        return 0.0, 1.0
+    return 1.0, 0.0
+
+
+class Car:
+    __slots__ = ("alive", "p", "v", "vdes", "ab", "yld", "overtaker", "gen", "timer")
+
+    def __init__(self) -> None:
+        self.alive, self.p, self.v, self.vdes, self.ab = False, 0.0, 0.0, 0.0, 0.0
+        self.yld, self.overtaker, self.gen, self.timer = False, False, 0, 0.0
+
+
+class RefEnv:
+    """One environment of the intersection, scalar code."""
+
+    def __init__(self, prm: IntersectionParams, seed: int) -> None:
+        self.prm, self.seed = prm, seed
+        self.cars = [Car() for _ in range(prm.n_cars)]
+
+    # --- draws ----------------------------------------------------------------------------
+    def _u(self, tag: int, a: int, b: int) -> float:
+        return rng.uniform_scalar(self.key, tag, a, b)
+
+    def _car_values(self, j: int, g: int):
+        prm, u = self.prm, self._u
+        v0 = prm.v0_min + (prm.v0_max - prm.v0_min) * u(rng.T_V0, j, g)
+        vdes = prm.v_desired_min + (prm.v_desired_max - prm.v_desired_min) * u(rng.T_VDES, j, g)
+        ab = prm.alpha_b_min + (prm.alpha_b_max - prm.alpha_b_min) * u(rng.T_ALPHA_B, j, g)
+        return v0, vdes, ab, u(rng.T_YIELD, j, g) < prm.p_yield
+
+    def _delay(self, j: int, g: int) -> float:
+        prm = self.prm
+        return prm.respawn_delay_min + (prm.respawn_delay_max - prm.respawn_delay_min) * self._u(rng.T_DELAY, j, g)
+
+    # --- reset ----------------------------------------------------------------------------
+    def reset(self, episode: int) -> None:
+        prm = self.prm
+        self.ep, self.key = episode, rng.episode_key_scalar(self.seed, episode)
+        C = prm.n_cars
+        spacing = prm.car_length + prm.d0
+        span = prm.p_lim - prm.p_spawn_min - (C - 1) * spacing
+        xs = sorted(self._u(rng.T_INIT_P, j, 0) * span for j in range(C))
+        c = min(int(self._u(rng.T_CONFLICT, 0, 0) * C), C - 1)
+        for j, car in enumerate(self.cars):
+            car.alive, car.p, car.gen, car.timer, car.overtaker = True, prm.p_spawn_min + xs[j] + j * spacing, 0, 0.0, False
+            car.v, car.vdes, car.ab, car.yld = self._car_values(j, 0)
+            if prm.overtake and j == c:
+                car.overtaker, car.yld = True, False
+        tti = self.cars[c].p / self.cars[c].v
+        self.ego_p = min(max(prm.ego_v0 * tti, prm.ego_start_min), prm.ego_start_max)
+        self.ego_v = prm.ego_v0
+        self.stop_count = self.substep = self.steps = 0
+        self.ret = 0.0
+
+    # --- dynamics -------------------------------------------------------------------------
+    def _yielding(self, car: Car, ego_cleared: bool) -> bool:
+        return car.alive and car.yld and not (self.prm.yield_release == "ego_cleared" and ego_cleared)
+
+    def _car_acc(self, i: int, ego_cleared: bool) -> float:
+        prm, car = self.prm, self.cars[i]
+        lead = None
+        for j, other in enumerate(self.cars):
+            if j == i or not other.alive or (prm.overtake and other.overtaker):
+                continue
+            if other.p < car.p or (other.p == car.p and j < i):
+                if lead is None or other.p >= lead.p:
+                    lead = other
+        a_free = idm_free(car.v, car.vdes, prm.a_max, prm.delta)
+        a_lead = 0.0
+        if lead is not None:
+            gap = max(car.p - lead.p - prm.car_length, prm.gap_eps)
+            a_lead = idm_interaction(car.v, car.v - lead.v, gap, prm.a_max, car.ab, prm.d0, prm.T_gap)
+        if prm.overtake and car.overtaker:
+            a = a_free
+        elif self._yielding(car, ego_cleared):
+            a = idm_interaction(car.v, car.v, max(car.p, prm.gap_eps), prm.a_max, car.ab, prm.d0, prm.T_gap)
+            if lead is not None:
+                a = min(a, a_lead)
+        else:
+            a = a_free + a_lead
+        return max(a, -prm.b_max)
+
+    def _ego_acc(self, action: int) -> float:
+        prm = self.prm
+        if action == 1:
+            a = idm_interaction(self.ego_v, self.ego_v, max(self.ego_p, prm.gap_eps), prm.a_max, prm.ego_alpha_b, prm.d0, prm.T_gap)
+        else:
+            a = idm_free(self.ego_v, prm.ego_v_desired, prm.a_max, prm.delta)
+        return max(a, -prm.b_max)
+
+    def substep_once(self, action: int) -> int:
+        prm, dt, ex = self.prm, self.prm.dt_physics, self.prm.zone_exit
+        ego_cleared0 = self.ego_p <= ex
+        accs = [self._car_acc(i, ego_cleared0) if c.alive else 0.0 for i, c in enumerate(self.cars)]
+        a_e = self._ego_acc(action)
+        ev1 = max(self.ego_v + a_e * dt, 0.0)
+        ep1 = self.ego_p - 0.5 * (self.ego_v + ev1) * dt
+        elo, ehi = _interval(self.ego_p, ep1, ex)
+        hit = False
+        new = []
+        for car, a in zip(self.cars, accs):
+            if car.alive:
+                v1 = max(car.v + a * dt, 0.0)
+                p1 = car.p - 0.5 * (car.v + v1) * dt
+                clo, chi = _interval(car.p, p1, ex)
+                if max(clo, elo) < min(chi, ehi):
+                    hit = True
+                new.append((p1, v1))
+            else:
+                new.append((car.p, car.v))
+        # traffic: removal and respawn
+        dead0 = [not c.alive for c in self.cars]
+        for j, car in enumerate(self.cars):
+            car.p, car.v = new[j]
+            if dead0[j]:
+                car.timer -= dt
+            elif car.p <= ex:
+                car.alive, car.overtaker = False, False
+                car.timer = self._delay(j, car.gen + 1)
+        for j, car in enumerate(self.cars):
+            if dead0[j] and car.timer <= _SPAWN_EPS:
+                last = max((c.p for c in self.cars if c.alive), default=-math.inf)
+                v0, vdes, ab, yld = self._car_values(j, car.gen + 1)
+                if prm.p_lim - (last + prm.car_length) >= prm.d0 + v0 * prm.T_gap:
+                    car.alive, car.p, car.v, car.vdes, car.ab, car.yld = True, prm.p_lim, v0, vdes, ab, yld
+                    car.gen += 1
+                break  # at most one candidate per substep: the first ready slot
+        self.ego_p, self.ego_v = ep1, ev1
+        self.stop_count = self.stop_count + 1 if ev1 <= prm.v_stop else 0
+        self.substep += 1
+        if hit:
+            return Outcome.COLLISION
+        if ep1 <= -(prm.lane_width + prm.goal_distance):
+            return Outcome.GOAL
+        if self.stop_count >= prm.stop_substeps:
+            ego_cleared = ep1 <= ex
+            waiting = any(self._yielding(c, ego_cleared) and c.v <= prm.v_stop for c in self.cars)
+            return Outcome.DEADLOCK if waiting else Outcome.SAFE_STOP
+        return Outcome.NONE
+
+    def step(self, action: int) -> tuple[int, float]:
+        prm = self.prm
+        out = Outcome.NONE
+        for _ in range(prm.n_substeps):
+            out = self.substep_once(action)
+            if out != Outcome.NONE:
+                break
+        if out == Outcome.NONE and self.substep >= prm.limit_substeps:
+            out = Outcome.TIMEOUT
+        r = {Outcome.GOAL: prm.r_goal, Outcome.COLLISION: prm.r_collision, Outcome.SAFE_STOP: prm.r_safe_stop,
+             Outcome.DEADLOCK: prm.r_deadlock}.get(out, prm.r_step)
+        self.steps += 1
+        self.ret += r
+        return int(out), r
+
+    # --- observation ----------------------------------------------------------------------
+    def observe(self, mode: str) -> tuple[list[float], list[float], list[int]]:
+        prm = self.prm
+        ego = [self.ego_p + (prm.lane_width + prm.goal_distance), self.ego_p, self.ego_v, self.stop_count * prm.dt_physics]
+        rows = []
+        for j, c in enumerate(self.cars):
+            if not c.alive:
+                continue
+            zp, zv = rng.normal_pair_scalar(self.key, rng.T_NOISE, self.steps, j)
+            ph, vh = c.p + prm.sigma_p * zp, c.v + prm.sigma_v * zv
+            k = ph if mode == "observed" else c.p
+            rows.append((k, j, ph, vh, c))
+        rows.sort(key=lambda r: (r[0], r[1]))
+        obs, orc, ids = list(ego), list(ego), []
+        for _, j, ph, vh, c in rows:
+            obs += [ph, vh] if mode == "observed" else [c.p, c.v, float(not c.yld), float(c.yld)]
+            orc += [c.p, c.v, float(not c.yld), float(c.yld)]
+            ids.append((self.ep << 20) | (j << 16) | c.gen)
+        F = 2 if mode == "observed" else 4
+        obs += [-1.0] * (F * (prm.n_obs_cars - len(rows)))
+        orc += [-1.0] * (4 * (prm.n_obs_cars - len(rows)))
+        ids += [-1] * (prm.n_obs_cars - len(rows))
+        return obs, orc, ids
+
+
+class ReferenceVecEnv:
+    """A list of RefEnv with the same episode counter and same-step autoreset as the
+    vectorised IntersectionVecEnv (slot i starts episode i; finished slots take the next
+    indices in slot order)."""
+
+    def __init__(self, params: IntersectionParams, num_envs: int, seed: int, observation: str = "observed") -> None:
+        self.prm, self.num_envs, self.seed, self.mode = params, num_envs, seed, observation
+        self.layout = ObservationLayout.for_mode(observation, params.n_obs_cars)
+        self.envs = [RefEnv(params, seed) for _ in range(num_envs)]
+
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start episodes 0..E-1 (of `seed` if given)."""
+        if seed is not None:
+            self.seed = int(seed)
+        for i, e in enumerate(self.envs):
+            e.seed = self.seed
+            e.reset(i)
+        self.next_episode = self.num_envs
+        obs = [e.observe(self.mode) for e in self.envs]
+        return np.array([o[0] for o in obs], dtype=np.float32), {
+            "oracle_obs": np.array([o[1] for o in obs], dtype=np.float32),
+            "car_id": np.array([o[2] for o in obs], dtype=np.int64),
+        }
+
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        E = self.num_envs
+        outcome = np.zeros(E, dtype=np.int8)
+        reward = np.zeros(E)
+        ep_index = np.zeros(E, dtype=np.int64)
+        ep_time = np.zeros(E)
+        final_obs = [None] * E
+        obs, orc, ids = [], [], []
+        for i, e in enumerate(self.envs):
+            out, r = e.step(int(actions[i]))
+            outcome[i], reward[i], ep_index[i] = out, r, e.ep
+            ep_time[i] = e.substep * self.prm.dt_physics
+            if out != Outcome.NONE:
+                final_obs[i] = e.observe(self.mode)[0]
+                e.reset(self.next_episode)
+                self.next_episode += 1
+            o = e.observe(self.mode)
+            obs.append(o[0]), orc.append(o[1]), ids.append(o[2])
+        info = {
+            "outcome": outcome, "episode_index": ep_index, "episode_time": ep_time,
+            "oracle_obs": np.array(orc, dtype=np.float32), "car_id": np.array(ids, dtype=np.int64),
+            "final_obs": final_obs,
+        }
+        term = (outcome != 0) & (outcome != Outcome.TIMEOUT)
+        trunc = outcome == Outcome.TIMEOUT
+        return np.array(obs, dtype=np.float32), reward, term, trunc, info
