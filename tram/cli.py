@@ -110,6 +110,11 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False):
             elif name in ("done", "failed"):
                 state["running"] = data["running"]
                 progress.advance(task)
+                if name == "done" and not progress.console.is_terminal:
+                    j = data["job"]  # logs get a line per job; terminals have the bar
+                    progress.console.print(f"done {j.kind} {j.agent} / {j.scenario} seed {j.seed}"
+                                           f" ({data['result'].get('wall_time_s', 0):.1f} s)",
+                                           highlight=False)
                 if name == "failed":
                     state["failed"] += 1
                     j = data["job"]
@@ -319,7 +324,8 @@ def runs(
                                 .where(Sweep.name == experiment)))
     q = q.order_by(Run.ended_at.desc().nulls_last(), Run.key).limit(limit)
     t = Table(title=f"runs ({store.url})")
-    for c in ("key", "kind", "status", "agent", "scenario", "seed", "thresholds", "episodes",
+    t.add_column("key", no_wrap=True, min_width=12)
+    for c in ("kind", "status", "agent", "scenario", "seed", "thresholds", "episodes",
               "wall s", "ended"):
         t.add_column(c)
     with store.session() as s:
