@@ -21,3 +21,19 @@ def experiments_file(tmp_path: Path) -> Path:
 @pytest.fixture
 def db_url(tmp_path: Path) -> str:
     return f"sqlite:///{tmp_path / 'results' / 'tram.db'}"
+
+
+def sql_rows(url: str, sql: str) -> list:
+    """Rows of a raw SQL query against a database URL (a fresh engine, disposed after)."""
+    from sqlalchemy import create_engine, text
+
+    eng = create_engine(url)
+    with eng.connect() as c:
+        rows = c.execute(text(sql)).all()
+    eng.dispose()
+    return rows
+
+
+@pytest.fixture
+def sql():
+    return sql_rows

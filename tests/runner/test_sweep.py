@@ -7,7 +7,6 @@ import sys
 import time
 from pathlib import Path
 
-from sqlalchemy import create_engine, text
 from typer.testing import CliRunner
 
 from tram.cli import app
@@ -41,43 +40,35 @@ def write(tmp_path, episodes=8, seeds="[0, 1]"):
     return p
 
 
-def query(db_url, sql):
-    eng = create_engine(db_url)
-    with eng.connect() as c:
-        rows = c.execute(text(sql)).all()
-    eng.dispose()
-    return rows
-
-
 def tram(*args):
     return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
 
 
-def test_sweep_runs_then_reruns_nothing(tmp_path, db_url):
+def test_sweep_runs_then_reruns_nothing(sql, tmp_path, db_url):
     exp = write(tmp_path)
     r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
     assert r.exit_code == 0, r.output
-    assert query(db_url, "select status, count(*) from runs group by status") == [("done", 6)]
-    assert query(db_url, "select count(*) from episodes")[0][0] == 6 * 8
-    ended = query(db_url, "select key, ended_at from runs order by key")
+    assert sql(db_url, "select status, count(*) from runs group by status") == [("done", 6)]
+    assert sql(db_url, "select count(*) from episodes")[0][0] == 6 * 8
+    ended = sql(db_url, "select key, ended_at from runs order by key")
     r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
     assert r.exit_code == 0 and "6 already done, 0 ran" in r.output
-    assert query(db_url, "select key, ended_at from runs order by key") == ended
-    assert query(db_url, "select count(*) from episodes")[0][0] == 6 * 8
+    assert sql(db_url, "select key, ended_at from runs order by key") == ended
+    assert sql(db_url, "select count(*) from episodes")[0][0] == 6 * 8
     # Each run carries provenance.
-    (row,) = query(db_url, "select code_version, packages, host from runs limit 1")
+    (row,) = sql(db_url, "select code_version, packages, host from runs limit 1")
     assert row[0] and "numpy" in row[1] and row[2]
 
 
-def test_dry_run_prints_plan_without_running(tmp_path, db_url):
+def test_dry_run_prints_plan_without_running(sql, tmp_path, db_url):
     exp = write(tmp_path)
     r = tram("sweep", "e", "-e", exp, "--db", db_url, "--dry-run")
     assert r.exit_code == 0
     assert "6 jobs" in r.output and "yield" in r.output
-    assert query(db_url, "select count(*) from runs")[0][0] == 0
+    assert sql(db_url, "select count(*) from runs")[0][0] == 0
 
 
-def test_bad_input_exit_2_and_database_intact(tmp_path, db_url):
+def test_bad_input_exit_2_and_database_intact(sql, tmp_path, db_url):
     exp = write(tmp_path)
     assert tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0").exit_code == 0
     path = Path(db_url.removeprefix("sqlite:///"))
@@ -92,7 +83,7 @@ def test_bad_input_exit_2_and_database_intact(tmp_path, db_url):
     assert path.read_bytes() == before
 
 
-def test_failing_job_is_recorded_and_sweep_goes_on(tmp_path, db_url, monkeypatch):
+def test_failing_job_is_recorded_and_sweep_goes_on(sql, tmp_path, db_url, monkeypatch):
     from tram.runner import jobs
 
     real = jobs.run_eval
@@ -107,9 +98,9 @@ def test_failing_job_is_recorded_and_sweep_goes_on(tmp_path, db_url, monkeypatch
     r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
     assert r.exit_code == 1
     assert "injected failure" in r.output
-    assert dict(query(db_url, "select status, count(*) from runs group by status")) == \
+    assert dict(sql(db_url, "select status, count(*) from runs group by status")) == \
         {"done": 4, "failed": 2}
-    (err,) = query(db_url, "select error from runs where status = 'failed' limit 1")
+    (err,) = sql(db_url, "select error from runs where status = 'failed' limit 1")
     assert "Traceback" in err[0] and "injected failure" in err[0]
     # Not retried unless asked.
     r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
@@ -117,10 +108,10 @@ def test_failing_job_is_recorded_and_sweep_goes_on(tmp_path, db_url, monkeypatch
     monkeypatch.setattr(jobs, "run_eval", real)
     r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0", "--retry-failed")
     assert r.exit_code == 0, r.output
-    assert query(db_url, "select status, count(*) from runs group by status") == [("done", 6)]
+    assert sql(db_url, "select status, count(*) from runs group by status") == [("done", 6)]
 
 
-def test_resume_after_sigkill(tmp_path, db_url):
+def test_resume_after_sigkill(sql, tmp_path, db_url):
     """kill -9 the coordinator mid-sweep; the re-run finishes with nothing lost or redone."""
     exp = write(tmp_path, episodes=300, seeds="[0, 1, 2, 3, 4, 5]")
     cmd = [sys.executable, "-m", "tram.cli", "sweep", "e", "-e", str(exp), "--db", db_url,
@@ -132,7 +123,7 @@ def test_resume_after_sigkill(tmp_path, db_url):
     while time.time() < deadline and proc.poll() is None:
         time.sleep(0.2)
         try:
-            done = query(db_url, "select count(*) from runs where status = 'done'")[0][0]
+            done = sql(db_url, "select count(*) from runs where status = 'done'")[0][0]
         except Exception:  # noqa: BLE001 - the database may not exist yet
             continue
         if done >= 2:
@@ -140,13 +131,13 @@ def test_resume_after_sigkill(tmp_path, db_url):
     assert proc.poll() is None, "sweep finished before it could be killed: make jobs longer"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    before = dict(query(db_url, "select key, ended_at from runs where status = 'done'"))
+    before = dict(sql(db_url, "select key, ended_at from runs where status = 'done'"))
     assert 2 <= len(before) < 18
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert query(db_url, "select status, count(*) from runs group by status") == [("done", 18)]
-    after = dict(query(db_url, "select key, ended_at from runs"))
+    assert sql(db_url, "select status, count(*) from runs group by status") == [("done", 18)]
+    after = dict(sql(db_url, "select key, ended_at from runs"))
     assert all(after[k] == v for k, v in before.items()), "a finished job was recomputed"
-    assert query(db_url, "select count(*) from episodes")[0][0] == 18 * 300
-    assert query(db_url, "select count(*) from (select run_key, \"index\" from episodes "
+    assert sql(db_url, "select count(*) from episodes")[0][0] == 18 * 300
+    assert sql(db_url, "select count(*) from (select run_key, \"index\" from episodes "
                          "group by run_key, \"index\" having count(*) > 1)")[0][0] == 0

@@ -2,7 +2,6 @@
 
 from pathlib import Path
 
-from sqlalchemy import create_engine, text
 from typer.testing import CliRunner
 
 from tram.cli import app
@@ -30,31 +29,23 @@ profile = "tiny"
 """
 
 
-def q(url, sql):
-    eng = create_engine(url)
-    with eng.connect() as c:
-        rows = c.execute(text(sql)).all()
-    eng.dispose()
-    return rows
-
-
-def test_train_then_eval_then_figures(tmp_path, db_url):
+def test_train_then_eval_then_figures(sql, tmp_path, db_url):
     exp = tmp_path / "experiments.toml"
     exp.write_text(TOML)
     run = CliRunner().invoke
     r = run(app, ["sweep", "density", "-e", str(exp), "--db", db_url, "--workers", "0"])
     assert r.exit_code == 0, r.output
-    rows = dict(q(db_url, "select kind, count(*) from runs where status = 'done' group by kind"))
+    rows = dict(sql(db_url, "select kind, count(*) from runs where status = 'done' group by kind"))
     assert rows == {"train": 2, "eval": 2}
-    (path, sha), = q(db_url, "select path, sha256 from checkpoints limit 1")
+    (path, sha), = sql(db_url, "select path, sha256 from checkpoints limit 1")
     assert Path(path).exists() and len(sha) == 64
-    names = {n for (n,) in q(db_url, "select distinct name from metrics")}
+    names = {n for (n,) in sql(db_url, "select distinct name from metrics")}
     assert {"goal_rate", "collision_rate", "mean_return"} <= names
     # Evaluations consumed the checkpoints of their own training runs.
-    deps = q(db_url, "select e.depends_on, t.kind from runs e join runs t on t.key = e.depends_on")
+    deps = sql(db_url, "select e.depends_on, t.kind from runs e join runs t on t.key = e.depends_on")
     assert len(deps) == 2 and all(kind == "train" for _, kind in deps)
 
-    train_key = q(db_url, "select key from runs where kind = 'train' limit 1")[0][0]
+    train_key = sql(db_url, "select key from runs where kind = 'train' limit 1")[0][0]
     out = tmp_path / "curves.png"
     r = run(app, ["report", "--curves", train_key[:10], "--db", db_url, "-o", str(out)])
     assert r.exit_code == 0, r.output
@@ -69,14 +60,14 @@ def test_train_then_eval_then_figures(tmp_path, db_url):
     assert lines[0].startswith("n_cars,") and len(lines) == 3  # header + 1 and 2 cars
 
 
-def test_missing_checkpoint_fails_the_eval_job_with_a_clear_error(tmp_path, db_url):
+def test_missing_checkpoint_fails_the_eval_job_with_a_clear_error(sql, tmp_path, db_url):
     exp = tmp_path / "experiments.toml"
     exp.write_text(TOML.replace('scenarios = ["paperD-1car", "paperD-2cars"]',
                                 'scenarios = ["paperD-1car"]'))
     run = CliRunner().invoke
     r = run(app, ["sweep", "density", "-e", str(exp), "--db", db_url, "--workers", "0"])
     assert r.exit_code == 0, r.output
-    (path,) = q(db_url, "select path from checkpoints")[0]
+    (path,) = sql(db_url, "select path from checkpoints")[0]
     Path(path).unlink()
     # A new evaluation budget makes a new eval job that needs the (now missing) checkpoint.
     exp.write_text(exp.read_text().replace("eval_episodes = 12", "eval_episodes = 10", 1))
