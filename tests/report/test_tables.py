@@ -14,7 +14,7 @@ PROV = {"code_version": "c0ffee", "code_dirty": False, "packages": {}, "host": "
 
 def add_eval(store, key, agent, seed, outcomes, times, depends_on=None, profile="quick"):
     row = {"key": key, "kind": "eval", "experiment": "e", "agent": agent,
-           "agent_kind": "always_yield", "scenario": "paperD-4cars", "seed": seed,
+           "agent_kind": "dqn", "scenario": "paperD-4cars", "seed": seed,
            "thresholds": {}, "config": {"k": key}, "depends_on": depends_on}
     store.add_sweep("e", profile, "sha", "c0ffee", [row])
     n = len(outcomes)
@@ -80,3 +80,20 @@ def test_cli_report(store, db_url, tmp_path):
     assert r.exit_code == 2 and "unknown table" in r.output
     r = CliRunner().invoke(app, ["report", "--list"])
     assert r.exit_code == 0 and "Table 3" in r.output
+
+
+def test_paper_row_only_at_paper_threshold_and_no_training_time_for_reused_weights(db_url):
+    s = open_store(db_url)
+    for key, zeta in (("c" * 64, 0.5), ("d" * 64, 0.9)):
+        row = {"key": key, "kind": "eval", "experiment": "e", "agent": "qmdp-ie",
+               "agent_kind": "qmdp_ie", "scenario": "paperD-4cars", "seed": 0,
+               "thresholds": {"zeta_threshold": zeta}, "config": {"k": key}, "depends_on": None}
+        s.add_sweep("e", "quick", "sha", "c0ffee", [row])
+        s.record_result(key, {"episodes": {"seed": 0, "index": [0, 1], "outcome": ["goal"] * 2,
+                                           "return": [0, 0], "steps": [1, 1], "time": [9, 9]}},
+                        PROV)
+    rows = build_outcome_table(s, TABLES["3"], paper_labels={"qmdp-ie": "QMDP-IE"}).rows
+    by_zeta = {r.thresholds["zeta_threshold"]: r for r in rows}
+    assert by_zeta[0.5].paper is None
+    assert by_zeta[0.9].paper["goal"] == 80.00
+    assert all(r.training_time_h is None for r in rows)

@@ -64,7 +64,7 @@ def _import(path: str):
 
 
 def _scripted_build(cls_path: str):
-    def build(params: dict, layout, checkpoint=None, thresholds=None):
+    def build(params: dict, layout, checkpoint=None, thresholds=None, env_params=None):
         return _import(cls_path)(layout=layout, **params)
 
     return build
@@ -93,7 +93,7 @@ def _dqn_resolve(params: dict, train: dict) -> tuple[dict, dict]:
     return {"observation": observation, **{k: merged[k] for k in merged if k in params}}, merged
 
 
-def _dqn_build(params: dict, layout, checkpoint=None, thresholds=None):
+def _dqn_build(params: dict, layout, checkpoint=None, thresholds=None, env_params=None):
     from tram.agents.dqn.agent import DQNAgent
 
     if checkpoint is None:
@@ -117,6 +117,33 @@ def _dqn_train(params: dict, train: dict, *, env_params: dict, seed: int, total_
                        summary={"stage_seconds": dict(result.timing), "episodes": result.episodes})
 
 
+# --- belief-state agents (Paper D §3.3) ---------------------------------------------------
+# tram.agents.belief_agents imports torch (about a second): load it only when a kind is used,
+# so validating experiments.toml stays fast.
+
+
+def _belief():
+    import tram.agents.belief_agents as belief
+
+    return belief
+
+
+def _belief_kind(name: str, description: str, trainable: bool, thresholds: tuple = (),
+                 uses_weights_from: bool = False) -> AgentKind:
+    def resolve(params: dict, train: dict) -> tuple[dict, dict]:
+        return _belief()._resolver(trainable)(params, train)
+
+    def build(*args, **kwargs):
+        return _belief()._build(name)(*args, **kwargs)
+
+    def train_fn(*args, **kwargs) -> TrainOutput:
+        return _belief()._train(name)(*args, **kwargs)
+
+    return AgentKind(name=name, description=description, trainable=trainable, resolve=resolve,
+                     build=build, observation=lambda params: "observed", thresholds=thresholds,
+                     train=train_fn if trainable else None, uses_weights_from=uses_weights_from)
+
+
 AGENT_KINDS: dict[str, AgentKind] = {
     k.name: k
     for k in (
@@ -130,6 +157,15 @@ AGENT_KINDS: dict[str, AgentKind] = {
                   trainable=True, resolve=_dqn_resolve, build=_dqn_build,
                   observation=lambda params: params.get("observation", "observed"),
                   train=_dqn_train),
+        _belief_kind("qpf", "QPF: DQN over the whole particle set, mean layer (Paper D Fig. 3)",
+                     trainable=True),
+        _belief_kind("qid", "QID: DQN on the observation plus the intention marginal (D.19)",
+                     trainable=True),
+        _belief_kind("qmdp", "QMDP: Oracle DQN weights on every particle, Q averaged (D.20)",
+                     trainable=False, uses_weights_from=True),
+        _belief_kind("qmdp_ie", "QMDP-IE: Oracle DQN weights on the thresholded intention "
+                     "estimate (D.21)", trainable=False, thresholds=("zeta_threshold",),
+                     uses_weights_from=True),
     )
 }
 

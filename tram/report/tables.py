@@ -15,6 +15,7 @@ from typing import Any
 import pandas as pd
 from sqlalchemy import func, select
 
+from tram.agents.registry import agent_kinds
 from tram.report.paper_values import PAPER_D_TABLE_3, PAPER_D_TABLE_4
 from tram.report.stats import seed_spread, wilson_interval
 from tram.store.db import Store
@@ -76,7 +77,7 @@ class OutcomeTable:
 
 def _episode_counts(store: Store, scenario: str) -> pd.DataFrame:
     with store.session() as s:
-        q = (select(Run.key, Run.agent, Run.seed, Run.thresholds, Run.depends_on,
+        q = (select(Run.key, Run.agent, Run.agent_kind, Run.seed, Run.thresholds, Run.depends_on,
                     Run.code_version, Run.code_dirty, Episode.outcome,
                     func.count(Episode.id).label("n"),
                     func.sum(Episode.success_time_s).label("success_time_sum"))
@@ -84,7 +85,7 @@ def _episode_counts(store: Store, scenario: str) -> pd.DataFrame:
              .where(Run.kind == "eval", Run.status == "done", Run.scenario == scenario)
              .group_by(Run.key, Episode.outcome))
         df = pd.DataFrame(s.execute(q).all(), columns=[
-            "key", "agent", "seed", "thresholds", "depends_on", "code_version", "code_dirty",
+            "key", "agent", "agent_kind", "seed", "thresholds", "depends_on", "code_version", "code_dirty",
             "outcome", "n", "success_time_sum"])
         if df.empty:
             return df
@@ -137,8 +138,15 @@ def build_outcome_table(store: Store, spec: TableSpec, scenario: str | None = No
         t_succ = succ.groupby("key")["success_time_sum"].sum()
         st = float(t_succ.sum() / n_succ.sum()) if n_succ.sum() else math.nan
         st_sd = seed_spread((t_succ / n_succ).tolist()) if len(n_succ) else math.nan
-        train_s = g.drop_duplicates("key")["train_wall_s"].dropna()
+        # Training time belongs to agents that train; QMDP and QMDP-IE reuse the Oracle's
+        # weights and, as in the thesis, have none of their own.
+        kind = agent_kinds().get(g["agent_kind"].iloc[0])
+        train_s = (g.drop_duplicates("key")["train_wall_s"].dropna()
+                   if kind is not None and kind.trainable else pd.Series(dtype=float))
         label = paper_labels.get(agent)
+        paper = spec.paper.get(label) if label else None
+        if paper and paper.get("thresholds") not in (None, json.loads(thr)):
+            paper = None  # the paper's value holds at its own thresholds only
         table.rows.append(Row(
             agent=agent, profile=prof, thresholds=json.loads(thr),
             seeds=int(g["seed"].nunique()), episodes=total, rates=rates, success_time=st,
@@ -147,6 +155,6 @@ def build_outcome_table(store: Store, spec: TableSpec, scenario: str | None = No
             run_keys=sorted(g["key"].unique()),
             code_versions=sorted({(c or "unknown")[:10] + ("+dirty" if d else "")
                                   for c, d in zip(g["code_version"], g["code_dirty"])}),
-            paper=spec.paper.get(label) if label else None, paper_label=label))
+            paper=paper, paper_label=label))
     table.rows.sort(key=lambda r: (r.agent, r.profile, json.dumps(r.thresholds)))
     return table

@@ -68,15 +68,20 @@ def run_eval(config: dict[str, Any], checkpoint: str | None, eval_batch: int,
                             f"({checkpoint})", "rerun the sweep with --retry-failed after "
                             "restoring results/checkpoints, or delete that train run")
     layout = env_kind.layout(env["params"], observation)
-    agent = kind.build(agent_cfg["params"], layout, checkpoint, config.get("thresholds", {}))
+    agent = kind.build(agent_cfg["params"], layout, checkpoint, config.get("thresholds", {}),
+                       env_params=env["params"])
     seed = config["episode_seed"]
     res = evaluate(agent, lambda n: env_kind.make_vec(env["params"], n, seed, observation),
                    n_episodes=config["episodes"], batch_size=eval_batch, on_progress=on_progress)
     names = outcome_names(res.outcome)
+    # Agents with a belief report its quality (e.g. intention Brier score by time since first
+    # observation); they go to the metrics table beside the outcomes.
+    metrics = agent.metrics() if hasattr(agent, "metrics") else []
     counts = {n: names.count(n) for n in sorted(set(names))}
     return {"wall_time_s": res.wall_time_s,
             "episodes": {"seed": seed, "index": res.index.tolist(), "outcome": names,
                          "return": res.episode_return.tolist(), "steps": res.steps.tolist(),
                          "time": res.time.tolist()},
+            "metrics": [(int(st), str(n), float(v)) for st, n, v in metrics],
             "summary": {"episodes": len(res), "outcomes": counts, "env_steps": res.env_steps,
                         "env_steps_per_s": res.env_steps / max(res.wall_time_s, 1e-9)}}

@@ -112,7 +112,13 @@ def train(
     n_actions = int(env.single_action_space.n)
     scaler = scaler_for(env_params, layout) if cfg.normalize else InputScaler.identity(
         layout.ego_dim, layout.car_features, layout.n_cars)
-    learner = DQNLearner(cfg, build_network(cfg, layout.ego_dim, layout.car_features, layout.n_cars, n_actions))
+    network = build_network(cfg, layout.ego_dim, layout.car_features, layout.n_cars, n_actions)
+    # An environment may bring its own network and scaler for a non-flat observation (QPF's
+    # particle set, tram.belief.env.BeliefVecEnv): optional hooks, None keeps the defaults.
+    if getattr(env, "make_network", None) is not None:
+        network = env.make_network(cfg, n_actions) or network
+        scaler = env.make_scaler(env_params, cfg.normalize) or scaler
+    learner = DQNLearner(cfg, network)
     replay = ReplayBuffer(cfg.replay_size, layout.dim, n_actions if cfg.q_masking else None)
     epsilon = LinearSchedule(cfg.eps_start, cfg.eps_end, cfg.eps_decay_steps)
     agent = DQNAgent(learner.online, cfg, observation, scaler=scaler)

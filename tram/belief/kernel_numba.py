@@ -1,0 +1,261 @@
+"""Optional numba kernel of one particle-filter update (same semantics as `update_numpy`).
+
+One compiled, single-threaded loop over environments. Each environment's particles are copied
+into car-major (N, M) buffers so that the prediction substeps run over the particle axis
+without branches (selects only) and LLVM can vectorise them. The floating-point operations are
+those of the numpy path and reference.py, consuming the same `StepNoise`; results agree to
+rounding. Importing this module raises ImportError without numba; the filter then uses numpy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .params import FilterParams
+from .particle_filter import BeliefState, StepNoise
+
+_JIT = dict(cache=True, error_model="numpy", fastmath=True)
+
+
+@numba.njit(**_JIT)
+def _predict_env(P, V, Y, INV, K, NZ, present, released, n_sub, dt, a_max, delta, d0, T_gap, L, b_max, eps,
+                 best, blv, has, A):
+    """Alg. 4 lines 9-10 for one environment, in place on car-major (N, M) buffers.
+
+    Written with comparisons and selects only (numba's min/max builtins are not vectorised):
+    `has` is 1.0 where the particle-car has a leader, `best` / `blv` its position / speed.
+    """
+    N, M = P.shape
+    for _s in range(n_sub):
+        for i in range(N):
+            if not present[i]:
+                continue
+            for m in range(M):
+                best[m] = -1e300
+                blv[m] = 0.0
+                has[m] = 0.0
+            for j in range(N):  # leader: nearest present car ahead in the particle (ties: slot)
+                if j == i or not present[j]:
+                    continue
+                tie = j < i
+                for m in range(M):
+                    pj = P[j, m]
+                    pi = P[i, m]
+                    take = ((pj < pi) | ((pj == pi) & tie)) & (pj >= best[m])
+                    best[m] = pj if take else best[m]
+                    blv[m] = V[j, m] if take else blv[m]
+                    has[m] = 1.0 if take else has[m]
+            yielding = not released
+            for m in range(M):
+                v = V[i, m]
+                p = P[i, m]
+                k = K[i, m]
+                # D.9 with the leader (0 without one)
+                gl = p - best[m] - L
+                gl = gl if gl > eps else eps
+                nl = v * T_gap + v * (v - blv[m]) * k
+                nl = nl if nl > 0.0 else 0.0
+                ql = (d0 + nl) / gl
+                a_lead = -a_max * (ql * ql) * has[m]
+                # D.9 against the stop line (d = p, v_leader = 0)
+                gs = p if p > eps else eps
+                ns = v * T_gap + v * v * k
+                ns = ns if ns > 0.0 else 0.0
+                qs = (d0 + ns) / gs
+                a_stop = -a_max * (qs * qs)
+                # D.10 free road
+                r = v * INV[i, m]
+                r2 = r * r
+                a_free = a_max * (1.0 - r2 * r2)  # delta = 4 (Table 2); other deltas use numpy
+                a_yield = a_stop if (a_stop < a_lead or has[m] == 0.0) else a_lead
+                a = a_yield if (Y[i, m] and yielding) else a_free + a_lead
+                a = a if a > -b_max else -b_max
+                A[i, m] = a + NZ[i, m]
+        for i in range(N):
+            if not present[i]:
+                continue
+            for m in range(M):
+                v = V[i, m]
+                v1 = v + A[i, m] * dt
+                v1 = v1 if v1 > 0.0 else 0.0
+                P[i, m] = P[i, m] - 0.5 * (v + v1) * dt
+                V[i, m] = v1
+
+
+@numba.njit(**_JIT)
+def _update_kernel(ids, age, p_in, v_in, y_in, inv_in, k_in, logw_in, ego_cleared_in,
+                   p_hat, v_hat, car_id, car_mask,
+                   flip_u, accel, resample_u, init,
+                   ids_o, age_o, p_o, v_o, y_o, inv_o, k_o, logw_o, ess_o, res_o,
+                   fp, n_sub, carry, resample_new, sampled, release):
+    # fp: xi, sigma_a, sigma_p, sigma_v, dt, a_max, delta, d0, T_gap, L, b_max, eps, M_thr,
+    #     vd_min, vd_max, ab_min, ab_max, vd_nom, ab_nom
+    xi, sigma_a, sigma_p, sigma_v, dt = fp[0], fp[1], fp[2], fp[3], fp[4]
+    a_max, delta, d0, T_gap, L, b_max, eps, m_thr = fp[5], fp[6], fp[7], fp[8], fp[9], fp[10], fp[11], fp[12]
+    E, M, N = p_in.shape
+    P = np.empty((N, M))
+    V = np.empty((N, M))
+    Y = np.empty((N, M), np.bool_)
+    INV = np.empty((N, M))
+    K = np.empty((N, M))
+    NZ = np.empty((N, M))
+    A = np.empty((N, M))
+    best = np.empty(M)
+    blv = np.empty(M)
+    has = np.empty(M)
+    present = np.empty(N, np.bool_)
+    src = np.empty(N, np.int64)
+    new = np.empty(N, np.bool_)
+    w = np.empty(M)
+    lw = np.empty(M)
+    idx = np.empty(M, np.int64)
+    k_new = 0
+    log_m = math.log(M)
+    for e in range(E):
+        # --- associate by car id ---
+        any_new = False
+        for n in range(N):
+            present[n] = ids[e, n] >= 0
+            src[n] = -1
+            if car_mask[e, n]:
+                for k in range(N):
+                    if ids[e, k] >= 0 and ids[e, k] == car_id[e, n]:
+                        src[n] = k
+                        break
+            new[n] = car_mask[e, n] and src[n] < 0
+            any_new = any_new or new[n]
+            ids_o[e, n] = car_id[e, n] if (src[n] >= 0 or new[n]) else -1
+            age_o[e, n] = age[e, src[n]] + 1 if src[n] >= 0 else 0
+        # --- load car-major buffers, switch intentions (Alg. 4 lines 7-8) ---
+        for m in range(M):
+            for n in range(N):
+                P[n, m] = p_in[e, m, n]
+                V[n, m] = v_in[e, m, n]
+                yy = y_in[e, m, n]
+                if present[n] and np.float64(flip_u[e, m, n]) < xi:
+                    yy = not yy
+                Y[n, m] = yy
+                INV[n, m] = inv_in[e, m, n]
+                K[n, m] = k_in[e, m, n]
+                NZ[n, m] = sigma_a * np.float64(accel[e, m, n])
+        _predict_env(P, V, Y, INV, K, NZ, present, release and ego_cleared_in[e], n_sub, dt, a_max, delta,
+                     d0, T_gap, L, b_max, eps, best, blv, has, A)
+        # --- weight (line 12-15), normalise, ESS (16-18) ---
+        for m in range(M):
+            lw[m] = logw_in[e, m] if carry else 0.0
+        for n in range(N):
+            k = src[n]
+            if k < 0:
+                continue
+            ph = p_hat[e, n]
+            vh = v_hat[e, n]
+            for m in range(M):
+                zp = (P[k, m] - ph) / sigma_p
+                zv = (V[k, m] - vh) / sigma_v
+                lw[m] += -0.5 * (zp * zp + zv * zv)
+        mx = -np.inf
+        for m in range(M):
+            mx = lw[m] if lw[m] > mx else mx
+        tot = 0.0
+        for m in range(M):
+            w[m] = math.exp(lw[m] - mx)
+            tot += w[m]
+        lse = mx + math.log(tot)
+        s2 = 0.0
+        for m in range(M):
+            w[m] = w[m] / tot
+            s2 += w[m] * w[m]
+        ess = 1.0 / s2
+        ess_o[e] = ess
+        need = ess < m_thr or (resample_new and any_new)
+        res_o[e] = need
+        # --- systematic resampling (lines 19-21) ---
+        if need:
+            c = 0.0
+            i = 0
+            cum_i = w[0]
+            for k in range(M):
+                u = (resample_u[e] + k) / M
+                while i < M - 1 and cum_i <= u:
+                    i += 1
+                    cum_i = cum_i + w[i] if i < M - 1 else 1.0
+                idx[k] = i
+            for m in range(M):
+                logw_o[e, m] = -log_m
+        else:
+            for m in range(M):
+                idx[m] = m
+                logw_o[e, m] = lw[m] - lse
+        # --- write back in the new slot order ---
+        for m in range(M):
+            j = idx[m]
+            for n in range(N):
+                k = src[n]
+                if k >= 0:
+                    p_o[e, m, n] = P[k, j]
+                    v_o[e, m, n] = V[k, j]
+                    y_o[e, m, n] = Y[k, j]
+                    inv_o[e, m, n] = INV[k, j]
+                    k_o[e, m, n] = K[k, j]
+                else:
+                    p_o[e, m, n] = 0.0
+                    v_o[e, m, n] = 0.0
+                    y_o[e, m, n] = False
+                    inv_o[e, m, n] = 1.0
+                    k_o[e, m, n] = 1.0
+        # --- new cars (Algorithm 3) ---
+        for n in range(N):
+            if not new[n]:
+                continue
+            z = init[k_new]
+            k_new += 1
+            order = np.argsort(z[:, 4], kind="mergesort")
+            for r in range(M):
+                y_o[e, order[r], n] = r >= M // 2
+            for m in range(M):
+                p_o[e, m, n] = p_hat[e, n] + sigma_p * z[m, 0]
+                vv = v_hat[e, n] + sigma_v * z[m, 1]
+                v_o[e, m, n] = vv if vv > 0.0 else 0.0
+                if sampled:
+                    vd = fp[13] + (fp[14] - fp[13]) * z[m, 2]
+                    ab = fp[15] + (fp[16] - fp[15]) * z[m, 3]
+                else:
+                    vd = fp[17]
+                    ab = fp[18]
+                inv_o[e, m, n] = 1.0 / vd
+                k_o[e, m, n] = 1.0 / (2.0 * math.sqrt(a_max * ab))
+
+
+def _fp(prm: FilterParams) -> np.ndarray:
+    return np.array([prm.xi, prm.sigma_a, prm.sigma_p, prm.sigma_v, prm.dt_physics, prm.a_max, prm.delta,
+                     prm.d0, prm.T_gap, prm.car_length, prm.b_max, prm.gap_eps, prm.resample_threshold,
+                     prm.v_desired_min, prm.v_desired_max, prm.alpha_b_min, prm.alpha_b_max,
+                     prm.v_desired_nominal, prm.alpha_b_nominal], np.float64)
+
+
+def update_numba(s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared, noise: StepNoise,
+                 prm: FilterParams) -> BeliefState:
+    """One Algorithm-4 update of every environment (numba path, IDM delta = 4 only). Returns a new state."""
+    if prm.delta != 4.0:
+        raise ValueError("the numba kernel implements delta = 4 (Table 2); use backend='numpy'")
+    E, M, N = s.p.shape
+    o = BeliefState(
+        ids=np.empty((E, N), np.int64), age=np.empty((E, N), np.int64),
+        p=np.empty((E, M, N)), v=np.empty((E, M, N)), yld=np.empty((E, M, N), bool),
+        inv_vdes=np.empty((E, M, N)), k_ab=np.empty((E, M, N)), logw=np.empty((E, M)), ess=np.empty(E),
+        resampled=np.empty(E, bool), ego_cleared=np.asarray(ego_cleared, bool).copy(),
+    )
+    f64 = lambda a: np.ascontiguousarray(a, np.float64)  # noqa: E731
+    c = np.ascontiguousarray
+    _update_kernel(
+        c(s.ids), c(s.age), c(s.p), c(s.v), c(s.yld), c(s.inv_vdes), c(s.k_ab), c(s.logw), c(s.ego_cleared),
+        f64(p_hat), f64(v_hat), c(car_id, np.int64), c(car_mask, bool),
+        c(noise.flip_u), c(noise.accel), f64(noise.resample_u), f64(noise.init).reshape(-1, M, 5),
+        o.ids, o.age, o.p, o.v, o.yld, o.inv_vdes, o.k_ab, o.logw, o.ess, o.resampled,
+        _fp(prm), prm.n_substeps, prm.carry_weights, prm.resample_on_new_car, prm.car_params == "sampled",
+        prm.yield_release == "ego_cleared",
+    )
+    return o

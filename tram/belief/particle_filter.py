@@ -1,0 +1,407 @@
+"""Joint particle filter over the crossing cars' (p, v, intention), Paper D section 3.2.
+
+A batch of E environments is filtered at once. Each environment keeps N car *tracks* (one per
+observation slot) and M joint particles (eq. D.15): arrays of shape (E, M, N) hold every
+particle's position p, velocity v and intention (yield = True, take way = False), plus the
+car's desired speed and IDM alpha_b that the prediction model needs and the observation does
+not give (see `FilterParams.car_params`). Joint weights are kept as normalised log weights
+(E, M).
+
+One update (Algorithm 4) for every environment, given the new observation o':
+
+    switch     each particle-car flips its intention with probability xi          (l. 7-8)
+    predict    IDM by intention: yield = D.9 against the stop line, take way =
+               D.10 free road, both with the D.9 interaction term of the car ahead
+               in the same particle; N(0, sigma_a^2) acceleration noise; the
+               simulator's physics substeps                                        (l. 9-10)
+    associate  tracks follow cars by `car_id` into the new slot order; cars that
+               left are dropped, cars seen for the first time are new
+    weight     Gaussian likelihood of (p_hat, v_hat) per car (D.13-D.14), product
+               over cars (D.18), in log space                                      (l. 12-15)
+    normalise  weights sum to 1; effective sample size ESS = 1 / sum w^2          (l. 16-18)
+    resample   systematic resampling where ESS < M_threshold (or a car is new)    (l. 19-21)
+    initialise new cars around their first observation, half take way, half
+               yield (Algorithm 3)
+
+All randomness of a step is drawn up front into a `StepNoise` (see `draw_noise`), so the numpy
+path below, the numba kernel (kernel_numba.py) and the per-particle loop of reference.py give
+the same result for the same noise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tram.sim.dynamics import leaders
+from tram.sim.idm import idm_free_pre, idm_interaction_pre
+
+from .params import FilterParams
+
+ABSENT = -1.0  # feature value of an absent car slot (as in the observation)
+
+
+@dataclass
+class BeliefState:
+    """The particle sets of E environments (arrays, leading axis E)."""
+
+    ids: np.ndarray  # (E, N) int64, car_id of the car tracked in the slot, -1 = empty
+    age: np.ndarray  # (E, N) int64, decision steps since the car was first observed
+    p: np.ndarray  # (E, M, N) float64, m: particle position (distance to the zone)
+    v: np.ndarray  # (E, M, N) float64, m/s: particle velocity
+    yld: np.ndarray  # (E, M, N) bool, particle intention: True = yield, False = take way
+    inv_vdes: np.ndarray  # (E, M, N) float64, s/m: 1 / desired speed assumed by the particle
+    k_ab: np.ndarray  # (E, M, N) float64: 1 / (2 sqrt(a_max alpha_b)) of the particle's alpha_b (D.8)
+    logw: np.ndarray  # (E, M) float64, normalised log weights of the joint particles
+    ess: np.ndarray  # (E,) float64, effective sample size after the last weighting
+    resampled: np.ndarray  # (E,) bool, resampled in the last update
+    ego_cleared: np.ndarray  # (E,) bool, ego had cleared the conflict zone at the last update
+
+    @classmethod
+    def empty(cls, num_envs: int, n_particles: int, n_cars: int) -> "BeliefState":
+        E, M, N = num_envs, n_particles, n_cars
+        return cls(
+            ids=np.full((E, N), -1, np.int64), age=np.zeros((E, N), np.int64),
+            p=np.zeros((E, M, N)), v=np.zeros((E, M, N)), yld=np.zeros((E, M, N), bool),
+            inv_vdes=np.ones((E, M, N)), k_ab=np.ones((E, M, N)),
+            logw=np.full((E, M), -np.log(M)), ess=np.full(E, float(M)),
+            resampled=np.zeros(E, bool), ego_cleared=np.zeros(E, bool),
+        )
+
+    @property
+    def present(self) -> np.ndarray:
+        """(E, N) bool, slots that track a car."""
+        return self.ids >= 0
+
+    def weights(self) -> np.ndarray:
+        """(E, M) normalised weights."""
+        return np.exp(self.logw)
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    def copy(self) -> "BeliefState":
+        return BeliefState(**{k: a.copy() for k, a in self.as_dict().items()})
+
+    def take(self, idx: np.ndarray) -> "BeliefState":
+        """The sub-batch of environments `idx` (copies)."""
+        return BeliefState(**{k: a[idx] for k, a in self.as_dict().items()})
+
+    def clear(self, mask: np.ndarray) -> None:
+        """Forget every car of the environments in `mask` (E,) bool, in place (new episode)."""
+        M = self.logw.shape[1]
+        self.ids[mask] = -1
+        self.age[mask] = 0
+        self.p[mask] = 0.0
+        self.v[mask] = 0.0
+        self.yld[mask] = False
+        self.inv_vdes[mask] = 1.0
+        self.k_ab[mask] = 1.0
+        self.logw[mask] = -np.log(M)
+        self.ess[mask] = float(M)
+        self.resampled[mask] = False
+        self.ego_cleared[mask] = False
+
+
+@dataclass
+class StepNoise:
+    """Every random number one update consumes.
+
+    `init` rows belong to the new cars in row-major (env, slot) order of `associate`'s `new`.
+    """
+
+    flip_u: np.ndarray  # (E, M, N) uniform [0, 1): intention switch where < xi
+    accel: np.ndarray  # (E, M, N) standard normal: acceleration noise / sigma_a
+    resample_u: np.ndarray  # (E,) uniform [0, 1): offset of systematic resampling
+    init: np.ndarray  # (K, M, 5): z_p, z_v standard normal; u_vdes, u_ab, u_order uniform [0, 1)
+
+
+def associate(ids: np.ndarray, car_id: np.ndarray, car_mask: np.ndarray):
+    """Match the new observation slots to the tracks by car id.
+
+    Returns src (E, N) int64: the old slot of the car now in slot n (0 where none), known
+    (E, N) bool: the car was tracked before, new (E, N) bool: present and seen first now.
+    """
+    car_id = np.where(car_mask, car_id, -2)  # never equal to an empty track's -1
+    eq = (car_id[:, :, None] == ids[:, None, :]) & (ids[:, None, :] >= 0)
+    known = eq.any(axis=2)
+    src = np.where(known, eq.argmax(axis=2), 0).astype(np.int64)
+    return src, known, car_mask & ~known
+
+
+def draw_noise(rng: np.random.Generator, num_envs: int, n_particles: int, n_cars: int, n_new: int) -> StepNoise:
+    """Draw the random numbers of one update (float32 where precision does not matter)."""
+    E, M, N = num_envs, n_particles, n_cars
+    init = np.empty((n_new, M, 5))
+    if n_new:
+        init[:, :, :2] = rng.standard_normal((n_new, M, 2))
+        init[:, :, 2:] = rng.random((n_new, M, 3))
+    return StepNoise(
+        flip_u=rng.random((E, M, N), dtype=np.float32),
+        accel=rng.standard_normal((E, M, N), dtype=np.float32),
+        resample_u=rng.random(E),
+        init=init,
+    )
+
+
+# --- the steps of Algorithm 4 (numpy, batched) ----------------------------------------------
+
+
+def switch_intentions(yld: np.ndarray, present: np.ndarray, flip_u: np.ndarray, prm: FilterParams) -> np.ndarray:
+    """Alg. 4 lines 7-8: each present particle-car flips its intention with probability xi."""
+    return yld ^ (present[:, None, :] & (flip_u < np.float64(prm.xi)))
+
+
+def particle_accelerations(p, v, yld, inv_vdes, k_ab, present, ego_cleared, prm: FilterParams) -> np.ndarray:
+    """Prediction-model acceleration of every particle-car, (E, M, N) (Alg. 4 line 9).
+
+    Take way: D.10 + the D.9 term of the car ahead in the same particle (= D.8). Yield: D.9
+    against the stop line (d = p, v_leader = 0), min with the leader term (sec. 3.1); a
+    yielding particle drives on once ego cleared the zone (yield_release = "ego_cleared").
+    The leader is the nearest present car ahead *in the particle* (ties by slot, as the
+    simulator). Floored at -b_max like the simulator's IDM.
+    """
+    E, M, N = p.shape
+    L, eps = prm.car_length, prm.gap_eps
+    pf, alive = p.reshape(E * M, N), np.broadcast_to(present[:, None, :], (E, M, N)).reshape(E * M, N)
+    lead, has_lead = leaders(pf, alive, alive)
+    lead, has_lead = lead.reshape(E, M, N), has_lead.reshape(E, M, N)
+    lp = np.take_along_axis(p, lead, axis=2)
+    lv = np.take_along_axis(v, lead, axis=2)
+    k = k_ab
+    a_free = idm_free_pre(v, inv_vdes, prm.a_max, prm.delta)
+    a_lead = np.where(has_lead, idm_interaction_pre(v, v - lv, np.maximum(p - lp - L, eps), prm.a_max, k,
+                                                    prm.d0, prm.T_gap), 0.0)
+    a_stop = idm_interaction_pre(v, v, np.maximum(p, eps), prm.a_max, k, prm.d0, prm.T_gap)
+    a_yield = np.where(has_lead, np.minimum(a_stop, a_lead), a_stop)
+    yielding = yld
+    if prm.yield_release == "ego_cleared":
+        yielding = yld & ~ego_cleared[:, None, None]
+    a = np.where(yielding, a_yield, a_free + a_lead)
+    return np.maximum(a, -prm.b_max)
+
+
+def predict(p, v, yld, inv_vdes, k_ab, present, ego_cleared, accel_noise, prm: FilterParams):
+    """Alg. 4 lines 9-10 over one decision step: `n_substeps` substeps of the simulator's
+    integration (v' = max(v + a dt, 0), p' = p - (v + v') dt / 2, eq. D.7), with the particle's
+    acceleration noise sigma_a * accel_noise held over the decision step. Absent slots keep
+    their values. Returns (p, v)."""
+    dt = prm.dt_physics
+    noise = prm.sigma_a * np.asarray(accel_noise, np.float64)
+    pres = present[:, None, :]
+    for _ in range(prm.n_substeps):
+        a = particle_accelerations(p, v, yld, inv_vdes, k_ab, present, ego_cleared, prm) + noise
+        v1 = np.maximum(v + a * dt, 0.0)
+        p1 = p - 0.5 * (v + v1) * dt
+        p, v = np.where(pres, p1, p), np.where(pres, v1, v)
+    return p, v
+
+
+def log_likelihood(p, v, p_hat, v_hat, known, prm: FilterParams) -> np.ndarray:
+    """Log of eq. D.18 up to a constant: sum over known cars of the Gaussian sensor model
+    (D.13-D.14) of each particle, (E, M)."""
+    zp = (p - p_hat[:, None, :]) / prm.sigma_p
+    zv = (v - v_hat[:, None, :]) / prm.sigma_v
+    ll = -0.5 * (zp * zp + zv * zv)
+    return np.where(known[:, None, :], ll, 0.0).sum(axis=2)
+
+
+def normalise(logw: np.ndarray):
+    """Alg. 4 lines 16-18 in log space: (normalised logw, weights, ESS (E,)). Never NaN for
+    finite input: the largest weight is exp(0) = 1 before normalisation."""
+    mx = logw.max(axis=1, keepdims=True)
+    w = np.exp(logw - mx)
+    s = w.sum(axis=1, keepdims=True)
+    logw = logw - (mx + np.log(s))
+    w = w / s
+    return logw, w, 1.0 / (w * w).sum(axis=1)
+
+
+def systematic_indices(w: np.ndarray, u0: np.ndarray) -> np.ndarray:
+    """Systematic resampling (Gordon 1993; Kitagawa 1996) of every row of w (E, M): particle
+    k takes the index i with cum[i-1] <= (u0 + k) / M < cum[i]. One searchsorted for all rows."""
+    E, M = w.shape
+    cum = np.cumsum(w, axis=1)
+    cum[:, -1] = 1.0
+    off = np.arange(E)[:, None] * 2.0  # rows live in disjoint intervals [2e, 2e + 1]
+    u = (u0[:, None] + np.arange(M)[None, :]) / M
+    idx = np.searchsorted((cum + off).ravel(), (u + off).ravel(), side="right").reshape(E, M)
+    return np.minimum(idx - np.arange(E)[:, None] * M, M - 1)
+
+
+def init_new_cars(s: BeliefState, new: np.ndarray, p_hat, v_hat, car_id, init: np.ndarray, prm: FilterParams) -> None:
+    """Algorithm 3 for every new car, in place: p ~ N(p_hat, sigma_p^2), v ~ N(v_hat, sigma_v^2)
+    (floored at 0), half of the particles take way and half yield; desired speed and alpha_b
+    drawn from their Table 2 ranges (or nominal).
+
+    Alg. 3 gives particles m <= M/2 take way. Applied to several cars that appear together (every
+    episode start) that would put all of them in the same intention in each joint particle, so
+    the M/2 take-way particles of each car are a random half (the rank of u_order), independent
+    between cars; each car still starts at exactly 50/50."""
+    e, n = np.nonzero(new)
+    if e.size == 0:
+        return
+    M = s.p.shape[1]
+    s.p[e, :, n] = p_hat[e, n][:, None] + prm.sigma_p * init[:, :, 0]
+    s.v[e, :, n] = np.maximum(v_hat[e, n][:, None] + prm.sigma_v * init[:, :, 1], 0.0)
+    rank = np.argsort(np.argsort(init[:, :, 4], axis=1, kind="stable"), axis=1, kind="stable")
+    s.yld[e, :, n] = rank >= M // 2
+    if prm.car_params == "sampled":
+        vdes = prm.v_desired_min + (prm.v_desired_max - prm.v_desired_min) * init[:, :, 2]
+        ab = prm.alpha_b_min + (prm.alpha_b_max - prm.alpha_b_min) * init[:, :, 3]
+    else:
+        vdes, ab = np.full(init.shape[:2], prm.v_desired_nominal), np.full(init.shape[:2], prm.alpha_b_nominal)
+    s.inv_vdes[e, :, n] = 1.0 / vdes
+    s.k_ab[e, :, n] = 1.0 / (2.0 * np.sqrt(prm.a_max * ab))
+    s.ids[e, n] = car_id[e, n]
+    s.age[e, n] = 0
+
+
+def update_numpy(s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared, noise: StepNoise,
+                 prm: FilterParams) -> BeliefState:
+    """One Algorithm-4 update of every environment (numpy path). Returns a new state."""
+    M = s.p.shape[1]
+    present = s.present
+    # --- switch + predict on the previous slot layout (Alg. 4 lines 7-10) ---
+    yld = switch_intentions(s.yld, present, noise.flip_u, prm)
+    p, v = predict(s.p, s.v, yld, s.inv_vdes, s.k_ab, present, s.ego_cleared, noise.accel, prm)
+    # --- associate: tracks follow their car into the new slot order ---
+    src, known, new = associate(s.ids, car_id, car_mask)
+    g = lambda a: np.take_along_axis(a, src[:, None, :], axis=2)  # noqa: E731
+    k3 = known[:, None, :]
+    n = BeliefState(
+        ids=np.where(known, car_id, -1), age=np.where(known, np.take_along_axis(s.age, src, axis=1) + 1, 0),
+        p=np.where(k3, g(p), 0.0), v=np.where(k3, g(v), 0.0), yld=np.where(k3, g(yld), False),
+        inv_vdes=np.where(k3, g(s.inv_vdes), 1.0), k_ab=np.where(k3, g(s.k_ab), 1.0),
+        logw=s.logw, ess=s.ess, resampled=s.resampled, ego_cleared=np.asarray(ego_cleared, bool).copy(),
+    )
+    # --- weight, normalise, ESS (Alg. 4 lines 12-18) ---
+    ll = log_likelihood(n.p, n.v, p_hat, v_hat, known, prm)
+    n.logw, w, n.ess = normalise(ll + s.logw if prm.carry_weights else ll)
+    # --- resample where ESS < M_threshold (lines 19-21), and before new cars join ---
+    need = n.ess < prm.resample_threshold
+    if prm.resample_on_new_car:
+        need = need | new.any(axis=1)
+    n.resampled = need
+    if need.any():
+        rows = np.nonzero(need)[0]
+        idx = systematic_indices(w[rows], noise.resample_u[rows])[:, :, None]
+        for name in ("p", "v", "yld", "inv_vdes", "k_ab"):
+            a = getattr(n, name)
+            a[rows] = np.take_along_axis(a[rows], idx, axis=1)
+        n.logw[rows] = -np.log(M)
+    # --- new cars (Algorithm 3) ---
+    init_new_cars(n, new, p_hat, v_hat, car_id, noise.init, prm)
+    return n
+
+
+# --- read-outs ------------------------------------------------------------------------------
+
+
+def intention_marginal(s: BeliefState) -> np.ndarray:
+    """Eq. D.19: P(yield) of every tracked car, sum_m w_m [zeta_m = yield], (E, N); NaN where absent."""
+    w = np.exp(s.logw)
+    p_yield = np.einsum("em,emn->en", w, s.yld.astype(np.float64))
+    return np.where(s.present, np.clip(p_yield, 0.0, 1.0), np.nan)
+
+
+def particle_states(s: BeliefState, sort: bool = True) -> np.ndarray:
+    """Every particle as an oracle-style car block (E, M, N, 4) = [p, v, zeta_tw, zeta_yd]
+    (eq. D.11), absent slots -1. `sort`: slots nearest first by the particle's own positions,
+    as the oracle observation sorts by true position."""
+    E, M, N = s.p.shape
+    yd = s.yld.astype(np.float64)
+    x = np.stack([s.p, s.v, 1.0 - yd, yd], axis=3)
+    pres = np.broadcast_to(s.present[:, None, :], (E, M, N))
+    x = np.where(pres[..., None], x, ABSENT)
+    if sort:
+        order = np.argsort(np.where(pres, s.p, np.inf), axis=2, kind="stable")
+        x = np.take_along_axis(x, order[..., None], axis=2)
+    return x
+
+
+# --- stateful convenience wrapper -----------------------------------------------------------
+
+
+def _resolve_backend(backend: str, delta: float = 4.0) -> str:
+    """"numba" when importable (and delta = 4, the kernel's exponent), else "numpy"."""
+    if backend == "numpy" or (backend == "auto" and delta != 4.0):
+        return "numpy"
+    try:
+        from . import kernel_numba  # noqa: F401
+    except ImportError:
+        if backend == "numba":
+            raise
+        return "numpy"
+    return "numba"
+
+
+class ParticleFilter:
+    """The particle filters of E environments with their own random generator.
+
+    `update(obs_cars, car_id, car_mask, ego)` takes the observed car block (E, N, 2) =
+    [p_hat, v_hat], the ids and presence mask from the environment's info, and the ego
+    features (E, 4); `update_from(obs, info, layout)` unpacks them from a flat observation.
+    """
+
+    def __init__(self, params: FilterParams | None = None, num_envs: int = 1, n_cars: int = 4, seed: int = 0):
+        self.params = params or FilterParams()
+        self.num_envs, self.n_cars = int(num_envs), int(n_cars)
+        self.n_particles = self.params.n_particles
+        self.rng = np.random.default_rng(seed)
+        self.state = BeliefState.empty(self.num_envs, self.n_particles, self.n_cars)
+        self.backend = _resolve_backend(self.params.backend, self.params.delta)
+        if self.backend == "numba":
+            from .kernel_numba import update_numba
+
+            self._update = update_numba
+        else:
+            self._update = update_numpy
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Forget the cars of the environments in `mask` (all when None)."""
+        mask = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
+        self.state.clear(mask)
+
+    def update(self, cars: np.ndarray, car_id: np.ndarray, car_mask: np.ndarray, ego: np.ndarray) -> BeliefState:
+        cars = np.asarray(cars, np.float64)
+        car_id = np.asarray(car_id, np.int64)
+        car_mask = np.asarray(car_mask, bool)
+        ego_cleared = np.asarray(ego, np.float64)[:, 1] <= self.params.zone_exit
+        _, _, new = associate(self.state.ids, car_id, car_mask)
+        noise = draw_noise(self.rng, self.num_envs, self.n_particles, self.n_cars, int(new.sum()))
+        self.state = self._update(self.state, cars[..., 0], cars[..., 1], car_id, car_mask, ego_cleared,
+                                  noise, self.params)
+        return self.state
+
+    def update_from(self, obs: np.ndarray, info: dict[str, Any], layout) -> BeliefState:
+        """Update from a flat observed observation (D.12) and the environment's info."""
+        from tram.sim.observation import split_observation
+
+        ego, cars = split_observation(np.asarray(obs), layout)
+        return self.update(cars[..., :2], info["car_id"], info["car_mask"], ego)
+
+    def take(self, idx: np.ndarray) -> "ParticleFilter":
+        """A filter over the environments `idx` (copied state, generator spawned from this one)."""
+        idx = np.asarray(idx)
+        pf = ParticleFilter.__new__(ParticleFilter)
+        pf.params, pf.n_cars, pf.n_particles = self.params, self.n_cars, self.n_particles
+        pf.num_envs = int(idx.size)
+        pf.rng = self.rng.spawn(1)[0]
+        pf.state = self.state.take(idx)
+        pf.backend, pf._update = self.backend, self._update
+        return pf
+
+    # read-outs
+    def marginal(self) -> np.ndarray:
+        """P(yield) per car (E, N), NaN where no car (eq. D.19)."""
+        return intention_marginal(self.state)
+
+    def weights(self) -> np.ndarray:
+        return self.state.weights()
+
+    def particle_states(self, sort: bool = True) -> np.ndarray:
+        return particle_states(self.state, sort)
