@@ -187,8 +187,11 @@ def report(
     output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write to this file"),
     profile: Optional[str] = typer.Option(None, "--profile", "-p", help="Only runs of this profile"),
     scenario: Optional[str] = typer.Option(None, "--scenario", help="Override the table's scenario"),
-    figure: Optional[str] = typer.Option(None, "--figure", help="Thesis figure number (5)"),
-    agent: str = typer.Option("dqn", "--agent", help="Agent plotted by --figure 5"),
+    figure: Optional[str] = typer.Option(None, "--figure", help="Thesis figure number (5, 6, 8)"),
+    agent: Optional[str] = typer.Option(None, "--agent",
+                                        help="Agent to plot (defaults: Fig. 5 dqn, 6 qmdp, "
+                                        "8 qmdp-ie)"),
+    episode: int = typer.Option(0, "--episode", help="Evaluation episode drawn by --figure 6"),
     curves: Optional[list[str]] = typer.Option(None, "--curves",
                                                help="Plot learning curves of these train runs"),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
@@ -201,15 +204,18 @@ def report(
     from tram.store import open_store
 
     if figure is not None or curves:
-        _report_figure(figure, agent, curves, profile, output, fmt, db)
+        _report_figure(figure, agent, curves, profile, output, fmt, db, episode)
         return
     if list_tables or table is None:
         t = Table(title="tables")
-        t.add_column("--table")
+        t.add_column("option")
         t.add_column("title")
         t.add_column("scenario")
         for spec in TABLES.values():
-            t.add_row(spec.number, spec.title, spec.scenario)
+            t.add_row(f"--table {spec.number}", spec.title, spec.scenario)
+        for number, title in FIGURES.items():
+            t.add_row(f"--figure {number}", title, "")
+        t.add_row("--curves RUN...", "learning curves of train runs (metrics table)", "")
         console.print(t)
         return
     try:
@@ -239,33 +245,49 @@ def report(
         sys.stdout.write(text)
 
 
-FIGURES = {"5": "Paper D Fig. 5: DQN without intention against traffic density (1-4 cars)"}
+FIGURES = {
+    "5": "Paper D Fig. 5: DQN without intention against traffic density (1-4 cars)",
+    "6": "Paper D Fig. 6: one episode of a belief agent with the filter's intention bars",
+    "8": "Paper D Fig. 8: QMDP-IE outcomes against zeta_threshold (no retraining)",
+}
 
 
-def _report_figure(figure, agent, curves, profile, output, fmt, db) -> None:
-    from tram.report.figures import curves_frame, density_frame, figure_curves, figure_density
+def _report_figure(figure, agent, curves, profile, output, fmt, db, episode=0) -> None:
+    from tram.report import figures as F
     from tram.store import open_store
 
     try:
         store = open_store(db, create=False)
         if curves:
-            df = curves_frame(store, curves)
+            df = F.curves_frame(store, curves)
             if df.empty:
                 raise TramError("those runs have no metrics", "learning curves come from "
                                 "train runs: list them with `tram runs --kind train`")
-            path = figure_curves(df, output or Path("results") / "figures" / "curves.png")
+            path = F.figure_curves(df, output or Path("results") / "figures" / "curves.png")
             console.print(f"wrote {path}")
             return
         if figure not in FIGURES:
             raise TramError(f"unknown figure {figure!r}", f"valid: {', '.join(FIGURES)}")
-        df = density_frame(store, agent, profile)
+        default = Path("results") / "figures" / f"figure{figure}.png"
+        if figure == "6":
+            path = F.figure_episode(store, agent or "qmdp", output or default, episode=episode)
+            console.print(f"wrote {path}")
+            return
+        if figure == "5":
+            agent = agent or "dqn"
+            df, x, xlabel = F.density_frame(store, agent, profile), "n_cars", \
+                "cars on the crossing lane (per 50 m)"
+        else:
+            agent = agent or "qmdp-ie"
+            df, x, xlabel = F.threshold_frame(store, agent, profile=profile), \
+                "zeta_threshold", "zeta_threshold"
         if df.empty:
-            raise TramError(f"no finished evaluation runs of agent {agent!r} on the density "
-                            "scenarios", "run `tram sweep density` first, or pass --agent")
+            raise TramError(f"no finished evaluation runs of agent {agent!r} for figure "
+                            f"{figure}", "run `tram sweep density` (Fig. 5) or `tram sweep "
+                            "paperD` (Fig. 8) first, or pass --agent")
     except TramError as exc:
         _fail(exc)
-    path = figure_density(df, output or Path("results") / "figures" / "figure5.png",
-                          FIGURES[figure])
+    path = F.figure_outcomes(df, x, xlabel, output or default, f"{FIGURES[figure]}: {agent}")
     console.print(f"wrote {path}")
     numbers = path.with_suffix(".csv")
     df.to_csv(numbers, index=False)
@@ -274,7 +296,7 @@ def _report_figure(figure, agent, curves, profile, output, fmt, db) -> None:
         sys.stdout.write(df.to_csv(index=False))
     else:
         t = Table(title=FIGURES[figure])
-        shown = ["n_cars", "seeds", "episodes", "goal_pct", "safe_stop_pct", "collision_pct",
+        shown = [x, "seeds", "episodes", "goal_pct", "safe_stop_pct", "collision_pct",
                  "deadlock_pct", "timeout_pct", "success_time_s"]
         for c in shown:
             t.add_column(c)

@@ -74,3 +74,51 @@ def test_missing_checkpoint_fails_the_eval_job_with_a_clear_error(sql, tmp_path,
     r = run(app, ["sweep", "density", "-e", str(exp), "--db", db_url, "--workers", "0"])
     assert r.exit_code == 1
     assert "checkpoint" in r.output and "missing" in r.output
+
+
+BELIEF_TOML = """
+[profiles.tiny]
+eval_episodes = 8
+eval_batch = 8
+train_env_steps = 400
+train = { learning_starts = 128, eps_decay_steps = 300, eval_every = 400, eval_episodes = 4, eval_batch = 4, num_envs = 8 }
+[scenarios.paperD-4cars]
+env = "paperD"
+params = { n_cars = 4 }
+[agents.oracle]
+kind = "dqn"
+params = { observation = "oracle" }
+[agents.qmdp-ie]
+kind = "qmdp_ie"
+weights_from = "oracle"
+[experiments.fig8]
+agents = ["qmdp-ie"]
+scenarios = ["paperD-4cars"]
+seeds = [0]
+profile = "tiny"
+thresholds = { zeta_threshold = [0.5, 0.7, 0.9] }
+"""
+
+
+def test_threshold_axis_reuses_one_checkpoint_and_draws_figures_6_and_8(sql, tmp_path, db_url):
+    exp = tmp_path / "experiments.toml"
+    exp.write_text(BELIEF_TOML)
+    run = CliRunner().invoke
+    r = run(app, ["sweep", "fig8", "-e", str(exp), "--db", db_url, "--workers", "0"])
+    assert r.exit_code == 0, r.output
+    # One training (the Oracle's), three evaluations that all use its checkpoint.
+    assert dict(sql(db_url, "select kind, count(*) from runs group by kind")) == \
+        {"train": 1, "eval": 3}
+    assert sql(db_url, "select count(distinct depends_on) from runs where kind = 'eval'") == [(1,)]
+    # The belief agent's filter quality is stored with its evaluation.
+    assert sql(db_url, "select count(*) from metrics m join runs r on r.key = m.run_key "
+                       "where r.kind = 'eval' and m.name = 'intention_brier'")[0][0] > 0
+    fig8 = tmp_path / "fig8.png"
+    r = run(app, ["report", "--figure", "8", "--db", db_url, "-o", str(fig8)])
+    assert r.exit_code == 0, r.output
+    assert fig8.read_bytes()[:4] == b"\x89PNG"
+    assert len(fig8.with_suffix(".csv").read_text().splitlines()) == 4
+    fig6 = tmp_path / "fig6.png"
+    r = run(app, ["report", "--figure", "6", "--agent", "qmdp-ie", "--db", db_url, "-o", str(fig6)])
+    assert r.exit_code == 0, r.output
+    assert fig6.read_bytes()[:4] == b"\x89PNG"

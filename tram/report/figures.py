@@ -40,27 +40,80 @@ def density_frame(store: Store, agent: str, profile: str | None = None,
     return pd.DataFrame.from_records(recs)
 
 
-def figure_density(df: pd.DataFrame, output: Path, title: str) -> Path:
+def threshold_frame(store: Store, agent: str, axis: str = "zeta_threshold",
+                    scenario: str = "paperD-4cars", profile: str | None = None) -> pd.DataFrame:
+    """The numbers behind Paper D Fig. 8: outcome shares and success time per threshold."""
+    table = build_outcome_table(store, TABLES["3"], scenario=scenario, profile=profile,
+                                agents=[agent])
+    recs = []
+    for row in table.rows:
+        if axis not in row.thresholds:
+            continue
+        rec = {axis: row.thresholds[axis], "scenario": scenario, "agent": row.agent,
+               "profile": row.profile, "seeds": row.seeds, "episodes": row.episodes,
+               "success_time_s": row.success_time, "success_time_seed_sd": row.success_time_sd}
+        for o in OUTCOMES:
+            r = row.rates[o]
+            rec.update({f"{o}_pct": r.value, f"{o}_lo": r.lo, f"{o}_hi": r.hi})
+        recs.append(rec)
+    df = pd.DataFrame.from_records(recs)
+    return df.sort_values(axis).reset_index(drop=True) if not df.empty else df
+
+
+def figure_outcomes(df: pd.DataFrame, x: str, xlabel: str, output: Path, title: str) -> Path:
+    """Outcome shares (with Wilson intervals) and success time (±sd over seeds) against x."""
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     for o in OUTCOMES:
         if f"{o}_pct" not in df or (df[f"{o}_pct"] == 0).all():
             continue
         err = [df[f"{o}_pct"] - df[f"{o}_lo"], df[f"{o}_hi"] - df[f"{o}_pct"]]
-        ax1.errorbar(df["n_cars"], df[f"{o}_pct"], yerr=err, marker="o", capsize=3,
+        ax1.errorbar(df[x], df[f"{o}_pct"], yerr=err, marker="o", capsize=3,
                      label=o.replace("_", " "), color=COLORS[o])
-    ax1.set(xlabel="cars on the crossing lane (per 50 m)", ylabel="outcome %", ylim=(0, 100),
-            xticks=sorted(df["n_cars"].unique()))
+    ax1.set(xlabel=xlabel, ylabel="outcome %", ylim=(0, 100))
     ax1.legend()
-    sd = df["success_time_seed_sd"].fillna(0)
-    ax2.errorbar(df["n_cars"], df["success_time_s"], yerr=sd, marker="o", capsize=3,
-                 color="black")
-    ax2.set(xlabel="cars on the crossing lane (per 50 m)", ylabel="success time s",
-            xticks=sorted(df["n_cars"].unique()))
-    fig.suptitle(title + " (bars: Wilson 95 % interval; success time: ±sd over seeds)")
+    ax2.errorbar(df[x], df["success_time_s"], yerr=df["success_time_seed_sd"].fillna(0),
+                 marker="o", capsize=3, color="black")
+    ax2.set(xlabel=xlabel, ylabel="success time s")
+    if x == "n_cars":
+        for ax in (ax1, ax2):
+            ax.set_xticks(sorted(df[x].unique()))
+    fig.suptitle(title + "\n(bars: Wilson 95 % interval; success time: ±sd over seeds)")
     output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(output, dpi=120)
     plt.close(fig)
     return output
+
+
+def figure_episode(store: Store, agent: str, output: Path, episode: int = 0,
+                   scenario: str = "paperD-4cars") -> Path:
+    """Paper D Fig. 6: one evaluation episode of a belief agent, with its intention bars."""
+    from tram.agents.registry import agent_kinds
+    from tram.errors import TramError
+    from tram.report.episode_strip import collect_episode, render_episode
+    from tram.runner.envs import env_kinds
+
+    with store.session() as s:
+        run = s.scalars(select(Run).where(Run.agent == agent, Run.kind == "eval",
+                                          Run.status == "done", Run.scenario == scenario)
+                        .order_by(Run.ended_at.desc())).first()
+    if run is None:
+        raise TramError(f"no finished evaluation of agent {agent!r} on {scenario!r}",
+                        "run `tram sweep paperD` first, or pass --agent")
+    cfg = run.config
+    kind = agent_kinds()[cfg["agent"]["kind"]]
+    ck = store.checkpoint_of(cfg["weights"]) if cfg.get("weights") else None
+    env = cfg["env"]
+    layout = env_kinds()[env["kind"]].layout(env["params"], kind.observation(cfg["agent"]["params"]))
+    policy = kind.build(cfg["agent"]["params"], layout, ck.path if ck else None,
+                        cfg.get("thresholds", {}), env_params=env["params"])
+    if not hasattr(policy, "filter"):
+        raise TramError(f"agent {agent!r} keeps no particle filter to draw",
+                        "pick a belief agent: qmdp, qmdp-ie, qid or qpf")
+    from tram.sim.params import IntersectionParams
+
+    frames, _ = collect_episode(policy, IntersectionParams.from_dict(env["params"]),
+                                seed=cfg["episode_seed"], episode=episode)
+    return Path(render_episode(frames, output))
 
 
 def curves_frame(store: Store, run_keys: list[str]) -> pd.DataFrame:
