@@ -233,3 +233,68 @@ def test_final_obs_semantics():
         assert np.all(info["next_episode_index"][done] > info["episode_index"][done])
     with pytest.raises(ValueError):
         env.step(np.full(E, 2))
+
+
+@pytest.mark.parametrize("observation", ["observed", "oracle"])
+@pytest.mark.parametrize("overrides", [{}, {"overtake": True}, {"n_cars": 2, "respawn_delay_max": 0.5}])
+def test_numba_observations_bit_identical_to_numpy(observation, overrides, all_backends):
+    """The numba observation kernel (noise, slot sort, -1 filling, oracle features) and the
+    numpy path agree bit for bit, on every step, for the returned obs and every info array."""
+    if "numba" not in all_backends:
+        pytest.skip("numba not installed")
+    prm = IntersectionParams(**overrides)
+    E = 64
+    envs = [IntersectionVecEnv(prm, E, seed=9, observation=observation, backend=b) for b in ("numpy", "numba")]
+    keys = ("oracle_obs", "car_mask", "car_id", "intention", "final_obs", "final_oracle_obs", "outcome",
+            "episode_index", "next_episode_index")
+    (o0, i0), (o1, i1) = (e.reset() for e in envs)
+    np.testing.assert_array_equal(o0, o1)
+    for k in keys:
+        np.testing.assert_array_equal(i0[k], i1[k], err_msg=k)
+    g = np.random.default_rng(1)
+    n_done = 0
+    for _ in range(80):
+        act = (g.random(E) < 0.35).astype(np.int64)
+        (o0, r0, _, _, i0), (o1, r1, _, _, i1) = (e.step(act) for e in envs)
+        assert o0.dtype == o1.dtype == np.float32
+        np.testing.assert_array_equal(o0, o1)
+        np.testing.assert_array_equal(r0, r1)
+        for k in keys:
+            assert i0[k].dtype == i1[k].dtype, k
+            np.testing.assert_array_equal(i0[k], i1[k], err_msg=k)
+        n_done += int(i0["_final_obs"].sum())
+    assert n_done > 20
+    # a subset of rows, in any order, as used for the final observations
+    idx = np.array([5, 0, 63, 17, 17])
+    for a, b in zip(envs[0].sim.observe(idx), envs[1].sim.observe(idx)):
+        assert a.dtype == b.dtype and a.shape == b.shape
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(envs[0].sim.observe(np.arange(0)), envs[1].sim.observe(np.arange(0))):
+        assert a.shape == b.shape
+
+
+def test_numba_noise_matches_numpy_noise():
+    """Float64 noisy positions and speeds of the numba path equal observation.noisy_cars."""
+    pytest.importorskip("numba")
+    from tram.sim import kernel_numba as kn
+    from tram.sim.observation import noisy_cars
+
+    env = IntersectionVecEnv(P, 256, seed=2, backend="numba")
+    env.reset()
+    for _ in range(5):
+        env.step(np.zeros(256, int))
+    s = env.sim.state
+    rows = np.arange(256)
+    u1, th = np.empty(s.p.shape), np.empty(s.p.shape)
+    kn._noise_uniforms(rows, s.ep_key, s.steps, u1, th)
+    from tram.sim import rng
+
+    h = rng.bits(s.ep_key[:, None], rng.T_NOISE, s.steps[:, None], np.arange(s.p.shape[1])[None, :])
+    np.testing.assert_array_equal(u1, ((h >> np.uint64(32)).astype(np.float64) + 1.0) * 2.0**-32)
+    np.testing.assert_array_equal(th, 2.0 * np.pi * ((h & np.uint64(0xFFFFFFFF)).astype(np.float64) * 2.0**-32))
+    p_hat, v_hat = noisy_cars(s, P)
+    obs, _, mask, *_ = env.sim.observe()
+    order = np.argsort(np.where(s.alive, p_hat, np.inf), axis=1, kind="stable")
+    for col, x in ((4, p_hat), (5, v_hat)):
+        expect = np.where(mask, np.take_along_axis(x, order, axis=1), -1.0).astype(np.float32)
+        np.testing.assert_array_equal(obs[:, col::2], expect)

@@ -51,12 +51,14 @@ class IntersectionSim:
 
             self._decision_step = lambda s, a, prm: kn.decision_step_numba(s, a, prm, inplace=True)
             self._reset = kn.reset_slots_numba
-            self._observe = lambda s, prm, mode, rows: kn.observe_numba(s, prm, mode, rows)
+            self._observe = lambda s, prm, mode, rows: kn.observe_numba(
+                s, prm, mode, self._rows if rows is None else rows)
         else:
             self._decision_step = decision_step_numpy
             self._reset = spawn.reset_slots
             self._observe = lambda s, prm, mode, rows: observe(s if rows is None else s.take(rows), prm, mode)
         self.state = SimState.empty(self.num_envs, params.n_cars)
+        self._rows = np.arange(self.num_envs, dtype=np.int64)
 
     def reset_slots(self, env: np.ndarray, episodes: np.ndarray) -> None:
         self._reset(self.state, np.asarray(env, dtype=np.int64), np.asarray(episodes, dtype=np.int64),

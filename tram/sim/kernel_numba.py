@@ -1,9 +1,12 @@
-"""Optional numba kernel for the physics substeps of a decision step.
+"""Optional numba kernels for the physics substeps of a decision step, resets and observations.
 
-Same semantics and the same floating-point operations as dynamics.decision_step (numpy) and
-reference.RefEnv; one compiled loop over environments, substeps and cars instead of a few
-hundred small array operations. Importing this module raises ImportError without numba, and
-the simulator then falls back to numpy.
+Same semantics and the same floating-point operations as dynamics.decision_step,
+spawn.reset_slots and observation.observe (numpy) and reference.RefEnv; one compiled loop over
+environments, substeps and cars instead of a few hundred small array operations. The
+observation noise takes its log from numpy (the same SIMD log as the numpy path, which can
+differ from libm's in the last bit), so observations too are bit-identical across backends.
+Importing this module raises ImportError without numba, and the simulator then falls back to
+numpy.
 """
 
 from __future__ import annotations
@@ -45,16 +48,6 @@ def _bits(key, tag, a, b):
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def _uniform(key, tag, a, b):
     return np.float64(_bits(key, tag, a, b) >> _S11) * _TWO_M53
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _normal_pair(key, tag, a, b):
-    h = _bits(key, tag, a, b)
-    u1 = (np.float64(h >> _S32) + 1.0) * _TWO_M32
-    u2 = np.float64(h & _LOW32) * _TWO_M32
-    r = math.sqrt(-2.0 * math.log(u1))
-    th = _TWO_PI * u2
-    return r * math.cos(th), r * math.sin(th)
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -292,66 +285,89 @@ def _reset_kernel(env, episodes, seed_mix, rp, geo, overtake, ego_p, ego_v, stop
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _observe_kernel(rows, observed, sig_p, sig_v, ego_off, dt, ep_index, ep_key, steps, ego_p, ego_v, stop_count,
-                    alive, p, v, yld, gen, obs, oracle, mask, car_id, intention):
-    C = p.shape[1]
-    N = mask.shape[1]
-    F = 2 if observed else 4
-    ph = np.empty(C)
-    vh = np.empty(C)
-    sk = np.empty(C)
-    order = np.empty(C, dtype=np.int64)
+def _noise_uniforms(rows, ep_key, steps, u1, th):
+    """Box-Muller inputs of the observation noise (D.13-D.14) of every slot of the envs `rows`:
+    u1 in (0, 1] (log taken by numpy, as in observation.noisy_cars) and th = 2 pi u2."""
+    C = u1.shape[1]
     for r in range(rows.shape[0]):
         e = rows[r]
         key = ep_key[e]
+        t = steps[e]
+        for j in range(C):
+            h = _bits(key, _T_NOISE, t, j)
+            u1[r, j] = (np.float64(h >> _S32) + 1.0) * _TWO_M32
+            th[r, j] = _TWO_PI * (np.float64(h & _LOW32) * _TWO_M32)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _observe_kernel(rows, observed, sig_p, sig_v, ego_off, dt, logu, th, ep_index, ego_p, ego_v, stop_count, alive,
+                    p, v, yld, gen, obs, oracle, mask, car_id, intention):
+    """Row r of every output is env rows[r]. logu, th: log(u1) and 2 pi u2 of the noise of row r
+    (observed mode only; see _noise_uniforms). Slots sorted by (observed or true distance, slot)
+    with a stable insertion sort; absent slots -1. In oracle mode obs may be oracle itself."""
+    C = p.shape[1]
+    N = mask.shape[1]
+    F = 2 if observed else 4
+    xs = np.empty(C)
+    ph = np.empty(C)
+    vh = np.empty(C)
+    order = np.empty(C, dtype=np.int64)
+    for r in range(rows.shape[0]):
+        e = rows[r]
         n = 0
         for j in range(C):
             if not alive[e, j]:
                 continue
             if observed:
-                zp, zv = _normal_pair(key, _T_NOISE, steps[e], j)
-                ph[j] = p[e, j] + sig_p * zp
-                vh[j] = v[e, j] + sig_v * zv
+                rr = math.sqrt(-2.0 * logu[r, j])
+                t = th[r, j]
+                ph[j] = p[e, j] + sig_p * (rr * math.cos(t))
+                vh[j] = v[e, j] + sig_v * (rr * math.sin(t))
                 x = ph[j]
             else:
                 x = p[e, j]
-            m = n  # stable insertion sort by (x, j)
-            while m > 0 and sk[m - 1] > x:
-                sk[m] = sk[m - 1]
+            m = n  # stable insertion sort by (x, slot)
+            while m > 0 and xs[m - 1] > x:
+                xs[m] = xs[m - 1]
                 order[m] = order[m - 1]
                 m -= 1
-            sk[m] = x
+            xs[m] = x
             order[m] = j
             n += 1
-        t_stop = stop_count[e] * dt
-        ego = (ego_p[e] + ego_off, ego_p[e], ego_v[e], t_stop)
-        for f in range(4):
-            obs[r, f] = ego[f]
-            oracle[r, f] = ego[f]
+        ego0 = ego_p[e] + ego_off
+        ego1 = ego_p[e]
+        ego2 = ego_v[e]
+        ego3 = stop_count[e] * dt
+        obs[r, 0] = ego0
+        obs[r, 1] = ego1
+        obs[r, 2] = ego2
+        obs[r, 3] = ego3
+        oracle[r, 0] = ego0
+        oracle[r, 1] = ego1
+        oracle[r, 2] = ego2
+        oracle[r, 3] = ego3
         for m in range(N):
+            o = 4 + 4 * m
+            q = 4 + F * m
             if m < n:
                 j = order[m]
                 y = yld[e, j]
-                o = 4 + 4 * m
                 oracle[r, o] = p[e, j]
                 oracle[r, o + 1] = v[e, j]
                 oracle[r, o + 2] = 0.0 if y else 1.0
                 oracle[r, o + 3] = 1.0 if y else 0.0
-                q = 4 + F * m
                 if observed:
                     obs[r, q] = ph[j]
                     obs[r, q + 1] = vh[j]
-                else:
-                    for f in range(4):
-                        obs[r, q + f] = oracle[r, o + f]
                 mask[r, m] = True
                 car_id[r, m] = (ep_index[e] << 20) | (j << 16) | gen[e, j]
                 intention[r, m] = 1 if y else 0
             else:
                 for f in range(4):
-                    oracle[r, 4 + 4 * m + f] = -1.0
-                for f in range(F):
-                    obs[r, 4 + F * m + f] = -1.0
+                    oracle[r, o + f] = -1.0
+                if observed:
+                    obs[r, q] = -1.0
+                    obs[r, q + 1] = -1.0
                 mask[r, m] = False
                 car_id[r, m] = -1
                 intention[r, m] = -1
@@ -398,20 +414,34 @@ def reset_slots_numba(s: SimState, env: np.ndarray, episodes: np.ndarray, seed: 
                   s.gen, s.timer, s.pend_delay, s.pend_v, s.pend_vdes, s.pend_ab, s.pend_yld)
 
 
+_NO_NOISE = np.empty((0, 0))
+
+
 def observe_numba(s: SimState, prm: IntersectionParams, mode: str, rows: np.ndarray | None = None):
-    """Same as observation.observe for the environments `rows` (all when None)."""
+    """Same as observation.observe for the environments `rows` (all when None), bit for bit.
+
+    The noise is drawn as in observation.noisy_cars: counter-RNG hash and Box-Muller inputs in
+    numba, the log by numpy (the same SIMD log as the numpy path), the rest fused with the sort
+    and the -1 filling into one pass that writes the preallocated outputs."""
     E = s.ego_p.shape[0]
     rows = np.arange(E) if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
-    n, N = rows.shape[0], prm.n_obs_cars
-    F = 2 if mode == "observed" else 4
-    obs = np.empty((n, 4 + N * F), dtype=np.float32)
-    oracle = obs if mode == "oracle" else np.empty((n, 4 + N * 4), dtype=np.float32)
+    n, N, C = rows.shape[0], prm.n_obs_cars, s.p.shape[1]
+    observed = mode == "observed"
+    obs = np.empty((n, 4 + N * (2 if observed else 4)), dtype=np.float32)
+    oracle = np.empty((n, 4 + N * 4), dtype=np.float32) if observed else obs
     mask = np.empty((n, N), dtype=bool)
     car_id = np.empty((n, N), dtype=np.int64)
     intention = np.empty((n, N), dtype=np.int8)
-    _observe_kernel(rows, mode == "observed", prm.sigma_p, prm.sigma_v, prm.lane_width + prm.goal_distance,
-                    prm.dt_physics, s.ep_index, s.ep_key, s.steps, s.ego_p, s.ego_v, s.stop_count, s.alive, s.p,
-                    s.v, s.yld, s.gen, obs, oracle, mask, car_id, intention)
-    if mode == "oracle":
+    if observed:
+        u1 = np.empty((n, C))
+        th = np.empty((n, C))
+        _noise_uniforms(rows, s.ep_key, s.steps, u1, th)
+        np.log(u1, out=u1)
+    else:
+        u1 = th = _NO_NOISE
+    _observe_kernel(rows, observed, prm.sigma_p, prm.sigma_v, prm.lane_width + prm.goal_distance, prm.dt_physics,
+                    u1, th, s.ep_index, s.ego_p, s.ego_v, s.stop_count, s.alive, s.p, s.v, s.yld, s.gen, obs, oracle,
+                    mask, car_id, intention)
+    if not observed:
         oracle = obs.copy()
     return obs, oracle, mask, car_id, intention

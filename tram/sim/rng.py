@@ -30,6 +30,16 @@ T_YIELD = 5  # intention
 T_DELAY = 6  # respawn delay before this generation enters
 T_CONFLICT = 7  # which initial car is the conflict car
 T_NOISE = 8  # observation noise (D.13, D.14): one hash gives the (position, velocity) pair
+# particle filter of the belief agents (tram/belief); keyed like the simulator by (filter seed,
+# episode index), ``a`` = decision step within the episode (updates since the episode's first
+# observation), ``b`` = particle / car coordinate (see tram.belief.particle_filter.draw_noise)
+T_PF_FLIP = 16  # intention switch uniforms: the two 32-bit halves serve two cars
+T_PF_ACCEL = 17  # acceleration noise: one Box-Muller pair serves two cars
+T_PF_RESAMPLE = 18  # systematic-resampling offset (b = 0)
+T_PF_INIT_PV = 19  # Algorithm 3: (position, velocity) normal pair of a new car's particle
+T_PF_INIT_VDES = 20  # Algorithm 3: desired-speed uniform
+T_PF_INIT_AB = 21  # Algorithm 3: alpha_b uniform
+T_PF_INIT_ORDER = 22  # Algorithm 3: uniform whose rank picks the take-way half
 
 _U64 = np.uint64
 _S30, _S27, _S31, _S32, _S11 = _U64(30), _U64(27), _U64(31), _U64(32), _U64(11)
@@ -38,6 +48,31 @@ _LOW32 = _U64(0xFFFFFFFF)
 _TWO_M53 = 2.0**-53
 _TWO_M32 = 2.0**-32
 _TWO_PI = 2.0 * math.pi
+
+# Wichura's AS241 (PPND16) rational approximation of the normal quantile, coefficients highest
+# power first (as CPython's statistics.NormalDist.inv_cdf). Used by the `*_icdf` functions: a
+# 32-bit uniform u = (k + 1/2) 2^-32 has min(u, 1 - u) >= 2^-33, so AS241's third branch
+# (min(u, 1 - u) < exp(-25)) is never needed. The central branch (85 % of draws) is arithmetic
+# only, so numpy, numba and Python give the same bits there.
+AS241_A = (2.5090809287301226727e+3, 3.3430575583588128105e+4, 6.7265770927008700853e+4,
+           4.5921953931549871457e+4, 1.3731693765509461125e+4, 1.9715909503065514427e+3,
+           1.3314166789178437745e+2, 3.3871328727963666080e+0)
+AS241_B = (5.2264952788528545610e+3, 2.8729085735721942674e+4, 3.9307895800092710610e+4,
+           2.1213794301586595867e+4, 5.3941960214247511077e+3, 6.8718700749205790830e+2,
+           4.2313330701600911252e+1, 1.0)
+AS241_C = (7.74545014278341407640e-4, 2.27238449892691845833e-2, 2.41780725177450611770e-1,
+           1.27045825245236838258e+0, 3.64784832476320460504e+0, 5.76949722146069140550e+0,
+           4.63033784615654529590e+0, 1.42343711074968357734e+0)
+AS241_D = (1.05075007164441684324e-9, 5.47593808499534494600e-4, 1.51986665636164571966e-2,
+           1.48103976427480074590e-1, 6.89767334985100004550e-1, 1.67638483018380384940e+0,
+           2.05319162663775882187e+0, 1.0)
+
+
+def _horner(coef, x):
+    y = coef[0]
+    for c in coef[1:]:
+        y = y * x + c
+    return y
 
 
 # --- scalar (pure Python ints) -------------------------------------------------------------
@@ -64,6 +99,31 @@ def bits_scalar(key: int, tag: int, a: int, b: int) -> int:
 def uniform_scalar(key: int, tag: int, a: int, b: int) -> float:
     """U[0, 1) with 53 random bits."""
     return (bits_scalar(key, tag, a, b) >> 11) * _TWO_M53
+
+
+def uniform32_pair_scalar(key: int, tag: int, a: int, b: int) -> tuple[float, float]:
+    """Two U[0, 1) with 32 random bits each, from the high and low halves of one hash."""
+    h = bits_scalar(key, tag, a, b)
+    return (h >> 32) * _TWO_M32, (h & 0xFFFFFFFF) * _TWO_M32
+
+
+def normal_icdf_scalar(u: float) -> float:
+    """N(0, 1) quantile of u in [2^-33, 1 - 2^-33] (AS241, see AS241_A)."""
+    q = u - 0.5
+    if abs(q) <= 0.425:
+        r = 0.180625 - q * q
+        return q * _horner(AS241_A, r) / _horner(AS241_B, r)
+    r = math.sqrt(-math.log(u if q <= 0.0 else 1.0 - u)) - 1.6
+    x = _horner(AS241_C, r) / _horner(AS241_D, r)
+    return -x if q < 0.0 else x
+
+
+def normal_pair_icdf_scalar(key: int, tag: int, a: int, b: int) -> tuple[float, float]:
+    """Two independent N(0, 1) by inversion (AS241) of the two 32-bit halves of one hash,
+    u = (half + 1/2) 2^-32; no sin / cos, and no log for 85 % of the draws."""
+    h = bits_scalar(key, tag, a, b)
+    return (normal_icdf_scalar(((h >> 32) + 0.5) * _TWO_M32),
+            normal_icdf_scalar(((h & 0xFFFFFFFF) + 0.5) * _TWO_M32))
 
 
 def normal_pair_scalar(key: int, tag: int, a: int, b: int) -> tuple[float, float]:
@@ -108,6 +168,12 @@ def uniform(key: np.ndarray, tag: int, a: np.ndarray | int, b: np.ndarray | int)
     return (bits(key, tag, a, b) >> _S11).astype(np.float64) * _TWO_M53
 
 
+def uniform32_pair(key: np.ndarray, tag: int, a: np.ndarray | int, b: np.ndarray | int):
+    """Two U[0, 1) arrays with 32 random bits each (high and low halves of one hash)."""
+    h = bits(key, tag, a, b)
+    return (h >> _S32).astype(np.float64) * _TWO_M32, (h & _LOW32).astype(np.float64) * _TWO_M32
+
+
 def normal_pair(key: np.ndarray, tag: int, a: np.ndarray | int, b: np.ndarray | int):
     """Two independent N(0, 1) arrays, broadcasting key, a and b (Box-Muller, one hash per pair)."""
     h = bits(key, tag, a, b)
@@ -116,3 +182,27 @@ def normal_pair(key: np.ndarray, tag: int, a: np.ndarray | int, b: np.ndarray | 
     r = np.sqrt(-2.0 * np.log(u1))
     th = _TWO_PI * u2
     return r * np.cos(th), r * np.sin(th)
+
+
+def normal_icdf(u: np.ndarray) -> np.ndarray:
+    """N(0, 1) quantile of u in [2^-33, 1 - 2^-33], elementwise (AS241, see AS241_A)."""
+    u = np.asarray(u, np.float64)
+    q = u - 0.5
+    r = 0.180625 - q * q
+    x = q * _horner(AS241_A, r) / _horner(AS241_B, r)
+    tail = np.abs(q) > 0.425
+    if tail.any():
+        qt, ut = q[tail], u[tail]
+        r = np.sqrt(-np.log(np.where(qt <= 0.0, ut, 1.0 - ut))) - 1.6
+        xt = _horner(AS241_C, r) / _horner(AS241_D, r)
+        x[tail] = np.where(qt < 0.0, -xt, xt)
+    return x
+
+
+def normal_pair_icdf(key: np.ndarray, tag: int, a: np.ndarray | int, b: np.ndarray | int):
+    """Two independent N(0, 1) arrays by inversion of the two 32-bit halves of one hash
+    (`normal_pair_icdf_scalar`), broadcasting key, a and b."""
+    h = bits(key, tag, a, b)
+    u1 = ((h >> _S32).astype(np.float64) + 0.5) * _TWO_M32
+    u2 = ((h & _LOW32).astype(np.float64) + 0.5) * _TWO_M32
+    return normal_icdf(u1), normal_icdf(u2)
