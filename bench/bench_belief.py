@@ -3,7 +3,7 @@
     OMP_NUM_THREADS=1 python bench/bench_belief.py [--repeats 5] [--steps 10]
 
 Belief updates per second (one update = one environment's full N-car step of Algorithm 4 with
-M = 100 particles, noise drawing included) at E = 1, 64, 1024 for the numba kernel and the numpy
+M = 100 particles, counter-based noise drawing included) at E = 1, 64, 1024 for the numba kernel and the numpy
 path, beside the per-particle Python loop of tram/belief/reference.py timed in the same run.
 Observations come from a recorded rollout of the simulator, so every update does real work
 (association, new cars, resampling). Prints medians over repeats.
@@ -23,6 +23,7 @@ import numpy as np  # noqa: E402
 
 from tram.belief import FilterParams, ParticleFilter, associate, draw_noise  # noqa: E402
 from tram.belief.reference import update_reference  # noqa: E402
+from tram.sim import rng as crng  # noqa: E402
 from tram.sim.observation import split_observation  # noqa: E402
 from tram.sim.vector_env import IntersectionVecEnv  # noqa: E402
 
@@ -57,7 +58,7 @@ def rate_filter(backend: str, seq, E: int, repeats: int) -> float:
 
 def rate_reference(seq, E: int, repeats: int, max_updates: int = 6) -> float:
     prm = FilterParams(backend="numpy")
-    rng = np.random.default_rng(0)
+    keys = crng.episode_key(0, np.arange(E))
     rates = []
     for _ in range(repeats):
         pf = ParticleFilter(prm, E, 4, seed=0)
@@ -66,9 +67,9 @@ def rate_reference(seq, E: int, repeats: int, max_updates: int = 6) -> float:
         s = pf.state
         n = 0
         t = time.perf_counter()
-        for ego_t, cars_t, ids_t, mask_t in seq[1 : 1 + max_updates]:
+        for step, (ego_t, cars_t, ids_t, mask_t) in enumerate(seq[1 : 1 + max_updates], start=1):
             _, _, new = associate(s.ids, ids_t, mask_t)
-            noise = draw_noise(rng, E, prm.n_particles, 4, int(new.sum()))
+            noise = draw_noise(keys, np.full(E, step), s.present, new, prm.n_particles)
             s = update_reference(s, cars_t[..., 0], cars_t[..., 1], ids_t, mask_t, ego_t[:, 1] <= prm.zone_exit,
                                  noise, prm)
             n += E

@@ -10,6 +10,7 @@ from tram.agents.belief_agents import QMDPAgent, QMDPIEAgent, load_qpf_dqn
 from tram.agents.registry import agent_kinds
 from tram.agents.dqn import DQNAgent, DQNConfig, build_network
 from tram.agents.dqn.train import scaler_for
+from tram.belief.params import FilterParams
 from tram.belief.particle_filter import BeliefState
 from tram.runner.rollout import evaluate
 from tram.sim.observation import ObservationLayout
@@ -147,3 +148,25 @@ def test_qpf_depth_mean_equals_per_particle_mean():
     q = net(torch.cat([x, w], 1))
     per = torch.stack([flat(torch.cat([x[:, :4], x[:, 4 + 16 * m : 4 + 16 * (m + 1)]], 1)) for m in range(3)], 1)
     torch.testing.assert_close(q, per.mean(1))
+
+
+@pytest.mark.parametrize("kind, backend", [("qmdp_ie", "auto"), ("qmdp_ie", "numpy"), ("qmdp", "auto")])
+def test_belief_agent_episodes_do_not_depend_on_batch_size(kind, backend):
+    """The filter's noise is keyed by (seed, episode, step, car, particle), so an episode gives the
+    same belief, actions and outcome whatever the batch size or slot that ran it."""
+    oracle = random_oracle(3)
+    fp = FilterParams(n_particles=20, resample_threshold=15, backend=backend)
+    runs = {}
+    for batch in (1, 7, 32):
+        agent = (QMDPIEAgent(oracle, OBSERVED, 0.5, fp, seed=4) if kind == "qmdp_ie"
+                 else QMDPAgent(oracle, OBSERVED, fp, seed=4))
+        runs[batch] = evaluate(agent, lambda n: IntersectionVecEnv(None, n, seed=11), 40, batch_size=batch)
+    ref = runs[1]
+    assert len(set(ref.outcome.tolist())) > 1 and len(set(ref.steps.tolist())) > 1  # the agent is not trivial
+    for batch in (7, 32):
+        r = runs[batch]
+        np.testing.assert_array_equal(r.index, ref.index)
+        np.testing.assert_array_equal(r.outcome, ref.outcome, err_msg=f"batch {batch}")
+        np.testing.assert_array_equal(r.steps, ref.steps, err_msg=f"batch {batch}")
+        np.testing.assert_array_equal(r.episode_return, ref.episode_return, err_msg=f"batch {batch}")
+        np.testing.assert_array_equal(r.time, ref.time, err_msg=f"batch {batch}")

@@ -61,3 +61,17 @@ def test_belief_env_shapes_and_autoreset(mode):
             w = obs[:, -fp.n_particles:]
             np.testing.assert_allclose(w.sum(1), 1.0, atol=1e-5)
     assert seen_done
+
+
+def test_belief_env_episode_does_not_depend_on_num_envs():
+    """Episode 0 runs in slot 0 of both envs with the same actions: same belief observations."""
+    fp = {"n_particles": 20, "resample_threshold": 15}
+    envs = [BeliefVecEnv(None, n, seed=3, mode="qid", filter_params=fp) for n in (1, 5)]
+    obs = [env.reset()[0] for env in envs]
+    for _ in range(30):
+        np.testing.assert_array_equal(obs[0][0], obs[1][0])
+        steps = [env.step(np.zeros(env.num_envs, np.int64)) for env in envs]
+        if steps[0][2][0] or steps[0][3][0]:
+            np.testing.assert_array_equal(steps[0][4]["final_obs"][0], steps[1][4]["final_obs"][0])
+            break
+        obs = [s[0] for s in steps]

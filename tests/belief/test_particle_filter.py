@@ -9,6 +9,7 @@ import pytest
 from tram.belief import FilterParams, ParticleFilter, associate, draw_noise, intention_marginal, update_numpy
 from tram.belief.particle_filter import BeliefState, predict, systematic_indices
 from tram.belief.reference import update_reference
+from tram.sim import rng as crng
 from tram.sim.observation import split_observation
 from tram.sim.vector_env import IntersectionVecEnv
 
@@ -19,6 +20,7 @@ except ImportError:  # pragma: no cover
 
 BACKENDS = ["numpy"] + (["numba"] if update_numba is not None else [])
 EGO_FAR = np.array([[60.0, 50.0, 5.0, 0.0]])  # ego far from the zone (never cleared)
+KEYS = crng.episode_key(0, np.arange(8))
 
 
 def true_track(yld: bool, steps: int, p0=30.0, v0=5.0, vdes=5.0, ab=2.0, prm=FilterParams()):
@@ -87,7 +89,7 @@ def test_resampling_only_below_threshold():
     s.v[:] = 5.0
     s.k_ab[:] = 0.3
     s.inv_vdes[:] = 0.2
-    noise = draw_noise(np.random.default_rng(0), 2, prm.n_particles, 1, 0)
+    noise = draw_noise(KEYS[:2], np.zeros(2, np.int64), s.present, np.zeros((2, 1), bool), prm.n_particles)
     noise.accel[:] = 0.0
     noise.flip_u[:] = 1.0
     # env 0 sees the middle of the cloud with a huge sigma (flat weights), env 1 a sharp point
@@ -172,10 +174,10 @@ def test_vectorised_matches_per_particle_reference(fast):
     impl = update_numpy if fast == "numpy" else update_numba
     E, N = 3, 4
     s = BeliefState.empty(E, prm.n_particles, N)
-    rng = np.random.default_rng(11)
-    for ego, cars, ids, mask in _env_steps(E, 10, seed=4):
+    keys = crng.episode_key(11, np.arange(E))
+    for t, (ego, cars, ids, mask) in enumerate(_env_steps(E, 10, seed=4)):
         _, _, new = associate(s.ids, ids, mask)
-        noise = draw_noise(rng, E, prm.n_particles, N, int(new.sum()))
+        noise = draw_noise(keys, np.full(E, t), s.present, new, prm.n_particles)
         args = (s, cars[..., 0], cars[..., 1], ids, mask, ego[:, 1] <= prm.zone_exit, noise, prm)
         a, b = impl(*args), update_reference(*args)
         for k, x in a.as_dict().items():
@@ -194,10 +196,10 @@ def test_numba_matches_numpy_at_scale():
     prm = FilterParams()
     E, N = 64, 4
     s = BeliefState.empty(E, prm.n_particles, N)
-    rng = np.random.default_rng(3)
-    for ego, cars, ids, mask in _env_steps(E, 8, seed=9):
+    keys = crng.episode_key(3, np.arange(E))
+    for t, (ego, cars, ids, mask) in enumerate(_env_steps(E, 8, seed=9)):
         _, _, new = associate(s.ids, ids, mask)
-        noise = draw_noise(rng, E, prm.n_particles, N, int(new.sum()))
+        noise = draw_noise(keys, np.full(E, t), s.present, new, prm.n_particles)
         args = (s, cars[..., 0], cars[..., 1], ids, mask, ego[:, 1] <= prm.zone_exit, noise, prm)
         a, b = update_numpy(*args), update_numba(*args)
         np.testing.assert_allclose(a.p, b.p, atol=1e-8)
@@ -216,3 +218,127 @@ def test_filter_params_validation_and_env_copy():
         FilterParams(n_particles=10)  # threshold 75 > M
     fp = FilterParams.from_env(IntersectionParams(sigma_p=3.0, dt_physics=0.5), xi=0.1)
     assert fp.sigma_p == 3.0 and fp.n_substeps == 4 and fp.xi == 0.1 and fp.n_particles == 100
+
+
+# --- counter-based noise: a function of (seed, episode, step, particle, car) only -------------
+
+
+def _noise_case(E, seed=3):
+    g = np.random.default_rng(seed)
+    keys = crng.episode_key(seed, g.integers(0, 1000, E))
+    steps = g.integers(0, 60, E)
+    present = g.random((E, 4)) < 0.7
+    new = g.random((E, 4)) < 0.2
+    return keys, steps, present, new
+
+
+def test_noise_is_the_counter_rng_at_documented_coordinates():
+    keys, steps, present, new = _noise_case(5)
+    M, H = 12, 2
+    nz = draw_noise(keys, steps, present, new, M)
+    for e, m, n in [(0, 0, 0), (1, 5, 1), (2, 11, 2), (3, 7, 3), (4, 3, 2)]:
+        k, a, b = int(keys[e]), int(steps[e]), m * H + n // 2
+        u = crng.uniform32_pair_scalar(k, crng.T_PF_FLIP, a, b)[n % 2]
+        z = crng.normal_pair_icdf_scalar(k, crng.T_PF_ACCEL, a, b)[n % 2]
+        assert nz.flip_u[e, m, n] == (np.float32(u) if present[e, n] else 0.0)
+        assert nz.accel[e, m, n] == (np.float32(z) if present[e, n] else 0.0)
+        assert nz.resample_u[e] == crng.uniform_scalar(k, crng.T_PF_RESAMPLE, a, 0)
+    rows = [(int(e), int(n)) for e, n in zip(*np.nonzero(new))]
+    assert nz.init.shape == (len(rows), M, 5)
+    for r, (e, n) in enumerate(rows):
+        k, a = int(keys[e]), int(steps[e])
+        for m in (0, M - 1):
+            b = m * 4 + n
+            np.testing.assert_allclose(nz.init[r, m, :2], crng.normal_pair_icdf_scalar(k, crng.T_PF_INIT_PV, a, b),
+                                       rtol=1e-15, atol=1e-15)
+            assert nz.init[r, m, 2] == crng.uniform_scalar(k, crng.T_PF_INIT_VDES, a, b)
+            assert nz.init[r, m, 3] == crng.uniform_scalar(k, crng.T_PF_INIT_AB, a, b)
+            assert nz.init[r, m, 4] == crng.uniform_scalar(k, crng.T_PF_INIT_ORDER, a, b)
+
+
+def test_noise_statistics():
+    keys, steps, _, _ = _noise_case(400)
+    nz = draw_noise(keys, steps, np.ones((400, 4), bool), np.ones((400, 4), bool), 100)
+    z = nz.accel.astype(np.float64).ravel()
+    assert abs(z.mean()) < 0.01 and abs(z.std() - 1.0) < 0.01 and abs((np.abs(z) > 1.96).mean() - 0.05) < 0.003
+    u = nz.flip_u.ravel()
+    assert abs(u.mean() - 0.5) < 0.005 and abs((u < 0.05).mean() - 0.05) < 0.002
+    assert abs(nz.init[..., :2].std() - 1.0) < 0.01 and abs(nz.init[..., 2:].mean() - 0.5) < 0.005
+    assert abs(np.corrcoef(nz.accel[:, :, 0].ravel(), nz.accel[:, :, 1].ravel())[0, 1]) < 0.01
+    assert abs(np.corrcoef(nz.init[..., 0].ravel(), nz.init[..., 1].ravel())[0, 1]) < 0.01
+
+
+def test_normal_icdf_is_as241():
+    import statistics
+
+    u = np.concatenate([np.random.default_rng(0).random(3000) * (1 - 2**-32) + 2**-33, [2**-33, 1 - 2**-33]])
+    nd = statistics.NormalDist()
+    np.testing.assert_allclose(crng.normal_icdf(u), [nd.inv_cdf(x) for x in u], rtol=1e-13, atol=1e-13)
+    assert [crng.normal_icdf_scalar(x) for x in u[:300]] == crng.normal_icdf(u[:300]).tolist()
+
+
+@pytest.mark.skipif(update_numba is None, reason="numba not installed")
+def test_numba_noise_matches_numpy():
+    from tram.belief.kernel_numba import draw_noise_numba
+
+    for E in (1, 37):
+        keys, steps, present, new = _noise_case(E, seed=E)
+        a, b = draw_noise(keys, steps, present, new, 50), draw_noise_numba(keys, steps, present, new, 50)
+        np.testing.assert_array_equal(a.flip_u, b.flip_u)
+        np.testing.assert_array_equal(a.resample_u, b.resample_u)
+        np.testing.assert_allclose(a.accel, b.accel, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(a.init, b.init, rtol=1e-14, atol=1e-14)
+        np.testing.assert_array_equal(a.init[..., 2:], b.init[..., 2:])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_filter_does_not_depend_on_batch_composition(backend):
+    """Slots running the same episodes give bit-identical beliefs in a batch of 6, alone, or in
+    another order, and `take` continues the slots' streams."""
+    prm = FilterParams(backend=backend, n_particles=40, resample_threshold=30)
+    E = 6
+    seq = _env_steps(E, 9, seed=2)
+    episodes = np.arange(100, 100 + E)
+
+    def run(rows):
+        pf = ParticleFilter(prm, len(rows), 4, seed=5)
+        pf.reset(episode=episodes[rows])
+        for ego, cars, ids, mask in seq:
+            pf.update(cars[rows], ids[rows], mask[rows], ego[rows], episode=episodes[rows])
+        return pf
+
+    full = run(np.arange(E))
+    assert full.steps.tolist() == [len(seq)] * E and full.state.resampled.any()
+    for rows in (np.array([4]), np.array([5, 2, 0])):
+        part = run(rows).state
+        for k, x in part.as_dict().items():
+            np.testing.assert_array_equal(x, full.state.as_dict()[k][rows], err_msg=f"{k} rows {rows}")
+    # the episode index, not the slot, picks the stream; a new episode restarts at step 0
+    other = ParticleFilter(prm, 1, 4, seed=5)
+    other.reset(episode=np.array([7]))
+    ego, cars, ids, mask = seq[0]
+    assert not np.array_equal(other.update(cars[:1], ids[:1], mask[:1], ego[:1]).p, run(np.array([0])).state.p)
+    # take() continues the streams of its slots
+    sub = full.take(np.array([1, 3]))
+    ego, cars, ids, mask = seq[-1]
+    a = sub.update(cars[[1, 3]], ids[[1, 3]], mask[[1, 3]], ego[[1, 3]])
+    b = full.update(cars, ids, mask, ego)
+    np.testing.assert_array_equal(a.p, b.p[[1, 3]])
+    np.testing.assert_array_equal(a.logw, b.logw[[1, 3]])
+
+
+def test_filter_episode_bookkeeping():
+    pf = ParticleFilter(FilterParams(backend="numpy", n_particles=20, resample_threshold=15), 3, 2, seed=1)
+    assert pf.episode.tolist() == [0, 1, 2]
+    cars = np.array([[[30.0, 5.0], [-1.0, -1.0]]] * 3)
+    ids, mask, ego = np.array([[1, -1]] * 3), np.array([[True, False]] * 3), np.repeat(EGO_FAR, 3, axis=0)
+    pf.update(cars, ids, mask, ego)
+    pf.update(cars, ids, mask, ego, episode=np.array([0, 9, 2]))  # slot 1 moved to episode 9
+    assert pf.steps.tolist() == [2, 1, 2] and pf.episode.tolist() == [0, 9, 2]
+    assert (pf.keys == crng.episode_key(1, np.array([0, 9, 2]))).all()
+    pf.reset(np.array([True, False, True]))  # no indices: fresh ones in slot order
+    assert pf.episode.tolist() == [10, 9, 11] and pf.steps.tolist() == [0, 1, 0]
+    pf.reset(np.array([False, True, False]), episode=np.array([-5, 4, -5]))
+    assert pf.episode.tolist() == [10, 4, 11] and pf.steps.tolist() == [0, 0, 0] and not pf.state.present[1].any()
+    pf.seed = 2
+    assert (pf.keys == crng.episode_key(2, np.array([10, 4, 11]))).all()

@@ -84,3 +84,25 @@ def test_default_params_are_resolved_into_the_key(tmp_path):
     (job,) = plan(f, "e")
     assert job.config["env"]["params"]["n_cars"] == 2
     assert job.config["env"]["params"]["T_stop"] == 10.0  # thesis default filled in
+
+
+def test_profile_agent_train_overrides_one_agent(tmp_path, fake_trainable):
+    doc = {**DOC, "agents": {**DOC["agents"], "u": {"kind": "fake_trained"}},
+           "profiles": {"smoke": {**DOC["profiles"]["smoke"],
+                                  "agent_train": {"t": {"seed_note": 1}}}}}
+    doc["experiments"] = {"e": {**DOC["experiments"]["e"], "agents": ["t", "u"]}}
+    # fake_trained resolves like a scripted agent, which rejects any train table: the
+    # override must reach agent t only.
+    f = parse_experiments(doc, tmp_path / "x.toml")
+    with pytest.raises(Exception, match="agent 't'"):
+        plan(f, "e")
+
+
+def test_profile_agent_train_unknown_agent(tmp_path):
+    from tram.errors import ConfigError
+
+    doc = {**DOC, "agents": {"y": {"kind": "always_yield"}},
+           "profiles": {"smoke": {"agent_train": {"ghost": {"x": 1}}}},
+           "experiments": {}}
+    with pytest.raises(ConfigError, match="agent_train.ghost.*unknown agent"):
+        parse_experiments(doc, tmp_path / "x.toml")

@@ -30,7 +30,7 @@ from tram.belief.metrics import IntentionScorer
 from tram.belief.networks import ParticleScaler, build_particle_network
 from tram.belief.observations import estimate_observation, particle_observations, qpf_observation
 from tram.belief.params import FilterParams
-from tram.belief.particle_filter import BeliefState, ParticleFilter
+from tram.belief.particle_filter import BeliefState, ParticleFilter, episode_of
 from tram.sim.observation import ObservationLayout, split_observation
 
 TAKE_WAY, YIELD = 0, 1
@@ -64,16 +64,20 @@ class BeliefAgent:
 
     def reset(self, new_episode: np.ndarray, obs: np.ndarray, info: dict[str, Any]) -> None:
         """Forget the cars of the slots that start a new episode (their first observation is
-        the next `act`'s, where Algorithm 3 initialises them)."""
+        the next `act`'s, where Algorithm 3 initialises them).
+
+        The filter's random numbers are keyed by (agent seed, episode index from
+        info["next_episode_index"] / info["episode_index"], decision step, particle, car), so an
+        episode's belief and actions do not depend on the batch size or slot that ran it."""
         new_episode = np.asarray(new_episode, bool)
-        self._ensure(new_episode.size).reset(new_episode)
+        self._ensure(new_episode.size).reset(new_episode, episode=episode_of(info))
 
     def update_belief(self, obs: np.ndarray, info: dict[str, Any]):
         """Algorithm 4 with this step's observation; returns (ego, cars)."""
         obs = np.asarray(obs)
         pf = self._ensure(obs.shape[0])
         ego, cars = split_observation(obs, self.layout)
-        pf.update(cars[..., :2], info["car_id"], info["car_mask"], ego)
+        pf.update(cars[..., :2], info["car_id"], info["car_mask"], ego, episode=episode_of(info))
         if self.scorer is not None and "intention" in info:
             self.scorer.add(pf.marginal(), info["intention"], pf.state.age, pf.state.present)
         return ego, cars
@@ -178,7 +182,7 @@ def _filter_params(params: dict, env_params: Any = None) -> FilterParams:
 
 def _resolver(trainable: bool):
     defaults = {k: FilterParams().to_dict()[k] for k in FILTER_KEYS}
-    defaults["seed"] = 0  # seed of the filter's random generator during evaluation
+    defaults["seed"] = 0  # seed of the filter's counter-based noise (with the episode index) in evaluation
 
     def resolve(params: dict, train: dict) -> tuple[dict, dict]:
         params, train = dict(params or {}), dict(train or {})

@@ -8,12 +8,13 @@ from .particle_filter import (
     StepNoise,
     associate,
     draw_noise,
+    episode_of,
     intention_marginal,
     particle_states,
     update_numpy,
 )
 
 __all__ = [
-    "BeliefState", "FilterParams", "ParticleFilter", "StepNoise", "associate", "draw_noise",
+    "BeliefState", "FilterParams", "ParticleFilter", "StepNoise", "associate", "draw_noise", "episode_of",
     "intention_marginal", "particle_states", "update_numpy",
 ]

@@ -31,7 +31,7 @@ from tram.sim.vector_env import OBS_BOUND, IntersectionVecEnv
 from .networks import ParticleScaler, build_particle_network
 from .observations import ParticleLayout, estimate_observation, qid_layout, qpf_observation
 from .params import FilterParams
-from .particle_filter import ParticleFilter
+from .particle_filter import ParticleFilter, episode_of
 
 MODES = ("qid", "qpf")
 _FRESH_ID = 1 << 62  # ids for cars the final-belief association could not match
@@ -77,7 +77,10 @@ class BeliefVecEnv(gym.vector.VectorEnv):
         self.num_envs = self.env.num_envs
         self.obs_layout = self.env.layout
         N = self.obs_layout.n_cars
-        self.filter = ParticleFilter(filter_params, self.num_envs, N, seed=np.random.SeedSequence([seed, 0xBE11EF]))
+        # the filter's noise is keyed like the simulator's episodes: (env seed, episode index)
+        # with the filter's own tags (tram/sim/rng.py), so an episode's belief is a function of
+        # (seed, episode index) whatever the number of environments
+        self.filter = ParticleFilter(filter_params, self.num_envs, N, seed=seed)
         if mode == "qid":
             self.layout = qid_layout(N)
         else:
@@ -117,8 +120,8 @@ class BeliefVecEnv(gym.vector.VectorEnv):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         if seed is not None:
-            self.filter.rng = np.random.default_rng(np.random.SeedSequence([seed, 0xBE11EF]))
-        self.filter.reset()
+            self.filter.seed = int(seed)
+        self.filter.reset(episode=episode_of(info))
         self.filter.update_from(obs, info, self.obs_layout)
         b = self._belief_obs(obs, self.filter)
         info = dict(info, final_obs=b.copy(), intention_p_yield=self.filter.marginal())
@@ -131,7 +134,7 @@ class BeliefVecEnv(gym.vector.VectorEnv):
         final_b = None
         if idx.size:
             final_b = self._final_belief(idx, info)
-        self.filter.reset(done)
+        self.filter.reset(done, episode=episode_of(info))
         self.filter.update_from(obs, info, self.obs_layout)
         b = self._belief_obs(obs, self.filter)
         final = b.copy()

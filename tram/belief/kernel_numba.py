@@ -14,10 +14,129 @@ import math
 import numba
 import numpy as np
 
+from tram.sim import rng
+
 from .params import FilterParams
-from .particle_filter import BeliefState, StepNoise
+from .particle_filter import BeliefState, StepNoise, noise_pairs
 
 _JIT = dict(cache=True, error_model="numpy", fastmath=True)
+# the noise kernel is compiled without fastmath: its bits must follow tram/sim/rng.py exactly
+_JIT_RNG = dict(cache=True, error_model="numpy")
+
+_U30, _U27, _U31, _U32, _U11, _U56 = (np.uint64(x) for x in (30, 27, 31, 32, 11, 56))
+_UM1, _UM2, _UGOLD, _ULOW = np.uint64(rng.M1), np.uint64(rng.M2), np.uint64(rng.GOLDEN), np.uint64(0xFFFFFFFF)
+_TWO_M53, _TWO_M32 = 2.0**-53, 2.0**-32
+
+
+@numba.njit(**_JIT_RNG)
+def _bits(key, tag, a, b):
+    """rng.bits for one coordinate (uint64 wrap-around arithmetic)."""
+    w = (np.uint64(tag) << _U56) | (np.uint64(a) << _U32) | np.uint64(b)
+    z = key + w * _UGOLD
+    z = (z ^ (z >> _U30)) * _UM1
+    z = (z ^ (z >> _U27)) * _UM2
+    return z ^ (z >> _U31)
+
+
+@numba.njit(**_JIT_RNG)
+def _uniform(key, tag, a, b):
+    return np.float64(_bits(key, tag, a, b) >> _U11) * _TWO_M53
+
+
+_A, _B, _C, _D = rng.AS241_A, rng.AS241_B, rng.AS241_C, rng.AS241_D
+
+
+@numba.njit(**_JIT_RNG)
+def _icdf(u):
+    """rng.normal_icdf_scalar: AS241 in the same operation order (Horner, highest power first)."""
+    q = u - 0.5
+    if abs(q) <= 0.425:
+        r = 0.180625 - q * q
+        num = (((((((_A[0] * r + _A[1]) * r + _A[2]) * r + _A[3]) * r + _A[4]) * r + _A[5]) * r + _A[6]) * r + _A[7])
+        den = (((((((_B[0] * r + _B[1]) * r + _B[2]) * r + _B[3]) * r + _B[4]) * r + _B[5]) * r + _B[6]) * r + _B[7])
+        return q * num / den
+    r = math.sqrt(-math.log(u if q <= 0.0 else 1.0 - u)) - 1.6
+    num = (((((((_C[0] * r + _C[1]) * r + _C[2]) * r + _C[3]) * r + _C[4]) * r + _C[5]) * r + _C[6]) * r + _C[7])
+    den = (((((((_D[0] * r + _D[1]) * r + _D[2]) * r + _D[3]) * r + _D[4]) * r + _D[5]) * r + _D[6]) * r + _D[7])
+    x = num / den
+    return -x if q < 0.0 else x
+
+
+@numba.njit(**_JIT_RNG)
+def _icdf_many(u, z):
+    """z = _icdf(u) elementwise, bit for bit: the central branch for every element first (a
+    select-free loop LLVM vectorises), then the tail branch for the ~15 % with |u - 1/2| > 0.425."""
+    n = u.size
+    for i in range(n):
+        q = u[i] - 0.5
+        r = 0.180625 - q * q
+        num = (((((((_A[0] * r + _A[1]) * r + _A[2]) * r + _A[3]) * r + _A[4]) * r + _A[5]) * r + _A[6]) * r + _A[7])
+        den = (((((((_B[0] * r + _B[1]) * r + _B[2]) * r + _B[3]) * r + _B[4]) * r + _B[5]) * r + _B[6]) * r + _B[7])
+        z[i] = q * num / den
+    for i in range(n):
+        if abs(u[i] - 0.5) > 0.425:
+            z[i] = _icdf(u[i])
+
+
+@numba.njit(**_JIT_RNG)
+def _draw_kernel(keys, steps, present, new, flip_u, accel, resample_u, init, t_flip, t_accel, t_res, t_pv, t_vd,
+                 t_ab, t_ord):
+    E, M, N = flip_u.shape
+    H = (N + 1) // 2
+    L = M * H
+    uf = np.empty(2 * L)  # flip uniforms, then the accel uniforms and normals, index 2 (m H + j) + half
+    ua = np.empty(2 * L)
+    za = np.empty(2 * L)
+    k_new = 0
+    for e in range(E):
+        key = keys[e]
+        a = steps[e]
+        for i in range(L):
+            h = _bits(key, t_flip, a, i)
+            g = _bits(key, t_accel, a, i)
+            uf[2 * i] = np.float64(h >> _U32) * _TWO_M32
+            uf[2 * i + 1] = np.float64(h & _ULOW) * _TWO_M32
+            ua[2 * i] = (np.float64(g >> _U32) + 0.5) * _TWO_M32
+            ua[2 * i + 1] = (np.float64(g & _ULOW) + 0.5) * _TWO_M32
+        _icdf_many(ua, za)
+        for m in range(M):
+            for n in range(N):
+                if present[e, n]:
+                    flip_u[e, m, n] = np.float32(uf[2 * H * m + n])
+                    accel[e, m, n] = np.float32(za[2 * H * m + n])
+                else:
+                    flip_u[e, m, n] = 0.0
+                    accel[e, m, n] = 0.0
+        resample_u[e] = _uniform(key, t_res, a, 0)
+        for n in range(N):
+            if not new[e, n]:
+                continue
+            for m in range(M):
+                b = m * N + n
+                g = _bits(key, t_pv, a, b)
+                init[k_new, m, 0] = _icdf((np.float64(g >> _U32) + 0.5) * _TWO_M32)
+                init[k_new, m, 1] = _icdf((np.float64(g & _ULOW) + 0.5) * _TWO_M32)
+                init[k_new, m, 2] = _uniform(key, t_vd, a, b)
+                init[k_new, m, 3] = _uniform(key, t_ab, a, b)
+                init[k_new, m, 4] = _uniform(key, t_ord, a, b)
+            k_new += 1
+
+
+def draw_noise_numba(keys: np.ndarray, steps: np.ndarray, present: np.ndarray, new: np.ndarray,
+                     n_particles: int) -> StepNoise:
+    """`particle_filter.draw_noise` compiled: the same numbers (bit for bit, except that the
+    log of the normals' tail branch may round differently from numpy's)."""
+    present = np.ascontiguousarray(present, bool)
+    new = np.ascontiguousarray(new, bool)
+    E, N = present.shape
+    M = int(n_particles)
+    assert noise_pairs(N) == (N + 1) // 2
+    noise = StepNoise(flip_u=np.empty((E, M, N), np.float32), accel=np.empty((E, M, N), np.float32),
+                      resample_u=np.empty(E), init=np.empty((int(new.sum()), M, 5)))
+    _draw_kernel(np.ascontiguousarray(keys, np.uint64), np.ascontiguousarray(steps, np.int64), present, new,
+                 noise.flip_u, noise.accel, noise.resample_u, noise.init, rng.T_PF_FLIP, rng.T_PF_ACCEL,
+                 rng.T_PF_RESAMPLE, rng.T_PF_INIT_PV, rng.T_PF_INIT_VDES, rng.T_PF_INIT_AB, rng.T_PF_INIT_ORDER)
+    return noise
 
 
 @numba.njit(**_JIT)

@@ -25,7 +25,9 @@ One update (Algorithm 4) for every environment, given the new observation o':
 
 All randomness of a step is drawn up front into a `StepNoise` (see `draw_noise`), so the numpy
 path below, the numba kernel (kernel_numba.py) and the per-particle loop of reference.py give
-the same result for the same noise.
+the same result for the same noise. The noise comes from the simulator's counter-based RNG
+(tram/sim/rng.py) keyed by (filter seed, episode index, decision step, particle, car), so an
+episode's belief does not depend on the batch size or the slot that ran it.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from tram.sim import rng
 from tram.sim.dynamics import leaders
 from tram.sim.idm import idm_free_pre, idm_interaction_pre
 
@@ -132,17 +135,54 @@ def associate(ids: np.ndarray, car_id: np.ndarray, car_mask: np.ndarray):
     return src, known, car_mask & ~known
 
 
-def draw_noise(rng: np.random.Generator, num_envs: int, n_particles: int, n_cars: int, n_new: int) -> StepNoise:
-    """Draw the random numbers of one update (float32 where precision does not matter)."""
-    E, M, N = num_envs, n_particles, n_cars
-    init = np.empty((n_new, M, 5))
-    if n_new:
-        init[:, :, :2] = rng.standard_normal((n_new, M, 2))
-        init[:, :, 2:] = rng.random((n_new, M, 3))
+def noise_pairs(n_cars: int) -> int:
+    """Hash coordinates per particle for the per-car noise: one hash serves cars 2j and 2j + 1."""
+    return (n_cars + 1) // 2
+
+
+def draw_noise(keys: np.ndarray, steps: np.ndarray, present: np.ndarray, new: np.ndarray,
+               n_particles: int) -> StepNoise:
+    """The random numbers of one update from the counter RNG (tram/sim/rng.py), numpy.
+
+    keys (E,) uint64: each slot's stream key (`rng.episode_key(filter seed, episode index)`);
+    steps (E,) int64: the update's decision step within the episode (0 = first observation);
+    present (E, N) bool: the tracks before the update; new (E, N) bool: the new cars (`associate`).
+    Every variate is a function of (key, tag, step, coordinate) only, so an episode draws the
+    same numbers whatever the batch size or slot that runs it:
+
+        flip_u[m, n]      T_PF_FLIP,   b = m H + n // 2, high / low 32 bits for even / odd n
+        accel[m, n]       T_PF_ACCEL,  b = m H + n // 2, normal of the high / low half for even / odd n
+        resample_u        T_PF_RESAMPLE, b = 0
+        init (car n)      T_PF_INIT_PV (z_p, z_v pair), _VDES, _AB, _ORDER, b = m N + n
+
+    with H = ceil(N / 2); normals by inversion (`rng.normal_pair_icdf`, AS241). flip_u and
+    accel are 0 where no car is tracked (never read there). The numba twin (kernel_numba.draw_noise_numba) gives the same uniforms bit for bit and the
+    same normals to rounding.
+    """
+    keys = np.asarray(keys, np.uint64)
+    steps = np.asarray(steps, np.int64)
+    present = np.asarray(present, bool)
+    E, N = present.shape
+    M, H = int(n_particles), noise_pairs(N)
+    k, a, b = keys[:, None], steps[:, None], np.arange(M * H, dtype=np.uint64)[None, :]
+    u_hi, u_lo = rng.uniform32_pair(k, rng.T_PF_FLIP, a, b)
+    z_c, z_s = rng.normal_pair_icdf(k, rng.T_PF_ACCEL, a, b)
+    pres = present[:, None, :]
+    flip_u = np.stack([u_hi, u_lo], axis=2).reshape(E, M, 2 * H)[:, :, :N]
+    accel = np.stack([z_c, z_s], axis=2).reshape(E, M, 2 * H)[:, :, :N]
+    e, n = np.nonzero(np.asarray(new, bool))
+    init = np.empty((e.size, M, 5))
+    if e.size:
+        k, a = keys[e][:, None], steps[e][:, None]
+        b = (np.arange(M, dtype=np.uint64)[None, :] * np.uint64(N) + n.astype(np.uint64)[:, None])
+        init[:, :, 0], init[:, :, 1] = rng.normal_pair_icdf(k, rng.T_PF_INIT_PV, a, b)
+        init[:, :, 2] = rng.uniform(k, rng.T_PF_INIT_VDES, a, b)
+        init[:, :, 3] = rng.uniform(k, rng.T_PF_INIT_AB, a, b)
+        init[:, :, 4] = rng.uniform(k, rng.T_PF_INIT_ORDER, a, b)
     return StepNoise(
-        flip_u=rng.random((E, M, N), dtype=np.float32),
-        accel=rng.standard_normal((E, M, N), dtype=np.float32),
-        resample_u=rng.random(E),
+        flip_u=np.where(pres, flip_u, 0.0).astype(np.float32),
+        accel=np.where(pres, accel, 0.0).astype(np.float32),
+        resample_u=rng.uniform(keys, rng.T_PF_RESAMPLE, steps, 0).reshape(E),
         init=init,
     )
 
@@ -222,14 +262,16 @@ def normalise(logw: np.ndarray):
 
 def systematic_indices(w: np.ndarray, u0: np.ndarray) -> np.ndarray:
     """Systematic resampling (Gordon 1993; Kitagawa 1996) of every row of w (E, M): particle
-    k takes the index i with cum[i-1] <= (u0 + k) / M < cum[i]. One searchsorted for all rows."""
+    k takes the index i with cum[i-1] <= (u0 + k) / M < cum[i]. One searchsorted per row, so
+    a row's indices do not depend on the other rows (batch size, slot)."""
     E, M = w.shape
     cum = np.cumsum(w, axis=1)
     cum[:, -1] = 1.0
-    off = np.arange(E)[:, None] * 2.0  # rows live in disjoint intervals [2e, 2e + 1]
     u = (u0[:, None] + np.arange(M)[None, :]) / M
-    idx = np.searchsorted((cum + off).ravel(), (u + off).ravel(), side="right").reshape(E, M)
-    return np.minimum(idx - np.arange(E)[:, None] * M, M - 1)
+    idx = np.empty((E, M), np.int64)
+    for e in range(E):
+        idx[e] = np.searchsorted(cum[e], u[e], side="right")
+    return np.minimum(idx, M - 1)
 
 
 def init_new_cars(s: BeliefState, new: np.ndarray, p_hat, v_hat, car_id, init: np.ndarray, prm: FilterParams) -> None:
@@ -304,7 +346,10 @@ def update_numpy(s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared, no
 def intention_marginal(s: BeliefState) -> np.ndarray:
     """Eq. D.19: P(yield) of every tracked car, sum_m w_m [zeta_m = yield], (E, N); NaN where absent."""
     w = np.exp(s.logw)
-    p_yield = np.einsum("em,emn->en", w, s.yld.astype(np.float64))
+    # sum over m along a contiguous last axis: the same summation order for every row, so a
+    # slot's marginal does not depend on the batch it is in (einsum's loop order can)
+    x = np.ascontiguousarray(np.where(s.yld, w[:, :, None], 0.0).transpose(0, 2, 1))
+    p_yield = x.sum(axis=2)
     return np.where(s.present, np.clip(p_yield, 0.0, 1.0), np.nan)
 
 
@@ -339,60 +384,115 @@ def _resolve_backend(backend: str, delta: float = 4.0) -> str:
     return "numba"
 
 
-class ParticleFilter:
-    """The particle filters of E environments with their own random generator.
+def episode_of(info: dict[str, Any] | None) -> np.ndarray | None:
+    """The episode index of every slot's *current* observation from a tram vector env's info
+    (info["next_episode_index"], aligned with the returned observation; else
+    info["episode_index"]), None when the info has neither."""
+    if not info:
+        return None
+    for key in ("next_episode_index", "episode_index"):
+        if key in info:
+            return np.asarray(info[key], np.int64)
+    return None
 
-    `update(obs_cars, car_id, car_mask, ego)` takes the observed car block (E, N, 2) =
-    [p_hat, v_hat], the ids and presence mask from the environment's info, and the ego
-    features (E, 4); `update_from(obs, info, layout)` unpacks them from a flat observation.
+
+class ParticleFilter:
+    """The particle filters of E environments, with counter-based noise per episode.
+
+    `update(obs_cars, car_id, car_mask, ego, episode)` takes the observed car block (E, N, 2) =
+    [p_hat, v_hat], the ids and presence mask from the environment's info, the ego features
+    (E, 4) and optionally the episode index each slot is running; `update_from(obs, info,
+    layout)` unpacks them from a flat observation and the info.
+
+    Random numbers: slot e draws from the stream `rng.episode_key(seed, episode[e])` at
+    coordinate `steps[e]` (updates since the episode's first observation; see `draw_noise`),
+    so an episode gives the same belief whatever the batch size or the slot it runs in. A slot
+    whose episode index changes (or that is `reset`) restarts at step 0. Without episode indices
+    slot e runs "episode" e and `reset` without `episode` moves it to fresh indices, numbered
+    in slot order after the last one used, as the simulator numbers its episodes.
     """
 
     def __init__(self, params: FilterParams | None = None, num_envs: int = 1, n_cars: int = 4, seed: int = 0):
         self.params = params or FilterParams()
         self.num_envs, self.n_cars = int(num_envs), int(n_cars)
         self.n_particles = self.params.n_particles
-        self.rng = np.random.default_rng(seed)
         self.state = BeliefState.empty(self.num_envs, self.n_particles, self.n_cars)
+        self.episode = np.arange(self.num_envs, dtype=np.int64)
+        self.steps = np.zeros(self.num_envs, np.int64)
+        self._next_episode = self.num_envs
+        self.seed = int(seed)
         self.backend = _resolve_backend(self.params.backend, self.params.delta)
         if self.backend == "numba":
-            from .kernel_numba import update_numba
+            from .kernel_numba import draw_noise_numba, update_numba
 
-            self._update = update_numba
+            self._update, self._draw = update_numba, draw_noise_numba
         else:
-            self._update = update_numpy
+            self._update, self._draw = update_numpy, draw_noise
 
-    def reset(self, mask: np.ndarray | None = None) -> None:
-        """Forget the cars of the environments in `mask` (all when None)."""
+    @property
+    def seed(self) -> int:
+        return self._seed
+
+    @seed.setter
+    def seed(self, value: int) -> None:
+        self._seed = int(value)
+        self.keys = rng.episode_key(self._seed, self.episode)
+
+    def _set_episodes(self, mask: np.ndarray, episode: np.ndarray) -> None:
+        """Slots in `mask` run `episode` (E,) from now on, from step 0."""
+        if mask.any():
+            self.episode[mask] = episode[mask]
+            self.keys[mask] = rng.episode_key(self._seed, self.episode[mask])
+            self.steps[mask] = 0
+            self._next_episode = max(self._next_episode, int(self.episode.max()) + 1)
+
+    def reset(self, mask: np.ndarray | None = None, episode: np.ndarray | None = None) -> None:
+        """Forget the cars of the environments in `mask` (all when None); they start the episodes
+        `episode` (E,) (indices of every slot, read where `mask`), or fresh indices when None."""
         mask = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
         self.state.clear(mask)
+        if episode is None:
+            episode = np.zeros(self.num_envs, np.int64)
+            episode[mask] = self._next_episode + np.arange(int(mask.sum()))
+        self._set_episodes(mask, np.asarray(episode, np.int64).reshape(self.num_envs))
+        self.steps[mask] = 0
 
-    def update(self, cars: np.ndarray, car_id: np.ndarray, car_mask: np.ndarray, ego: np.ndarray) -> BeliefState:
+    def update(self, cars: np.ndarray, car_id: np.ndarray, car_mask: np.ndarray, ego: np.ndarray,
+               episode: np.ndarray | None = None) -> BeliefState:
         cars = np.asarray(cars, np.float64)
         car_id = np.asarray(car_id, np.int64)
         car_mask = np.asarray(car_mask, bool)
+        if episode is not None:
+            episode = np.asarray(episode, np.int64).reshape(self.num_envs)
+            self._set_episodes(episode != self.episode, episode)
         ego_cleared = np.asarray(ego, np.float64)[:, 1] <= self.params.zone_exit
         _, _, new = associate(self.state.ids, car_id, car_mask)
-        noise = draw_noise(self.rng, self.num_envs, self.n_particles, self.n_cars, int(new.sum()))
+        noise = self._draw(self.keys, self.steps, self.state.present, new, self.n_particles)
         self.state = self._update(self.state, cars[..., 0], cars[..., 1], car_id, car_mask, ego_cleared,
                                   noise, self.params)
+        self.steps += 1
         return self.state
 
     def update_from(self, obs: np.ndarray, info: dict[str, Any], layout) -> BeliefState:
-        """Update from a flat observed observation (D.12) and the environment's info."""
+        """Update from a flat observed observation (D.12) and the environment's info (car ids,
+        mask and, where given, the episode indices)."""
         from tram.sim.observation import split_observation
 
         ego, cars = split_observation(np.asarray(obs), layout)
-        return self.update(cars[..., :2], info["car_id"], info["car_mask"], ego)
+        return self.update(cars[..., :2], info["car_id"], info["car_mask"], ego, episode_of(info))
 
     def take(self, idx: np.ndarray) -> "ParticleFilter":
-        """A filter over the environments `idx` (copied state, generator spawned from this one)."""
+        """A filter over the environments `idx` (copied state; the slots' episodes and steps, so
+        it continues their random streams)."""
         idx = np.asarray(idx)
         pf = ParticleFilter.__new__(ParticleFilter)
         pf.params, pf.n_cars, pf.n_particles = self.params, self.n_cars, self.n_particles
         pf.num_envs = int(idx.size)
-        pf.rng = self.rng.spawn(1)[0]
         pf.state = self.state.take(idx)
-        pf.backend, pf._update = self.backend, self._update
+        pf.episode, pf.steps = self.episode[idx].copy(), self.steps[idx].copy()
+        pf._next_episode = self._next_episode
+        pf._seed, pf.keys = self._seed, self.keys[idx].copy()
+        pf.backend, pf._update, pf._draw = self.backend, self._update, self._draw
         return pf
 
     # read-outs

@@ -22,6 +22,7 @@ PROFILE_FIELDS: dict[str, tuple[type, Any]] = {
     "train_env_steps": (int, 10_000),  # environment steps per training run
     "max_seeds": (int, 0),  # 0 = all seeds of the experiment; n = the first n
     "train": (dict, {}),  # overrides for every trainable agent's `train` table
+    "agent_train": (dict, {}),  # per-agent overrides on top: { agent-name = { key = value } }
 }
 
 SCENARIO_FIELDS = {"env": str, "params": dict, "trained_on": str, "description": str}
@@ -41,6 +42,7 @@ class ProfileSpec:
     train_env_steps: int = 10_000
     max_seeds: int = 0
     train: dict[str, Any] = field(default_factory=dict)
+    agent_train: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -193,6 +195,15 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
         if a.weights_from is not None and a.weights_from not in agents:
             raise ConfigError(f"{path}: 'agents.{a.name}.weights_from' names unknown agent "
                               f"{a.weights_from!r}", f"valid: {', '.join(sorted(agents))}")
+
+    for prof in profiles.values():
+        for agent_name, table in prof.agent_train.items():
+            where = f"profiles.{prof.name}.agent_train.{agent_name}"
+            if agent_name not in agents:
+                raise ConfigError(f"{path}: '{where}' names unknown agent {agent_name!r}",
+                                  f"valid: {', '.join(sorted(agents))}")
+            if not isinstance(table, dict):
+                raise ConfigError(f"{path}: '{where}' must be a table")
 
     experiments: dict[str, ExperimentSpec] = {}
     for name, table in data.get("experiments", {}).items():

@@ -62,7 +62,8 @@ def _resolved_env(s: ScenarioSpec) -> dict[str, Any]:
 
 def _resolved_agent(a: AgentSpec, profile: ProfileSpec) -> dict[str, Any]:
     kind = agent_kinds()[a.kind]
-    train = {**a.train, **profile.train} if kind.trainable else dict(a.train)
+    train = ({**a.train, **profile.train, **profile.agent_train.get(a.name, {})}
+             if kind.trainable else dict(a.train))
     try:
         params, train = kind.resolve(a.params, train)
     except (ValueError, TypeError) as exc:
