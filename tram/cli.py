@@ -192,6 +192,8 @@ def report(
                                         help="Agent to plot (defaults: Fig. 5 dqn, 6 qmdp, "
                                         "8 qmdp-ie)"),
     episode: int = typer.Option(0, "--episode", help="Evaluation episode drawn by --figure 6"),
+    belief: bool = typer.Option(False, "--belief", help="Particle-filter quality: intention "
+                                "Brier score, log loss, accuracy by time since first seen"),
     curves: Optional[list[str]] = typer.Option(None, "--curves",
                                                help="Plot learning curves of these train runs"),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
@@ -203,6 +205,9 @@ def report(
     from tram.report.tables import TABLES, build_outcome_table
     from tram.store import open_store
 
+    if belief:
+        _report_belief(scenario or "paperD-4cars", fmt, output, db)
+        return
     if figure is not None or curves:
         _report_figure(figure, agent, curves, profile, output, fmt, db, episode)
         return
@@ -216,6 +221,8 @@ def report(
         for number, title in FIGURES.items():
             t.add_row(f"--figure {number}", title, "")
         t.add_row("--curves RUN...", "learning curves of train runs (metrics table)", "")
+        t.add_row("--belief", "particle-filter intention accuracy by time since first seen",
+                  "paperD-4cars")
         console.print(t)
         return
     try:
@@ -243,6 +250,37 @@ def report(
         console.print(f"wrote {output}")
     else:
         sys.stdout.write(text)
+
+
+def _report_belief(scenario: str, fmt, output, db) -> None:
+    from tram.report.belief import belief_quality_frame
+    from tram.store import open_store
+
+    try:
+        store = open_store(db, create=False)
+        df = belief_quality_frame(store, scenario)
+        if df.empty:
+            raise TramError(f"no belief-agent evaluations on {scenario!r}",
+                            "run `tram sweep paperD` (QMDP, QMDP-IE, QID, QPF) first")
+    except TramError as exc:
+        _fail(exc)
+    if fmt is Fmt.csv or output is not None:
+        text = df.to_csv(index=False)
+        if output:
+            output.parent.mkdir(parents=True, exist_ok=True)
+            output.write_text(text)
+            console.print(f"wrote {output}")
+        else:
+            sys.stdout.write(text)
+        return
+    t = Table(title=f"particle-filter intention estimate vs ground truth ({scenario}); "
+                    "lower Brier / log loss is better", caption="age: seconds since the car "
+              "was first observed; count-weighted over evaluation runs")
+    for c in df.columns:
+        t.add_column(c, justify="left" if c == "agent" else "right")
+    for _, r in df.iterrows():
+        t.add_row(*(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r))
+    console.print(t)
 
 
 FIGURES = {

@@ -118,6 +118,11 @@ def test_threshold_axis_reuses_one_checkpoint_and_draws_figures_6_and_8(sql, tmp
     assert r.exit_code == 0, r.output
     assert fig8.read_bytes()[:4] == b"\x89PNG"
     assert len(fig8.with_suffix(".csv").read_text().splitlines()) == 4
+    r = run(app, ["report", "--belief", "--db", db_url, "-f", "csv"])
+    assert r.exit_code == 0, r.output
+    header, *rows = r.output.strip().splitlines()
+    assert header.startswith("agent,age_s,runs,car_steps") and "brier" in header
+    assert rows and all(row.startswith("qmdp-ie,") for row in rows)
     fig6 = tmp_path / "fig6.png"
     r = run(app, ["report", "--figure", "6", "--agent", "qmdp-ie", "--db", db_url, "-o", str(fig6)])
     assert r.exit_code == 0, r.output
