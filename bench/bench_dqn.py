@@ -4,7 +4,9 @@
 
 1. gradient steps/s at batch 128 (synthetic replay, Paper D network, observed and oracle widths);
 2. training throughput on the real environment (env steps/s, grad steps/s) with the
-   simulate / act / learn split, if tram.sim.vector_env is importable.
+   simulate / act / learn split, if tram.sim.vector_env is importable;
+3. wall time until the Oracle DQN's greedy evaluation first reaches a goal rate (default the
+   paper's 84.5 %, Table 3) with collisions at most the paper's 1.05 %.
 Prints medians over repeats.
 """
 
@@ -49,6 +51,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--grad-steps", type=int, default=1000)
     ap.add_argument("--train-steps", type=int, default=20_000)
+    ap.add_argument("--goal-rate", type=float, default=0.845)
+    ap.add_argument("--max-collision-rate", type=float, default=0.0105)
+    ap.add_argument("--goal-budget", type=int, default=60_000, help="env steps at most")
     args = ap.parse_args()
     torch.set_num_threads(1)
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, batch 128")
@@ -85,6 +90,27 @@ def main() -> None:
         print(f"train (num_envs={cfg.num_envs}, grad/env step {ratio}): {med(0):8.0f} env steps/s, "
               f"{med(1):6.0f} grad steps/s; split "
               + ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in split.items()))
+
+    # --- 3. wall time to a given evaluation goal rate (Oracle DQN, Table 2 defaults) ---------
+    cfg = DQNConfig(eval_every=5_000, eval_episodes=200, eps_decay_steps=30_000)
+    with tempfile.TemporaryDirectory() as d:
+        res = train(cfg, IntersectionParams(), seed=0, observation="oracle",
+                    total_env_steps=args.goal_budget, checkpoint_path=f"{d}/g.pt")
+    by_step: dict[int, dict[str, float]] = {}
+    for step, name, value in res.metrics:
+        by_step.setdefault(step, {})[name] = value
+    hit = next((s for s in sorted(by_step) if by_step[s].get("goal_rate", 0) >= args.goal_rate
+                and by_step[s].get("collision_rate", 1) <= args.max_collision_rate), None)
+    if hit is None:
+        print(f"time to goal: not reached within {args.goal_budget} env steps "
+              f"({res.wall_time_s:.0f} s)")
+    else:
+        m = by_step[hit]
+        print(f"time to goal >= {args.goal_rate:.1%} with collisions <= "
+              f"{args.max_collision_rate:.2%} (Oracle DQN, 200 eval episodes): "
+              f"{m['wall_time_s']:.0f} s wall, {hit} env steps "
+              f"(goal {m['goal_rate']:.1%}, collision {m['collision_rate']:.1%}); "
+              f"the paper's Oracle DQN trained for 31 h")
 
 
 if __name__ == "__main__":

@@ -134,7 +134,9 @@ def test_training_is_deterministic_given_the_seed(tmp_path):
     cfg = DQNConfig.from_dict({**TOY.to_dict(), "eval_every": 1_000, "eval_episodes": 50})
     runs = [train(cfg, None, seed=s, observation="observed", total_env_steps=1_600,
                   checkpoint_path=tmp_path / f"{i}.pt", env_factory=toy_factory) for i, s in enumerate((7, 7, 8))]
-    assert runs[0].metrics == runs[1].metrics
+    learned = lambda r: [m for m in r.metrics if m[1] != "wall_time_s"]  # noqa: E731  clocks differ
+    assert learned(runs[0]) == learned(runs[1])
+    assert any(m[1] == "wall_time_s" for m in runs[0].metrics)
     w = [torch.load(r.checkpoint_path, weights_only=True)["state_dict"] for r in runs]
     assert all(torch.equal(w[0][k], w[1][k]) for k in w[0])
     assert not all(torch.equal(w[0][k], w[2][k]) for k in w[0])

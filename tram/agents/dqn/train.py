@@ -139,6 +139,8 @@ def train(
             metrics.append((step, "loss", float(np.mean(losses))))
             losses.clear()
         metrics.append((step, "train_episodes", float(episodes)))
+        # Wall time so far (evaluations included): learning curves against time, time to a goal.
+        metrics.append((step, "wall_time_s", time.perf_counter() - start_wall))
         timing["evaluate"] += time.perf_counter() - t
 
     obs, info = env.reset()
