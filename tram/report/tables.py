@@ -156,5 +156,5 @@ def build_outcome_table(store: Store, spec: TableSpec, scenario: str | None = No
             code_versions=sorted({(c or "unknown")[:10] + ("+dirty" if d else "")
                                   for c, d in zip(g["code_version"], g["code_dirty"])}),
             paper=paper, paper_label=label))
-    table.rows.sort(key=lambda r: (r.agent, r.profile, json.dumps(r.thresholds)))
+    table.rows.sort(key=lambda r: (r.agent, r.profile, sorted(r.thresholds.items())))
     return table
