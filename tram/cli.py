@@ -399,6 +399,49 @@ def runs(
 
 
 @app.command()
+def forget(
+    agent: Optional[str] = typer.Option(None, help="Only runs of this agent"),
+    scenario: Optional[str] = typer.Option(None, help="Only runs on this scenario"),
+    kind: Optional[str] = typer.Option(None, help="train or eval"),
+    status: Optional[str] = typer.Option(None, help="pending, running, done or failed"),
+    key: Optional[str] = typer.Option(None, help="Only the run with this key prefix"),
+    yes: bool = typer.Option(False, "--yes", help="Delete; without it, only say what would go"),
+    db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
+) -> None:
+    """Delete runs (and their episodes, metrics, checkpoints) so the next sweep redoes them,
+    e.g. after a bug fix. Needs at least one filter."""
+    from sqlalchemy import select
+
+    from tram.store import open_store
+    from tram.store.models import Run
+
+    try:
+        if not any((agent, scenario, kind, status, key)):
+            raise TramError("forget needs at least one filter",
+                            "pass --agent, --scenario, --kind, --status or --key")
+        store = open_store(db, create=False)
+    except TramError as exc:
+        _fail(exc)
+    q = select(Run.key)
+    for col, val in ((Run.agent, agent), (Run.scenario, scenario), (Run.kind, kind),
+                     (Run.status, status)):
+        if val is not None:
+            q = q.where(col == val)
+    if key:
+        q = q.where(Run.key.like(f"{key}%"))
+    with store.session() as s:
+        keys = list(s.scalars(q))
+    if not yes:
+        console.print(f"{len(keys)} runs match; rerun with --yes to delete them")
+        return
+    files = store.forget(keys)
+    for f in files:
+        Path(f).unlink(missing_ok=True)
+    console.print(f"forgot {len(keys)} runs and {len(files)} checkpoint files; the next sweep "
+                  "that plans them runs them again")
+
+
+@app.command()
 def show(run: str = typer.Argument(..., help="Run key or a unique prefix of it"),
          db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> None:
     """Show one run: its config, provenance, outcomes and checkpoint."""

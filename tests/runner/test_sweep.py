@@ -141,3 +141,19 @@ def test_resume_after_sigkill(sql, tmp_path, db_url):
     assert sql(db_url, "select count(*) from episodes")[0][0] == 18 * 300
     assert sql(db_url, "select count(*) from (select run_key, \"index\" from episodes "
                          "group by run_key, \"index\" having count(*) > 1)")[0][0] == 0
+
+
+def test_forget_makes_the_next_sweep_redo_those_runs(sql, tmp_path, db_url):
+    exp = write(tmp_path)
+    assert tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0").exit_code == 0
+    r = tram("forget", "--db", db_url)
+    assert r.exit_code == 2 and "at least one filter" in r.output
+    r = tram("forget", "--agent", "gap", "--db", db_url)
+    assert r.exit_code == 0 and "2 runs match" in r.output
+    assert sql(db_url, "select count(*) from runs")[0][0] == 6  # a dry run deletes nothing
+    r = tram("forget", "--agent", "gap", "--db", db_url, "--yes")
+    assert r.exit_code == 0 and "forgot 2 runs" in r.output
+    assert sql(db_url, "select count(*) from runs")[0][0] == 4
+    assert sql(db_url, "select count(*) from episodes")[0][0] == 4 * 8
+    r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
+    assert r.exit_code == 0 and "4 already done, 2 ran" in r.output

@@ -216,10 +216,15 @@ def _load_oracle(checkpoint) -> DQNAgent:
 
 
 def _build(kind: str):
-    def build(params: dict, layout, checkpoint=None, thresholds=None, env_params=None):
+    def build(params: dict, layout, checkpoint=None, thresholds=None, env_params=None,
+              episode_seed=None):
         fp = _filter_params(params, env_params)
         lay = _layout_of(layout, params)
         seed = int(params.get("seed", 0))
+        if episode_seed is not None:
+            # The filter's counter RNG is keyed by (seed, episode index): mixing in the run's
+            # episode seed gives every evaluation seed its own filter noise.
+            seed = (int(episode_seed) << 20) ^ seed
         if kind == "qmdp":
             return QMDPAgent(_load_oracle(checkpoint), lay, fp, seed)
         if kind == "qmdp_ie":

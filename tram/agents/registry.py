@@ -31,7 +31,8 @@ class AgentKind:
     description: str
     trainable: bool
     resolve: Callable[[dict, dict], tuple[dict, dict]]
-    build: Callable[..., Any]  # (params, layout, checkpoint, thresholds) -> Agent
+    #: (params, layout, checkpoint, thresholds, env_params=, episode_seed=) -> Agent
+    build: Callable[..., Any]
     observation: Callable[[dict], str]
     thresholds: tuple[str, ...] = ()
     train: Callable[..., TrainOutput] | None = None
@@ -64,7 +65,8 @@ def _import(path: str):
 
 
 def _scripted_build(cls_path: str):
-    def build(params: dict, layout, checkpoint=None, thresholds=None, env_params=None):
+    def build(params: dict, layout, checkpoint=None, thresholds=None, env_params=None,
+              episode_seed=None):
         return _import(cls_path)(layout=layout, **params)
 
     return build
@@ -93,7 +95,8 @@ def _dqn_resolve(params: dict, train: dict) -> tuple[dict, dict]:
     return {"observation": observation, **{k: merged[k] for k in merged if k in params}}, merged
 
 
-def _dqn_build(params: dict, layout, checkpoint=None, thresholds=None, env_params=None):
+def _dqn_build(params: dict, layout, checkpoint=None, thresholds=None, env_params=None,
+               episode_seed=None):
     from tram.agents.dqn.agent import DQNAgent
 
     if checkpoint is None:

@@ -105,7 +105,8 @@ def figure_episode(store: Store, agent: str, output: Path, episode: int = 0,
     env = cfg["env"]
     layout = env_kinds()[env["kind"]].layout(env["params"], kind.observation(cfg["agent"]["params"]))
     policy = kind.build(cfg["agent"]["params"], layout, ck.path if ck else None,
-                        cfg.get("thresholds", {}), env_params=env["params"])
+                        cfg.get("thresholds", {}), env_params=env["params"],
+                        episode_seed=cfg["episode_seed"])
     if not hasattr(policy, "filter"):
         raise TramError(f"agent {agent!r} keeps no particle filter to draw",
                         "pick a belief agent: qmdp, qmdp-ie, qid or qpf")

@@ -68,9 +68,9 @@ def run_eval(config: dict[str, Any], checkpoint: str | None, eval_batch: int,
                             f"({checkpoint})", "rerun the sweep with --retry-failed after "
                             "restoring results/checkpoints, or delete that train run")
     layout = env_kind.layout(env["params"], observation)
-    agent = kind.build(agent_cfg["params"], layout, checkpoint, config.get("thresholds", {}),
-                       env_params=env["params"])
     seed = config["episode_seed"]
+    agent = kind.build(agent_cfg["params"], layout, checkpoint, config.get("thresholds", {}),
+                       env_params=env["params"], episode_seed=seed)
     res = evaluate(agent, lambda n: env_kind.make_vec(env["params"], n, seed, observation),
                    n_episodes=config["episodes"], batch_size=eval_batch, on_progress=on_progress)
     names = outcome_names(res.outcome)

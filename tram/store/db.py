@@ -146,6 +146,23 @@ class Store:
                 wall_time_s=result.get("wall_time_s"), summary=result.get("summary"),
                 **provenance))
 
+    def forget(self, keys: list[str]) -> list[str]:
+        """Delete runs with their episodes, metrics and checkpoint rows, in one transaction.
+
+        Returns the checkpoint files the runs owned (the caller removes them). The next sweep
+        that plans these runs computes them again: the way to redo work after a code fix.
+        """
+        files: list[str] = []
+        with self.sessions.begin() as s:
+            for chunk in _chunks(keys, 500):
+                files += list(s.scalars(select(Checkpoint.path)
+                                        .where(Checkpoint.run_key.in_(chunk))))
+                for model in (Episode, Metric, Checkpoint, SweepRun):
+                    s.query(model).filter(model.run_key.in_(chunk)).delete(
+                        synchronize_session=False)
+                s.query(Run).filter(Run.key.in_(chunk)).delete(synchronize_session=False)
+        return files
+
     # --- reading --------------------------------------------------------------------
     def session(self) -> Session:
         return self.sessions()
