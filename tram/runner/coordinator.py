@@ -58,6 +58,12 @@ def _init_worker(progress_queue) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the coordinator's to handle
     job_exec.single_thread()
     _progress_queue = progress_queue
+    # Load every job's code now, not at a worker's first job: the runs then execute the code
+    # the coordinator recorded as their code version, even if the tree changes mid-sweep.
+    import tram.agents.belief_agents  # noqa: F401
+    import tram.agents.dqn.train  # noqa: F401
+    import tram.agents.scripted  # noqa: F401
+    job_exec.single_thread()  # torch is loaded now: one thread
 
 
 def _report_episodes(n: int) -> None:
