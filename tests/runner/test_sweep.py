@@ -157,3 +157,36 @@ def test_forget_makes_the_next_sweep_redo_those_runs(sql, tmp_path, db_url):
     assert sql(db_url, "select count(*) from episodes")[0][0] == 4 * 8
     r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
     assert r.exit_code == 0 and "4 already done, 2 ran" in r.output
+
+
+def test_a_worker_that_dies_fails_its_job_and_the_sweep_goes_on(sql, tmp_path, db_url):
+    """A worker killed mid-job (as by the OOM killer) fails that job; the rest still run."""
+    exp = write(tmp_path)
+    # Spawned workers import sitecustomize from PYTHONPATH: there, evaluating agent "gap"
+    # kills the worker process outright.
+    (tmp_path / "sitecustomize.py").write_text(
+        "import os\n"
+        "import tram.runner.jobs as jobs\n"
+        "_real = jobs.run_eval\n"
+        "def _run_eval(config, *a, **k):\n"
+        "    if config['agent']['name'] == 'gap':\n"
+        "        os._exit(9)\n"
+        "    return _real(config, *a, **k)\n"
+        "jobs.run_eval = _run_eval\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    cmd = [sys.executable, "-m", "tram.cli", "sweep", "e", "-e", str(exp), "--db", db_url,
+           "--workers", "2"]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300, env=env)
+    assert r.returncode == 1, r.stdout + r.stderr
+    statuses = dict(sql(db_url, "select status, count(*) from runs group by status"))
+    assert statuses.get("failed", 0) >= 2 and "running" not in statuses
+    assert sql(db_url, "select count(*) from runs where agent = 'gap' and status = 'failed'") \
+        == [(2,)]
+    assert all("worker process died" in e for (e,) in
+               sql(db_url, "select error from runs where status = 'failed'"))
+    # Jobs that shared the broken pool went back to pending and ran: re-running finishes all.
+    (tmp_path / "sitecustomize.py").unlink()
+    r = subprocess.run(cmd + ["--retry-failed"], capture_output=True, text=True, cwd=tmp_path,
+                       timeout=300, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert sql(db_url, "select status, count(*) from runs group by status") == [("done", 6)]

@@ -17,6 +17,7 @@ import socket
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -165,9 +166,14 @@ def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
                 break
             finished, _ = wait(list(running), timeout=0.25, return_when=FIRST_COMPLETED)
             _drain(progress_queue, emit)
+            broken = False
             for fut in finished:
                 j = running.pop(fut)
-                out = fut.result()
+                try:
+                    out = fut.result()
+                except BrokenProcessPool as exc:  # a worker died (killed, out of memory)
+                    out = {"ok": False, "error": f"worker process died: {exc!r}"}
+                    broken = True
                 if out["ok"]:
                     store.record_result(j.key, out["result"], prov)
                     summary.ran += 1
@@ -176,6 +182,15 @@ def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
                     store.record_failure(j.key, out["error"], prov)
                     summary.failed.append((j, out["error"]))
                     emit("failed", {"job": j, "error": out["error"], "running": len(running)})
+            if broken:
+                # The pool is unusable: jobs still in it go back to pending, a new pool goes on.
+                store.mark_pending(j.key for j in running.values())
+                pending = list(running.values()) + pending
+                running.clear()
+                executor.shutdown(wait=False, cancel_futures=True)
+                executor = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                               initializer=_init_worker,
+                                               initargs=(progress_queue,))
     except KeyboardInterrupt:
         summary.interrupted = True
         emit("interrupted", {})
