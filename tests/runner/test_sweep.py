@@ -190,3 +190,20 @@ def test_a_worker_that_dies_fails_its_job_and_the_sweep_goes_on(sql, tmp_path, d
                        timeout=300, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     assert sql(db_url, "select status, count(*) from runs group by status") == [("done", 6)]
+
+
+def test_database_of_another_schema_version_is_refused_by_the_cli(tmp_path, db_url):
+    from tram.store import open_store
+    from tram.store.models import Meta
+
+    store = open_store(db_url)
+    with store.sessions.begin() as s:
+        s.get(Meta, "schema_version").value = "0"
+    store.engine.dispose()
+    path = Path(db_url.removeprefix("sqlite:///"))
+    before = path.read_bytes()
+    for args in (["sweep", "e", "-e", write(tmp_path)], ["report", "--table", "3"], ["runs"]):
+        r = tram(*args, "--db", db_url)
+        assert r.exit_code == 2, (args, r.output)
+        assert "schema version 0" in r.output and "new --db" in r.output
+    assert path.read_bytes() == before
