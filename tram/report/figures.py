@@ -22,6 +22,17 @@ COLORS = {"goal": "tab:green", "safe_stop": "tab:blue", "collision": "tab:red",
 DENSITY_SCENARIOS = {1: "paperD-1car", 2: "paperD-2cars", 3: "paperD-3cars", 4: "paperD-4cars"}
 
 
+def _record(x_name: str, x, scenario: str, row) -> dict:
+    """One figure point: a table row's outcome shares, intervals and success time at x."""
+    rec = {x_name: x, "scenario": scenario, "agent": row.agent, "profile": row.profile,
+           "seeds": row.seeds, "episodes": row.episodes, "success_time_s": row.success_time,
+           "success_time_seed_sd": row.success_time_sd}
+    for o in OUTCOMES:
+        r = row.rates[o]
+        rec.update({f"{o}_pct": r.value, f"{o}_lo": r.lo, f"{o}_hi": r.hi})
+    return rec
+
+
 def density_frame(store: Store, agent: str, profile: str | None = None,
                   scenarios: dict[int, str] | None = None) -> pd.DataFrame:
     """The numbers behind Paper D Fig. 5: outcome shares and success time per car count."""
@@ -29,14 +40,7 @@ def density_frame(store: Store, agent: str, profile: str | None = None,
     for n_cars, scen in (scenarios or DENSITY_SCENARIOS).items():
         table = build_outcome_table(store, TABLES["3"], scenario=scen, profile=profile,
                                     agents=[agent])
-        for row in table.rows:
-            rec = {"n_cars": n_cars, "scenario": scen, "agent": row.agent,
-                   "profile": row.profile, "seeds": row.seeds, "episodes": row.episodes,
-                   "success_time_s": row.success_time, "success_time_seed_sd": row.success_time_sd}
-            for o in OUTCOMES:
-                r = row.rates[o]
-                rec.update({f"{o}_pct": r.value, f"{o}_lo": r.lo, f"{o}_hi": r.hi})
-            recs.append(rec)
+        recs += [_record("n_cars", n_cars, scen, row) for row in table.rows]
     return pd.DataFrame.from_records(recs)
 
 
@@ -45,18 +49,8 @@ def threshold_frame(store: Store, agent: str, axis: str = "zeta_threshold",
     """The numbers behind Paper D Fig. 8: outcome shares and success time per threshold."""
     table = build_outcome_table(store, TABLES["3"], scenario=scenario, profile=profile,
                                 agents=[agent])
-    recs = []
-    for row in table.rows:
-        if axis not in row.thresholds:
-            continue
-        rec = {axis: row.thresholds[axis], "scenario": scenario, "agent": row.agent,
-               "profile": row.profile, "seeds": row.seeds, "episodes": row.episodes,
-               "success_time_s": row.success_time, "success_time_seed_sd": row.success_time_sd}
-        for o in OUTCOMES:
-            r = row.rates[o]
-            rec.update({f"{o}_pct": r.value, f"{o}_lo": r.lo, f"{o}_hi": r.hi})
-        recs.append(rec)
-    df = pd.DataFrame.from_records(recs)
+    df = pd.DataFrame.from_records([_record(axis, row.thresholds[axis], scenario, row)
+                                    for row in table.rows if axis in row.thresholds])
     return df.sort_values(axis).reset_index(drop=True) if not df.empty else df
 
 
