@@ -113,34 +113,34 @@ def test_failing_job_is_recorded_and_sweep_goes_on(sql, tmp_path, db_url, monkey
 
 def test_resume_after_sigkill(sql, tmp_path, db_url):
     """kill -9 the coordinator mid-sweep; the re-run finishes with nothing lost or redone."""
-    exp = write(tmp_path, episodes=300, seeds="[0, 1, 2, 3, 4, 5]")
+    n_seeds, episodes = 12, 3000
+    exp = write(tmp_path, episodes=episodes, seeds=str(list(range(n_seeds))))
+    n_jobs = 3 * n_seeds
     cmd = [sys.executable, "-m", "tram.cli", "sweep", "e", "-e", str(exp), "--db", db_url,
            "--workers", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             cwd=tmp_path)
     deadline = time.time() + 120
-    done = 0
     while time.time() < deadline and proc.poll() is None:
-        time.sleep(0.2)
+        time.sleep(0.02)
         try:
-            done = sql(db_url, "select count(*) from runs where status = 'done'")[0][0]
+            if sql(db_url, "select count(*) from runs where status = 'done'")[0][0] >= 1:
+                break
         except Exception:  # noqa: BLE001 - the database may not exist yet
             continue
-        if done >= 2:
-            break
     assert proc.poll() is None, "sweep finished before it could be killed: make jobs longer"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     before = dict(sql(db_url, "select key, ended_at from runs where status = 'done'"))
-    assert 2 <= len(before) < 18
+    assert 1 <= len(before) < n_jobs
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert sql(db_url, "select status, count(*) from runs group by status") == [("done", 18)]
+    assert sql(db_url, "select status, count(*) from runs group by status") == [("done", n_jobs)]
     after = dict(sql(db_url, "select key, ended_at from runs"))
     assert all(after[k] == v for k, v in before.items()), "a finished job was recomputed"
-    assert sql(db_url, "select count(*) from episodes")[0][0] == 18 * 300
+    assert sql(db_url, "select count(*) from episodes")[0][0] == n_jobs * episodes
     assert sql(db_url, "select count(*) from (select run_key, \"index\" from episodes "
-                         "group by run_key, \"index\" having count(*) > 1)")[0][0] == 0
+                       "group by run_key, \"index\" having count(*) > 1)")[0][0] == 0
 
 
 def test_forget_makes_the_next_sweep_redo_those_runs(sql, tmp_path, db_url):
