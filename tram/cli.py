@@ -58,7 +58,6 @@ def sweep(
 ) -> None:
     """Run every job of an experiment that is not done yet (resumable, idempotent)."""
     from tram.config import load_experiments
-    from tram.runner.coordinator import run_jobs
     from tram.runner.plan import plan
     from tram.runner.provenance import code_version
     from tram.store import open_store
@@ -354,6 +353,25 @@ def _paper_labels(path: Path) -> dict[str, str]:
     return {a.name: a.paper_label for a in file.agents.values() if a.paper_label}
 
 
+def _filter_runs(q, *, agent=None, scenario=None, status=None, kind=None, key=None,
+                 experiment=None):
+    """Narrow a select over runs by the filters `tram runs` and `tram forget` share."""
+    from sqlalchemy import select
+
+    from tram.store.models import Run, Sweep, SweepRun
+
+    for col, val in ((Run.agent, agent), (Run.scenario, scenario), (Run.status, status),
+                     (Run.kind, kind)):
+        if val is not None:
+            q = q.where(col == val)
+    if key:
+        q = q.where(Run.key.like(f"{key}%"))
+    if experiment:
+        q = q.where(Run.key.in_(select(SweepRun.run_key).join(Sweep, Sweep.id == SweepRun.sweep_id)
+                                .where(Sweep.name == experiment)))
+    return q
+
+
 @app.command()
 def runs(
     agent: Optional[str] = typer.Option(None, help="Filter by agent name"),
@@ -368,20 +386,14 @@ def runs(
     from sqlalchemy import select
 
     from tram.store import open_store
-    from tram.store.models import Run, Sweep, SweepRun
+    from tram.store.models import Run
 
     try:
         store = open_store(db, create=False)
     except TramError as exc:
         _fail(exc)
-    q = select(Run)
-    for col, val in ((Run.agent, agent), (Run.scenario, scenario), (Run.status, status),
-                     (Run.kind, kind)):
-        if val is not None:
-            q = q.where(col == val)
-    if experiment:
-        q = q.where(Run.key.in_(select(SweepRun.run_key).join(Sweep, Sweep.id == SweepRun.sweep_id)
-                                .where(Sweep.name == experiment)))
+    q = _filter_runs(select(Run), agent=agent, scenario=scenario, status=status, kind=kind,
+                     experiment=experiment)
     q = q.order_by(Run.ended_at.desc().nulls_last(), Run.key).limit(limit)
     t = Table(title=f"runs ({store.url})")
     t.add_column("key", no_wrap=True, min_width=12)
@@ -422,13 +434,8 @@ def forget(
         store = open_store(db, create=False)
     except TramError as exc:
         _fail(exc)
-    q = select(Run.key)
-    for col, val in ((Run.agent, agent), (Run.scenario, scenario), (Run.kind, kind),
-                     (Run.status, status)):
-        if val is not None:
-            q = q.where(col == val)
-    if key:
-        q = q.where(Run.key.like(f"{key}%"))
+    q = _filter_runs(select(Run.key), agent=agent, scenario=scenario, status=status, kind=kind,
+                     key=key)
     with store.session() as s:
         keys = list(s.scalars(q))
     if not yes:

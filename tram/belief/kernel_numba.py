@@ -293,7 +293,6 @@ def _update_kernel(ids, age, p_in, v_in, y_in, inv_in, k_in, logw_in, ego_cleare
         res_o[e] = need
         # --- systematic resampling (lines 19-21) ---
         if need:
-            c = 0.0
             i = 0
             cum_i = w[0]
             for k in range(M):

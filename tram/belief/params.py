@@ -13,6 +13,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+from tram.sim.params import physics_substeps
+
 CAR_PARAMS = ("sampled", "nominal")
 YIELD_RELEASE = ("ego_cleared", "never")
 BACKENDS = ("auto", "numpy", "numba")
@@ -69,9 +71,7 @@ class FilterParams:
             raise ValueError("xi must be in [0, 1]")
         if self.sigma_a < 0 or self.sigma_p <= 0 or self.sigma_v <= 0:
             raise ValueError("sigma_a must be >= 0 and sigma_p, sigma_v > 0")
-        ratio = self.dt_decision / self.dt_physics
-        if self.dt_physics <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ValueError("dt_decision must be a positive integer multiple of dt_physics")
+        physics_substeps(self.dt_decision, self.dt_physics)
         if self.car_params not in CAR_PARAMS:
             raise ValueError(f"car_params must be one of {CAR_PARAMS}, got {self.car_params!r}")
         if self.yield_release not in YIELD_RELEASE:
@@ -86,7 +86,7 @@ class FilterParams:
     # --- derived ------------------------------------------------------------------------
     @property
     def n_substeps(self) -> int:
-        return int(round(self.dt_decision / self.dt_physics))
+        return physics_substeps(self.dt_decision, self.dt_physics)
 
     @property
     def zone_exit(self) -> float:

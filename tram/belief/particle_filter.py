@@ -372,16 +372,13 @@ def particle_states(s: BeliefState, sort: bool = True) -> np.ndarray:
 
 
 def _resolve_backend(backend: str, delta: float = 4.0) -> str:
-    """"numba" when importable (and delta = 4, the kernel's exponent), else "numpy"."""
-    if backend == "numpy" or (backend == "auto" and delta != 4.0):
+    """The simulator's rule, except that "auto" keeps numpy unless delta = 4 (the kernel's
+    exponent)."""
+    from tram.sim.core import resolve_backend
+
+    if backend == "auto" and delta != 4.0:
         return "numpy"
-    try:
-        from . import kernel_numba  # noqa: F401
-    except ImportError:
-        if backend == "numba":
-            raise
-        return "numpy"
-    return "numba"
+    return resolve_backend(backend, "tram.belief.kernel_numba")
 
 
 def episode_of(info: dict[str, Any] | None) -> np.ndarray | None:

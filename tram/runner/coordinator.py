@@ -14,7 +14,6 @@ import os
 import queue
 import signal
 import socket
-import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool

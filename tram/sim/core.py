@@ -7,6 +7,8 @@ layers over it.
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 
 from . import spawn
@@ -18,13 +20,14 @@ from .state import SimState
 BACKENDS = ("auto", "numpy", "numba")
 
 
-def resolve_backend(backend: str) -> str:
+def resolve_backend(backend: str, kernel: str = "tram.sim.kernel_numba") -> str:
+    """"numba" when `kernel` imports (numba is optional), else "numpy"; "numba" insists."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if backend == "numpy":
         return "numpy"
     try:
-        from . import kernel_numba  # noqa: F401
+        importlib.import_module(kernel)
     except ImportError:
         if backend == "numba":
             raise

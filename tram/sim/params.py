@@ -17,6 +17,14 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 
+def physics_substeps(dt_decision: float, dt_physics: float) -> int:
+    """Physics substeps per decision; dt_decision must be a positive integer multiple of dt_physics."""
+    ratio = dt_decision / dt_physics if dt_physics > 0 else 0.0
+    if dt_physics <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ValueError("dt_decision must be a positive integer multiple of dt_physics")
+    return int(round(ratio))
+
+
 @dataclass(frozen=True)
 class IntersectionParams:
     """Frozen simulator parameters (thesis defaults; units in comments)."""
@@ -77,9 +85,7 @@ class IntersectionParams:
     r_step: float = -0.01  # every non-terminal decision step (and the truncating one)
 
     def __post_init__(self) -> None:
-        ratio = self.dt_decision / self.dt_physics
-        if self.dt_physics <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ValueError("dt_decision must be a positive integer multiple of dt_physics")
+        physics_substeps(self.dt_decision, self.dt_physics)
         if not 1 <= self.n_cars <= self.n_obs_cars:
             raise ValueError("need 1 <= n_cars <= n_obs_cars")
         if self.n_cars > 15:
@@ -108,7 +114,7 @@ class IntersectionParams:
     @property
     def n_substeps(self) -> int:
         """Physics substeps per decision step."""
-        return int(round(self.dt_decision / self.dt_physics))
+        return physics_substeps(self.dt_decision, self.dt_physics)
 
     @property
     def zone_exit(self) -> float:
