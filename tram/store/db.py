@@ -172,6 +172,18 @@ class Store:
             return s.scalars(select(Checkpoint).where(Checkpoint.run_key == key)
                              .order_by(Checkpoint.id.desc())).first()
 
+    def close(self) -> None:
+        """Settle the file on disk: checkpoint SQLite's WAL and close the pooled connections.
+
+        Without it the connections live until the garbage collector finalizes the engine, and
+        the last one's close then checkpoints the WAL into the file at an arbitrary later time.
+        PASSIVE never waits on other processes' readers or writers.
+        """
+        if self.engine.dialect.name == "sqlite":
+            with self.engine.connect() as c:
+                c.exec_driver_sql("PRAGMA wal_checkpoint(PASSIVE)")
+        self.engine.dispose()
+
 
 def _chunks(items: list, n: int):
     for i in range(0, len(items), n):
