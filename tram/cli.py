@@ -33,6 +33,29 @@ def _fail(exc: TramError) -> None:
     raise typer.Exit(exc.exit_code)
 
 
+_OPEN_STORES: list = []
+
+
+@app.callback()
+def _main(ctx: typer.Context) -> None:
+    ctx.call_on_close(_close_stores)  # runs when the command ends, error or not
+
+
+def _open_store(db: str | None, create: bool = False):
+    """Open the results database; it is closed when the command ends, so its file is settled
+    on disk (WAL checkpointed) then rather than whenever the garbage collector gets to it."""
+    from tram.store import open_store
+
+    store = open_store(db, create=create)
+    _OPEN_STORES.append(store)
+    return store
+
+
+def _close_stores() -> None:
+    while _OPEN_STORES:
+        _OPEN_STORES.pop().close()
+
+
 def _cpu_count() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -60,13 +83,12 @@ def sweep(
     from tram.config import load_experiments
     from tram.runner.plan import plan
     from tram.runner.provenance import code_version
-    from tram.store import open_store
 
     try:
         file = load_experiments(experiments)  # validated before the database is touched
         jobs = plan(file, name, profile)
         prof = file.profile(profile or file.experiment(name).profile)
-        store = open_store(db)
+        store = _open_store(db, create=True)
     except TramError as exc:
         _fail(exc)
     if dry_run:
@@ -202,7 +224,6 @@ def report(
     values."""
     from tram.report.render import to_csv, to_latex, to_markdown, to_rich
     from tram.report.tables import TABLES, build_outcome_table
-    from tram.store import open_store
 
     if belief:
         _report_belief(scenario or "paperD-4cars", fmt, output, db)
@@ -227,7 +248,7 @@ def report(
     try:
         if table not in TABLES:
             raise TramError(f"unknown table {table!r}", f"valid: {', '.join(TABLES)}")
-        store = open_store(db, create=False)
+        store = _open_store(db, create=False)
         labels = _paper_labels(experiments)
         result = build_outcome_table(store, TABLES[table], scenario=scenario, profile=profile,
                                      paper_labels=labels)
@@ -253,10 +274,9 @@ def report(
 
 def _report_belief(scenario: str, fmt, output, db) -> None:
     from tram.report.belief import belief_quality_frame
-    from tram.store import open_store
 
     try:
-        store = open_store(db, create=False)
+        store = _open_store(db, create=False)
         df = belief_quality_frame(store, scenario)
         if df.empty:
             raise TramError(f"no belief-agent evaluations on {scenario!r}",
@@ -291,10 +311,9 @@ FIGURES = {
 
 def _report_figure(figure, agent, curves, profile, output, fmt, db, episode=0) -> None:
     from tram.report import figures as F
-    from tram.store import open_store
 
     try:
-        store = open_store(db, create=False)
+        store = _open_store(db, create=False)
         if curves:
             df = F.curves_frame(store, curves)
             if df.empty:
@@ -385,11 +404,10 @@ def runs(
     """List runs in the database (newest first)."""
     from sqlalchemy import select
 
-    from tram.store import open_store
     from tram.store.models import Run
 
     try:
-        store = open_store(db, create=False)
+        store = _open_store(db, create=False)
     except TramError as exc:
         _fail(exc)
     q = _filter_runs(select(Run), agent=agent, scenario=scenario, status=status, kind=kind,
@@ -424,14 +442,13 @@ def forget(
     e.g. after a bug fix. Needs at least one filter."""
     from sqlalchemy import select
 
-    from tram.store import open_store
     from tram.store.models import Run
 
     try:
         if not any((agent, scenario, kind, status, key)):
             raise TramError("forget needs at least one filter",
                             "pass --agent, --scenario, --kind, --status or --key")
-        store = open_store(db, create=False)
+        store = _open_store(db, create=False)
     except TramError as exc:
         _fail(exc)
     q = _filter_runs(select(Run.key), agent=agent, scenario=scenario, status=status, kind=kind,
@@ -454,11 +471,10 @@ def show(run: str = typer.Argument(..., help="Run key or a unique prefix of it")
     """Show one run: its config, provenance, outcomes and checkpoint."""
     from sqlalchemy import func, select
 
-    from tram.store import open_store
     from tram.store.models import Checkpoint, Episode, Metric, Run
 
     try:
-        store = open_store(db, create=False)
+        store = _open_store(db, create=False)
         with store.session() as s:
             found = s.scalars(select(Run).where(Run.key.like(f"{run}%")).limit(2)).all()
             if len(found) != 1:

@@ -1,5 +1,6 @@
 """End to end: sweep, resume after kill -9, failures, bad input leaves the database intact."""
 
+import gc
 import os
 import signal
 import subprocess
@@ -68,10 +69,24 @@ def test_dry_run_prints_plan_without_running(sql, tmp_path, db_url):
     assert sql(db_url, "select count(*) from runs")[0][0] == 0
 
 
+def _settled(path: Path) -> bool:
+    """Every write is in the database file itself: no WAL frames left for a later close."""
+    wal = path.with_name(path.name + "-wal")
+    return not wal.exists() or wal.stat().st_size == 0
+
+
 def test_bad_input_exit_2_and_database_intact(sql, tmp_path, db_url):
     exp = write(tmp_path)
-    assert tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0").exit_code == 0
     path = Path(db_url.removeprefix("sqlite:///"))
+    # With the collector off, only tram itself can close the accepted command's connections:
+    # a command that leaves them open leaves a WAL that whoever closes the last connection
+    # later checkpoints into the file (that made this test flaky).
+    gc.disable()
+    try:
+        assert tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0").exit_code == 0
+        assert _settled(path), "the accepted command left WAL frames behind"
+    finally:
+        gc.enable()
     before = path.read_bytes()
     bad = tmp_path / "bad.toml"
     bad.write_text(exp.read_text().replace('kind = "time_gap"', 'kind = "warp_drive"'))
@@ -80,6 +95,10 @@ def test_bad_input_exit_2_and_database_intact(sql, tmp_path, db_url):
     assert "warp_drive" in r.output and "valid:" in r.output
     r = tram("sweep", "nope", "-e", exp, "--db", db_url)
     assert r.exit_code == 2 and "unknown experiment 'nope'" in r.output
+    r = tram("show", "no-such-run", "--db", db_url)  # rejected after opening the database
+    assert r.exit_code == 2 and "no run matches" in r.output
+    gc.collect()  # finalize anything the rejected commands left open, as a later run would
+    assert _settled(path)
     assert path.read_bytes() == before
 
 
