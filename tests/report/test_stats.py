@@ -33,3 +33,10 @@ def test_wilson_empty():
 def test_seed_spread():
     assert seed_spread([0.1, 0.3]) == pytest.approx(0.141421, abs=1e-6)
     assert math.isnan(seed_spread([0.5]))
+
+
+@pytest.mark.parametrize("n", [3, 6, 10, 13, 2000])
+def test_wilson_is_exact_at_zero_and_n_successes(n):
+    # These n gave a lower bound a rounding error above 0 (or an upper one below 1).
+    assert wilson_interval(0, n)[0] == 0.0
+    assert wilson_interval(n, n)[1] == 1.0

@@ -60,7 +60,10 @@ def figure_outcomes(df: pd.DataFrame, x: str, xlabel: str, output: Path, title: 
     for o in OUTCOMES:
         if f"{o}_pct" not in df or (df[f"{o}_pct"] == 0).all():
             continue
-        err = [df[f"{o}_pct"] - df[f"{o}_lo"], df[f"{o}_hi"] - df[f"{o}_pct"]]
+        # Clipped: matplotlib refuses negative errors, and a bound computed apart from the
+        # estimate may sit a rounding error on the wrong side of it.
+        err = [(df[f"{o}_pct"] - df[f"{o}_lo"]).clip(lower=0),
+               (df[f"{o}_hi"] - df[f"{o}_pct"]).clip(lower=0)]
         ax1.errorbar(df[x], df[f"{o}_pct"], yerr=err, marker="o", capsize=3,
                      label=o.replace("_", " "), color=COLORS[o])
     ax1.set(xlabel=xlabel, ylabel="outcome %", ylim=(0, 100))

@@ -12,7 +12,9 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     """Wilson score interval for a binomial proportion (Wilson 1927).
 
     Unlike the normal approximation it stays inside [0, 1] and is sensible at 0 or n
-    successes, which matters for rare outcomes such as collisions.
+    successes, which matters for rare outcomes such as collisions. At 0 (n) successes the
+    lower (upper) bound is exactly 0 (1): `centre - half` is 0 only up to rounding, and a
+    bound a hair above the estimate made negative error bars in the figures.
     """
     if n <= 0:
         return (math.nan, math.nan)
@@ -21,7 +23,9 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    lo = 0.0 if successes <= 0 else max(0.0, centre - half)
+    hi = 1.0 if successes >= n else min(1.0, centre + half)
+    return (lo, hi)
 
 
 def seed_spread(values: list[float] | np.ndarray) -> float:
