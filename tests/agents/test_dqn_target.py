@@ -34,7 +34,7 @@ GAMMA = 0.5
 
 
 def _batch(mask=None) -> ReplayBatch:
-    col = lambda x: np.array(x, np.float32)[:, None]  # noqa: E731
+    col = lambda x: np.array(x, np.float32)[:, None]
     return ReplayBatch(obs=col(S), action=np.array(A, np.int64), reward=np.array(R, np.float32),
                        next_obs=col(S1), terminated=np.array(DONE, np.float32), next_mask=mask)
 

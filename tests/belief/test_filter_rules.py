@@ -24,7 +24,8 @@ LL = np.array([-0.125, 0.0, -0.125, -0.5])
 
 
 def _filter(**overrides) -> ParticleFilter:
-    prm = FilterParams(n_particles=4, xi=0.0, sigma_a=0.0, **{"resample_threshold": 0.0, **overrides})
+    prm = FilterParams(n_particles=4, xi=0.0, sigma_a=0.0,
+                       **{"resample_threshold": 0.0, **overrides})
     pf = ParticleFilter(prm, num_envs=1, n_cars=1, seed=5)
     s = pf.state
     s.ids[0, 0] = CAR_ID
@@ -39,7 +40,8 @@ def _filter(**overrides) -> ParticleFilter:
 
 
 def _observe(pf: ParticleFilter, p_hat: float = 31.0, v_hat: float = 0.0):
-    return pf.update(np.array([[[p_hat, v_hat]]]), np.array([[CAR_ID]]), np.array([[True]]), EGO_FAR)
+    cars = np.array([[[p_hat, v_hat]]])
+    return pf.update(cars, np.array([[CAR_ID]]), np.array([[True]]), EGO_FAR)
 
 
 def test_default_backend_is_the_kernel_when_numba_is_installed():
@@ -124,8 +126,8 @@ def test_new_car_is_initialised_around_its_first_observation_half_and_half():
     prm = FilterParams(n_particles=4, xi=0.0, sigma_a=0.0, resample_threshold=0.0)
     pf = ParticleFilter(prm, num_envs=1, n_cars=2, seed=5)
     key, steps = pf.keys.copy(), pf.steps.copy()
-    s = pf.update(np.array([[[20.0, 3.0], [-1.0, -1.0]]]), np.array([[11, -1]]), np.array([[True, False]]),
-                  EGO_FAR)
+    cars = np.array([[[20.0, 3.0], [-1.0, -1.0]]])
+    s = pf.update(cars, np.array([[11, -1]]), np.array([[True, False]]), EGO_FAR)
     b = np.arange(4, dtype=np.uint64) * np.uint64(2)  # coordinates m N + n for car n = 0
     zp, zv = crng.normal_pair_icdf(key, crng.T_PF_INIT_PV, steps, b)
     np.testing.assert_allclose(s.p[0, :, 0], 20.0 + 2.0 * zp, rtol=1e-12)

@@ -34,7 +34,7 @@ def _sim(prm: IntersectionParams, ego_p: float, ego_v: float, cars: list[dict]) 
 
 def _standing_yielder(p: float) -> dict:
     # v = 0 and the stop-line term is negative, so v' = max(0 + a dt, 0) = 0 and p' = p exactly
-    return dict(p=p, v=0.0, yld=True)
+    return {"p": p, "v": 0.0, "yld": True}
 
 
 @pytest.mark.parametrize("last, spawns", [(41.5, False), (40.5, True)])
@@ -53,13 +53,15 @@ def test_respawn_needs_car_length_plus_safe_gap_behind_the_last_car(last, spawns
     assert bool(s.alive[0, 1]) is spawns
     assert s.gen[0, 1] == int(spawns)
     if spawns:
-        assert (s.p[0, 1], s.v[0, 1], s.vdes[0, 1], s.ab[0, 1], bool(s.yld[0, 1])) == (50.0, 2.0, 6.0, 1.5, True)
+        new_car = (s.p[0, 1], s.v[0, 1], s.vdes[0, 1], s.ab[0, 1], bool(s.yld[0, 1]))
+        assert new_car == (50.0, 2.0, 6.0, 1.5, True)
     else:
         assert s.timer[0, 1] == pytest.approx(0.1 - 0.25)  # still waiting, timer kept counting
 
 
 def test_respawn_room_uses_the_new_cars_own_speed():
-    # v0 = 4 m/s: 50 - (p_last + 4) >= 2 + 4 * 1.5 <=> p_last <= 38; at 39 no room (v0 = 2 would fit)
+    # v0 = 4 m/s: 50 - (p_last + 4) >= 2 + 4 * 1.5 <=> p_last <= 38;
+    # at 39 there is no room (v0 = 2 would fit)
     sim = _sim(ONE, ego_p=60.0, ego_v=0.0, cars=[_standing_yielder(39.0)])
     s = sim.state
     s.alive[0, 1], s.timer[0, 1], s.pend_v[0, 1] = False, 0.0, 4.0
@@ -85,14 +87,16 @@ def test_respawn_waits_for_the_delay():
 
 def test_car_that_leaves_the_zone_is_removed_and_takes_its_delay():
     # p = -7.4, v = 2, free road at v = v_des (a = 0): p' = -7.4 - 2 * 0.25 = -7.9 <= -(3.5 + 4)
-    sim = _sim(ONE, ego_p=60.0, ego_v=0.0, cars=[dict(p=-7.4, v=2.0, vdes=2.0), _standing_yielder(30.0)])
+    leaving = {"p": -7.4, "v": 2.0, "vdes": 2.0}
+    sim = _sim(ONE, ego_p=60.0, ego_v=0.0, cars=[leaving, _standing_yielder(30.0)])
     sim.state.pend_delay[0, 0] = 1.75
     sim.step(np.array([1]))
     s = sim.state
     assert not s.alive[0, 0] and s.timer[0, 0] == 1.75 and s.gen[0, 0] == 0
     assert s.p[0, 0] == pytest.approx(-7.9)
     # one substep earlier (p' = -7.4 + 0.4 = -7.0 > -7.5) the car is still in the lane
-    sim = _sim(ONE, ego_p=60.0, ego_v=0.0, cars=[dict(p=-7.0 + 0.5, v=2.0, vdes=2.0), _standing_yielder(30.0)])
+    inside = {"p": -7.0 + 0.5, "v": 2.0, "vdes": 2.0}
+    sim = _sim(ONE, ego_p=60.0, ego_v=0.0, cars=[inside, _standing_yielder(30.0)])
     sim.step(np.array([1]))
     assert sim.state.alive[0, 0]
 
@@ -101,7 +105,7 @@ def test_one_substep_of_free_road_and_stop_line_by_hand():
     # Ego takes way at v = 3, v_des = 5: a = 0.73 (1 - 0.6^4) = 0.635392, v' = 3.158848,
     # p' = 30 - (3 + 3.158848) / 2 * 0.25 = 29.230144. Car yields at p = 20, v = 4, alpha_b = 2:
     # d* = 2 + 4 * 1.5 + 4 * 4 / (2 sqrt(1.46)), a = -0.73 (d* / 20)^2, v' = 4 + a / 4.
-    sim = _sim(ONE, ego_p=30.0, ego_v=3.0, cars=[dict(p=20.0, v=4.0, yld=True, ab=2.0)])
+    sim = _sim(ONE, ego_p=30.0, ego_v=3.0, cars=[{"p": 20.0, "v": 4.0, "yld": True, "ab": 2.0}])
     out, rew = sim.step(np.array([0]))
     s = sim.state
     a_ego = 0.73 * (1.0 - 0.6**4)
