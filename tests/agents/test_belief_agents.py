@@ -9,10 +9,10 @@ import torch
 from tram.agents.belief_agents import QMDPAgent, QMDPIEAgent, load_qpf_dqn
 from tram.agents.registry import agent_kinds
 from tram.agents.dqn import DQNAgent, DQNConfig, build_network
-from tram.agents.dqn.train import scaler_for
 from tram.belief.params import FilterParams
 from tram.belief.particle_filter import BeliefState
 from tram.runner.rollout import evaluate
+from tram.sim.kind import PAPER_D, scaler
 from tram.sim.observation import ObservationLayout
 from tram.sim.params import IntersectionParams
 from tram.sim.vector_env import IntersectionVecEnv
@@ -30,7 +30,7 @@ def random_oracle(seed=0) -> DQNAgent:
     net = build_network(cfg, ORACLE.ego_dim, ORACLE.car_features, ORACLE.n_cars, 2)
     for p in net.parameters():  # larger weights so Q differs clearly between states
         torch.nn.init.normal_(p, std=0.5)
-    return DQNAgent(net, cfg, "oracle", scaler=scaler_for(IntersectionParams(), ORACLE))
+    return DQNAgent(net, cfg, "oracle", scaler=scaler(IntersectionParams(), ORACLE))
 
 
 def belief(M=10, p=(12.0, 30.0), v=(4.0, 5.0), yld=(True, False), logw=None) -> BeliefState:
@@ -123,7 +123,7 @@ def test_qmdp_kinds_build_from_an_oracle_checkpoint(tmp_path):
 def test_qid_qpf_train_save_load(kind, tmp_path):
     params, train = KINDS[kind].resolve({"n_particles": 12, "resample_threshold": 9}, SMALL)
     path = tmp_path / f"{kind}.pt"
-    out = KINDS[kind].train(params, train, env_params={}, seed=0, total_env_steps=120, checkpoint_path=path)
+    out = KINDS[kind].train(params, train, env=PAPER_D, env_params={}, seed=0, total_env_steps=120, checkpoint_path=path)
     assert path.exists() and out.env_steps >= 120 and out.grad_steps > 0
     agent = KINDS[kind].build(params, OBSERVED, path, {})
     if kind == "qpf":

@@ -14,6 +14,8 @@ import torch
 import tram.agents.dqn.train as train_mod
 from tram.agents.dqn import DQNAgent, DQNConfig
 from tram.agents.dqn.train import train
+from tram.runner.envs import EnvKind, OutcomeSpec
+from tram.sim.kind import OUTCOMES as PAPER_D_OUTCOMES
 
 GOAL, COLLISION, TIMEOUT = 1, 2, 5
 
@@ -95,8 +97,15 @@ class ToyCrossing(gym.vector.VectorEnv):
         pass
 
 
-def toy_factory(num_envs, seed, observation):
-    return ToyCrossing(num_envs, seed, observation)
+def toy_kind(outcomes: OutcomeSpec = PAPER_D_OUTCOMES) -> EnvKind:
+    """The toy crossing as an env kind (Paper D's outcome codes by default; no scaler)."""
+    return EnvKind(name="toy", description="toy crossing", resolve=dict,
+                   make_vec=lambda params, n, seed, obs: ToyCrossing(n, seed, obs),
+                   layout=lambda params, obs: ToyLayout(), outcomes=outcomes,
+                   observations={"observed": "c and a constant"})
+
+
+TOY_KIND = toy_kind()
 
 
 TOY = DQNConfig(
@@ -112,8 +121,8 @@ def _metric(result, name, step=None):
 
 
 def test_learner_improves_on_a_trivially_learnable_env(tmp_path):
-    res = train(TOY, None, seed=0, observation="observed", total_env_steps=8_000,
-                checkpoint_path=tmp_path / "toy.pt", env_factory=toy_factory)
+    res = train(TOY, TOY_KIND, {}, seed=0, observation="observed", total_env_steps=8_000,
+                checkpoint_path=tmp_path / "toy.pt")
     assert res.env_steps == 8_000 and res.grad_steps == int(0.25 * (8_000 - 496))
     assert {"goal_rate", "collision_rate", "safe_stop_rate", "deadlock_rate", "timeout_rate", "mean_return",
             "success_time"} <= {n for _, n, _ in res.metrics}
@@ -132,8 +141,8 @@ def test_learner_improves_on_a_trivially_learnable_env(tmp_path):
 
 def test_training_is_deterministic_given_the_seed(tmp_path):
     cfg = DQNConfig.from_dict({**TOY.to_dict(), "eval_every": 1_000, "eval_episodes": 50})
-    runs = [train(cfg, None, seed=s, observation="observed", total_env_steps=1_600,
-                  checkpoint_path=tmp_path / f"{i}.pt", env_factory=toy_factory) for i, s in enumerate((7, 7, 8))]
+    runs = [train(cfg, TOY_KIND, {}, seed=s, observation="observed", total_env_steps=1_600,
+                  checkpoint_path=tmp_path / f"{i}.pt") for i, s in enumerate((7, 7, 8))]
     learned = lambda r: [m for m in r.metrics if m[1] != "wall_time_s"]  # noqa: E731  clocks differ
     assert learned(runs[0]) == learned(runs[1])
     assert any(m[1] == "wall_time_s" for m in runs[0].metrics)
@@ -153,8 +162,8 @@ def test_truncation_bootstraps_and_next_obs_is_the_final_observation(tmp_path, m
     monkeypatch.setattr(train_mod, "ReplayBuffer", Recording)
     cfg = DQNConfig.from_dict({**TOY.to_dict(), "eps_start": 1.0, "eps_end": 1.0, "learning_starts": 10**9,
                                "eval_episodes": 10, "normalize": False})
-    train(cfg, None, seed=3, observation="observed", total_env_steps=800,
-          checkpoint_path=tmp_path / "t.pt", env_factory=toy_factory)
+    train(cfg, TOY_KIND, {}, seed=3, observation="observed", total_env_steps=800,
+          checkpoint_path=tmp_path / "t.pt")
     actions = np.concatenate([a for a, _, _ in stored])
     term = np.concatenate([t for _, t, _ in stored]).astype(bool)
     nxt = np.concatenate([n for _, _, n in stored])
@@ -170,13 +179,15 @@ HAS_SIM = importlib.util.find_spec("tram.sim.vector_env") is not None
 @pytest.mark.skipif(not HAS_SIM, reason="tram.sim.vector_env not available")
 @pytest.mark.parametrize("observation", ["observed", "oracle"])
 def test_short_run_on_the_intersection_env(tmp_path, observation):
+    from tram.runner.envs import env_kinds
     from tram.sim.params import IntersectionParams
 
     params = IntersectionParams(n_cars=1)
     cfg = DQNConfig(num_envs=32, learning_starts=256, grad_steps_per_env_step=0.1, eval_every=1_000,
                     eval_episodes=40, eval_batch=40)
     progress = []
-    res = train(cfg, params, seed=0, observation=observation, total_env_steps=2_048,
+    res = train(cfg, env_kinds()["paperD"], params.to_dict(), seed=0, observation=observation,
+                total_env_steps=2_048,
                 checkpoint_path=tmp_path / "d.pt", on_progress=lambda d, t: progress.append((d, t)))
     assert progress[-1] == (2_048, 2_048) and res.episodes > 0 and res.grad_steps > 0
     rates = sum(_metric(res, f"{n}_rate") for n in ("goal", "collision", "safe_stop", "deadlock", "timeout"))
@@ -185,3 +196,25 @@ def test_short_run_on_the_intersection_env(tmp_path, observation):
     assert agent.observation == observation
     assert agent.network.car_features == (2 if observation == "observed" else 4)
     assert agent.scaler.car_scale[0] == params.p_lim
+
+
+def test_learning_curve_rates_are_named_by_the_env_kinds_outcome_spec(tmp_path):
+    spec = OutcomeSpec(codes={1: "win", 2: "crash", 5: "late"}, success=("win",),
+                       terminal=("win", "crash"))
+    cfg = DQNConfig.from_dict({**TOY.to_dict(), "eval_every": 400, "eval_episodes": 60,
+                               "learning_starts": 10**9})
+    res = train(cfg, toy_kind(spec), {}, seed=0, observation="observed", total_env_steps=400,
+                checkpoint_path=tmp_path / "t.pt")
+    names = {n for _, n, _ in res.metrics}
+    assert {"win_rate", "crash_rate", "late_rate", "success_time"} <= names
+    assert not {"goal_rate", "safe_stop_rate"} & names  # no Paper D label in a toy's curves
+    assert sum(_metric(res, f"{n}_rate") for n in ("win", "crash", "late")) == pytest.approx(1.0)
+    # success time: the mean time of the spec's success outcomes only ("win", not "late")
+    from tram.runner.rollout import EpisodeResults
+
+    ep = EpisodeResults(index=np.arange(4), outcome=np.array([1, 5, 1, 2], np.int8),
+                        episode_return=np.zeros(4), steps=np.ones(4, np.int64),
+                        time=np.array([2.0, 6.0, 4.0, 8.0]))
+    m = train_mod.outcome_metrics(ep, spec)
+    assert m["success_time"] == pytest.approx(3.0) and m["win_rate"] == 0.5
+    assert m["late_rate"] == 0.25 and m["crash_rate"] == 0.25

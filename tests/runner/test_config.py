@@ -1,5 +1,6 @@
 """experiments.toml validation: one-line errors naming file, key and the valid choices."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -78,3 +79,63 @@ def test_toml_syntax_error_is_one_line(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(ConfigError, match="file not found"):
         load_experiments(tmp_path / "nope.toml")
+
+
+# --- pairings: agent kinds declare the env kinds they support; weights_from where it belongs ---
+
+WEIGHTS = BASE + """
+[agents.o]
+kind = "dqn"
+params = { observation = "oracle" }
+[agents.q]
+kind = "qmdp"
+weights_from = "o"
+"""
+
+
+@pytest.mark.parametrize("edit, expect", [
+    (('kind = "always_yield"', 'kind = "always_yield"\nweights_from = "o"'),
+     ["agents.a.weights_from", "'always_yield' takes no weights", "qmdp"]),
+    (('weights_from = "o"', ''), ["agent 'q' of kind 'qmdp' needs", "weights_from"]),
+    (('weights_from = "o"', 'weights_from = "a"'),
+     ["agents.q.weights_from", "'always_yield', which trains no weights"]),
+    (('observation = "oracle"', 'observation = "lidar"'),
+     ["agent 'o' observes 'lidar'", "'paperD'", "valid: observed, oracle"]),
+])
+def test_bad_pairings_fail_at_load(tmp_path, edit, expect):
+    old, new = edit
+    text = WEIGHTS.replace(old, new, 1).replace('agents = ["a"]', 'agents = ["a", "o", "q"]')
+    with pytest.raises(ConfigError) as info:
+        load_experiments(write(tmp_path, text))
+    line = info.value.line()
+    assert "\n" not in line
+    for word in expect:
+        assert word in line, line
+
+
+def test_the_weights_file_loads(tmp_path):
+    f = load_experiments(write(tmp_path, WEIGHTS.replace('agents = ["a"]', 'agents = ["a", "q"]')))
+    assert f.agents["q"].weights_from == "o"
+
+
+@pytest.fixture
+def other_env(monkeypatch):
+    """A second env kind, as Papers A-C and E will register theirs."""
+    from tram.runner import envs
+
+    kind = dataclasses.replace(envs.env_kinds()["paperD"], name="paperX", resolve=dict)
+    monkeypatch.setitem(envs.ENV_KINDS, "paperX", kind)
+    return kind
+
+
+def test_agent_paired_with_an_unsupported_env_kind_fails_at_load(tmp_path, other_env):
+    text = BASE.replace('env = "paperD"\nparams = { n_cars = 2 }', 'env = "paperX"')
+    with pytest.raises(ConfigError) as info:
+        load_experiments(write(tmp_path, text))
+    line = info.value.line()
+    assert "\n" not in line
+    for word in ("agent 'a'", "always_yield", "scenario 's'", "'paperX'", "env kinds: paperD"):
+        assert word in line, line
+    # The same scenario without the experiment is fine: only pairings are checked.
+    f = load_experiments(write(tmp_path, text.split("[experiments.e]")[0]))
+    assert f.scenarios["s"].env == "paperX"

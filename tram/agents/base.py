@@ -16,8 +16,15 @@ import numpy as np
 class Agent(Protocol):
     """A batched policy.
 
-    `observation` says which observation the agent consumes: "observed" is the noisy
-    observation of eq. D.12, "oracle" the true state with intentions of eq. D.11.
+    `observation` names the env kind's observation variant the agent consumes (Paper D:
+    "observed" is the noisy observation of eq. D.12, "oracle" the true state of eq. D.11);
+    the runner builds the environment for that variant.
+
+    Optional hooks, looked up with getattr by the runner:
+      `episode_values(done, info) -> {name: (E,) float array}`: extra per-episode values of
+        the episodes that finished in this step (slots where `done` is set), read before
+        `reset`; e.g. Paper C's "fallback used". Names are declared by the agent kind.
+      `metrics() -> [(step, name, value)]`: rows for the metrics table after an evaluation.
     """
 
     name: str

@@ -200,9 +200,11 @@ def _resolver(trainable: bool):
     return resolve
 
 
-def _layout_of(layout: Any, params: dict) -> ObservationLayout:
+def _layout_of(layout: Any, env=None, env_params: dict | None = None) -> ObservationLayout:
     if layout is not None and getattr(layout, "car_features", None) == 2:
         return layout
+    if env is not None:
+        return env.layout(env_params or {}, "observed")
     return ObservationLayout.for_mode("observed", getattr(layout, "n_cars", 4))
 
 
@@ -216,10 +218,10 @@ def _load_oracle(checkpoint) -> DQNAgent:
 
 
 def _build(kind: str):
-    def build(params: dict, layout, checkpoint=None, thresholds=None, env_params=None,
-              episode_seed=None):
+    def build(params: dict, layout, checkpoint=None, thresholds=None, *, env=None,
+              env_params=None, episode_seed=None):
         fp = _filter_params(params, env_params)
-        lay = _layout_of(layout, params)
+        lay = _layout_of(layout, env, env_params)
         seed = int(params.get("seed", 0))
         if episode_seed is not None:
             # The filter's counter RNG is keyed by (seed, episode index): mixing in the run's
@@ -239,22 +241,21 @@ def _build(kind: str):
     return build
 
 
-def train_belief_dqn(kind: str, params: dict, train: dict, *, env_params: dict, seed: int, total_env_steps: int,
-                     checkpoint_path: Path, on_progress=None):
-    """Train QID or QPF: the DQN trainer on `BeliefVecEnv` (the filter in the loop, Alg. 5 l. 13)."""
+def train_belief_dqn(kind: str, params: dict, train: dict, *, env, env_params: dict, seed: int,
+                     total_env_steps: int, checkpoint_path: Path, on_progress=None):
+    """Train QID or QPF: the DQN trainer on `BeliefVecEnv` (the filter in the loop, Alg. 5 l. 13)
+    over the scenario's resolved params; `env` (the Paper D env kind) gives the outcomes."""
     from tram.agents.dqn.train import train as train_dqn
     from tram.agents.registry import TrainOutput
     from tram.belief.env import BeliefVecEnv
-    from tram.sim.params import IntersectionParams
 
-    env_p = IntersectionParams.from_dict(env_params)
-    fp = _filter_params(params, env_p)
+    fp = _filter_params(params, env_params)
     mode = kind
 
     def factory(num_envs: int, env_seed: int, observation: str):
-        return BeliefVecEnv(env_p, num_envs, env_seed, mode=mode, filter_params=fp)
+        return BeliefVecEnv(env_params, num_envs, env_seed, mode=mode, filter_params=fp)
 
-    result = train_dqn(DQNConfig.from_dict(train), env_p, seed=seed, observation="observed",
+    result = train_dqn(DQNConfig.from_dict(train), env, env_params, seed=seed, observation="observed",
                        total_env_steps=total_env_steps, checkpoint_path=checkpoint_path,
                        on_progress=on_progress, env_factory=factory)
     return TrainOutput(checkpoint=Path(checkpoint_path), metrics=list(result.metrics),

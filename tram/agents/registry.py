@@ -1,16 +1,20 @@
 """Agent kinds that experiments.toml may name.
 
 A kind knows how to validate and resolve its parameters (filling every default so run keys
-are canonical), whether it trains, which evaluation-time thresholds it accepts, and how to
-build a batched `Agent` for evaluation from a checkpoint.
+are canonical), which env kinds it supports, whether it trains, which evaluation-time
+thresholds it accepts, and how to build a batched `Agent` for evaluation from a checkpoint.
+Training and building receive the env kind (`tram.runner.envs.EnvKind`: factory, observation
+layout, scaler, outcomes) with the scenario's resolved params; no kind builds a simulator's
+parameter class itself.
 """
 
 from __future__ import annotations
 
 import inspect
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 
 @dataclass
@@ -31,13 +35,20 @@ class AgentKind:
     description: str
     trainable: bool
     resolve: Callable[[dict, dict], tuple[dict, dict]]
-    #: (params, layout, checkpoint, thresholds, env_params=, episode_seed=) -> Agent
+    #: (params, layout, checkpoint, thresholds, env=EnvKind, env_params=, episode_seed=) -> Agent
     build: Callable[..., Any]
+    #: resolved params -> the env kind's observation variant the agent consumes
     observation: Callable[[dict], str]
+    #: names of the env kinds it can act in; experiments.toml pairing it with another fails
+    env_kinds: tuple[str, ...]
     thresholds: tuple[str, ...] = ()
+    #: (params, train, env=EnvKind, env_params=, seed=, total_env_steps=, checkpoint_path=,
+    #: on_progress=) -> TrainOutput
     train: Callable[..., TrainOutput] | None = None
     #: True when the agent evaluates another agent's trained weights (QMDP, QMDP-IE).
     uses_weights_from: bool = False
+    #: names of the extra per-episode values its agents report (`Agent.episode_values`)
+    episode_values: tuple[str, ...] = ()
 
 
 def _kwargs_resolver(cls_path: str) -> Callable[[dict, dict], tuple[dict, dict]]:
@@ -65,38 +76,38 @@ def _import(path: str):
 
 
 def _scripted_build(cls_path: str):
-    def build(params: dict, layout, checkpoint=None, thresholds=None, env_params=None,
-              episode_seed=None):
+    def build(params: dict, layout, checkpoint=None, thresholds=None, *, env=None,
+              env_params=None, episode_seed=None):
         return _import(cls_path)(layout=layout, **params)
 
     return build
 
 
 def _scripted(name: str, cls_path: str, description: str) -> AgentKind:
+    # The scripted rules read Paper D's observation features and actions (take way / yield).
     return AgentKind(name=name, description=description, trainable=False,
                      resolve=_kwargs_resolver(cls_path), build=_scripted_build(cls_path),
-                     observation=lambda params: "observed")
+                     observation=lambda params: "observed", env_kinds=("paperD",))
 
 
 # --- deep Q-learning -------------------------------------------------------------------
-
-_DQN_OBSERVATIONS = ("observed", "oracle")
 
 
 def _dqn_resolve(params: dict, train: dict) -> tuple[dict, dict]:
     from tram.agents.dqn.config import DQNConfig
 
     params = dict(params)
+    # Which variants exist is the env kind's to say: checked per scenario when the file loads.
     observation = params.pop("observation", "observed")
-    if observation not in _DQN_OBSERVATIONS:
-        raise ValueError(f"param 'observation' must be one of {_DQN_OBSERVATIONS}, "
-                         f"got {observation!r}")
+    if not isinstance(observation, str):
+        raise TypeError(f"param 'observation' must be a string (an observation variant of the "
+                         f"scenario's env kind), got {observation!r}")
     merged = DQNConfig.from_dict({**params, **train}).to_dict()
     return {"observation": observation, **{k: merged[k] for k in merged if k in params}}, merged
 
 
-def _dqn_build(params: dict, layout, checkpoint=None, thresholds=None, env_params=None,
-               episode_seed=None):
+def _dqn_build(params: dict, layout, checkpoint=None, thresholds=None, *, env=None,
+               env_params=None, episode_seed=None):
     from tram.agents.dqn.agent import DQNAgent
 
     if checkpoint is None:
@@ -104,13 +115,12 @@ def _dqn_build(params: dict, layout, checkpoint=None, thresholds=None, env_param
     return DQNAgent.load(checkpoint)
 
 
-def _dqn_train(params: dict, train: dict, *, env_params: dict, seed: int, total_env_steps: int,
-               checkpoint_path: Path, on_progress=None) -> TrainOutput:
+def _dqn_train(params: dict, train: dict, *, env, env_params: dict, seed: int,
+               total_env_steps: int, checkpoint_path: Path, on_progress=None) -> TrainOutput:
     from tram.agents.dqn.config import DQNConfig
     from tram.agents.dqn.train import train as train_dqn
-    from tram.sim.params import IntersectionParams
 
-    result = train_dqn(DQNConfig.from_dict(train), IntersectionParams.from_dict(env_params),
+    result = train_dqn(DQNConfig.from_dict(train), env, env_params,
                        seed=seed, observation=params["observation"],
                        total_env_steps=total_env_steps, checkpoint_path=checkpoint_path,
                        on_progress=on_progress)
@@ -142,9 +152,11 @@ def _belief_kind(name: str, description: str, trainable: bool, thresholds: tuple
     def train_fn(*args, **kwargs) -> TrainOutput:
         return _belief()._train(name)(*args, **kwargs)
 
+    # The particle filter tracks Paper D's intersection cars (IDM with two intentions).
     return AgentKind(name=name, description=description, trainable=trainable, resolve=resolve,
-                     build=build, observation=lambda params: "observed", thresholds=thresholds,
-                     train=train_fn if trainable else None, uses_weights_from=uses_weights_from)
+                     build=build, observation=lambda params: "observed", env_kinds=("paperD",),
+                     thresholds=thresholds, train=train_fn if trainable else None,
+                     uses_weights_from=uses_weights_from)
 
 
 AGENT_KINDS: dict[str, AgentKind] = {
@@ -159,7 +171,7 @@ AGENT_KINDS: dict[str, AgentKind] = {
         AgentKind(name="dqn", description="double DQN (Paper D Alg. 5, Fig. 2 network)",
                   trainable=True, resolve=_dqn_resolve, build=_dqn_build,
                   observation=lambda params: params.get("observation", "observed"),
-                  train=_dqn_train),
+                  env_kinds=("paperD",), train=_dqn_train),
         _belief_kind("qpf", "QPF: DQN over the whole particle set, mean layer (Paper D Fig. 3)",
                      trainable=True),
         _belief_kind("qid", "QID: DQN on the observation plus the intention marginal (D.19)",

@@ -101,11 +101,11 @@ class BeliefVecEnv(gym.vector.VectorEnv):
         if self.mode != "qpf":
             return None
         from tram.agents.dqn.network import InputScaler
-        from tram.agents.dqn.train import scaler_for
+        from tram.sim.kind import scaler
 
         pl = self.layout.particle_layout
         if normalize:
-            inner = scaler_for(env_params, pl)
+            inner = scaler(self.params, pl)  # the Paper D env kind's scaler on each particle
         else:
             inner = InputScaler.identity(pl.ego_dim, pl.car_features, pl.n_cars)
         return ParticleScaler(inner, self.layout.n_particles)

@@ -3,6 +3,9 @@
 The file has four tables: `profiles` (budgets), `scenarios` (environment configurations),
 `agents` (policies and their hyperparameters) and `experiments` (grids over those). Every
 error names the file, the key and what would be valid, so a typo costs one line to fix.
+Pairings are checked too: an experiment's agent must support the env kind of each of its
+scenarios and consume one of that kind's observation variants, and `weights_from` belongs
+only to kinds that evaluate another agent's trained weights.
 """
 
 from __future__ import annotations
@@ -138,6 +141,54 @@ def _check_names(path: Path, where: str, names: list[Any], known: dict[str, Any]
             )
 
 
+def _check_weights(path: Path, a: AgentSpec, agents: dict[str, AgentSpec]) -> None:
+    """`weights_from` is set exactly on kinds that evaluate another agent's trained weights."""
+    from tram.agents.registry import agent_kinds
+
+    kinds = agent_kinds()
+    users = ", ".join(k for k, v in kinds.items() if v.uses_weights_from) or "none"
+    if a.weights_from is None:
+        if kinds[a.kind].uses_weights_from:
+            raise ConfigError(f"{path}: agent '{a.name}' of kind '{a.kind}' needs "
+                              f"'agents.{a.name}.weights_from'",
+                              "name the trained agent whose weights it uses")
+        return
+    if not kinds[a.kind].uses_weights_from:
+        raise ConfigError(f"{path}: 'agents.{a.name}.weights_from' is set, but agent kind "
+                          f"'{a.kind}' takes no weights", f"remove it (kinds that use "
+                          f"another agent's weights: {users})")
+    if a.weights_from not in agents:
+        raise ConfigError(f"{path}: 'agents.{a.name}.weights_from' names unknown agent "
+                          f"{a.weights_from!r}", f"valid: {', '.join(sorted(agents))}")
+    source = agents[a.weights_from]
+    if not kinds[source.kind].trainable:
+        raise ConfigError(f"{path}: 'agents.{a.name}.weights_from' names agent "
+                          f"'{source.name}' of kind '{source.kind}', which trains no weights",
+                          "name an agent of a trainable kind")
+
+
+def _check_pairing(path: Path, where: str, agent: AgentSpec, scenario: ScenarioSpec,
+                   agents: dict[str, AgentSpec], observes: dict[str, str]) -> None:
+    """The agent (and the agent whose weights it uses) supports the scenario's env kind and
+    consumes one of its observation variants."""
+    from tram.agents.registry import agent_kinds
+    from tram.runner.envs import env_kinds
+
+    env = env_kinds()[scenario.env]
+    chain = [agent] + ([agents[agent.weights_from]] if agent.weights_from else [])
+    for a in chain:
+        kind = agent_kinds()[a.kind]
+        if scenario.env not in kind.env_kinds:
+            raise ConfigError(f"{path}: '{where}' pairs agent '{a.name}' (kind '{a.kind}') with "
+                              f"scenario '{scenario.name}' of env kind '{scenario.env}', which "
+                              f"kind '{a.kind}' does not support",
+                              f"its env kinds: {', '.join(kind.env_kinds) or 'none'}")
+        if observes[a.name] not in env.observations:
+            raise ConfigError(f"{path}: agent '{a.name}' observes {observes[a.name]!r}, which env "
+                              f"kind '{scenario.env}' (scenario '{scenario.name}') does not "
+                              "offer", f"valid: {', '.join(env.observations)}")
+
+
 def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
     """Validate a parsed TOML document; raise ConfigError on the first problem."""
     from tram.agents.registry import agent_kinds, validate_agent
@@ -174,17 +225,25 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
         if s.trained_on is not None and s.trained_on not in scenarios:
             raise ConfigError(f"{path}: 'scenarios.{s.name}.trained_on' names unknown scenario "
                               f"{s.trained_on!r}", f"valid: {', '.join(sorted(scenarios))}")
+        if s.trained_on is not None and scenarios[s.trained_on].env != s.env:
+            raise ConfigError(f"{path}: 'scenarios.{s.name}.trained_on' names scenario "
+                              f"{s.trained_on!r} of env kind "
+                              f"'{scenarios[s.trained_on].env}', not '{s.env}'",
+                              "train on a scenario of the same env kind")
 
     agents: dict[str, AgentSpec] = {}
+    observes: dict[str, str] = {}  # agent name -> the observation variant it consumes
     for name, table in data.get("agents", {}).items():
         _check_table(path, f"agents.{name}", table, AGENT_FIELDS, required=("kind",))
         if table["kind"] not in agent_kinds():
             raise ConfigError(f"{path}: 'agents.{name}.kind' is unknown agent kind "
                               f"{table['kind']!r}", f"valid: {', '.join(agent_kinds())}")
         try:
-            validate_agent(table["kind"], table.get("params", {}), table.get("train", {}))
+            resolved, _ = validate_agent(table["kind"], table.get("params", {}),
+                                         table.get("train", {}))
         except (ValueError, TypeError) as exc:
             raise ConfigError(f"{path}: 'agents.{name}': {exc}") from None
+        observes[name] = agent_kinds()[table["kind"]].observation(resolved)
         agents[name] = AgentSpec(name=name, kind=table["kind"],
                                  params=dict(table.get("params", {})),
                                  train=dict(table.get("train", {})),
@@ -192,9 +251,7 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
                                  weights_from=table.get("weights_from"),
                                  description=table.get("description", ""))
     for a in agents.values():
-        if a.weights_from is not None and a.weights_from not in agents:
-            raise ConfigError(f"{path}: 'agents.{a.name}.weights_from' names unknown agent "
-                              f"{a.weights_from!r}", f"valid: {', '.join(sorted(agents))}")
+        _check_weights(path, a, agents)
 
     for prof in profiles.values():
         for agent_name, table in prof.agent_train.items():
@@ -212,6 +269,10 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
                      required=("agents", "scenarios", "seeds"))
         _check_names(path, f"{where}.agents", table["agents"], agents, "agent")
         _check_names(path, f"{where}.scenarios", table["scenarios"], scenarios, "scenario")
+        for agent_name in table["agents"]:
+            for scen_name in table["scenarios"]:
+                _check_pairing(path, where, agents[agent_name], scenarios[scen_name], agents,
+                               observes)
         if not table["seeds"] or not all(isinstance(s, int) and not isinstance(s, bool)
                                          and s >= 0 for s in table["seeds"]):
             raise ConfigError(f"{path}: '{where}.seeds' must be a non-empty array of "

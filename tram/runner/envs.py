@@ -1,65 +1,150 @@
-"""Environment kinds a scenario may name, and how to build them from resolved params.
+"""Environment kinds a scenario may name: each kind owns its contract with the generic layers.
 
 A scenario in experiments.toml is configuration of shared parts: `env` picks the simulator
-family and `params` overrides its thesis defaults. Resolution fills in every default, so the
-run key changes whenever any effective parameter does.
+family (an `EnvKind`) and `params` overrides its defaults. Resolution fills in every default,
+so the run key changes whenever any effective parameter does.
+
+An env kind declares everything the runner, the store and the reports need to know about it,
+so none of them spells out one paper's names: its outcome labels and which count as success
+(`OutcomeSpec`), the extra per-episode values it reports, its observation variants and the
+scaler that normalises them, and the parameter overrides it accepts at evaluation time. A new
+paper registers its kind with one `register_env_kind(...)` call in a module named in
+`PROVIDERS` (imported on first use, so validating experiments.toml stays fast).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Callable
+import importlib
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+#: Modules that register the built-in env kinds when imported.
+PROVIDERS = ("tram.sim.kind",)
+
+
+@dataclass(frozen=True)
+class OutcomeSpec:
+    """Outcome labels of one env kind: the only place an env's outcome names are spelled.
+
+    `codes` maps the int codes of info["outcome"] to labels (0 means "still running" and is
+    never a label); `order` is the display order of tables (default: by code); `success` are the
+    labels whose episode time is a success time; `terminal` those that end an episode as a
+    terminal state (the rest are truncations, which bootstrap in training).
+    """
+
+    codes: Mapping[int, str]
+    success: tuple[str, ...]
+    terminal: tuple[str, ...]
+    order: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        known = set(self.codes.values())
+        if 0 in self.codes:
+            raise ValueError("outcome code 0 means 'still running' and takes no label")
+        for what in ("success", "terminal", "order"):
+            unknown = set(getattr(self, what)) - known
+            if unknown:
+                raise ValueError(f"OutcomeSpec.{what} names unknown labels {sorted(unknown)}")
+        if self.order and set(self.order) != known:
+            raise ValueError("OutcomeSpec.order must list every label once")
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        return self.order or tuple(self.codes[c] for c in sorted(self.codes))
+
+    def label(self, codes: Iterable[int]) -> list[str]:
+        """Labels of finished episodes' codes; an unknown code is an env bug (ValueError)."""
+        out = []
+        for c in codes:
+            name = self.codes.get(int(c))
+            if name is None:
+                raise ValueError(f"outcome code {int(c)} is not in the env kind's outcome "
+                                 f"spec (known: {dict(self.codes)})")
+            out.append(name)
+        return out
+
+    def is_success(self, labels: Iterable[str]) -> list[bool]:
+        return [lab in self.success for lab in labels]
+
+    @property
+    def success_codes(self) -> np.ndarray:
+        return np.array([c for c, lab in self.codes.items() if lab in self.success], np.int64)
+
+
+@dataclass(frozen=True)
+class EvalOverride:
+    """A parameter override an env kind accepts at evaluation time (e.g. `--ood-speed`).
+
+    `apply(params, value)` returns new resolved params; calling the override checks that the
+    value lies in [lo, hi] first (ValueError outside), so every kind reports ranges alike.
+    """
+
+    description: str
+    lo: float
+    hi: float
+    apply: Callable[[dict[str, Any], float], dict[str, Any]]
+    unit: str = ""
+
+    def __call__(self, params: dict[str, Any], value: float) -> dict[str, Any]:
+        value = float(value)
+        if not self.lo <= value <= self.hi:
+            raise ValueError(f"{value:g} is outside the accepted range "
+                             f"[{self.lo:g}, {self.hi:g}]{' ' + self.unit if self.unit else ''}")
+        return self.apply(dict(params), value)
 
 
 @dataclass(frozen=True)
 class EnvKind:
+    """What the generic layers know of one simulator family; see the module docstring."""
+
     name: str
     description: str
-    resolve: Callable[[dict[str, Any]], dict[str, Any]]  # params -> full params (raises ValueError)
+    resolve: Callable[[dict[str, Any]], dict[str, Any]]  # params -> full params (ValueError)
     make_vec: Callable[[dict[str, Any], int, int, str], Any]  # (params, num_envs, seed, obs)
-    layout: Callable[[dict[str, Any], str], Any]  # (params, observation) -> ObservationLayout
+    layout: Callable[[dict[str, Any], str], Any]  # (params, observation) -> observation layout
+    outcomes: OutcomeSpec
+    #: observation variant -> description; an agent consumes one of them
+    observations: Mapping[str, str]
+    #: (params, layout) -> a callable obs -> obs scaled to about [-1, 1]; None: no scaling
+    scaler: Callable[[dict[str, Any], Any], Any] | None = None
+    #: names of the extra per-episode values the env reports in info["episode_values"]
+    episode_values: tuple[str, ...] = ()
+    eval_overrides: Mapping[str, EvalOverride] = field(default_factory=dict)
+
+    def apply_overrides(self, params: dict[str, Any],
+                        overrides: Mapping[str, float]) -> dict[str, Any]:
+        """Resolved params with evaluation-time overrides applied (ValueError if unknown)."""
+        for name, value in overrides.items():
+            if name not in self.eval_overrides:
+                raise ValueError(f"env kind '{self.name}' accepts no evaluation override "
+                                 f"{name!r} (valid: {', '.join(self.eval_overrides) or 'none'})")
+            params = self.eval_overrides[name](params, value)
+        return self.resolve(params)
 
 
-def _paper_d_resolve(params: dict[str, Any]) -> dict[str, Any]:
-    from tram.sim.params import IntersectionParams
-
-    return IntersectionParams.from_dict(params).to_dict()
+ENV_KINDS: dict[str, EnvKind] = {}
+_loaded = False
 
 
-def _paper_d_make_vec(params: dict[str, Any], num_envs: int, seed: int, observation: str):
-    from tram.sim.params import IntersectionParams
-    from tram.sim.vector_env import IntersectionVecEnv
-
-    return IntersectionVecEnv(IntersectionParams.from_dict(params), num_envs=num_envs,
-                              seed=seed, observation=observation)
-
-
-def _paper_d_layout(params: dict[str, Any], observation: str):
-    from tram.sim.params import IntersectionParams
-    from tram.sim.vector_env import IntersectionVecEnv
-
-    env = IntersectionVecEnv(IntersectionParams.from_dict(params), num_envs=1, seed=0,
-                             observation=observation)
-    try:
-        return env.layout
-    finally:
-        env.close()
-
-
-ENV_KINDS: dict[str, EnvKind] = {
-    "paperD": EnvKind(
-        name="paperD",
-        description="Paper D intersection: IDM cars with hidden take-way/yield intentions",
-        resolve=_paper_d_resolve,
-        make_vec=_paper_d_make_vec,
-        layout=_paper_d_layout,
-    ),
-}
+def register_env_kind(kind: EnvKind) -> EnvKind:
+    """Make `kind` available to experiments.toml's `env = "<name>"` (one call per kind)."""
+    if kind.name in ENV_KINDS and ENV_KINDS[kind.name] is not kind:
+        raise ValueError(f"env kind {kind.name!r} is already registered")
+    ENV_KINDS[kind.name] = kind
+    return kind
 
 
 def env_kinds() -> dict[str, EnvKind]:
+    global _loaded
+    if not _loaded:
+        for module in PROVIDERS:
+            importlib.import_module(module)
+        _loaded = True
     return ENV_KINDS
 
 
 def validate_scenario_params(env: str, params: dict[str, Any]) -> dict[str, Any]:
-    return ENV_KINDS[env].resolve(params)
+    return env_kinds()[env].resolve(params)

@@ -8,8 +8,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from tram.agents.registry import agent_kinds
 from tram.errors import TramError
 from tram.runner.envs import env_kinds
@@ -33,24 +31,22 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def outcome_names(codes: np.ndarray) -> list[str]:
-    from tram.sim.outcomes import Outcome
-
-    return [Outcome(int(c)).name.lower() for c in codes]
-
-
-def run_train(config: dict[str, Any], key: str, checkpoint_dir: Path, on_progress=None) -> dict:
+def run_train(config: dict[str, Any], key: str, artifact_root: str | Path,
+              on_progress=None) -> dict:
+    """Train; the checkpoint goes to `<artifact_root>/<key>.pt`, recorded relative to the root."""
     agent, env = config["agent"], config["env"]
     kind = agent_kinds()[agent["kind"]]
-    checkpoint_dir.mkdir(parents=True, exist_ok=True)
-    final = checkpoint_dir / f"{key}.pt"
-    partial = checkpoint_dir / f"{key}.pt.partial"
-    out = kind.train(agent["params"], agent["train"], env_params=env["params"],
+    root = Path(artifact_root)
+    root.mkdir(parents=True, exist_ok=True)
+    final = root / f"{key}.pt"
+    partial = root / f"{key}.pt.partial"
+    out = kind.train(agent["params"], agent["train"], env=env_kinds()[env["kind"]],
+                     env_params=env["params"],
                      seed=config["seed"], total_env_steps=config["total_env_steps"],
                      checkpoint_path=partial, on_progress=on_progress)
     os.replace(partial, final)  # atomic: a checkpoint file is either whole or absent
     return {"wall_time_s": out.wall_time_s, "metrics": out.metrics,
-            "checkpoints": [{"path": str(final), "sha256": file_sha256(final),
+            "checkpoints": [{"path": final.name, "sha256": file_sha256(final),
                              "bytes": final.stat().st_size}],
             "summary": {"env_steps": out.env_steps, "grad_steps": out.grad_steps,
                         "train_time_s": out.wall_time_s, **out.summary}}
@@ -58,30 +54,43 @@ def run_train(config: dict[str, Any], key: str, checkpoint_dir: Path, on_progres
 
 def run_eval(config: dict[str, Any], checkpoint: str | None, eval_batch: int,
              on_progress=None) -> dict:
+    """Evaluate one agent on fixed episodes. The result's `episodes` carry, per episode, the
+    outcome label and success flag from the env kind's OutcomeSpec and, under `values`, every
+    extra per-episode value the env kind or agent kind declares ({name: [float per episode]})."""
     agent_cfg, env = config["agent"], config["env"]
     kind = agent_kinds()[agent_cfg["kind"]]
     env_kind = env_kinds()[env["kind"]]
     observation = kind.observation(agent_cfg["params"])
-    if config.get("weights") is not None:
-        if checkpoint is None or not Path(checkpoint).exists():
-            raise TramError(f"checkpoint of run {config['weights'][:12]} is missing "
-                            f"({checkpoint})", "rerun the sweep with --retry-failed after "
-                            "restoring results/checkpoints, or delete that train run")
-    layout = env_kind.layout(env["params"], observation)
+    missing = checkpoint is None or not Path(checkpoint).exists()
+    if config.get("weights") is not None and missing:
+        raise TramError(f"checkpoint of run {config['weights'][:12]} is missing "
+                        f"({checkpoint})", "rerun the sweep with --retry-failed after "
+                        "restoring results/checkpoints, or delete that train run")
+    params = env["params"]
+    if config.get("eval_overrides"):  # e.g. {"ood_speed": 15.0}: evaluation-time only
+        params = env_kind.apply_overrides(params, config["eval_overrides"])
+    layout = env_kind.layout(params, observation)
     seed = config["episode_seed"]
     agent = kind.build(agent_cfg["params"], layout, checkpoint, config.get("thresholds", {}),
-                       env_params=env["params"], episode_seed=seed)
-    res = evaluate(agent, lambda n: env_kind.make_vec(env["params"], n, seed, observation),
+                       env=env_kind, env_params=params, episode_seed=seed)
+    res = evaluate(agent, lambda n: env_kind.make_vec(params, n, seed, observation),
                    n_episodes=config["episodes"], batch_size=eval_batch, on_progress=on_progress)
-    names = outcome_names(res.outcome)
+    names = env_kind.outcomes.label(res.outcome)
+    declared = set(env_kind.episode_values) | set(kind.episode_values)
+    undeclared = sorted(set(res.values) - declared)
+    if undeclared:
+        raise ValueError(f"episode values {undeclared} are declared by neither env kind "
+                         f"'{env_kind.name}' nor agent kind '{kind.name}'")
     # Agents with a belief report its quality (e.g. intention Brier score by time since first
     # observation); they go to the metrics table beside the outcomes.
     metrics = agent.metrics() if hasattr(agent, "metrics") else []
     counts = {n: names.count(n) for n in sorted(set(names))}
     return {"wall_time_s": res.wall_time_s,
             "episodes": {"seed": seed, "index": res.index.tolist(), "outcome": names,
+                         "success": env_kind.outcomes.is_success(names),
                          "return": res.episode_return.tolist(), "steps": res.steps.tolist(),
-                         "time": res.time.tolist()},
+                         "time": res.time.tolist(),
+                         "values": {k: v.tolist() for k, v in sorted(res.values.items())}},
             "metrics": [(int(st), str(n), float(v)) for st, n, v in metrics],
             "summary": {"episodes": len(res), "outcomes": counts, "env_steps": res.env_steps,
                         "env_steps_per_s": res.env_steps / max(res.wall_time_s, 1e-9)}}

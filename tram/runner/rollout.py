@@ -3,13 +3,17 @@
 Episodes are identified by their index: the environment seeds each from (run seed, episode
 index), so the outcome of episode i does not depend on the batch size or slot that ran it.
 Slots that run past the requested count are simply discarded.
+
+Extra per-episode values (an env kind's `episode_values`, an agent's optional
+`episode_values(done, info)` hook) are collected for each finished episode: the env reports
+them in info["episode_values"] = {name: (E,) array} on the step an episode ends.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -21,23 +25,17 @@ class EpisodeResults:
     """One row per finished episode, as columns (sorted by episode index)."""
 
     index: np.ndarray  # int64
-    outcome: np.ndarray  # int8, tram.sim.outcomes.Outcome codes
+    outcome: np.ndarray  # int8, codes of the env kind's OutcomeSpec
     episode_return: np.ndarray  # float64
     steps: np.ndarray  # int64, decision steps
     time: np.ndarray  # float64, seconds of simulated time at the end of the episode
     wall_time_s: float = 0.0
     env_steps: int = 0
-    extra: dict[str, np.ndarray] = field(default_factory=dict)
+    #: extra per-episode values by name, float64 (NaN where an episode reported none)
+    values: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.index.size)
-
-
-def observation_for(agent: Agent, obs: np.ndarray, info: dict) -> np.ndarray:
-    """The observation an agent consumes: noisy (D.12) or the oracle's true state (D.11)."""
-    if getattr(agent, "observation", "observed") == "oracle":
-        return info["oracle_obs"]
-    return obs
 
 
 def evaluate(
@@ -49,18 +47,21 @@ def evaluate(
 ) -> EpisodeResults:
     """Roll `agent` out until episodes 0..n_episodes-1 have all finished.
 
-    `env_factory(num_envs)` builds the native vector env (already seeded by the caller).
+    `env_factory(num_envs)` builds the native vector env (already seeded by the caller) for
+    the agent's observation variant.
     """
     num_envs = max(1, min(batch_size, n_episodes))
     env = env_factory(num_envs)
     start = time.perf_counter()
     obs, info = env.reset()
-    agent.reset(np.ones(num_envs, dtype=bool), observation_for(agent, obs, info), info)
+    agent.reset(np.ones(num_envs, dtype=bool), obs, info)
+    agent_values = getattr(agent, "episode_values", None)
     done_idx, done_out, done_ret, done_steps, done_time = [], [], [], [], []
+    values: dict[str, np.ndarray] = {}  # name -> (n_episodes,), filled by episode index
     seen = np.zeros(n_episodes, dtype=bool)
     env_steps = 0
     while not seen.all():
-        actions = agent.act(observation_for(agent, obs, info), info)
+        actions = agent.act(obs, info)
         obs, _, terminated, truncated, info = env.step(actions)
         env_steps += num_envs
         finished = np.asarray(terminated | truncated)
@@ -75,9 +76,15 @@ def evaluate(
                 done_ret.append(np.asarray(info["episode_return"])[sel])
                 done_steps.append(np.asarray(info["episode_steps"])[sel])
                 done_time.append(np.asarray(info["episode_time"])[sel])
+                reported = dict(info.get("episode_values") or {})
+                if agent_values is not None:
+                    reported.update(agent_values(finished, info) or {})
+                for name, v in reported.items():
+                    col = values.setdefault(name, np.full(n_episodes, np.nan))
+                    col[idx[keep]] = np.asarray(v, np.float64)[sel]
                 if on_progress is not None:
                     on_progress(int(keep.sum()))
-            agent.reset(finished, observation_for(agent, obs, info), info)
+            agent.reset(finished, obs, info)
     env.close()
     order = np.argsort(np.concatenate(done_idx), kind="stable")
     cat = lambda parts, dt: np.concatenate(parts).astype(dt)[order]  # noqa: E731
@@ -89,4 +96,5 @@ def evaluate(
         time=cat(done_time, np.float64),
         wall_time_s=time.perf_counter() - start,
         env_steps=env_steps,
+        values=values,
     )

@@ -1,4 +1,6 @@
-"""Episode outcomes of the Paper D intersection (sections 3.1 and 4.2)."""
+"""Episode outcomes of the Paper D intersection (sections 3.1 and 4.2).
+
+The generic layers see these only through the env kind's `OutcomeSpec` (tram/sim/kind.py)."""
 
 from __future__ import annotations
 
@@ -28,4 +30,7 @@ class Outcome(IntEnum):
 TERMINAL = (Outcome.GOAL, Outcome.COLLISION, Outcome.SAFE_STOP, Outcome.DEADLOCK)
 #: "Success" outcomes whose episode time is the success time (section 5).
 SUCCESS = (Outcome.GOAL, Outcome.SAFE_STOP)
+#: Column order of the thesis's outcome tables (Paper D Tables 3 and 4).
+TABLE_ORDER = (Outcome.GOAL, Outcome.SAFE_STOP, Outcome.COLLISION, Outcome.DEADLOCK,
+               Outcome.TIMEOUT)
 LABELS = {int(o): o.label for o in Outcome}

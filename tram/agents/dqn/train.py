@@ -10,15 +10,18 @@ The loop reads top to bottom; each batch step of `num_envs` environments in lock
 
 o' is info["final_obs"] (the last observation of a finished episode, not the next episode's
 first one). Only terminal outcomes cut the bootstrap; a timeout is a truncation and bootstraps.
-Oracle DQN: observation="oracle" (D.11); DQN without intention: observation="observed" (D.12).
+The environment comes from its env kind (tram.runner.envs.EnvKind): its factory, its scaler and
+its outcome spec (learning-curve rates per outcome label). Paper D's Oracle DQN is
+observation="oracle" (D.11), the DQN without intention observation="observed" (D.12).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -29,11 +32,8 @@ from tram.agents.dqn.learner import DQNLearner
 from tram.agents.dqn.network import InputScaler, build_network
 from tram.agents.dqn.replay import ReplayBuffer
 from tram.agents.dqn.schedules import LinearSchedule
+from tram.runner.envs import EnvKind, OutcomeSpec
 from tram.runner.rollout import EpisodeResults, evaluate
-
-# Outcome codes of tram.sim.outcomes.Outcome (kept here so toy environments in tests need no sim).
-OUTCOME_NAMES = {1: "goal", 2: "collision", 3: "safe_stop", 4: "deadlock", 5: "timeout"}
-SUCCESS_CODES = (1, 3)  # goal, safe stop: "success states" of Paper D, Sect. 5
 
 EnvFactory = Callable[[int, int, str], Any]  # (num_envs, seed, observation) -> vector env
 
@@ -52,43 +52,19 @@ class TrainResult:
     timing: dict[str, float] = field(default_factory=dict)  # seconds per stage
 
 
-def default_env_factory(env_params) -> EnvFactory:
-    from tram.sim.vector_env import IntersectionVecEnv
-
-    return lambda num_envs, seed, observation: IntersectionVecEnv(env_params, num_envs, seed, observation=observation)
-
-
-def scaler_for(env_params, layout) -> InputScaler:
-    """Scales that bring every feature to about [-1, 1] (Papers B, C), from the scenario's ranges."""
-    g = lambda name, default: float(getattr(env_params, name, default))  # noqa: E731
-    ego_start_max = g("ego_start_max", 80.0)
-    ranges = {
-        "p_goal": ego_start_max + g("lane_width", 3.5) + g("goal_distance", 10.0),
-        "p_int": ego_start_max,
-        "v_ego": max(g("ego_v_desired", 5.0), g("ego_v0", 5.0)),
-        "t_stop": g("T_stop", 10.0),
-        "p_hat": g("p_lim", 50.0),
-        "p": g("p_lim", 50.0),
-        "v_hat": max(g("v_desired_max", 7.0), g("v0_max", 7.0)),
-        "v": max(g("v_desired_max", 7.0), g("v0_max", 7.0)),
-    }
-    ego = tuple(ranges.get(n, 1.0) for n in layout.ego_names)
-    cars = tuple(ranges.get(n, 1.0) for n in layout.car_names)  # intentions are one-hot already
-    return InputScaler(ego, cars, layout.n_cars)
-
-
-def outcome_metrics(res: EpisodeResults) -> dict[str, float]:
+def outcome_metrics(res: EpisodeResults, outcomes: OutcomeSpec) -> dict[str, float]:
     """Learning-curve metrics of one evaluation: outcome rates, mean return, mean success time."""
-    out = {f"{name}_rate": float(np.mean(res.outcome == code)) for code, name in OUTCOME_NAMES.items()}
+    out = {f"{name}_rate": float(np.mean(res.outcome == code)) for code, name in outcomes.codes.items()}
     out["mean_return"] = float(np.mean(res.episode_return))
-    success = np.isin(res.outcome, SUCCESS_CODES)
+    success = np.isin(res.outcome, outcomes.success_codes)
     out["success_time"] = float(np.mean(res.time[success])) if success.any() else float("nan")
     return out
 
 
 def train(
     config: DQNConfig,
-    env_params,
+    env_kind: EnvKind,
+    env_params: dict[str, Any] | None,
     *,
     seed: int,
     observation: str,
@@ -97,21 +73,25 @@ def train(
     on_progress: Callable[[int, int], None] | None = None,
     env_factory: EnvFactory | None = None,
 ) -> TrainResult:
-    """Train one DQN; deterministic given `seed` (torch, numpy and environment seeds)."""
+    """Train one DQN on `env_kind` with resolved `env_params`; deterministic given `seed`
+    (torch, numpy and environment seeds). `env_factory` replaces the kind's factory (belief
+    environments, toy environments in tests)."""
     cfg = config
     start_wall = time.perf_counter()
     # --- seeding: all randomness flows from `seed` ---
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    make_env = env_factory or default_env_factory(env_params)
+    make_env = env_factory or (lambda n, env_seed, obs: env_kind.make_vec(env_params, n, env_seed, obs))
 
     # --- environment, network, replay ---
     env = make_env(cfg.num_envs, seed, observation)
     layout = env.layout
     n_actions = int(env.single_action_space.n)
-    scaler = scaler_for(env_params, layout) if cfg.normalize else InputScaler.identity(
-        layout.ego_dim, layout.car_features, layout.n_cars)
+    if cfg.normalize and env_kind.scaler is not None:
+        scaler = env_kind.scaler(env_params, layout)
+    else:
+        scaler = InputScaler.identity(layout.ego_dim, layout.car_features, layout.n_cars)
     network = build_network(cfg, layout.ego_dim, layout.car_features, layout.n_cars, n_actions)
     # An environment may bring its own network and scaler for a non-flat observation (QPF's
     # particle set, tram.belief.env.BeliefVecEnv): optional hooks, None keeps the defaults.
@@ -132,7 +112,7 @@ def train(
     def run_evaluation(step: int) -> None:
         t = time.perf_counter()
         res = evaluate(agent, eval_factory, cfg.eval_episodes, batch_size=cfg.eval_batch)
-        for name, value in outcome_metrics(res).items():
+        for name, value in outcome_metrics(res, env_kind.outcomes).items():
             metrics.append((step, name, value))
         metrics.append((step, "epsilon", epsilon(step)))
         if losses:
