@@ -197,8 +197,9 @@ def test_a_worker_that_dies_fails_its_job_and_the_sweep_goes_on(sql, tmp_path, d
            "--workers", "2"]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300, env=env)
     assert r.returncode == 1, r.stdout + r.stderr
+    # Exactly the jobs whose worker died failed; every other job ran in the same sweep.
     statuses = dict(sql(db_url, "select status, count(*) from runs group by status"))
-    assert statuses.get("failed", 0) >= 2 and "running" not in statuses
+    assert statuses == {"done": 4, "failed": 2}
     assert sql(db_url, "select count(*) from runs where agent = 'gap' and status = 'failed'") \
         == [(2,)]
     assert all("worker process died" in e for (e,) in

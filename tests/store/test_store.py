@@ -60,7 +60,7 @@ def test_record_result_is_idempotent_per_run(db_url):
     store = open_store(db_url)
     store.add_sweep("e", "smoke", "sha", "abc", [ROW])
     store.add_sweep("e", "smoke", "sha", "abc", [ROW])  # a re-planned sweep adds no run
-    store.mark_running(ROW["key"], "h", 1)
+    assert store.claim(ROW["key"], "h:1:a", "h")
     store.record_result(ROW["key"], result(3), PROV)
     store.record_result(ROW["key"], result(2), PROV)  # a retry replaces, never duplicates
     with store.session() as s:
@@ -85,6 +85,7 @@ def test_failed_result_rolls_back_whole_job(db_url):
 def test_release_stale_running(db_url):
     store = open_store(db_url)
     store.add_sweep("e", "smoke", "sha", "abc", [ROW])
-    store.mark_running(ROW["key"], "h", 2**22 + 12345)  # a pid that does not exist
-    assert store.release_stale("h") == 1
+    # A coordinator on this host whose process is gone: released at once.
+    assert store.claim(ROW["key"], f"h:{2**22 + 12345}:a", "h")
+    assert store.release_stale(3600, host="h") == 1
     assert store.statuses([ROW["key"]]) == {ROW["key"]: "pending"}

@@ -1,32 +1,31 @@
-"""Run a planned sweep on worker processes; the coordinator is the database's only writer.
+"""Run a planned sweep on an executor; the coordinator is the database's only writer.
 
 Workers receive a job's resolved config, compute, and return a plain dict. The coordinator
-commits each job's results and its `done` status in one transaction. A killed sweep leaves
-at most some runs marked `running` by a dead coordinator; the next sweep releases them, so
-nothing finished is lost or recomputed and no job stays `running`.
+claims each job atomically under its lease before submitting it, refreshes its leases by
+heartbeats from a background thread, and commits each job's results and its `done` status in
+one transaction. Several coordinators may run on one database at once: each job runs exactly
+once, and a coordinator waits for jobs another one is running. A killed sweep leaves its jobs
+`running` under a lease that stops being refreshed; the next sweep releases them once the lease
+has timed out (at once when the dead coordinator was on this host), so nothing finished is lost
+or recomputed and no job stays `running`.
 """
 
 from __future__ import annotations
 
-import ctypes
-import multiprocessing as mp
 import os
-import queue
-import signal
 import socket
+import threading
+import time
 import traceback
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+import uuid
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable
 
 from tram.runner import jobs as job_exec
+from tram.runner.executors import Executor, Finished, InProcessExecutor, LocalProcessExecutor
 from tram.runner.plan import Job
 from tram.runner.provenance import provenance
-from tram.store.db import Store
-
-_progress_queue: Any = None
+from tram.store.db import DEFAULT_LEASE_TIMEOUT_S, LeaseLost, Store
 
 
 @dataclass
@@ -37,6 +36,8 @@ class SweepSummary:
     failed: list[tuple[Job, str]] = field(default_factory=list)
     blocked: list[Job] = field(default_factory=list)
     skipped_failed: int = 0
+    #: Jobs another coordinator finished while this one waited for them.
+    done_elsewhere: int = 0
     interrupted: bool = False
 
     @property
@@ -44,77 +45,82 @@ class SweepSummary:
         return not (self.failed or self.blocked or self.skipped_failed or self.interrupted)
 
 
-def _die_with_parent() -> None:
-    """Linux: a worker gets SIGKILL when the coordinator dies, even by kill -9."""
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except OSError:  # pragma: no cover - not Linux
-        pass
+def init_worker() -> None:
+    """A worker process: one thread, and every job's code loaded at start.
 
-
-def _init_worker(progress_queue) -> None:
-    global _progress_queue
-    _die_with_parent()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the coordinator's to handle
+    Loading now, not at a worker's first job, makes the runs execute the code the coordinator
+    recorded as their code version, even if the tree changes mid-sweep.
+    """
     job_exec.single_thread()
-    _progress_queue = progress_queue
-    # Load every job's code now, not at a worker's first job: the runs then execute the code
-    # the coordinator recorded as their code version, even if the tree changes mid-sweep.
     import tram.agents.belief_agents  # noqa: F401
     import tram.agents.dqn.train  # noqa: F401
     import tram.agents.scripted  # noqa: F401
     job_exec.single_thread()  # torch is loaded now: one thread
 
 
-def _report_episodes(n: int) -> None:
-    if _progress_queue is not None:
-        _progress_queue.put(("episodes", n))
-
-
-def execute(job: dict[str, Any]) -> dict[str, Any]:
+def execute(job: dict[str, Any], report: Callable[[str, int], None]) -> dict[str, Any]:
     """Entry point in the worker: returns {'ok': True, 'result': ...} or the traceback."""
     try:
         if job["kind"] == "train":
             last = [0]
 
             def progress(done: int, total: int) -> None:
-                if _progress_queue is not None:
-                    _progress_queue.put(("env_steps", done - last[0]))
+                report("env_steps", done - last[0])
                 last[0] = done
 
-            result = job_exec.run_train(job["config"], job["key"], Path(job["checkpoint_dir"]),
+            result = job_exec.run_train(job["config"], job["key"], job["artifact_root"],
                                         on_progress=progress)
         else:
             result = job_exec.run_eval(job["config"], job.get("checkpoint"), job["eval_batch"],
-                                       on_progress=_report_episodes)
+                                       on_progress=lambda n: report("episodes", n))
         return {"ok": True, "result": result}
     except Exception as exc:  # noqa: BLE001 - every failure is recorded, the sweep goes on
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"}
 
 
-class _InlineExecutor:
-    """workers=0: run jobs in this process (debugging, profiling)."""
+def lease_owner_id() -> str:
+    """host:pid:nonce; the nonce tells apart two coordinators that reuse a pid."""
+    return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
 
-    def submit(self, fn, *args):
-        fut: Future = Future()
-        fut.set_result(fn(*args))
-        return fut
 
-    def shutdown(self, **_):
-        pass
+class _Heartbeat(threading.Thread):
+    """Refreshes this coordinator's leases while jobs compute (also in-process ones)."""
+
+    def __init__(self, store: Store, owner: str, interval_s: float):
+        super().__init__(daemon=True, name="tram-heartbeat")
+        self.store, self.owner, self.interval_s = store, owner, interval_s
+        self.stopped = threading.Event()
+
+    def run(self) -> None:
+        while not self.stopped.wait(self.interval_s):
+            try:
+                self.store.heartbeat(self.owner)
+            except Exception:  # noqa: BLE001 - a busy database: the next beat retries
+                continue
+
+    def stop(self) -> None:
+        self.stopped.set()
+
+
+def make_executor(workers: int) -> Executor:
+    if workers > 0:
+        return LocalProcessExecutor(workers, execute, init=init_worker)
+    job_exec.single_thread()
+    return InProcessExecutor(execute)
 
 
 def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
-             checkpoint_dir: Path, retry_failed: bool = False,
-             events: Callable[[str, dict], None] | None = None) -> SweepSummary:
+             retry_failed: bool = False, lease_timeout_s: float = DEFAULT_LEASE_TIMEOUT_S,
+             events: Callable[[str, dict], None] | None = None,
+             executor: Executor | None = None) -> SweepSummary:
     """Run every job of `jobs` that is not done; `events(name, data)` feeds the progress UI."""
     emit = events or (lambda name, data: None)
-    host, pid = socket.gethostname(), os.getpid()
+    owner, host = lease_owner_id(), socket.gethostname()
     prov = provenance()
-    store.release_stale(host)
+    store.release_stale(lease_timeout_s, host=host)
     status = store.statuses(j.key for j in jobs)
     summary = SweepSummary(total=len(jobs))
-    todo: list[Job] = []
+    pending: list[Job] = []
     for j in jobs:
         st = status.get(j.key, "pending")
         if st == "done":
@@ -122,92 +128,113 @@ def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
         elif st == "failed" and not retry_failed:
             summary.skipped_failed += 1
         else:
-            todo.append(j)
-    emit("start", {"total": len(jobs), "done": summary.already_done, "todo": len(todo)})
-    if not todo:
+            pending.append(j)
+    emit("start", {"total": len(jobs), "done": summary.already_done, "todo": len(pending)})
+    if not pending:
         return summary
 
-    ctx = mp.get_context("spawn")  # fresh interpreters: no forked torch or SQLite state
-    progress_queue = ctx.Queue() if workers > 0 else None
-    if workers > 0:
-        executor = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                       initializer=_init_worker, initargs=(progress_queue,))
-    else:
-        executor = _InlineExecutor()
-        job_exec.single_thread()
-    running: dict[Future, Job] = {}
-    pending = list(todo)
+    executor = executor or make_executor(workers)
+    heartbeat = _Heartbeat(store, owner, interval_s=max(lease_timeout_s / 4, 0.05))
+    heartbeat.start()
+    running: dict[str, Job] = {}
+    last_release = time.monotonic()
     try:
         while pending or running:
-            status = store.statuses(j.depends_on for j in pending if j.depends_on)
-            still: list[Job] = []
-            for j in pending:
-                dep = status.get(j.depends_on, "pending") if j.depends_on else "done"
-                if dep == "failed":
-                    summary.blocked.append(j)
-                    emit("blocked", {"job": j})
-                elif dep == "done" and len(running) < max(workers, 1):
-                    payload = {"key": j.key, "kind": j.kind, "config": j.config,
-                               "eval_batch": eval_batch, "checkpoint_dir": str(checkpoint_dir)}
-                    if j.depends_on:
-                        ck = store.checkpoint_of(j.depends_on)
-                        payload["checkpoint"] = ck.path if ck else None
-                    store.mark_running(j.key, host, pid)
-                    running[executor.submit(execute, payload)] = j
-                    emit("submitted", {"job": j, "running": len(running)})
-                else:
-                    still.append(j)
-            pending = still
-            if not running:
-                # Nothing in flight and nothing submittable: what is left waits on
-                # dependencies that will not finish in this sweep.
+            pending, waiting = _submit_ready(store, executor, pending, running, summary, owner,
+                                             host, retry_failed, eval_batch, emit)
+            if not running and not waiting:
+                # Nothing in flight here or elsewhere and nothing submittable: what is left
+                # waits on dependencies that will not finish in this sweep.
                 summary.blocked.extend(pending)
                 break
-            finished, _ = wait(list(running), timeout=0.25, return_when=FIRST_COMPLETED)
-            _drain(progress_queue, emit)
-            broken = False
-            for fut in finished:
-                j = running.pop(fut)
-                try:
-                    out = fut.result()
-                except BrokenProcessPool as exc:  # a worker died (killed, out of memory)
-                    out = {"ok": False, "error": f"worker process died: {exc!r}"}
-                    broken = True
-                if out["ok"]:
-                    store.record_result(j.key, out["result"], prov)
-                    summary.ran += 1
-                    emit("done", {"job": j, "result": out["result"], "running": len(running)})
-                else:
-                    store.record_failure(j.key, out["error"], prov)
-                    summary.failed.append((j, out["error"]))
-                    emit("failed", {"job": j, "error": out["error"], "running": len(running)})
-            if broken:
-                # The pool is unusable: jobs still in it go back to pending, a new pool goes on.
-                store.mark_pending(j.key for j in running.values())
-                pending = list(running.values()) + pending
-                running.clear()
-                executor.shutdown(wait=False, cancel_futures=True)
-                executor = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                               initializer=_init_worker,
-                                               initargs=(progress_queue,))
+            if not running:
+                time.sleep(0.25)  # jobs run elsewhere: wait for them
+            if time.monotonic() - last_release > lease_timeout_s / 2:
+                store.release_stale(lease_timeout_s, host=host)  # take over jobs of a dead coordinator
+                last_release = time.monotonic()
+            for ev in executor.poll(timeout=0.25):
+                if not isinstance(ev, Finished):
+                    emit(ev.name, {"n": ev.n})
+                    continue
+                j = running.pop(ev.token)
+                _record(store, j, ev.outcome, prov, owner, summary, emit, len(running))
     except KeyboardInterrupt:
         summary.interrupted = True
         emit("interrupted", {})
     finally:
-        if summary.interrupted or running:
-            for p in getattr(executor, "_processes", {}).values():
-                p.kill()
-        executor.shutdown(wait=not summary.interrupted, cancel_futures=True)
-        store.mark_pending(j.key for j in running.values())
+        heartbeat.stop()
+        executor.shutdown(kill=summary.interrupted or bool(running))
+        store.release(running, owner)
     return summary
 
 
-def _drain(q, emit) -> None:
-    if q is None:
-        return
-    while True:
-        try:
-            name, n = q.get_nowait()
-        except queue.Empty:
+def _submit_ready(store, executor, pending, running, summary, owner, host, retry_failed,
+                  eval_batch, emit) -> tuple[list[Job], int]:
+    """Claim and submit every job whose dependencies are done, while slots are free.
+
+    Returns the jobs still pending and how many of them another coordinator is running.
+    """
+    keys = {j.key for j in pending} | {d for j in pending for _, d in j.deps}
+    status = store.statuses(keys)
+    still: list[Job] = []
+    waiting = 0
+    for j in pending:
+        st = status.get(j.key, "pending")
+        if st == "done":  # finished by another coordinator
+            summary.done_elsewhere += 1
+            emit("done_elsewhere", {"job": j})
+            continue
+        dep_status = [status.get(d, "pending") for _, d in j.deps]
+        if "failed" in dep_status:
+            summary.blocked.append(j)
+            emit("blocked", {"job": j})
+            continue
+        if st == "running":  # another coordinator holds it
+            waiting += 1
+            still.append(j)
+            continue
+        if all(s == "done" for s in dep_status) and len(running) < executor.slots:
+            if not store.claim(j.key, owner, host, retry_failed=retry_failed):
+                waiting += 1  # taken by another coordinator just now
+                still.append(j)
+                continue
+            executor.submit(j.key, _payload(store, j, eval_batch))
+            running[j.key] = j
+            emit("submitted", {"job": j, "running": len(running)})
+        else:
+            if any(s == "running" for s in dep_status):
+                waiting += 1
+            still.append(j)
+    return still, waiting
+
+
+def _payload(store: Store, j: Job, eval_batch: int) -> dict[str, Any]:
+    checkpoints = {role: store.checkpoint_file(dep) for role, dep in j.deps}
+    weights = checkpoints.get("weights")
+    return {"key": j.key, "kind": j.kind, "config": j.config, "eval_batch": eval_batch,
+            "artifact_root": str(store.artifact_root),
+            "checkpoints": {r: str(p) if p else None for r, p in checkpoints.items()},
+            "checkpoint": str(weights) if weights else None}
+
+
+def _record(store, j, outcome, prov, owner, summary, emit, n_running) -> None:
+    """Commit one job's outcome. A failure while recording fails that job, never the sweep."""
+    try:
+        if outcome["ok"]:
+            store.record_result(j.key, outcome["result"], prov, owner=owner)
+            summary.ran += 1
+            emit("done", {"job": j, "result": outcome["result"], "running": n_running})
             return
-        emit(name, {"n": n})
+        error = outcome["error"]
+    except LeaseLost as exc:
+        emit("lease_lost", {"job": j, "error": exc.line(), "running": n_running})
+        return
+    except Exception as exc:  # noqa: BLE001 - e.g. a value the database refuses
+        error = (f"recording the result failed: {type(exc).__name__}: {exc}\n"
+                 f"{traceback.format_exc()}")
+    try:
+        store.record_failure(j.key, error, prov, owner=owner)
+    except LeaseLost:
+        return
+    summary.failed.append((j, error))
+    emit("failed", {"job": j, "error": error, "running": n_running})

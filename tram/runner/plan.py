@@ -46,7 +46,14 @@ class Job:
     seed: int
     config: dict[str, Any]
     thresholds: dict[str, float] = field(default_factory=dict)
-    depends_on: str | None = None
+    #: (role, key) of every job this one needs done first; role "weights" is the checkpoint an
+    #: evaluation loads. Transfer from several source tasks adds more roles.
+    deps: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def depends_on(self) -> str | None:
+        """The job whose checkpoint this one evaluates."""
+        return dict(self.deps).get("weights")
 
     def row(self) -> dict[str, Any]:
         """Columns of the runs table."""
@@ -54,6 +61,10 @@ class Job:
                 "agent": self.agent, "agent_kind": self.agent_kind, "scenario": self.scenario,
                 "seed": self.seed, "thresholds": self.thresholds, "config": self.config,
                 "depends_on": self.depends_on}
+
+    def dep_rows(self) -> list[tuple[str, str, str]]:
+        """Rows of the run_deps link table: (run_key, dep_key, role)."""
+        return [(self.key, dep, role) for role, dep in self.deps]
 
 
 def _resolved_env(s: ScenarioSpec) -> dict[str, Any]:
@@ -107,6 +118,6 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
             eval_jobs.append(Job(key=config_key(config), kind="eval", experiment=exp.name,
                                  agent=agent.name, agent_kind=agent.kind, scenario=scenario.name,
                                  seed=seed, config=config, thresholds=thresholds,
-                                 depends_on=dep.key if dep else None))
+                                 deps=(("weights", dep.key),) if dep else ()))
     unique_evals = list({j.key: j for j in eval_jobs}.values())
     return list(train_jobs.values()) + unique_evals

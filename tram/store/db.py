@@ -1,30 +1,39 @@
 """Opening the results database and the few transactions the coordinator needs.
 
 SQLite is the embedded default (WAL mode so readers such as `tram report` never block the
-sweep's writer, plus a busy timeout); any SQLAlchemy URL works. Only the sweep coordinator
-writes: each finished job's episodes, metrics, checkpoints and `done` status are committed in
-one transaction, so a killed sweep never leaves half a result.
+sweep's writer, plus a busy timeout); any SQLAlchemy URL works. Only sweep coordinators
+write. A coordinator claims a job atomically (pending -> running under its lease) and keeps the
+lease alive by heartbeats; only a lease whose heartbeat is older than the lease timeout is
+released, so two sweeps on one database never run the same job. Each finished job's episodes,
+metrics, checkpoints and `done` status are committed in one transaction, and only while the
+coordinator still holds the job's lease, so a killed sweep never leaves half a result.
 """
 
 from __future__ import annotations
 
+import contextlib
+import math
 import os
 from collections.abc import Iterable
-from datetime import datetime, timezone
+from datetime import datetime, timedelta, timezone
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import create_engine, event, inspect, select, update
+from sqlalchemy import create_engine, event, select, update
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import ArgumentError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
-from tram.errors import StoreError
-from tram.store.models import Base, Checkpoint, Episode, Meta, Metric, Run, Sweep, SweepRun
+from tram.errors import StoreError, TramError
+from tram.store import schema
+from tram.store.models import (Checkpoint, Episode, Meta, Metric, Run, RunDependency, Sweep,
+                               SweepRun)
 
-#: Bump when a table or column changes; older databases are refused, never migrated silently.
-SCHEMA_VERSION = "1"
 DEFAULT_DB_PATH = Path("results") / "tram.db"
+#: meta.schema_version this tram writes: the head migration's number.
+SCHEMA_VERSION = schema.schema_version_of(schema.head_revision())
+#: A job whose lease has not been refreshed for this long is taken to be orphaned.
+DEFAULT_LEASE_TIMEOUT_S = 120.0
 
 
 def default_url() -> str:
@@ -33,6 +42,10 @@ def default_url() -> str:
 
 def now() -> datetime:
     return datetime.now(timezone.utc).replace(tzinfo=None)
+
+
+class LeaseLost(TramError):
+    """A coordinator tried to record a job whose lease another coordinator has taken over."""
 
 
 def _sqlite_pragmas(dbapi_conn, _record) -> None:
@@ -57,6 +70,11 @@ def _engine(url: str) -> Engine:
     return engine
 
 
+def _finite_or_none(value: float) -> float | None:
+    value = float(value)
+    return None if math.isnan(value) else value  # NaN is stored as NULL; +-inf as they are
+
+
 class Store:
     """A handle on one results database."""
 
@@ -65,10 +83,35 @@ class Store:
         self.url = url
         self.sessions = sessionmaker(engine, expire_on_commit=False)
 
+    # --- artifacts ------------------------------------------------------------------
+    @property
+    def artifact_root(self) -> Path:
+        """Where checkpoints live. meta.artifact_root is relative to the SQLite file's folder
+        (so a moved results folder keeps working); $TRAM_ARTIFACTS overrides it."""
+        override = os.environ.get("TRAM_ARTIFACTS")
+        if override:
+            return Path(override).resolve()
+        with self.sessions() as s:
+            row = s.get(Meta, "artifact_root")
+        root = Path(row.value if row else "checkpoints")
+        if root.is_absolute():
+            return root
+        db = self.engine.url.database
+        base = (Path(db).resolve().parent if self.engine.dialect.name == "sqlite" and db
+                and db != ":memory:" else Path("results").resolve())
+        return base / root
+
+    def artifact_path(self, relative: str) -> Path:
+        return self.artifact_root / relative
+
     # --- sweeps and planning -----------------------------------------------------------
     def add_sweep(self, name: str, profile: str, experiments_sha256: str, code_version: str,
-                  run_rows: list[dict[str, Any]]) -> int:
-        """Record a sweep and insert its runs as pending where they are not yet known."""
+                  run_rows: list[dict[str, Any]],
+                  deps: Iterable[tuple[str, str, str]] = ()) -> int:
+        """Record a sweep and insert its runs as pending where they are not yet known.
+
+        `deps` are (run_key, dep_key, role) rows of the run_deps link table.
+        """
         with self.sessions.begin() as s:
             sweep = Sweep(name=name, profile=profile, experiments_sha256=experiments_sha256,
                           created_at=now(), code_version=code_version)
@@ -78,11 +121,17 @@ class Store:
             known = set()
             for chunk in _chunks(keys, 500):
                 known |= set(s.scalars(select(Run.key).where(Run.key.in_(chunk))))
+            new = set()
             for row in run_rows:
                 if row["key"] not in known:
                     s.add(Run(status="pending", attempts=0, **row))
                     known.add(row["key"])
+                    new.add(row["key"])
                 s.add(SweepRun(sweep_id=sweep.id, run_key=row["key"]))
+            s.flush()
+            for run_key, dep_key, role in dict.fromkeys(deps):
+                if run_key in new:  # a known run's dependencies are part of its key already
+                    s.add(RunDependency(run_key=run_key, dep_key=dep_key, role=role))
             return sweep.id
 
     def statuses(self, keys: Iterable[str]) -> dict[str, str]:
@@ -92,61 +141,90 @@ class Store:
                 out.update(s.execute(select(Run.key, Run.status).where(Run.key.in_(chunk))).all())
         return out
 
-    def release_stale(self, host: str) -> int:
-        """Runs left 'running' by a coordinator that no longer lives go back to pending."""
-        released = 0
+    # --- leases -----------------------------------------------------------------------
+    def claim(self, key: str, owner: str, host: str, retry_failed: bool = False) -> bool:
+        """Take a job atomically: True only if it was pending (or failed, when retrying) and
+        is now running under `owner`'s lease."""
+        claimable = ("pending", "failed") if retry_failed else ("pending",)
+        t = now()
         with self.sessions.begin() as s:
-            for run in s.scalars(select(Run).where(Run.status == "running")):
-                alive = run.host == host and run.owner_pid is not None and _pid_alive(run.owner_pid)
-                if not alive:
-                    run.status, run.owner_pid = "pending", None
-                    released += 1
-        return released
-
-    def mark_running(self, key: str, host: str, pid: int) -> None:
-        with self.sessions.begin() as s:
-            s.execute(update(Run).where(Run.key == key).values(
-                status="running", host=host, owner_pid=pid, started_at=now(),
+            res = s.execute(update(Run).where(Run.key == key, Run.status.in_(claimable)).values(
+                status="running", lease_owner=owner, heartbeat_at=t, host=host, started_at=t,
                 attempts=Run.attempts + 1))
+            return res.rowcount == 1
 
-    def mark_pending(self, keys: Iterable[str]) -> None:
+    def heartbeat(self, owner: str) -> int:
+        """Refresh every lease `owner` holds; returns how many."""
+        with self.sessions.begin() as s:
+            return s.execute(update(Run).where(Run.lease_owner == owner, Run.status == "running")
+                             .values(heartbeat_at=now())).rowcount
+
+    def release_stale(self, timeout_s: float = DEFAULT_LEASE_TIMEOUT_S,
+                      host: str | None = None) -> int:
+        """Jobs whose lease was not refreshed for `timeout_s` go back to pending.
+
+        With `host`, leases of coordinators on that host whose process is gone are released
+        at once (lease owners are "host:pid:nonce"): a sweep rerun after kill -9 need not wait.
+        """
+        cutoff = now() - timedelta(seconds=timeout_s)
+        with self.sessions.begin() as s:
+            stale = (Run.heartbeat_at.is_(None)) | (Run.heartbeat_at < cutoff)
+            if host is not None:
+                owners = s.scalars(select(Run.lease_owner).distinct().where(
+                    Run.status == "running", Run.lease_owner.like(f"{host}:%"))).all()
+                dead = [o for o in owners if not _pid_alive(int(o.split(":")[1]))]
+                stale = stale | Run.lease_owner.in_(dead)
+            return s.execute(update(Run).where(Run.status == "running", stale).values(
+                status="pending", lease_owner=None)).rowcount
+
+    def release(self, keys: Iterable[str], owner: str | None = None) -> None:
+        """Jobs this coordinator holds but did not finish go back to pending."""
         with self.sessions.begin() as s:
             for chunk in _chunks(list(keys), 500):
-                s.execute(update(Run).where(Run.key.in_(chunk), Run.status == "running")
-                          .values(status="pending", owner_pid=None))
+                q = update(Run).where(Run.key.in_(chunk), Run.status == "running")
+                if owner is not None:
+                    q = q.where(Run.lease_owner == owner)
+                s.execute(q.values(status="pending", lease_owner=None))
 
-    def record_failure(self, key: str, error: str, provenance: dict[str, Any]) -> None:
+    def _finish(self, s: Session, key: str, owner: str | None, values: dict[str, Any]) -> None:
+        q = update(Run).where(Run.key == key)
+        if owner is not None:
+            q = q.where(Run.lease_owner == owner, Run.status == "running")
+        if s.execute(q.values(lease_owner=None, ended_at=now(), **values)).rowcount != 1:
+            raise LeaseLost(f"run {key[:12]} is no longer leased by this coordinator",
+                            "another sweep took it over after a missed heartbeat; it will "
+                            "record that run")
+
+    def record_failure(self, key: str, error: str, provenance: dict[str, Any],
+                       owner: str | None = None) -> None:
         with self.sessions.begin() as s:
-            s.execute(update(Run).where(Run.key == key).values(
-                status="failed", error=error, ended_at=now(), owner_pid=None, **provenance))
+            self._finish(s, key, owner, {"status": "failed", "error": error, **provenance})
 
-    def record_result(self, key: str, result: dict[str, Any], provenance: dict[str, Any]) -> None:
-        """Commit a job's episodes, metrics, checkpoint and done status in one transaction."""
+    def record_result(self, key: str, result: dict[str, Any], provenance: dict[str, Any],
+                      owner: str | None = None) -> None:
+        """Commit a job's episodes, metrics, checkpoint and done status in one transaction.
+
+        With `owner`, the job must still be running under that lease, or nothing is written
+        (LeaseLost).
+        """
         with self.sessions.begin() as s:
             # A retried job replaces whatever a failed attempt may have left.
             for model in (Episode, Metric, Checkpoint):
                 s.query(model).filter(model.run_key == key).delete()
             eps = result.get("episodes")
             if eps is not None:
-                s.bulk_insert_mappings(Episode, [
-                    {"run_key": key, "index": int(i), "seed": int(eps["seed"]),
-                     "outcome": o, "episode_return": float(r), "steps": int(n),
-                     "time_s": float(t), "success_time_s": float(t) if o in ("goal", "safe_stop")
-                     else None}
-                    for i, o, r, n, t in zip(eps["index"], eps["outcome"], eps["return"],
-                                             eps["steps"], eps["time"])])
+                s.bulk_insert_mappings(Episode, list(_episode_rows(key, eps)))
             s.bulk_insert_mappings(Metric, [
-                {"run_key": key, "step": int(st), "name": n, "value": float(v)}
+                {"run_key": key, "step": int(st), "name": n, "value": _finite_or_none(v)}
                 for st, n, v in result.get("metrics", [])])
             for ck in result.get("checkpoints", []):
                 s.add(Checkpoint(run_key=key, path=ck["path"], sha256=ck["sha256"],
                                  bytes=ck["bytes"], created_at=now()))
-            s.execute(update(Run).where(Run.key == key).values(
-                status="done", error=None, ended_at=now(), owner_pid=None,
-                wall_time_s=result.get("wall_time_s"), summary=result.get("summary"),
-                **provenance))
+            self._finish(s, key, owner, {
+                "status": "done", "error": None, "wall_time_s": result.get("wall_time_s"),
+                "summary": result.get("summary"), **provenance})
 
-    def forget(self, keys: list[str]) -> list[str]:
+    def forget(self, keys: list[str]) -> list[Path]:
         """Delete runs with their episodes, metrics and checkpoint rows, in one transaction.
 
         Returns the checkpoint files the runs owned (the caller removes them). The next sweep
@@ -160,34 +238,55 @@ class Store:
                 for model in (Episode, Metric, Checkpoint, SweepRun):
                     s.query(model).filter(model.run_key.in_(chunk)).delete(
                         synchronize_session=False)
+                s.query(RunDependency).filter(
+                    RunDependency.run_key.in_(chunk) | RunDependency.dep_key.in_(chunk)).delete(
+                    synchronize_session=False)
                 s.query(Run).filter(Run.key.in_(chunk)).delete(synchronize_session=False)
-        return files
+        return [self.artifact_path(f) for f in files]
 
     # --- reading --------------------------------------------------------------------
     def session(self) -> Session:
         return self.sessions()
+
+    def dependencies(self, key: str) -> dict[str, str]:
+        """role -> dep_key of a run."""
+        with self.sessions() as s:
+            return dict(s.execute(select(RunDependency.role, RunDependency.dep_key)
+                                  .where(RunDependency.run_key == key)).all())
 
     def checkpoint_of(self, key: str) -> Checkpoint | None:
         with self.sessions() as s:
             return s.scalars(select(Checkpoint).where(Checkpoint.run_key == key)
                              .order_by(Checkpoint.id.desc())).first()
 
-    def close(self) -> None:
-        """Settle the file on disk: checkpoint SQLite's WAL and close the pooled connections.
+    def checkpoint_file(self, key: str) -> Path | None:
+        """The absolute path of a run's latest checkpoint, or None if it recorded none."""
+        ck = self.checkpoint_of(key)
+        return self.artifact_path(ck.path) if ck else None
 
-        Without it the connections live until the garbage collector finalizes the engine, and
-        the last one's close then checkpoints the WAL into the file at an arbitrary later time.
-        PASSIVE never waits on other processes' readers or writers.
-        """
+    def close(self) -> None:
+        """Settle the file on disk (fold the WAL into the database) and close connections."""
         if self.engine.dialect.name == "sqlite":
-            with self.engine.connect() as c:
-                c.exec_driver_sql("PRAGMA wal_checkpoint(PASSIVE)")
+            with contextlib.suppress(OperationalError), self.engine.connect() as c:
+                c.exec_driver_sql("PRAGMA wal_checkpoint(TRUNCATE)")
         self.engine.dispose()
 
 
-def _chunks(items: list, n: int):
-    for i in range(0, len(items), n):
-        yield items[i:i + n]
+def _episode_rows(key: str, eps: dict[str, Any]):
+    values = eps.get("values") or {}
+    names = sorted(values)
+    # Which outcomes are successes is the env kind's to say (episodes["success"]).
+    success = eps.get("success") or [o in _LEGACY_SUCCESS for o in eps["outcome"]]
+    for j, (i, o, r, n, t) in enumerate(zip(eps["index"], eps["outcome"], eps["return"],
+                                            eps["steps"], eps["time"])):
+        yield {"run_key": key, "index": int(i), "seed": int(eps["seed"]), "outcome": o,
+               "episode_return": float(r), "steps": int(n), "time_s": float(t),
+               "success_time_s": float(t) if success[j] else None,
+               "values": {v: _finite_or_none(values[v][j]) for v in names} or None}
+
+
+#: Until every eval result carries episodes["success"] from its env kind's outcome spec.
+_LEGACY_SUCCESS = ("goal", "safe_stop")
 
 
 def _pid_alive(pid: int) -> bool:
@@ -200,31 +299,29 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _chunks(items: list, n: int):
+    for i in range(0, len(items), n):
+        yield items[i:i + n]
+
+
 def open_store(url: str | None = None, create: bool = True) -> Store:
-    """Open (and on first use create) a results database, refusing other schema versions."""
+    """Open a results database, creating it or migrating an older schema forward.
+
+    With create=False an empty or missing database is an error (reports never create one).
+    A database of an unknown or newer schema is refused and left untouched.
+    """
     url = url or default_url()
+    if not create and url.startswith("sqlite:///") and url != "sqlite:///:memory:" and \
+            not Path(url.removeprefix("sqlite:///")).exists():
+        raise StoreError(f"database {url} is empty (no such file)", "run `tram sweep NAME` first")
     engine = _engine(url)
     try:
-        insp = inspect(engine)
-        tables = set(insp.get_table_names())
+        schema.upgrade(engine, url, create=create)
     except OperationalError as exc:
+        engine.dispose()
         raise StoreError(f"cannot open database {url}: {exc.orig}",
                          "check the path or URL passed with --db / TRAM_DB") from None
-    if not tables:
-        if not create:
-            raise StoreError(f"database {url} is empty", "run `tram sweep NAME` first")
-        Base.metadata.create_all(engine)
-        with Session(engine) as s, s.begin():
-            s.add(Meta(key="schema_version", value=SCHEMA_VERSION))
-        return Store(engine, url)
-    if "meta" not in tables:
-        raise StoreError(f"database {url} is not a tram database (no meta table)",
-                         "point --db / TRAM_DB at a tram database or a new file")
-    with Session(engine) as s:
-        row = s.get(Meta, "schema_version")
-    found = row.value if row else "unknown"
-    if found != SCHEMA_VERSION:
-        raise StoreError(f"database {url} has schema version {found}, this tram needs "
-                         f"{SCHEMA_VERSION}",
-                         "use a new --db file, or the tram version that wrote it")
+    except StoreError:
+        engine.dispose()
+        raise
     return Store(engine, url)

@@ -2,7 +2,8 @@
 
 Runs are keyed by the sha256 of their canonical resolved config, so a re-run of a sweep finds
 what is already done. A run belongs to any number of sweeps (a link table), because two
-experiments that share a job share its result.
+experiments that share a job share its result. The schema is changed only by a migration
+(tram/store/migrations/versions): edit a model here and add a revision there.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ class Base(DeclarativeBase):
 
 
 class Meta(Base):
-    """Key/value facts about the database itself (schema version)."""
+    """Key/value facts about the database itself (schema version, artifact root)."""
 
     __tablename__ = "meta"
     key: Mapped[str] = mapped_column(String(64), primary_key=True)
@@ -54,12 +55,17 @@ class Run(Base):
     seed: Mapped[int] = mapped_column(Integer)
     thresholds: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     config: Mapped[dict[str, Any]] = mapped_column(JSON)
+    #: The run whose checkpoint this one evaluates (role "weights" in run_deps); all of a
+    #: run's dependencies are in run_deps.
     depends_on: Mapped[str | None] = mapped_column(String(64), nullable=True)
     code_version: Mapped[str | None] = mapped_column(String(64), nullable=True)
     code_dirty: Mapped[bool | None] = mapped_column(nullable=True)
     packages: Mapped[dict[str, str] | None] = mapped_column(JSON, nullable=True)
     host: Mapped[str | None] = mapped_column(String(256), nullable=True)
-    owner_pid: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    #: The coordinator holding the job's lease, refreshed by heartbeats; a lease whose
+    #: heartbeat is older than the lease timeout may be released by any coordinator.
+    lease_owner: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     started_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     ended_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
@@ -69,6 +75,15 @@ class Run(Base):
 
     episodes: Mapped[list[Episode]] = relationship(back_populates="run",
                                                    cascade="all, delete-orphan")
+
+
+class RunDependency(Base):
+    """Job `run_key` needs job `dep_key` done first; `role` says what for ("weights", ...)."""
+
+    __tablename__ = "run_deps"
+    run_key: Mapped[str] = mapped_column(ForeignKey("runs.key"), primary_key=True)
+    dep_key: Mapped[str] = mapped_column(ForeignKey("runs.key"), primary_key=True, index=True)
+    role: Mapped[str] = mapped_column(String(32))
 
 
 class Episode(Base):
@@ -82,6 +97,9 @@ class Episode(Base):
     steps: Mapped[int] = mapped_column(Integer)
     time_s: Mapped[float] = mapped_column(Float)
     success_time_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    #: Extra per-episode values declared by the env kind or reported by the agent
+    #: (e.g. {"fallback_used": 1.0}); None when there are none.
+    values: Mapped[dict[str, float] | None] = mapped_column(JSON, nullable=True)
     run: Mapped[Run] = relationship(back_populates="episodes")
     __table_args__ = (Index("ix_episodes_run_index", "run_key", "index", unique=True),)
 
@@ -92,14 +110,14 @@ class Metric(Base):
     run_key: Mapped[str] = mapped_column(ForeignKey("runs.key"), index=True)
     step: Mapped[int] = mapped_column(Integer)
     name: Mapped[str] = mapped_column(String(64))
-    value: Mapped[float] = mapped_column(Float)
+    value: Mapped[float | None] = mapped_column(Float, nullable=True)  # NULL = NaN
 
 
 class Checkpoint(Base):
     __tablename__ = "checkpoints"
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     run_key: Mapped[str] = mapped_column(ForeignKey("runs.key"), index=True)
-    path: Mapped[str] = mapped_column(Text)
+    path: Mapped[str] = mapped_column(Text)  # relative to the artifact root (meta)
     sha256: Mapped[str] = mapped_column(String(64))
     bytes: Mapped[int] = mapped_column(Integer)
     created_at: Mapped[datetime] = mapped_column(DateTime)

@@ -1,0 +1,126 @@
+"""Creating and migrating the results database's schema (Alembic), safely across processes.
+
+The schema version is an Alembic revision (tram/store/migrations/versions); `meta.schema_version`
+mirrors it so that a tram of any age can tell which schema a file holds. Opening a database
+brings an older schema forward (`tram db upgrade` does the same explicitly) and refuses a newer
+or unknown one. Several processes may open one new database at once: creation and migration
+run under a lock (a file lock beside an SQLite file, an advisory lock on PostgreSQL) and re-check
+the revision inside it, so exactly one of them creates the tables.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+from collections.abc import Iterator
+from pathlib import Path
+
+from alembic import command
+from alembic.config import Config
+from alembic.runtime.migration import MigrationContext
+from alembic.script import ScriptDirectory
+from sqlalchemy import inspect, text
+from sqlalchemy.engine import Connection, Engine
+
+from tram.errors import StoreError
+
+MIGRATIONS = Path(__file__).resolve().parent / "migrations"
+#: Version-1 databases predate Alembic: they carry meta.schema_version = "1" only.
+PRE_ALEMBIC = {"1": "0001"}
+
+
+def alembic_config(connection: Connection | None = None) -> Config:
+    cfg = Config()
+    cfg.set_main_option("script_location", str(MIGRATIONS))
+    cfg.attributes["connection"] = connection
+    return cfg
+
+
+def known_revisions() -> list[str]:
+    """Revisions from the first to the head, in order."""
+    script = ScriptDirectory.from_config(alembic_config())
+    return [s.revision for s in reversed(list(script.walk_revisions()))]
+
+
+def head_revision() -> str:
+    return known_revisions()[-1]
+
+
+def schema_version_of(revision: str) -> str:
+    """meta.schema_version of a revision: its number without leading zeros ("0002" -> "2")."""
+    return str(int(revision))
+
+
+@contextlib.contextmanager
+def schema_lock(engine: Engine) -> Iterator[None]:
+    """Serialise schema creation and migration between processes on one database."""
+    db = engine.url.database
+    if engine.dialect.name == "sqlite" and db and db != ":memory:":
+        with open(f"{db}.schema-lock", "a") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+    elif engine.dialect.name == "postgresql":
+        with engine.connect() as conn:
+            conn.execute(text("SELECT pg_advisory_lock(hashtext('tram-schema'))"))
+            conn.commit()
+            try:
+                yield
+            finally:
+                conn.execute(text("SELECT pg_advisory_unlock(hashtext('tram-schema'))"))
+                conn.commit()
+    else:  # in-memory SQLite is private to its process; other dialects: no lock
+        yield
+
+
+def database_revision(conn: Connection, url: str) -> str | None:
+    """The schema revision a database holds; None for an empty database.
+
+    Raises StoreError for a database that is not tram's or whose schema this tram does not know.
+    """
+    tables = set(inspect(conn).get_table_names())
+    if not tables:
+        return None
+    if "meta" not in tables:
+        raise StoreError(f"database {url} is not a tram database (no meta table)",
+                         "point --db / TRAM_DB at a tram database or a new file")
+    row = conn.execute(text("SELECT value FROM meta WHERE key = 'schema_version'")).first()
+    found = row[0] if row else "unknown"
+    revision = MigrationContext.configure(conn).get_current_revision()
+    if revision is None:
+        revision = PRE_ALEMBIC.get(found)
+    known = known_revisions()
+    if revision not in known or found != schema_version_of(revision):
+        newest = schema_version_of(known[-1])
+        raise StoreError(f"database {url} has schema version {found}, this tram reads versions "
+                         f"1 to {newest}", "use a new --db file, or the tram version that wrote it")
+    return revision
+
+
+def upgrade(engine: Engine, url: str, create: bool = True) -> tuple[str | None, str]:
+    """Bring the database to the head revision; returns (revision before, revision after)."""
+    head = head_revision()
+    with engine.connect() as conn:  # a read-only look first: most opens need no lock
+        before = database_revision(conn, url)
+    if before == head:
+        return before, head
+    if before is None and not create:
+        raise StoreError(f"database {url} is empty", "run `tram sweep NAME` first")
+    with schema_lock(engine), engine.connect() as conn:
+        before = database_revision(conn, url)  # another process may have done it meanwhile
+        if before == head:
+            return before, head
+        # SQLite alters a table by copying it; foreign keys would refuse dropping the old one.
+        if engine.dialect.name == "sqlite":
+            conn.exec_driver_sql("PRAGMA foreign_keys=OFF")
+            conn.commit()
+        cfg = alembic_config(conn)
+        if before is not None and MigrationContext.configure(conn).get_current_revision() is None:
+            command.stamp(cfg, before)  # a pre-Alembic database: record what it holds
+        command.upgrade(cfg, "head")
+        conn.commit()
+        if engine.dialect.name == "sqlite":
+            conn.exec_driver_sql("PRAGMA foreign_keys=ON")
+    return before, head
