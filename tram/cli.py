@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -31,6 +32,29 @@ EXP_HELP = "Path of experiments.toml"
 def _fail(exc: TramError) -> None:
     err_console.print(f"[bold red]error:[/] {exc.line()}", highlight=False, soft_wrap=True)
     raise typer.Exit(exc.exit_code)
+
+
+def _one_line_errors(what: str):
+    """A command so decorated never ends in a traceback: an unexpected failure becomes one
+    error line naming it, exit 2, like bad input (TRAM_TRACEBACK=1 re-raises it instead)."""
+    def decorate(fn):
+        @functools.wraps(fn)
+        def command(*args, **kwargs):
+            try:
+                return fn(*args, **kwargs)
+            except TramError as exc:
+                _fail(exc)
+            except (typer.Exit, typer.Abort, typer.BadParameter):
+                raise
+            except Exception as exc:  # noqa: BLE001 - the point is to catch everything
+                if os.environ.get("TRAM_TRACEBACK"):
+                    raise
+                first = (str(exc).strip().splitlines() or [""])[0]
+                _fail(TramError(f"cannot build the {what}: {type(exc).__name__}: {first}",
+                                "a bug in tram, not in your input: rerun with TRAM_TRACEBACK=1 "
+                                "for the traceback and report it"))
+        return command
+    return decorate
 
 
 _OPEN_STORES: list = []
@@ -78,8 +102,12 @@ def sweep(
     retry_failed: bool = typer.Option(False, "--retry-failed", help="Rerun failed jobs"),
     eval_batch: Optional[int] = typer.Option(None, "--eval-batch",
                                              help="Environments per evaluation batch"),
+    lease_timeout: float = typer.Option(
+        120.0, "--lease-timeout", min=1.0, envvar="TRAM_LEASE_TIMEOUT",
+        help="Seconds without a heartbeat after which another sweep's job is taken over"),
 ) -> None:
-    """Run every job of an experiment that is not done yet (resumable, idempotent)."""
+    """Run every job of an experiment that is not done yet (resumable, idempotent). Several
+    sweeps may run on one database at once: each job runs exactly once."""
     from tram.config import load_experiments
     from tram.runner.plan import plan
     from tram.runner.provenance import code_version
@@ -95,10 +123,11 @@ def sweep(
         _print_plan(jobs, store.statuses(j.key for j in jobs), name, prof.name)
         return
     sha = hashlib.sha256(experiments.read_bytes()).hexdigest()
-    store.add_sweep(name, prof.name, sha, code_version()[0], [j.row() for j in jobs])
+    store.add_sweep(name, prof.name, sha, code_version()[0], [j.row() for j in jobs],
+                    deps=[d for j in jobs for d in j.dep_rows()])
     n_workers = _cpu_count() if workers is None else max(workers, 0)
     summary = _run_with_progress(store, jobs, n_workers, eval_batch or prof.eval_batch,
-                                 retry_failed)
+                                 retry_failed, lease_timeout)
     _print_summary(summary, store.url)
     if summary.interrupted:
         raise typer.Exit(130)
@@ -106,7 +135,8 @@ def sweep(
         raise typer.Exit(1)
 
 
-def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False):
+def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
+                       lease_timeout=120.0):
     from tram.runner.coordinator import run_jobs
 
     state = {"running": 0, "episodes": 0, "env_steps": 0, "failed": 0, "t0": time.perf_counter()}
@@ -143,8 +173,11 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False):
                     progress.console.print(f"[red]failed[/] {j.kind} {j.agent} / {j.scenario} "
                                            f"seed {j.seed} ({j.key[:12]}): {last}",
                                            highlight=False)
-            elif name == "blocked":
+            elif name in ("blocked", "done_elsewhere"):
                 progress.advance(task)
+            elif name == "lease_lost":
+                progress.advance(task)
+                progress.console.print(f"[yellow]lease lost[/] {data['error']}", highlight=False)
             elif name == "episodes":
                 state["episodes"] += data["n"]
             elif name == "env_steps":
@@ -155,15 +188,7 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False):
             refresh()
 
         return run_jobs(store, jobs, workers=workers, eval_batch=eval_batch,
-                        checkpoint_dir=_checkpoint_dir(store.url), retry_failed=retry_failed,
-                        events=events)
-
-
-def _checkpoint_dir(url: str) -> Path:
-    """Checkpoints live beside an SQLite database (results/checkpoints by default)."""
-    if url.startswith("sqlite:///") and url != "sqlite:///:memory:":
-        return Path(url.removeprefix("sqlite:///")).parent / "checkpoints"
-    return Path("results") / "checkpoints"
+                        retry_failed=retry_failed, lease_timeout_s=lease_timeout, events=events)
 
 
 def _print_plan(jobs, statuses, name: str, profile: str) -> None:
@@ -184,7 +209,10 @@ def _print_plan(jobs, statuses, name: str, profile: str) -> None:
 
 
 def _print_summary(summary, url: str) -> None:
-    console.print(f"{summary.total} jobs: {summary.already_done} already done, {summary.ran} ran, "
+    elsewhere = (f", {summary.done_elsewhere} done by another sweep meanwhile"
+                 if summary.done_elsewhere else "")
+    console.print(f"{summary.total} jobs: {summary.already_done} already done, {summary.ran} ran"
+                  f"{elsewhere}, "
                   f"{len(summary.failed)} failed, {len(summary.blocked)} blocked by failed "
                   f"dependencies, {summary.skipped_failed} failed earlier (not retried) · {url}",
                   highlight=False)
@@ -201,6 +229,7 @@ class Fmt(str, Enum):
 
 
 @app.command()
+@_one_line_errors("report")
 def report(
     table: Optional[str] = typer.Option(None, "--table", "-t", help="Thesis table number (3, 4)"),
     list_tables: bool = typer.Option(False, "--list", help="List the tables tram can regenerate"),
@@ -501,7 +530,8 @@ def show(run: str = typer.Argument(..., help="Run key or a unique prefix of it")
     if n_metrics:
         console.print(f"  metrics: {n_metrics} points")
     for ck in cks:
-        console.print(f"  checkpoint: {ck.path} sha256 {ck.sha256[:16]} ({ck.bytes} bytes)")
+        console.print(f"  checkpoint: {store.artifact_path(ck.path)} sha256 {ck.sha256[:16]} "
+                      f"({ck.bytes} bytes)", highlight=False)
     if r.summary:
         console.print(f"  summary: {json.dumps(r.summary)}", highlight=False)
     console.print("  config:")
@@ -509,6 +539,55 @@ def show(run: str = typer.Argument(..., help="Run key or a unique prefix of it")
     if r.error:
         console.print("[red]error:[/]")
         console.print(r.error, highlight=False, markup=False)
+
+
+db_app = typer.Typer(no_args_is_help=True, help="The results database's schema.")
+app.add_typer(db_app, name="db")
+
+
+@db_app.command("upgrade")
+def db_upgrade(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> None:
+    """Migrate the database to this tram's schema, keeping every row (every command also does
+    this when it opens an older database)."""
+    from tram.store import schema
+    from tram.store.db import _engine, default_url
+
+    url = db or default_url()
+    engine = _engine(url)
+    try:
+        before, after = schema.upgrade(engine, url, create=True)
+    except TramError as exc:
+        _fail(exc)
+    finally:
+        engine.dispose()
+    if before == after:
+        console.print(f"{url}: schema version {schema.schema_version_of(after)}, up to date",
+                      highlight=False)
+    else:
+        was = "new" if before is None else f"version {schema.schema_version_of(before)}"
+        console.print(f"{url}: upgraded from {was} to schema version "
+                      f"{schema.schema_version_of(after)}", highlight=False)
+
+
+@db_app.command("current")
+def db_current(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> None:
+    """Print the database's schema version and this tram's, without changing anything."""
+    from tram.store import schema
+    from tram.store.db import _engine, default_url
+
+    url = db or default_url()
+    engine = _engine(url)
+    try:
+        with engine.connect() as conn:
+            rev = schema.database_revision(conn, url)
+    except TramError as exc:
+        _fail(exc)
+    finally:
+        engine.dispose()
+    head = schema.schema_version_of(schema.head_revision())
+    have = "none (empty)" if rev is None else schema.schema_version_of(rev)
+    console.print(f"{url}: schema version {have}; this tram writes version {head}",
+                  highlight=False)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -98,10 +98,10 @@ def figure_episode(store: Store, agent: str, output: Path, episode: int = 0,
                         "run `tram sweep paperD` first, or pass --agent")
     cfg = run.config
     kind = agent_kinds()[cfg["agent"]["kind"]]
-    ck = store.checkpoint_of(cfg["weights"]) if cfg.get("weights") else None
+    ck = store.checkpoint_file(cfg["weights"]) if cfg.get("weights") else None
     env = cfg["env"]
     layout = env_kinds()[env["kind"]].layout(env["params"], kind.observation(cfg["agent"]["params"]))
-    policy = kind.build(cfg["agent"]["params"], layout, ck.path if ck else None,
+    policy = kind.build(cfg["agent"]["params"], layout, str(ck) if ck else None,
                         cfg.get("thresholds", {}), env_params=env["params"],
                         episode_seed=cfg["episode_seed"])
     if not hasattr(policy, "filter"):
