@@ -40,6 +40,15 @@ T_PF_INIT_PV = 19  # Algorithm 3: (position, velocity) normal pair of a new car'
 T_PF_INIT_VDES = 20  # Algorithm 3: desired-speed uniform
 T_PF_INIT_AB = 21  # Algorithm 3: alpha_b uniform
 T_PF_INIT_ORDER = 22  # Algorithm 3: uniform whose rank picks the take-way half
+# Paper C intersection (tram/sim/paper_c), keyed by (seed, episode index); ``a`` = car slot,
+# ``b`` = generation (a car moved back to its road's start is generation + 1), else 0
+T_C_SCENARIO = 32  # single or bidirectional crossing
+T_C_NCARS = 33  # number of cars N
+T_C_EGO_P = 34  # ego's initial distance
+T_C_CAR_P = 35  # a car's initial distance (uniform ranked within its lane)
+T_C_LANE = 36  # a car's lane (top or bottom road) in the bidirectional crossing
+T_C_VDES = 37  # a car's desired speed
+T_C_STOP = 38  # a car's intention to stop at the intersection
 
 _U64 = np.uint64
 _S30, _S27, _S31, _S32, _S11 = _U64(30), _U64(27), _U64(31), _U64(32), _U64(11)

@@ -14,8 +14,34 @@ from dataclasses import dataclass
 import numpy as np
 
 
+class ArrayState:
+    """Methods shared by the batched states of every simulator: a dataclass whose fields are
+    numpy arrays with leading batch axis E (Paper D's SimState, Paper C's PaperCState)."""
+
+    def copy(self):
+        return type(self)(**{k: v.copy() for k, v in self.as_dict().items()})
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    def replace(self, **changes: np.ndarray):
+        return dataclasses.replace(self, **changes)
+
+    def take(self, idx: np.ndarray):
+        """The sub-batch of environments `idx` (copies)."""
+        return type(self)(**{k: a[idx] for k, a in self.as_dict().items()})
+
+    def select(self, mask: np.ndarray, other):
+        """Elementwise `self` where mask (E,) else `other` (masked select)."""
+        out = {}
+        for k, a in self.as_dict().items():
+            m = mask if a.ndim == 1 else mask[:, None]
+            out[k] = np.where(m, a, getattr(other, k))
+        return type(self)(**out)
+
+
 @dataclass
-class SimState:
+class SimState(ArrayState):
     # ego, (E,)
     ego_p: np.ndarray  # m, distance of ego's front to the near edge of the conflict zone
     ego_v: np.ndarray  # m/s
@@ -55,23 +81,3 @@ class SimState:
             pend_vdes=f(E, C), pend_ab=f(E, C), pend_yld=b(E, C),
         )
 
-    def copy(self) -> "SimState":
-        return SimState(**{k: v.copy() for k, v in self.as_dict().items()})
-
-    def as_dict(self) -> dict[str, np.ndarray]:
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-
-    def replace(self, **changes: np.ndarray) -> "SimState":
-        return dataclasses.replace(self, **changes)
-
-    def take(self, idx: np.ndarray) -> "SimState":
-        """The sub-batch of environments `idx` (copies)."""
-        return SimState(**{k: a[idx] for k, a in self.as_dict().items()})
-
-    def select(self, mask: np.ndarray, other: "SimState") -> "SimState":
-        """Elementwise `self` where mask (E,) else `other` (masked select)."""
-        out = {}
-        for k, a in self.as_dict().items():
-            m = mask if a.ndim == 1 else mask[:, None]
-            out[k] = np.where(m, a, getattr(other, k))
-        return SimState(**out)
