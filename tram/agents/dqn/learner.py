@@ -5,6 +5,10 @@
     J(theta) = mean (y - Q(s, a; theta))^2     or the Huber loss of Paper C
 
 The target network theta^- is a hard copy of theta every `target_update` gradient steps.
+A network with a member axis (K stacked networks, `tram.agents.grouped`) is learned the same
+way: batches are (K, B, ..), each member's loss is its own mean over its own B samples, the
+losses are summed (so member k's gradient is its own), gradient norms are clipped per member,
+and Adam, being elementwise, is K independent Adams in one fused call.
 Q-masking (Paper B, eq. B.15): unavailable actions get -inf before every argmax / max, in acting
 and in the target. Truncated (timed-out) transitions are stored with terminated = 0, so they
 bootstrap; only true terminal states cut the return.
@@ -20,6 +24,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from tram.agents.dqn.config import DQNConfig
+from tram.agents.dqn.network import members_of
 from tram.agents.dqn.replay import ReplayBatch
 
 
@@ -56,19 +61,41 @@ def td_targets(
     return reward + gamma * (1.0 - terminated) * q_next
 
 
+@torch.no_grad()
+def clip_grad_norm_per_member_(params: list[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """`nn.utils.clip_grad_norm_` for each member of stacked parameters (K, ..) separately.
+
+    Member k's gradient is scaled by min(1, max_norm / (||g_k|| + 1e-6)), as torch scales a
+    single network's; returns the K norms before clipping.
+    """
+    grads = [p.grad for p in params if p.grad is not None]
+    norms = torch.stack([g.flatten(1).square().sum(1) for g in grads]).sum(0).sqrt()
+    coef = (max_norm / (norms + 1e-6)).clamp_max(1.0)
+    for g in grads:
+        g.mul_(coef.view(-1, *([1] * (g.dim() - 1))))
+    return norms
+
+
 class DQNLearner:
-    """Owns the online / target networks and the optimiser; `update` is one gradient step."""
+    """Owns the online / target networks and the optimiser; `update` is one gradient step.
+
+    `members` is K when the network has a member axis (then every batch array has a leading
+    K), None for a single network. Parameters with requires_grad=False (a fixed prior) are
+    left out of the optimiser.
+    """
 
     def __init__(self, config: DQNConfig, network: nn.Module):
         self.config = config
         self.device = torch.device(config.device)
         self.online = network.to(self.device)
+        self.members = members_of(self.online)
         self.target = copy.deepcopy(self.online)
         self.target.eval()
         for p in self.target.parameters():
             p.requires_grad_(False)
+        self.params = [p for p in self.online.parameters() if p.requires_grad]
         fused = self.device.type in ("cpu", "cuda")  # fused kernel: ~4x faster than the per-tensor loop
-        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.learning_rate, fused=fused)
+        self.optimizer = torch.optim.Adam(self.params, lr=config.learning_rate, fused=fused)
         # dropout makes the online network stochastic: then Q(s', .) for the argmax is taken in eval mode
         self._stochastic = any(isinstance(m, nn.Dropout) and m.p > 0 for m in self.online.modules())
         self.grad_steps = 0
@@ -109,8 +136,11 @@ class DQNLearner:
                 actions[explore] = scores[explore].argmax(-1)
         return actions
 
-    def update(self, batch: ReplayBatch) -> float:
-        """One gradient step on a mini-batch (Algorithm 5 line 16); returns the loss."""
+    def update(self, batch: ReplayBatch) -> float | np.ndarray:
+        """One gradient step on a mini-batch (Algorithm 5 line 16); returns the loss.
+
+        With a member axis the batch arrays are (K, B, ..) and the K losses come back as (K,).
+        """
         cfg, dev = self.config, self.device
         obs = torch.from_numpy(batch.obs).to(dev)
         next_obs = torch.from_numpy(batch.next_obs).to(dev)
@@ -122,8 +152,9 @@ class DQNLearner:
             next_mask = torch.from_numpy(batch.next_mask).to(dev)
         if cfg.double and not self._stochastic and self._concat:
             # Same targets as td_targets(), with the online network run once on [s; s'] (speed).
-            q_both = self.online(torch.cat([obs, next_obs]))
-            q_all, q_next_online = q_both[: len(obs)], q_both[len(obs) :].detach()
+            n = obs.shape[-2]  # the batch axis: (B, D) or (K, B, D)
+            q_both = self.online(torch.cat([obs, next_obs], dim=-2))
+            q_all, q_next_online = q_both[..., :n, :], q_both[..., n:, :].detach()
             with torch.no_grad():
                 q_next = self.target(next_obs).gather(-1, masked_argmax(q_next_online, next_mask).unsqueeze(-1))
                 y = reward + cfg.gamma * (1.0 - terminated) * q_next.squeeze(-1)
@@ -131,13 +162,23 @@ class DQNLearner:
             y = td_targets(self.online, self.target, next_obs, reward, terminated, cfg.gamma, cfg.double, next_mask)
             q_all = self.online(obs)
         q = q_all.gather(-1, action.unsqueeze(-1)).squeeze(-1)
-        loss = F.huber_loss(q, y, delta=cfg.huber_delta) if cfg.huber else F.mse_loss(q, y)
+        if self.members is None:
+            loss = F.huber_loss(q, y, delta=cfg.huber_delta) if cfg.huber else F.mse_loss(q, y)
+        else:  # each member's mean over its own samples; the sum keeps member gradients apart
+            each = F.huber_loss(q, y, reduction="none", delta=cfg.huber_delta) if cfg.huber else (q - y).square()
+            member_loss = each.mean(-1)
+            loss = member_loss.sum()
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.max_grad_norm > 0:
-            nn.utils.clip_grad_norm_(self.online.parameters(), cfg.max_grad_norm)
+            if self.members is None:
+                nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
+            else:
+                clip_grad_norm_per_member_(self.params, cfg.max_grad_norm)
         self.optimizer.step()
         self.grad_steps += 1
         if self.grad_steps % cfg.target_update == 0:
             self.sync_target()
-        return float(loss.detach())
+        if self.members is None:
+            return float(loss.detach())
+        return member_loss.detach().cpu().numpy()

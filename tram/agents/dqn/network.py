@@ -30,11 +30,26 @@ from torch import nn
 from tram.agents.dqn.config import DQNConfig
 
 
+def affine(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """x W + b over the last axis of x.
+
+    A single layer has weight (in, out), bias (out,) and x (.., in). A group of K layers (one
+    per member, see `tram.agents.grouped`) has weight (K, in, out), bias (K, out) and x
+    (K, .., in): member k's rows meet only member k's weights, in one batched matmul.
+    """
+    lead = x.shape[:-1]
+    if weight.dim() == 2:
+        return torch.addmm(bias, x.reshape(-1, x.shape[-1]), weight).view(*lead, -1)
+    x = x.reshape(weight.shape[0], -1, x.shape[-1])
+    return torch.baddbmm(bias.unsqueeze(1), x, weight).view(*lead, -1)
+
+
 class Dense(nn.Module):
-    """Affine layer y = x W + b over the last axis, any leading axes.
+    """Affine layer y = x W + b over the last axis, any leading axes (see `affine`).
 
     Same maths and initialisation as `nn.Linear`; the weight is stored (in, out) so that the
     weight gradient is the fast `x^T g` product on CPU (4x faster for the narrow car input).
+    `tram.agents.grouped.stack` turns K of them into one layer with a leading member axis.
     """
 
     def __init__(self, in_dim: int, out_dim: int):
@@ -44,8 +59,15 @@ class Dense(nn.Module):
         self.bias = nn.Parameter(torch.empty(out_dim).uniform_(-bound, bound))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        lead = x.shape[:-1]
-        return torch.addmm(self.bias, x.reshape(-1, x.shape[-1]), self.weight).view(*lead, -1)
+        return affine(x, self.weight, self.bias)
+
+
+def members_of(network: nn.Module) -> int | None:
+    """K for a network whose `Dense` layers carry a leading member axis, None for a single one."""
+    for m in network.modules():
+        if isinstance(m, Dense):
+            return int(m.weight.shape[0]) if m.weight.dim() == 3 else None
+    return None
 
 
 class MLP(nn.Module):
@@ -62,8 +84,7 @@ class MLP(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         for layer in self.layers:
-            lead = x.shape[:-1]
-            x = torch.relu(torch.addmm(layer.bias, x.reshape(-1, x.shape[-1]), layer.weight)).view(*lead, -1)
+            x = torch.relu(affine(x, layer.weight, layer.bias))
             if self.dropout > 0:
                 x = F.dropout(x, self.dropout, self.training)
         return x

@@ -20,16 +20,23 @@ class ReplayBatch:
 
 
 class ReplayBuffer:
-    """Circular buffer of `capacity` transitions; the oldest are overwritten first."""
+    """Circular buffer of `capacity` transitions; the oldest are overwritten first.
 
-    def __init__(self, capacity: int, obs_dim: int, n_actions: int | None = None):
+    `members=K` gives K buffers in one (every array has a leading member axis): the runs of a
+    seed group each store their own environments' transitions, K at each slot, and each
+    member samples its own indices (`sample` draws (K, B)).
+    """
+
+    def __init__(self, capacity: int, obs_dim: int, n_actions: int | None = None, members: int | None = None):
         self.capacity = int(capacity)
-        self.obs = np.zeros((capacity, obs_dim), np.float32)
-        self.next_obs = np.zeros((capacity, obs_dim), np.float32)
-        self.action = np.zeros(capacity, np.int64)
-        self.reward = np.zeros(capacity, np.float32)
-        self.terminated = np.zeros(capacity, np.float32)
-        self.next_mask = np.ones((capacity, n_actions), bool) if n_actions else None
+        self.members = members
+        lead = () if members is None else (int(members),)
+        self.obs = np.zeros(lead + (capacity, obs_dim), np.float32)
+        self.next_obs = np.zeros(lead + (capacity, obs_dim), np.float32)
+        self.action = np.zeros(lead + (capacity,), np.int64)
+        self.reward = np.zeros(lead + (capacity,), np.float32)
+        self.terminated = np.zeros(lead + (capacity,), np.float32)
+        self.next_mask = np.ones(lead + (capacity, n_actions), bool) if n_actions else None
         self.pos = 0  # next slot to write
         self.size = 0
         self.added = 0  # transitions ever added
@@ -37,38 +44,53 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.size
 
-    def add_batch(self, obs, action, reward, next_obs, terminated, next_mask=None) -> None:
-        """Add E transitions at once (one per environment of a lockstep batch step)."""
-        n = len(action)
+    def _slots(self, i):
+        """Index of slots `i` in every member's buffer (slots are the last-but-data axis)."""
+        return i if self.members is None else (slice(None), i)
+
+    def add_batch(self, obs, action, reward, next_obs, terminated, next_mask=None) -> np.ndarray:
+        """Add E transitions at once (one per environment of a lockstep batch step).
+
+        With members every argument is (K, E, ..). Returns the slots written (the newest
+        `capacity` of the E when E exceeds it).
+        """
+        n = np.shape(action)[-1]
         if n == 0:
-            return
+            return np.zeros(0, np.int64)
         start = 0
         if n > self.capacity:  # only the newest `capacity` survive
             start = n - self.capacity
             self.pos = (self.pos + start) % self.capacity
             self.added += start
         idx = (self.pos + np.arange(n - start)) % self.capacity
-        self.obs[idx] = obs[start:]
-        self.next_obs[idx] = next_obs[start:]
-        self.action[idx] = action[start:]
-        self.reward[idx] = reward[start:]
-        self.terminated[idx] = terminated[start:]
+        at, new = self._slots(idx), self._slots(slice(start, None))
+        self.obs[at] = np.asarray(obs)[new]
+        self.next_obs[at] = np.asarray(next_obs)[new]
+        self.action[at] = np.asarray(action)[new]
+        self.reward[at] = np.asarray(reward)[new]
+        self.terminated[at] = np.asarray(terminated)[new]
         if self.next_mask is not None:
-            self.next_mask[idx] = True if next_mask is None else next_mask[start:]
+            self.next_mask[at] = True if next_mask is None else np.asarray(next_mask)[new]
         self.pos = int((self.pos + n - start) % self.capacity)
         self.size = min(self.size + n - start, self.capacity)
         self.added += n - start
+        return idx
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> ReplayBatch:
-        """Uniform sample with replacement of `batch_size` stored transitions."""
+        """Uniform sample with replacement of `batch_size` stored transitions (per member)."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        idx = rng.integers(0, self.size, size=batch_size)
+        shape = batch_size if self.members is None else (self.members, batch_size)
+        return self.gather(rng.integers(0, self.size, size=shape))
+
+    def gather(self, idx: np.ndarray) -> ReplayBatch:
+        """The transitions at slots `idx`: (B,), or (K, B) with member k's from buffer k."""
+        at = idx if self.members is None else (np.arange(self.members)[:, None], idx)
         return ReplayBatch(
-            obs=self.obs[idx],
-            action=self.action[idx],
-            reward=self.reward[idx],
-            next_obs=self.next_obs[idx],
-            terminated=self.terminated[idx],
-            next_mask=None if self.next_mask is None else self.next_mask[idx],
+            obs=self.obs[at],
+            action=self.action[at],
+            reward=self.reward[at],
+            next_obs=self.next_obs[at],
+            terminated=self.terminated[at],
+            next_mask=None if self.next_mask is None else self.next_mask[at],
         )
