@@ -20,7 +20,8 @@ def add_eval(store, key, agent, seed, outcomes, times, depends_on=None, profile=
     n = len(outcomes)
     store.record_result(key, {"wall_time_s": 1.0, "episodes": {
         "seed": seed, "index": list(range(n)), "outcome": outcomes, "return": [0.0] * n,
-        "steps": [1] * n, "time": times}}, PROV)
+        "steps": [1] * n, "time": times,
+        "success": [o in ("goal", "safe_stop") for o in outcomes]}}, PROV)
 
 
 @pytest.fixture
@@ -90,7 +91,8 @@ def test_paper_row_only_at_paper_threshold_and_no_training_time_for_reused_weigh
                "thresholds": {"zeta_threshold": zeta}, "config": {"k": key}, "depends_on": None}
         s.add_sweep("e", "quick", "sha", "c0ffee", [row])
         s.record_result(key, {"episodes": {"seed": 0, "index": [0, 1], "outcome": ["goal"] * 2,
-                                           "return": [0, 0], "steps": [1, 1], "time": [9, 9]}},
+                                           "return": [0, 0], "steps": [1, 1], "time": [9, 9],
+                                           "success": [True, True]}},
                         PROV)
     rows = build_outcome_table(s, TABLES["3"], paper_labels={"qmdp-ie": "QMDP-IE"}).rows
     by_zeta = {r.thresholds["zeta_threshold"]: r for r in rows}

@@ -38,7 +38,9 @@ def test_train_then_eval_then_figures(sql, tmp_path, db_url):
     rows = dict(sql(db_url, "select kind, count(*) from runs where status = 'done' group by kind"))
     assert rows == {"train": 2, "eval": 2}
     (path, sha), = sql(db_url, "select path, sha256 from checkpoints limit 1")
-    assert Path(path).exists() and len(sha) == 64
+    # Stored relative to the artifact root beside the database (results/checkpoints).
+    root = Path(db_url.removeprefix("sqlite:///")).parent / "checkpoints"
+    assert not Path(path).is_absolute() and (root / path).exists() and len(sha) == 64
     names = {n for (n,) in sql(db_url, "select distinct name from metrics")}
     assert {"goal_rate", "collision_rate", "mean_return"} <= names
     # Evaluations consumed the checkpoints of their own training runs.
@@ -68,7 +70,7 @@ def test_missing_checkpoint_fails_the_eval_job_with_a_clear_error(sql, tmp_path,
     r = run(app, ["sweep", "density", "-e", str(exp), "--db", db_url, "--workers", "0"])
     assert r.exit_code == 0, r.output
     (path,) = sql(db_url, "select path from checkpoints")[0]
-    Path(path).unlink()
+    (Path(db_url.removeprefix("sqlite:///")).parent / "checkpoints" / path).unlink()
     # A new evaluation budget makes a new eval job that needs the (now missing) checkpoint.
     exp.write_text(exp.read_text().replace("eval_episodes = 12", "eval_episodes = 10", 1))
     r = run(app, ["sweep", "density", "-e", str(exp), "--db", db_url, "--workers", "0"])
@@ -127,3 +129,28 @@ def test_threshold_axis_reuses_one_checkpoint_and_draws_figures_6_and_8(sql, tmp
     r = run(app, ["report", "--figure", "6", "--agent", "qmdp-ie", "--db", db_url, "-o", str(fig6)])
     assert r.exit_code == 0, r.output
     assert fig6.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_checkpoints_are_found_from_another_directory_and_after_a_move(sql, tmp_path):
+    """The artifact root is recorded in the database, checkpoints relative to it (issue 7.9)."""
+    import shutil
+    import subprocess
+    import sys
+
+    exp = tmp_path / "experiments.toml"
+    exp.write_text(TOML.replace('scenarios = ["paperD-1car", "paperD-2cars"]',
+                                'scenarios = ["paperD-1car"]'))
+    (tmp_path / "a").mkdir()
+    cmd = [sys.executable, "-m", "tram.cli", "sweep", "density", "-e", str(exp), "--db",
+           "sqlite:///results/tram.db", "--workers", "0"]
+    r = subprocess.run(cmd, cwd=tmp_path / "a", capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    # Move the whole results folder elsewhere; a new evaluation job must load the checkpoint.
+    shutil.move(tmp_path / "a" / "results", tmp_path / "moved")
+    exp.write_text(exp.read_text().replace("eval_episodes = 12", "eval_episodes = 10", 1))
+    db = f"sqlite:///{tmp_path / 'moved' / 'tram.db'}"
+    r = CliRunner().invoke(app, ["sweep", "density", "-e", str(exp), "--db", db,
+                                 "--workers", "0"])
+    assert r.exit_code == 0, r.output
+    assert "1 already done, 1 ran" in r.output
+    assert sql(db, "select count(*) from runs where kind = 'eval' and status = 'done'") == [(2,)]

@@ -275,18 +275,15 @@ class Store:
 def _episode_rows(key: str, eps: dict[str, Any]):
     values = eps.get("values") or {}
     names = sorted(values)
-    # Which outcomes are successes is the env kind's to say (episodes["success"]).
-    success = eps.get("success") or [o in _LEGACY_SUCCESS for o in eps["outcome"]]
+    # Which outcomes are successes is the env kind's to say; a result without the flags
+    # records no success time.
+    success = eps.get("success") or [False] * len(eps["outcome"])
     for j, (i, o, r, n, t) in enumerate(zip(eps["index"], eps["outcome"], eps["return"],
                                             eps["steps"], eps["time"])):
         yield {"run_key": key, "index": int(i), "seed": int(eps["seed"]), "outcome": o,
                "episode_return": float(r), "steps": int(n), "time_s": float(t),
                "success_time_s": float(t) if success[j] else None,
                "values": {v: _finite_or_none(values[v][j]) for v in names} or None}
-
-
-#: Until every eval result carries episodes["success"] from its env kind's outcome spec.
-_LEGACY_SUCCESS = ("goal", "safe_stop")
 
 
 def _pid_alive(pid: int) -> bool:

@@ -102,16 +102,18 @@ def database_revision(conn: Connection, url: str) -> str | None:
 def upgrade(engine: Engine, url: str, create: bool = True) -> tuple[str | None, str]:
     """Bring the database to the head revision; returns (revision before, revision after)."""
     head = head_revision()
-    with engine.connect() as conn:  # a read-only look first: most opens need no lock
-        before = database_revision(conn, url)
-    if before == head:
-        return before, head
-    if before is None and not create:
-        raise StoreError(f"database {url} is empty", "run `tram sweep NAME` first")
+    try:  # a read-only look first: most opens need no lock
+        with engine.connect() as conn:
+            if database_revision(conn, url) == head:
+                return head, head
+    except StoreError:
+        pass  # perhaps another process is creating or migrating it: look again under the lock
     with schema_lock(engine), engine.connect() as conn:
-        before = database_revision(conn, url)  # another process may have done it meanwhile
+        before = database_revision(conn, url)  # settled now: raises for a foreign database
         if before == head:
             return before, head
+        if before is None and not create:
+            raise StoreError(f"database {url} is empty", "run `tram sweep NAME` first")
         # SQLite alters a table by copying it; foreign keys would refuse dropping the old one.
         if engine.dialect.name == "sqlite":
             conn.exec_driver_sql("PRAGMA foreign_keys=OFF")
