@@ -36,8 +36,8 @@ def _jobs(tmp_path, profile: str, **profiles):
 
 @pytest.mark.parametrize("changed", [
     {"train_env_steps": 2000},
-    {"train": {"eval_every": 500}},
-    {"train": {"learning_rate": 3e-4}},
+    {"train": {"dqn": {"eval_every": 500}}},
+    {"train": {"dqn": {"learning_rate": 3e-4}}},
     {"agent_train": {"d": {"grad_steps_per_env_step": 0.5}}},
 ])
 def test_a_different_training_budget_gives_different_train_keys(tmp_path, changed):
@@ -56,7 +56,7 @@ def test_a_different_training_budget_gives_different_train_keys(tmp_path, change
 
 
 def test_train_config_carries_the_budget_it_runs_with(tmp_path):
-    prof = {**BASE, "train_env_steps": 1234, "train": {"eval_every": 77},
+    prof = {**BASE, "train_env_steps": 1234, "train": {"dqn": {"eval_every": 77}},
             "agent_train": {"d": {"gamma": 0.9}}}
     train, _ = _jobs(tmp_path, "a", a=prof)
     job = train["d", 1]

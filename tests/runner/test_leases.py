@@ -24,7 +24,7 @@ TOML = """
 eval_episodes = {episodes}
 eval_batch = 50
 train_env_steps = 300
-train = {{ learning_starts = 64, eps_decay_steps = 200, eval_every = 150, eval_episodes = 4, eval_batch = 4 }}
+train.dqn = {{ learning_starts = 64, eps_decay_steps = 200, eval_every = 150, eval_episodes = 4, eval_batch = 4 }}
 [scenarios.s]
 env = "paperD"
 params = {{ n_cars = 2 }}

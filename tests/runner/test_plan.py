@@ -106,3 +106,34 @@ def test_profile_agent_train_unknown_agent(tmp_path):
            "experiments": {}}
     with pytest.raises(ConfigError, match="agent_train.ghost.*unknown agent"):
         parse_experiments(doc, tmp_path / "x.toml")
+
+
+def test_profile_train_overrides_reach_only_their_family(tmp_path, monkeypatch):
+    """A new trainable kind of another family is never handed DQN keys (issue 7, item 6)."""
+    def strict_resolve(params, train):
+        if set(train) - {"horizon"}:
+            raise ValueError(f"unknown train keys {sorted(set(train) - {'horizon'})}")
+        return params, {"horizon": 10, **train}
+
+    base = registry.AGENT_KINDS["always_yield"]
+    toy = dataclasses.replace(base, name="toy", trainable=True, resolve=strict_resolve,
+                              train_family="toy")
+    monkeypatch.setitem(registry.AGENT_KINDS, "toy", toy)
+    doc = {"profiles": {"p": {"train": {"dqn": {"eval_every": 77}, "toy": {"horizon": 3}}}},
+           "scenarios": {"s": {"env": "paperD"}},
+           "agents": {"d": {"kind": "dqn"}, "t": {"kind": "toy"}},
+           "experiments": {"e": {"agents": ["d", "t"], "scenarios": ["s"], "seeds": [0],
+                                 "profile": "p"}}}
+    jobs = {j.agent: j for j in plan(parse_experiments(doc, tmp_path / "x.toml"), "e")
+            if j.kind == "train"}
+    assert jobs["t"].config["agent"]["train"] == {"horizon": 3}
+    assert jobs["d"].config["agent"]["train"]["eval_every"] == 77
+
+
+def test_profile_train_must_name_a_family(tmp_path):
+    from tram.errors import ConfigError
+
+    doc = {"profiles": {"p": {"train": {"eval_every": 77}}}, "scenarios": {}, "agents": {},
+           "experiments": {}}
+    with pytest.raises(ConfigError, match=r"profiles.p.train.eval_every.*families: dqn"):
+        parse_experiments(doc, tmp_path / "x.toml")

@@ -11,7 +11,7 @@ TOML = """
 eval_episodes = 12
 eval_batch = 12
 train_env_steps = 600
-train = { learning_starts = 128, eps_decay_steps = 400, eval_every = 300, eval_episodes = 8, eval_batch = 8, num_envs = 8 }
+train.dqn = { learning_starts = 128, eps_decay_steps = 400, eval_every = 300, eval_episodes = 8, eval_batch = 8, num_envs = 8 }
 [scenarios.paperD-1car]
 env = "paperD"
 params = { n_cars = 1 }
@@ -83,7 +83,7 @@ BELIEF_TOML = """
 eval_episodes = 8
 eval_batch = 8
 train_env_steps = 400
-train = { learning_starts = 128, eps_decay_steps = 300, eval_every = 400, eval_episodes = 4, eval_batch = 4, num_envs = 8 }
+train.dqn = { learning_starts = 128, eps_decay_steps = 300, eval_every = 400, eval_episodes = 4, eval_batch = 4, num_envs = 8 }
 [scenarios.paperD-4cars]
 env = "paperD"
 params = { n_cars = 4 }

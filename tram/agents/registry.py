@@ -49,6 +49,10 @@ class AgentKind:
     uses_weights_from: bool = False
     #: names of the extra per-episode values its agents report (`Agent.episode_values`)
     episode_values: tuple[str, ...] = ()
+    #: The family whose `[profiles.X.train.<family>]` overrides apply to it: kinds of one
+    #: family share a `train` schema (every DQN-trained kind is "dqn"), so a new learner is
+    #: never handed another family's keys.
+    train_family: str | None = None
 
 
 def _kwargs_resolver(cls_path: str) -> Callable[[dict, dict], tuple[dict, dict]]:
@@ -156,7 +160,8 @@ def _belief_kind(name: str, description: str, trainable: bool, thresholds: tuple
     return AgentKind(name=name, description=description, trainable=trainable, resolve=resolve,
                      build=build, observation=lambda params: "observed", env_kinds=("paperD",),
                      thresholds=thresholds, train=train_fn if trainable else None,
-                     uses_weights_from=uses_weights_from)
+                     uses_weights_from=uses_weights_from,
+                     train_family="dqn" if trainable else None)
 
 
 AGENT_KINDS: dict[str, AgentKind] = {
@@ -171,7 +176,7 @@ AGENT_KINDS: dict[str, AgentKind] = {
         AgentKind(name="dqn", description="double DQN (Paper D Alg. 5, Fig. 2 network)",
                   trainable=True, resolve=_dqn_resolve, build=_dqn_build,
                   observation=lambda params: params.get("observation", "observed"),
-                  env_kinds=("paperD",), train=_dqn_train),
+                  env_kinds=("paperD",), train=_dqn_train, train_family="dqn"),
         _belief_kind("qpf", "QPF: DQN over the whole particle set, mean layer (Paper D Fig. 3)",
                      trainable=True),
         _belief_kind("qid", "QID: DQN on the observation plus the intention marginal (D.19)",
@@ -187,6 +192,10 @@ AGENT_KINDS: dict[str, AgentKind] = {
 
 def agent_kinds() -> dict[str, AgentKind]:
     return AGENT_KINDS
+
+
+def train_families() -> set[str]:
+    return {k.train_family for k in AGENT_KINDS.values() if k.train_family}
 
 
 def validate_agent(kind: str, params: dict, train: dict) -> tuple[dict, dict]:

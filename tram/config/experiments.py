@@ -24,7 +24,8 @@ PROFILE_FIELDS: dict[str, tuple[type, Any]] = {
     "eval_batch": (int, 256),  # environments stepped in lockstep during evaluation
     "train_env_steps": (int, 10_000),  # environment steps per training run
     "max_seeds": (int, 0),  # 0 = all seeds of the experiment; n = the first n
-    "train": (dict, {}),  # overrides for every trainable agent's `train` table
+    # overrides per training family: { dqn = { key = value } } for every DQN-trained agent
+    "train": (dict, {}),
     "agent_train": (dict, {}),  # per-agent overrides on top: { agent-name = { key = value } }
 }
 
@@ -253,7 +254,17 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
     for a in agents.values():
         _check_weights(path, a, agents)
 
+    from tram.agents.registry import train_families
+
+    families = train_families()
     for prof in profiles.values():
+        for family, table in prof.train.items():
+            where = f"profiles.{prof.name}.train.{family}"
+            if family not in families or not isinstance(table, dict):
+                raise ConfigError(f"{path}: '{where}' must be a table of overrides for the "
+                                  f"training family {family!r}",
+                                  f"write train = {{ <family> = {{ key = value }} }}; families: "
+                                  f"{', '.join(sorted(families))}")
         for agent_name, table in prof.agent_train.items():
             where = f"profiles.{prof.name}.agent_train.{agent_name}"
             if agent_name not in agents:

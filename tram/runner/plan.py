@@ -73,7 +73,8 @@ def _resolved_env(s: ScenarioSpec) -> dict[str, Any]:
 
 def _resolved_agent(a: AgentSpec, profile: ProfileSpec) -> dict[str, Any]:
     kind = agent_kinds()[a.kind]
-    train = ({**a.train, **profile.train, **profile.agent_train.get(a.name, {})}
+    family = profile.train.get(kind.train_family, {}) if kind.train_family else {}
+    train = ({**a.train, **family, **profile.agent_train.get(a.name, {})}
              if kind.trainable else dict(a.train))
     try:
         params, train = kind.resolve(a.params, train)
