@@ -46,7 +46,7 @@ def _one_line_errors(what: str):
                 _fail(exc)
             except (typer.Exit, typer.Abort, typer.BadParameter):
                 raise
-            except Exception as exc:  # noqa: BLE001 - the point is to catch everything
+            except Exception as exc:  # everything else: the point of the wrapper
                 if os.environ.get("TRAM_TRACEBACK"):
                     raise
                 first = (str(exc).strip().splitlines() or [""])[0]
@@ -221,6 +221,13 @@ def _print_summary(summary, url: str) -> None:
                           "`tram show RUN`; rerun them with `--retry-failed`", highlight=False)
 
 
+class Status(str, Enum):
+    pending = "pending"
+    running = "running"
+    done = "done"
+    failed = "failed"
+
+
 class Fmt(str, Enum):
     terminal = "terminal"
     md = "md"
@@ -235,6 +242,8 @@ def report(
     list_tables: bool = typer.Option(False, "--list", help="List the tables tram can regenerate"),
     fmt: Fmt = typer.Option(Fmt.terminal, "--format", "-f", help="Output format"),
     output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write to this file"),
+    wide: bool = typer.Option(False, "--wide", help="Every column (the default fits 80 "
+                              "columns: the thesis table's columns)"),
     profile: Optional[str] = typer.Option(None, "--profile", "-p", help="Only runs of this profile"),
     scenario: Optional[str] = typer.Option(None, "--scenario", help="Override the table's scenario"),
     figure: Optional[str] = typer.Option(None, "--figure", help="Thesis figure number (5, 6, 8)"),
@@ -289,10 +298,26 @@ def report(
                           highlight=False)
         raise typer.Exit(1)
     if fmt is Fmt.terminal and output is None:
-        console.print(to_rich(result))
+        console.print(to_rich(result, wide=wide))
         return
-    text = {Fmt.md: to_markdown, Fmt.latex: to_latex, Fmt.csv: to_csv,
-            Fmt.terminal: to_markdown}[fmt](result)
+    text = (_terminal_text(to_rich(result, wide=wide), wide) if fmt is Fmt.terminal else
+            {Fmt.md: to_markdown, Fmt.latex: to_latex, Fmt.csv: to_csv}[fmt](result))
+    if output:
+        output.parent.mkdir(parents=True, exist_ok=True)
+        output.write_text(text)
+        console.print(f"wrote {output}")
+    else:
+        sys.stdout.write(text)
+
+
+def _terminal_text(renderable, wide: bool = False) -> str:
+    """`-f terminal -o FILE`: the text the terminal shows, plain (wide: unwrapped)."""
+    from tram.report.render import to_text
+
+    return to_text(renderable, 1000 if wide else console.width)
+
+
+def _write_or_print(text: str, output: Path | None) -> None:
     if output:
         output.parent.mkdir(parents=True, exist_ok=True)
         output.write_text(text)
@@ -303,8 +328,11 @@ def report(
 
 def _report_belief(scenario: str, fmt, output, db) -> None:
     from tram.report.belief import belief_quality_frame
+    from tram.report.render import compact_table
 
     try:
+        if fmt in (Fmt.md, Fmt.latex):
+            raise TramError(f"--belief has no {fmt.value} output", "use -f terminal or -f csv")
         store = _open_store(db, create=False)
         df = belief_quality_frame(store, scenario)
         if df.empty:
@@ -312,23 +340,20 @@ def _report_belief(scenario: str, fmt, output, db) -> None:
                             "run `tram sweep paperD` (QMDP, QMDP-IE, QID, QPF) first")
     except TramError as exc:
         _fail(exc)
-    if fmt is Fmt.csv or output is not None:
-        text = df.to_csv(index=False)
-        if output:
-            output.parent.mkdir(parents=True, exist_ok=True)
-            output.write_text(text)
-            console.print(f"wrote {output}")
-        else:
-            sys.stdout.write(text)
+    if fmt is Fmt.csv:
+        _write_or_print(df.to_csv(index=False), output)
         return
-    t = Table(title=f"particle-filter intention estimate vs ground truth ({scenario}); "
-                    "lower Brier / log loss is better", caption="age: seconds since the car "
-              "was first observed; count-weighted over evaluation runs")
+    t = compact_table(title=f"particle-filter intention estimate vs ground truth ({scenario}); "
+                      "lower Brier / log loss is better", caption="age: seconds since the car "
+                      "was first observed; count-weighted over evaluation runs", show_lines=False)
     for c in df.columns:
         t.add_column(c, justify="left" if c == "agent" else "right")
     for _, r in df.iterrows():
         t.add_row(*(f"{v:.3f}" if isinstance(v, float) else str(v) for v in r))
-    console.print(t)
+    if output:
+        _write_or_print(_terminal_text(t), output)
+    else:
+        console.print(t)
 
 
 FIGURES = {
@@ -380,13 +405,21 @@ def _report_figure(figure, agent, curves, profile, output, fmt, db, episode=0) -
     if fmt is Fmt.csv:
         sys.stdout.write(df.to_csv(index=False))
     else:
-        t = Table(title=FIGURES[figure])
-        shown = [x, "seeds", "episodes", "goal_pct", "safe_stop_pct", "collision_pct",
-                 "deadlock_pct", "timeout_pct", "success_time_s"]
-        for c in shown:
-            t.add_column(c)
+        from tram.report.render import compact_table
+
+        t = compact_table(title=FIGURES[figure], show_lines=False,
+                          caption="Wilson intervals and sd over seeds: in the CSV")
+        shown = [x, "goal_pct", "safe_stop_pct", "collision_pct", "deadlock_pct",
+                 "timeout_pct", "success_time_s"]
+        # Headers on two lines, no wider than the numbers: 80 columns hold them whole.
+        t.add_column(x.replace("_", "\n", 1))
+        t.add_column("episodes\n(seeds)", justify="right")
+        for c in shown[1:]:
+            t.add_column(c.replace("_pct", "\n%").replace("_time_s", "\ntime s")
+                         .replace("_", " "), justify="right")
         for _, r in df.iterrows():
-            t.add_row(*(f"{r[c]:.2f}" if isinstance(r[c], float) else str(r[c]) for c in shown))
+            t.add_row(str(r[x]), f"{r['episodes']} ({r['seeds']})",
+                      *(f"{r[c]:.2f}" for c in shown[1:]))
         console.print(t)
 
 
@@ -424,10 +457,12 @@ def _filter_runs(q, *, agent=None, scenario=None, status=None, kind=None, key=No
 def runs(
     agent: Optional[str] = typer.Option(None, help="Filter by agent name"),
     scenario: Optional[str] = typer.Option(None, help="Filter by scenario"),
-    status: Optional[str] = typer.Option(None, help="pending, running, done or failed"),
+    status: Optional[Status] = typer.Option(None, help="Filter by status"),
     kind: Optional[str] = typer.Option(None, help="train or eval"),
     experiment: Optional[str] = typer.Option(None, help="Filter by the sweep that planned it"),
     limit: int = typer.Option(50, help="Show at most this many runs"),
+    wide: bool = typer.Option(False, "--wide", help="Every column (longer keys, thresholds "
+                              "as JSON, episodes, wall time, end time)"),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
 ) -> None:
     """List runs in the database (newest first)."""
@@ -439,22 +474,38 @@ def runs(
         store = _open_store(db, create=False)
     except TramError as exc:
         _fail(exc)
-    q = _filter_runs(select(Run), agent=agent, scenario=scenario, status=status, kind=kind,
-                     experiment=experiment)
+    q = _filter_runs(select(Run), agent=agent, scenario=scenario,
+                     status=status.value if status else None, kind=kind, experiment=experiment)
     q = q.order_by(Run.ended_at.desc().nulls_last(), Run.key).limit(limit)
-    t = Table(title=f"runs ({store.url})")
-    t.add_column("key", no_wrap=True, min_width=12)
-    for c in ("kind", "status", "agent", "scenario", "seed", "thresholds", "episodes",
-              "wall s", "ended"):
-        t.add_column(c)
     with store.session() as s:
-        for r in s.scalars(q):
-            eps = (r.summary or {}).get("episodes", "")
-            t.add_row(r.key[:12], r.kind, r.status, r.agent, r.scenario, str(r.seed),
-                      json.dumps(r.thresholds) if r.thresholds else "", str(eps),
+        found = list(s.scalars(q))
+    console.print(_runs_table(found, store.url, wide))
+
+
+def _runs_table(found, url: str, wide: bool) -> Table:
+    """Default: what fits 80 columns whole (8-character keys, which `tram show` and
+    `--key` accept as prefixes); wide: every column."""
+    from tram.report.render import compact_table
+
+    t = compact_table(title=f"runs ({url})", show_lines=False)
+    cols = ["key", "kind", "status", "agent", "scenario", "seed"]
+    show_thr = wide or any(r.thresholds for r in found)
+    cols += ["thresholds"] * show_thr + (["episodes", "wall s", "ended"] if wide else [])
+    for c in cols:
+        t.add_column(c, no_wrap=c in ("key", "agent", "scenario", "ended"),
+                     justify="right" if c in ("seed", "episodes", "wall s") else "left")
+    for r in found:
+        thr = r.thresholds or {}
+        cells = [r.key[:12 if wide else 8], r.kind, r.status, r.agent, r.scenario, str(r.seed)]
+        if show_thr:
+            cells.append(json.dumps(thr) if wide and thr else
+                         ", ".join(f"{k.removesuffix('_threshold')}={v:g}" for k, v in thr.items()))
+        if wide:
+            cells += [str((r.summary or {}).get("episodes", "")),
                       f"{r.wall_time_s:.1f}" if r.wall_time_s else "",
-                      r.ended_at.strftime("%Y-%m-%d %H:%M") if r.ended_at else "")
-    console.print(t)
+                      r.ended_at.strftime("%Y-%m-%d %H:%M") if r.ended_at else ""]
+        t.add_row(*cells)
+    return t
 
 
 @app.command()
@@ -462,8 +513,10 @@ def forget(
     agent: Optional[str] = typer.Option(None, help="Only runs of this agent"),
     scenario: Optional[str] = typer.Option(None, help="Only runs on this scenario"),
     kind: Optional[str] = typer.Option(None, help="train or eval"),
-    status: Optional[str] = typer.Option(None, help="pending, running, done or failed"),
+    status: Optional[Status] = typer.Option(None, help="Only runs of this status"),
     key: Optional[str] = typer.Option(None, help="Only the run with this key prefix"),
+    experiment: Optional[str] = typer.Option(None, help="Only runs planned by this experiment's "
+                                             "sweeps"),
     yes: bool = typer.Option(False, "--yes", help="Delete; without it, only say what would go"),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
 ) -> None:
@@ -474,14 +527,15 @@ def forget(
     from tram.store.models import Run
 
     try:
-        if not any((agent, scenario, kind, status, key)):
+        if not any((agent, scenario, kind, status, key, experiment)):
             raise TramError("forget needs at least one filter",
-                            "pass --agent, --scenario, --kind, --status or --key")
+                            "pass --agent, --scenario, --kind, --status, --key or --experiment")
         store = _open_store(db, create=False)
     except TramError as exc:
         _fail(exc)
-    q = _filter_runs(select(Run.key), agent=agent, scenario=scenario, status=status, kind=kind,
-                     key=key)
+    q = _filter_runs(select(Run.key), agent=agent, scenario=scenario,
+                     status=status.value if status else None, kind=kind, key=key,
+                     experiment=experiment)
     with store.session() as s:
         keys = list(s.scalars(q))
     if not yes:

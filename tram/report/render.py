@@ -6,6 +6,8 @@ import io
 import math
 
 import pandas as pd
+from rich import box
+from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
@@ -62,12 +64,89 @@ SHORT = {"Goal reached %": "Goal %", "Safe stop %": "Safe stop %", "Collision %"
          "Training time h": "Train h"}
 
 
-def to_rich(table: OutcomeTable) -> Table:
-    """Compact for terminals: interval on a second line, profile under the agent name."""
+def compact_table(**kw) -> Table:
+    """The terminal tables' style: no frame, two spaces between columns, a blank line between
+    rows, so the thesis tables' columns fit 80 columns whole."""
+    kw.setdefault("show_lines", True)
+    return Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True,
+                 **kw)
+
+
+def to_text(renderable, width: int) -> str:
+    """What a terminal `width` columns wide shows, as plain text (no ANSI codes)."""
+    out = Console(file=io.StringIO(), width=width, color_system=None, force_terminal=False,
+                  highlight=False, legacy_windows=False)
+    out.print(renderable)
+    return "\n".join(line.rstrip() for line in out.file.getvalue().splitlines()) + "\n"
+
+
+def _outcomes(table: OutcomeTable) -> tuple[str, ...]:
+    return tuple(getattr(table, "outcomes", ()) or OUTCOMES)  # the env kind's, where known
+
+
+def _head(o: str) -> str:
+    return HEAD.get(o) or o.replace("_", " ").capitalize() + " %"
+
+
+def _terminal_outcomes(table: OutcomeTable) -> tuple[str, ...]:
+    """The outcomes the thesis's own table reports (Tables 3-4: no timeout column); every
+    outcome for a table without paper values."""
+    reported = {k for v in table.spec.paper.values() for k in v}
+    return tuple(o for o in _outcomes(table) if o in reported) or _outcomes(table)
+
+
+def _short_thr(row: Row) -> str:
+    # "zeta=0.9" rather than "zeta_threshold=0.9": the name alone would not fit 80 columns.
+    return ", ".join(f"{k.removesuffix('_threshold')}={v:g}" for k, v in row.thresholds.items())
+
+
+def to_rich(table: OutcomeTable, wide: bool = False) -> Table:
+    """The terminal table. By default the thesis table's columns, each rate over three lines
+    (value, Wilson interval, sd over seeds), with profile, thresholds, episodes and seeds under
+    the agent's name: 80 columns hold it. `wide` shows every outcome and field a column each."""
+    if wide:
+        return _to_rich_wide(table)
+    shown = _terminal_outcomes(table)
+    hidden = [_head(o) for o in _outcomes(table) if o not in shown]
+    more = f"; --wide adds {', '.join(hidden)}" if hidden else ""
+    notes = "".join(f"\n{n}" for n in getattr(table, "notes", ()))
+    t = compact_table(title=f"{table.spec.title} — scenario {table.scenario}",
+                      caption="rates: ours pooled over seeds, Wilson 95 % interval below, "
+                              f"±sd over seeds; 'paper:' rows are the thesis's values{more}"
+                              + notes)
+    t.add_column("Agent")
+    for o in shown:  # unit on its own line: headers no wider than the intervals under them
+        t.add_column(SHORT.get(_head(o), _head(o)).replace(" %", "\n%"), justify="right")
+    t.add_column("Success\ns", justify="right")
+    if table.spec.training_time:
+        t.add_column("Train\nh", justify="right")
+    for r in table.rows:
+        first = [r.agent, f"({r.profile})", _short_thr(r), f"n={r.episodes}, {r.seeds} seeds"]
+        cells = ["\n".join(x for x in first if x)]
+        for o in shown:
+            q = r.rates[o]
+            sd = "" if math.isnan(q.seed_sd) else f"\n±{q.seed_sd:.1f}"
+            cells.append(f"{q.value:.2f}\n{q.lo:.1f}–{q.hi:.1f}{sd}")
+        cells.append(_fmt(r.success_time) + ("" if math.isnan(r.success_time_sd)
+                                             else f"\n±{r.success_time_sd:.2f}"))
+        if table.spec.training_time:
+            cells.append(_fmt(r.training_time_h, 3))
+        t.add_row(*(Text(c) for c in cells))  # Text: brackets are not markup
+        if r.paper:
+            p = r.paper
+            pc = [f"paper:\n{r.paper_label}\n(thesis)", *(_fmt(p.get(o)) for o in shown),
+                  _fmt(p.get("success_time"))]
+            if table.spec.training_time:
+                pc.append(_fmt(p.get("training_time_h"), 0))
+            t.add_row(*(Text(c) for c in pc), style="dim italic")
+    return t
+
+
+def _to_rich_wide(table: OutcomeTable) -> Table:
+    """Every column of the Markdown table; interval on a second line, profile under the agent."""
     cols, rows = display_rows(table)
     show_thr = any(r.thresholds for r in table.rows)
-    t = Table(title=f"{table.spec.title} — scenario {table.scenario}", caption=LEGEND,
-              show_lines=True)
+    t = compact_table(title=f"{table.spec.title} — scenario {table.scenario}", caption=LEGEND)
     t.add_column("Agent (profile)")
     if show_thr:
         t.add_column("Thresholds")
@@ -81,7 +160,7 @@ def to_rich(table: OutcomeTable) -> Table:
         if show_thr:
             first.append(thr)
         first.append(f"{eps} ({seeds})" if seeds else eps)
-        t.add_row(*(Text(c) for c in (*first, *rest)),  # Text: brackets are not markup
+        t.add_row(*(Text(c) for c in (*first, *rest)),
                   style="dim italic" if style == "paper" else None)
     return t
 
