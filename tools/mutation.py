@@ -1,0 +1,254 @@
+#!/usr/bin/env python
+"""Mutation testing of one tram module with mutmut, outside the working tree.
+
+    python tools/mutation.py sim                      # every mutant of tram/sim (Paper D)
+    python tools/mutation.py runner --sample 300      # a random sample, fixed seed
+    python tools/mutation.py report sim belief dqn    # kill rates of finished runs
+    python tools/mutation.py survivors sim            # diffs of the surviving mutants
+
+Each module (the `[tool.tram-mutation.<module>]` tables of pyproject.toml) gets its own work
+folder, /tmp/tram-mutation/<module> by default: a snapshot of the working tree (tracked and
+untracked, non-ignored files), whose pyproject gets the module's `only_mutate` and test
+selection under [tool.mutmut]. mutmut writes its mutants and results there, never in the
+working tree, so other people's test runs never see a mutant. A second run of the same module
+re-snapshots the tree and keeps mutmut's earlier verdicts (mutmut re-tests a function whose
+code changed); `--rerun` re-tests the selected mutants whatever their verdict, e.g. after
+adding tests.
+
+Kill rate = (killed + timeout) / (mutants - equivalent), where "no tests" counts as survived
+and `tools/mutation-equivalent.txt` lists mutants that cannot change behaviour, each with its
+reason. A sampled rate comes with its Wilson 95 % interval. See docs/mutation-testing.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import json
+import math
+import os
+import random
+import re
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+EQUIVALENT = ROOT / "tools" / "mutation-equivalent.txt"
+DEFAULT_WORK = Path(os.environ.get("TRAM_MUTATION_DIR", "/tmp/tram-mutation"))
+KILLED = {1, 3, 36, -24, 24, 152, 255}  # mutmut exit codes: test failure, pytest error, timeout
+TIMEOUT = {36, -24, 24, 152, 255}
+SURVIVED, NO_TESTS, NOT_RUN, SKIPPED = {0}, {5, 33}, {None}, {34}
+MUTMUT = [sys.executable, "-c", "import sys; from mutmut.__main__ import cli; sys.exit(cli())"]
+
+
+def modules() -> dict[str, dict]:
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]
+    return cfg["tram-mutation"], cfg["mutmut"]
+
+
+def snapshot(work: Path) -> str:
+    """Copy the working tree's tracked and untracked (non-ignored) files into `work`; returns
+    'commit' or 'commit+dirty'."""
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT,
+                           check=True, capture_output=True).stdout.decode().split("\0")
+    work.mkdir(parents=True, exist_ok=True)
+    for rel in filter(None, files):
+        src = ROOT / rel
+        if not src.is_file():
+            continue  # deleted but still tracked
+        dst = work / rel
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        if not dst.exists() or dst.read_bytes() != src.read_bytes():
+            shutil.copyfile(src, dst)
+    known = set(files)
+    for top in ("tram", "tests"):  # files deleted since the last snapshot
+        for stale in (work / top).rglob("*.py"):
+            if str(stale.relative_to(work)) not in known:
+                stale.unlink()
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, check=True,
+                          capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                           check=True, capture_output=True, text=True).stdout.strip()
+    return head + ("+dirty" if dirty else "")
+
+
+def write_config(work: Path, base: dict, mod: dict) -> None:
+    """The snapshot's [tool.mutmut]: the shared settings plus the module's files and tests."""
+    cfg = {**base, "only_mutate": mod["only_mutate"],
+           "do_not_mutate": base.get("do_not_mutate", []) + mod.get("do_not_mutate", []),
+           "pytest_add_cli_args_test_selection": mod["tests"]}
+    text = (work / "pyproject.toml").read_text()
+    text = re.sub(r"\n\[tool\.mutmut\]\n(?:(?!\n\[).)*", "\n", text, flags=re.DOTALL)
+    lines = ["", "[tool.mutmut]"] + [f"{k} = {json.dumps(v)}" for k, v in cfg.items()]
+    (work / "pyproject.toml").write_text(text.rstrip() + "\n" + "\n".join(lines) + "\n")
+
+
+def generate(work: Path) -> None:
+    """Let mutmut write the mutants (no tests run), in a child process with cwd = work."""
+    code = ("import os; from mutmut.__main__ import copy_src_dir, copy_also_copy_files, "
+            "setup_source_paths, store_lines_covered_by_tests, create_mutants; "
+            "os.makedirs('mutants', exist_ok=True); copy_src_dir(); copy_also_copy_files(); "
+            "setup_source_paths(); store_lines_covered_by_tests(); create_mutants(2)")
+    subprocess.run([sys.executable, "-c", code], cwd=work, check=True, stdout=subprocess.DEVNULL)
+
+
+def verdicts(work: Path, mod: dict) -> dict[str, int | None]:
+    """mutant name -> mutmut exit code (None = not run) of the module's files."""
+    out: dict[str, int | None] = {}
+    for meta in sorted((work / "mutants").rglob("*.py.meta")):
+        rel = str(meta.relative_to(work / "mutants"))[: -len(".meta")]
+        if not any(fnmatch.fnmatch(rel, p) for p in mod["only_mutate"]):
+            continue
+        if any(fnmatch.fnmatch(rel, p) for p in mod.get("do_not_mutate", [])):
+            continue
+        out.update(json.loads(meta.read_text())["exit_code_by_key"])
+    return out
+
+
+def equivalents() -> dict[str, str]:
+    out = {}
+    if EQUIVALENT.exists():
+        for line in EQUIVALENT.read_text().splitlines():
+            if line.strip() and not line.startswith("#"):
+                name, _, reason = line.partition(" ")
+                out[name] = reason.strip()
+    return out
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, mid - half), min(1.0, mid + half)
+
+
+def selected(work: Path) -> list[str] | None:
+    f = work / "selection.json"
+    return json.loads(f.read_text())["names"] if f.exists() else None
+
+
+def summarise(name: str, work: Path, mod: dict) -> dict:
+    codes = verdicts(work, mod)
+    chosen = selected(work) or sorted(codes)
+    eq = equivalents()
+    pick = [m for m in chosen if m in codes]
+    rows: dict[str, list[int]] = {}
+    counts = {"killed": 0, "timeout": 0, "survived": 0, "no_tests": 0, "not_run": 0,
+              "equivalent": 0, "skipped": 0}
+    survivors = []
+    for m in pick:
+        c = codes[m]
+        file = re.sub(r"\.(x_|xǁ).*$", "", m)  # module of "pkg.mod.x_func__mutmut_3"
+        r = rows.setdefault(file, [0, 0])
+        if m in eq:
+            counts["equivalent"] += 1
+            continue
+        if c in NOT_RUN:
+            counts["not_run"] += 1
+            continue
+        if c in SKIPPED:
+            counts["skipped"] += 1
+            continue
+        r[1] += 1
+        if c in KILLED:
+            counts["timeout" if c in TIMEOUT else "killed"] += 1
+            r[0] += 1
+        else:
+            counts["no_tests" if c in NO_TESTS else "survived"] += 1
+            survivors.append(m)
+    n = sum(r[1] for r in rows.values())
+    k = counts["killed"] + counts["timeout"]
+    lo, hi = wilson(k, n)
+    return {"module": name, "population": len(codes), "sampled": len(pick) < len(codes),
+            "selected": len(pick), "tested": n, "killed_or_timeout": k, "rate": k / n if n else 0.0,
+            "wilson95": [lo, hi], "counts": counts, "files": rows, "survivors": survivors,
+            "snapshot": (work / "snapshot.txt").read_text().strip()
+            if (work / "snapshot.txt").exists() else "?"}
+
+
+def print_summary(s: dict) -> None:
+    what = f"sample of {s['selected']} of {s['population']}" if s["sampled"] else \
+        f"all {s['population']}"
+    lo, hi = s["wilson95"]
+    print(f"{s['module']}: {s['killed_or_timeout']}/{s['tested']} killed = {100 * s['rate']:.1f} % "
+          f"(Wilson 95 % {100 * lo:.1f}-{100 * hi:.1f} %), {what} mutants, "
+          f"snapshot {s['snapshot']}")
+    print("    " + ", ".join(f"{k} {v}" for k, v in s["counts"].items() if v))
+    for file, (k, n) in sorted(s["files"].items()):
+        if n:
+            print(f"    {file:40s} {k:5d}/{n:<5d} {100 * k / n:5.1f} %")
+
+
+def run(name: str, args) -> None:
+    mods, base = modules()
+    mod = mods[name]
+    work = Path(args.workdir or DEFAULT_WORK / name)
+    (work / "snapshot.txt").parent.mkdir(parents=True, exist_ok=True)
+    (work / "snapshot.txt").write_text(snapshot(work) + "\n")
+    write_config(work, base, mod)
+    generate(work)
+    codes = verdicts(work, mod)
+    names = sorted(codes)
+    if args.sample and args.sample < len(names):
+        names = sorted(random.Random(args.seed).sample(names, args.sample))
+    (work / "selection.json").write_text(json.dumps({"seed": args.seed, "sample": args.sample,
+                                                     "names": names}, indent=0))
+    eq = equivalents()
+    todo = [m for m in names if m not in eq and (args.rerun or codes[m] is None)]
+    print(f"{name}: {len(codes)} mutants, {len(names)} selected, {len(todo)} to run in {work}",
+          flush=True)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
+    chunk = 400  # names per mutmut call (argument length); verdicts persist between calls
+    with open(work / "mutmut.log", "a") as log:
+        for i in range(0, len(todo), chunk):
+            cmd = ["nice", "-n", "10", *MUTMUT, "run", "--max-children", str(args.max_children)]
+            subprocess.run(cmd + todo[i:i + chunk], cwd=work, env=env, stdout=log,
+                           stderr=subprocess.STDOUT, check=False)
+    s = summarise(name, work, mod)
+    (work / "report.json").write_text(json.dumps(s, indent=1))
+    print_summary(s)
+
+
+def main() -> None:
+    mods, _ = modules()
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("what", help=f"a module ({', '.join(mods)}), 'report' or 'survivors'")
+    p.add_argument("names", nargs="*", help="modules, for report / survivors")
+    p.add_argument("--sample", type=int, default=0,
+                   help="test a random sample of this many mutants")
+    p.add_argument("--seed", type=int, default=20240611, help="seed of the sample")
+    p.add_argument("--max-children", type=int, default=2, help="mutants tested in parallel")
+    p.add_argument("--rerun", action="store_true", help="re-test mutants that have a verdict")
+    p.add_argument("--workdir", help=f"work folder (default {DEFAULT_WORK}/MODULE)")
+    args = p.parse_args()
+    if args.what in ("report", "survivors"):
+        total_k = total_n = 0
+        for name in args.names or list(mods):
+            work = Path(args.workdir or DEFAULT_WORK / name)
+            if not (work / "mutants").exists():
+                print(f"{name}: not run")
+                continue
+            s = summarise(name, work, mods[name])
+            total_k, total_n = total_k + s["killed_or_timeout"], total_n + s["tested"]
+            if args.what == "report":
+                print_summary(s)
+                continue
+            for m in s["survivors"]:
+                subprocess.run([*MUTMUT, "show", m], cwd=work, check=False)
+        if args.what == "report" and total_n:
+            print(f"all: {total_k}/{total_n} = {100 * total_k / total_n:.1f} % "
+                  "(tested mutants pooled)")
+        return
+    if args.what not in mods:
+        p.error(f"unknown module {args.what!r}; modules: {', '.join(mods)}")
+    run(args.what, args)
+
+
+if __name__ == "__main__":
+    main()
