@@ -28,11 +28,8 @@ def _result(n: int = 3) -> dict:
 
 
 def _start(store, key: str) -> None:
-    """The coordinator's step before a job runs (a lease where the store has them)."""
-    if hasattr(store, "claim"):
-        assert store.claim(key, "h:1:a", "h")
-    else:
-        store.mark_running(key, "h", 1)
+    """The coordinator's step before a job runs: it claims the job under its lease."""
+    assert store.claim(key, "h:1:a", "h")
 
 
 def _counts(sql, url: str, key: str) -> dict[str, int]:
