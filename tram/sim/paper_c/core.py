@@ -14,7 +14,8 @@ from .state import PaperCState
 class PaperCSim:
     """A batch of E Paper C intersections as arrays (numpy)."""
 
-    def __init__(self, params: PaperCParams, num_envs: int, seed: int = 0, observation: str = "normalized") -> None:
+    def __init__(self, params: PaperCParams, num_envs: int, seed: int = 0,
+                 observation: str = "normalized") -> None:
         if num_envs < 1:
             raise ValueError("num_envs must be >= 1")
         if observation not in MODES:
@@ -27,7 +28,8 @@ class PaperCSim:
         self.state = PaperCState.empty(self.num_envs, params.n_obs_cars)
 
     def reset_slots(self, env: np.ndarray, episodes: np.ndarray) -> None:
-        spawn.reset_slots(self.state, np.asarray(env, dtype=np.int64), np.asarray(episodes, dtype=np.int64),
+        spawn.reset_slots(self.state, np.asarray(env, dtype=np.int64),
+                          np.asarray(episodes, dtype=np.int64),
                           self.seed, self.params)
 
     def check_actions(self, actions) -> np.ndarray:
@@ -44,7 +46,8 @@ class PaperCSim:
         a = self.check_actions(actions)
         s = self.state
         slot = np.clip(a - FOLLOW_FIRST, 0, self.params.n_obs_cars - 1)
-        car = slot_cars(s, self.params)[np.arange(self.num_envs), slot]  # the car the agent saw in that slot
+        # the car the agent saw in that slot
+        car = slot_cars(s, self.params)[np.arange(self.num_envs), slot]
         s, outcome, reward, moved = decision_step(s, a, car, self.params)
         if moved.any():
             env, j = np.nonzero(moved)

@@ -47,7 +47,8 @@ def car_accelerations(s: PaperCState, prm: PaperCParams) -> np.ndarray:
     k = inv_two_sqrt_ab(prm.idm_a, prm.idm_b)
     a_free = idm_free_pre(s.v, 1.0 / s.vdes, prm.idm_a, prm.delta)
     gap = np.maximum(s.p - lp - L, eps)
-    a_lead = np.where(has_lead, idm_interaction_pre(s.v, s.v - lv, gap, prm.idm_a, k, prm.d0, prm.T_gap), 0.0)
+    a_lead = idm_interaction_pre(s.v, s.v - lv, gap, prm.idm_a, k, prm.d0, prm.T_gap)
+    a_lead = np.where(has_lead, a_lead, 0.0)
     a_line = idm_interaction_pre(s.v, s.v, np.maximum(s.p, eps), prm.idm_a, k, prm.d0, prm.T_gap)
     stopping = s.stop & (s.p > 0.0)
     a_int = np.where(stopping, np.minimum(a_line, a_lead), a_lead)
@@ -65,7 +66,8 @@ def follow_target(s: PaperCState, car: np.ndarray, prm: PaperCParams):
     return np.maximum(d, prm.gap_eps), s.v[rows, car]
 
 
-def ego_acceleration(s: PaperCState, action: np.ndarray, car: np.ndarray, prm: PaperCParams) -> np.ndarray:
+def ego_acceleration(s: PaperCState, action: np.ndarray, car: np.ndarray,
+                     prm: PaperCParams) -> np.ndarray:
     """Ego's acceleration for one physics step. Every action is an IDM target (Sect. 3.2):
     take way = empty road (free term only); give way = standing obstacle at the start of the
     intersection; follow car j = obstacle at p_e^{c,j} - p_o^{c,j} moving at v_o^j. The IDM
@@ -107,7 +109,8 @@ def move_back(s: PaperCState, p1: np.ndarray, prm: PaperCParams):
     Sect. 3.1), keeping speed and desired speed, behind the lane's last car if it is near the
     entry (bumper gap d0). Returns (p, moved (E, C) bool)."""
     moved = s.alive & (p1 <= road_end(prm))
-    same = s.alive[:, None, :] & (s.lane[:, None, :] == s.lane[:, :, None]) & ~np.eye(p1.shape[1], dtype=bool)
+    other = ~np.eye(p1.shape[1], dtype=bool)
+    same = s.alive[:, None, :] & (s.lane[:, None, :] == s.lane[:, :, None]) & other
     last = np.where(same, p1[:, None, :], -np.inf).max(axis=2)
     p_new = np.maximum(entry_position(prm), last + prm.car_length + prm.d0)
     return np.where(moved, p_new, p1), moved

@@ -42,7 +42,8 @@ class PaperCEnv(gym.Env):
         s = self.sim.state
         return {
             "outcome": int(outcome), "outcome_label": PaperCOutcome(outcome).label,
-            "episode_index": int(s.ep_index[0]), "episode_time": float(s.substep[0] * self.params.dt_physics),
+            "episode_index": int(s.ep_index[0]),
+            "episode_time": float(s.substep[0] * self.params.dt_physics),
             "episode_return": float(s.ep_return[0]), "episode_steps": int(s.steps[0]),
             "fallback_steps": int(s.fallback_steps[0]), "bidirectional": bool(s.bidir[0]),
             "action_mask": action_mask[0], "car_mask": mask[0], "stopping": stopping[0],
@@ -70,4 +71,5 @@ class PaperCEnv(gym.Env):
         obs, mask, action_mask, _, stopping = self.sim.observe()
         truncated = out == PaperCOutcome.TIMEOUT
         terminated = out != 0 and not truncated
-        return obs[0], float(reward[0]), bool(terminated), bool(truncated), self._info(out, mask, action_mask, stopping)
+        info = self._info(out, mask, action_mask, stopping)
+        return obs[0], float(reward[0]), bool(terminated), bool(truncated), info

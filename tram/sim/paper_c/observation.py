@@ -25,7 +25,8 @@ MODES = ("normalized", "raw")
 
 
 def layout(prm: PaperCParams) -> ObservationLayout:
-    return ObservationLayout(len(EGO_FEATURES), prm.n_obs_cars, len(CAR_FEATURES), EGO_FEATURES, CAR_FEATURES)
+    return ObservationLayout(len(EGO_FEATURES), prm.n_obs_cars, len(CAR_FEATURES), EGO_FEATURES,
+                             CAR_FEATURES)
 
 
 def feature_scales(prm: PaperCParams) -> tuple[np.ndarray, np.ndarray]:
@@ -52,7 +53,8 @@ def observe(s: PaperCState, prm: PaperCParams, mode: str = "normalized"):
     p_o = take(s.p)
     p_e = s.ego_p[:, None] + zone_offset(take(s.lane), prm)
     ego = np.stack([s.ego_p - goal_position(s.bidir, prm), s.ego_v, s.ego_a], axis=1)
-    cars = np.stack([p_e, to_crossing_point(p_e, prm), p_o, to_crossing_point(p_o, prm), take(s.v), take(s.a)], axis=2)
+    cars = np.stack([p_e, to_crossing_point(p_e, prm), p_o, to_crossing_point(p_o, prm),
+                     take(s.v), take(s.a)], axis=2)
     if mode == "normalized":
         ego_scale, car_scale = feature_scales(prm)
         ego = np.clip(ego / ego_scale, -1.0, 1.0)

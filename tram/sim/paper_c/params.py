@@ -30,7 +30,8 @@ class PaperCParams:
 
     # --- time (Sects. 3.1, 3.2, 3.5) -------------------------------------------------------
     dt_physics: float = 0.04  # s, simulator step (25 Hz) = the reward's delta tau
-    substep_pattern: tuple[int, ...] = (6, 6, 6, 7)  # physics steps per decision, cycled (choice: 25 per s = 4 Hz)
+    # physics steps per decision, cycled (choice: 25 per 4 decisions = exactly 4 Hz)
+    substep_pattern: tuple[int, ...] = (6, 6, 6, 7)
     time_limit: float = 20.0  # s, tau_max -> truncation, outcome "timeout"
 
     # --- scenario (Sect. 3.1, Fig. 1) --------------------------------------------------------
@@ -102,7 +103,8 @@ class PaperCParams:
             raise ValueError("desired speeds must be positive")
         spacing = self.car_length + self.d0
         if self.car_p_max - self.car_p_min < (self.n_cars_max - 1) * spacing:
-            raise ValueError("car_p_max - car_p_min too short for n_cars_max cars car_length + d0 apart")
+            raise ValueError("car_p_max - car_p_min too short for n_cars_max cars "
+                             "car_length + d0 apart")
         if self.entry_distance <= -self.road_exit:
             raise ValueError("entry_distance must lie before the road's end (-road_exit)")
         for name in ("p_bidirectional", "p_lane_bottom", "p_stop"):
@@ -160,7 +162,8 @@ class PaperCParams:
         valid = cls.field_names()
         for key in d:
             if key not in valid:
-                raise ValueError(f"unknown PaperCParams key {key!r}; valid keys: {', '.join(valid)}")
+                raise ValueError(f"unknown PaperCParams key {key!r}; "
+                                 f"valid keys: {', '.join(valid)}")
         return cls(**d)
 
     def replace(self, **changes: Any) -> PaperCParams:
@@ -176,11 +179,13 @@ def check_ood_speed(speed: float) -> float:
     lo, hi = OOD_SPEED_RANGE
     v = float(speed)
     if not lo <= v <= hi:
-        raise ValueError(f"ood_speed must be within [{lo:g}, {hi:g}] m/s (Paper C Fig. 7), got {v:g}")
+        raise ValueError(f"ood_speed must be within [{lo:g}, {hi:g}] m/s (Paper C Fig. 7), "
+                         f"got {v:g}")
     return v
 
 
-def make_params(params: PaperCParams | Mapping[str, Any] | None, overrides: Mapping[str, Any]) -> PaperCParams:
+def make_params(params: PaperCParams | Mapping[str, Any] | None,
+                overrides: Mapping[str, Any]) -> PaperCParams:
     """PaperCParams from an instance, a dict of overrides, or None, plus keyword overrides."""
     if params is None:
         base: dict[str, Any] = {}

@@ -61,7 +61,8 @@ class PaperCRefEnv:
             span = (prm.car_p_max - prm.car_p_min) - (len(mates) - 1) * spacing
             p_c = prm.car_p_min + us[j] * span + rank * spacing
             if prm.ood_speed is None:
-                vdes = prm.v_desired_min + (prm.v_desired_max - prm.v_desired_min) * u(rng.T_C_VDES, j, 0)
+                dv = prm.v_desired_max - prm.v_desired_min
+                vdes = prm.v_desired_min + dv * u(rng.T_C_VDES, j, 0)
             else:
                 vdes = prm.ood_speed
             rows.append((p_c, j, lanes[j], vdes, u(rng.T_C_STOP, j, 0) < prm.p_stop))
@@ -70,7 +71,8 @@ class PaperCRefEnv:
             car.__init__()
             if j < n_cars:
                 p_c, _, lane, vdes, stop = rows[j]
-                car.alive, car.lane, car.p, car.v, car.vdes, car.stop = True, lane, p_c - 0.5 * W, vdes, vdes, stop
+                car.alive, car.lane, car.p, car.stop = True, lane, p_c - 0.5 * W, stop
+                car.v = car.vdes = vdes
             car.pend_stop = self._pending_stop(j, car)
         ego_pc = prm.ego_p_min + (prm.ego_p_max - prm.ego_p_min) * u(rng.T_C_EGO_P, 0, 0)
         self.ego_p, self.ego_v, self.ego_a = ego_pc - 0.5 * W, prm.ego_v0, 0.0
@@ -96,10 +98,12 @@ class PaperCRefEnv:
         a_lead = 0.0
         if lead is not None:
             gap = max(car.p - lead.p - prm.car_length, prm.gap_eps)
-            a_lead = idm_interaction(car.v, car.v - lead.v, gap, prm.idm_a, prm.idm_b, prm.d0, prm.T_gap)
+            a_lead = idm_interaction(car.v, car.v - lead.v, gap, prm.idm_a, prm.idm_b, prm.d0,
+                                     prm.T_gap)
         a_int = a_lead
         if car.stop and car.p > 0.0:
-            a_line = idm_interaction(car.v, car.v, max(car.p, prm.gap_eps), prm.idm_a, prm.idm_b, prm.d0, prm.T_gap)
+            a_line = idm_interaction(car.v, car.v, max(car.p, prm.gap_eps), prm.idm_a, prm.idm_b,
+                                     prm.d0, prm.T_gap)
             a_int = min(a_line, a_lead)
         return max(a_free + a_int, -prm.b_max)
 
@@ -112,13 +116,15 @@ class PaperCRefEnv:
             if d < 0.0:
                 d = prm.follow_time_gap * self.ego_v
             d = max(d, prm.gap_eps)
-            a = a + idm_interaction(self.ego_v, self.ego_v - target.v, d, prm.idm_a, prm.idm_b, prm.d0, prm.T_gap)
+            a = a + idm_interaction(self.ego_v, self.ego_v - target.v, d, prm.idm_a, prm.idm_b,
+                                    prm.d0, prm.T_gap)
         elif action == 1 or safe:
             d = self.ego_p
             if prm.give_way_zone == "next" and self.ego_p <= 0.0 and self.bidir:
                 d = self.ego_p + W
             d = max(d, prm.gap_eps)
-            a = a + idm_interaction(self.ego_v, self.ego_v - 0.0, d, prm.idm_a, prm.idm_b, prm.d0, prm.T_gap)
+            a = a + idm_interaction(self.ego_v, self.ego_v - 0.0, d, prm.idm_a, prm.idm_b,
+                                    prm.d0, prm.T_gap)
         lim = prm.a_max_fallback if safe else prm.a_max
         a = min(max(a, -lim), lim)
         if safe:
@@ -151,8 +157,9 @@ class PaperCRefEnv:
                 continue
             p1, car.v, car.a = new[j][0], new[j][1], a
             if p1 <= end:
-                last = max((new[k][0] for k, o in enumerate(self.cars) if k != j and o.alive and o.lane == car.lane),
-                           default=-math.inf)
+                mates = [new[k][0] for k, o in enumerate(self.cars)
+                         if k != j and o.alive and o.lane == car.lane]
+                last = max(mates, default=-math.inf)
                 p1 = max(entry, last + prm.car_length + prm.d0)
                 car.gen += 1
                 car.stop = car.pend_stop
@@ -171,7 +178,8 @@ class PaperCRefEnv:
     def slot_cars(self) -> list[int]:
         if self.prm.slot_order == "fixed":
             return list(range(len(self.cars)))
-        return sorted(range(len(self.cars)), key=lambda j: (self.cars[j].p if self.cars[j].alive else math.inf, j))
+        cars = self.cars
+        return sorted(range(len(cars)), key=lambda j: (cars[j].p if cars[j].alive else math.inf, j))
 
     def step(self, action: int) -> tuple[int, float]:
         prm = self.prm
@@ -212,7 +220,8 @@ class PaperCRefEnv:
                 obs += [-1.0] * 6
                 continue
             pe = self.ego_p + c.lane * W
-            obs += [f(pe, P), f(pe + 0.5 * W, P), f(c.p, P), f(c.p + 0.5 * W, P), f(c.v, V), f(c.a, A)]
+            obs += [f(pe, P), f(pe + 0.5 * W, P), f(c.p, P), f(c.p + 0.5 * W, P), f(c.v, V),
+                    f(c.a, A)]
         return obs, mask
 
 
@@ -220,7 +229,8 @@ class PaperCReferenceVecEnv:
     """A list of PaperCRefEnv with the episode counter and same-step autoreset of
     PaperCVecEnv (slot i starts episode i; finished slots take the next indices in order)."""
 
-    def __init__(self, params: PaperCParams, num_envs: int, seed: int, observation: str = "normalized") -> None:
+    def __init__(self, params: PaperCParams, num_envs: int, seed: int,
+                 observation: str = "normalized") -> None:
         self.prm, self.num_envs, self.seed, self.mode = params, num_envs, seed, observation
         self.envs = [PaperCRefEnv(params, seed) for _ in range(num_envs)]
 
@@ -232,9 +242,11 @@ class PaperCReferenceVecEnv:
             e.reset(i)
         self.next_episode = self.num_envs
         obs = [e.observe(self.mode) for e in self.envs]
-        return np.array([o[0] for o in obs], dtype=np.float32), {"car_mask": np.array([o[1] for o in obs])}
+        info = {"car_mask": np.array([o[1] for o in obs])}
+        return np.array([o[0] for o in obs], dtype=np.float32), info
 
-    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    def step(self, actions):
+        """(obs, reward, terminated, truncated, info) like PaperCVecEnv.step (fewer info keys)."""
         E = self.num_envs
         outcome = np.zeros(E, dtype=np.int8)
         reward, ep_time, ep_return = np.zeros(E), np.zeros(E), np.zeros(E)
@@ -244,7 +256,8 @@ class PaperCReferenceVecEnv:
         for i, e in enumerate(self.envs):
             out, r = e.step(int(actions[i]))
             outcome[i], reward[i], ep_index[i] = out, r, e.ep
-            ep_time[i], ep_return[i], fallback[i] = e.substep * self.prm.dt_physics, e.ret, e.fallback_steps
+            ep_time[i] = e.substep * self.prm.dt_physics
+            ep_return[i], fallback[i] = e.ret, e.fallback_steps
             if out != PaperCOutcome.NONE:
                 final_obs[i] = e.observe(self.mode)[0]
                 e.reset(self.next_episode)

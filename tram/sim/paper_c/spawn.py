@@ -40,11 +40,13 @@ def lane_ranks(u: np.ndarray, lane: np.ndarray, alive: np.ndarray):
     C = u.shape[1]
     idx = np.arange(C)
     same = alive[:, None, :] & (lane[:, None, :] == lane[:, :, None])
-    before = (u[:, None, :] < u[:, :, None]) | ((u[:, None, :] == u[:, :, None]) & (idx[None, None, :] < idx[None, :, None]))
+    uk, uj = u[:, None, :], u[:, :, None]
+    before = (uk < uj) | ((uk == uj) & (idx[None, None, :] < idx[None, :, None]))
     return (same & before).sum(axis=2), same.sum(axis=2)
 
 
-def reset_slots(s: PaperCState, env: np.ndarray, episodes: np.ndarray, seed: int, prm: PaperCParams) -> None:
+def reset_slots(s: PaperCState, env: np.ndarray, episodes: np.ndarray, seed: int,
+                prm: PaperCParams) -> None:
     """Start episode `episodes[k]` in batch slot `env[k]`, in place.
 
     Crossing type, N, ego's distance p_e^c in [50, 60] m at 10 m/s, and per car its lane, its
@@ -61,9 +63,11 @@ def reset_slots(s: PaperCState, env: np.ndarray, episodes: np.ndarray, seed: int
     j = np.broadcast_to(np.arange(C), (n, C))
     bidir = rng.uniform(key, rng.T_C_SCENARIO, 0, 0) < prm.p_bidirectional
     span_n = prm.n_cars_max - prm.n_cars_min + 1
-    n_cars = prm.n_cars_min + np.minimum((rng.uniform(key, rng.T_C_NCARS, 0, 0) * span_n).astype(np.int64), span_n - 1)
+    u_n = rng.uniform(key, rng.T_C_NCARS, 0, 0)
+    n_cars = prm.n_cars_min + np.minimum((u_n * span_n).astype(np.int64), span_n - 1)
     alive = j < n_cars[:, None]
-    lane = np.where(bidir[:, None], rng.uniform(kc, rng.T_C_LANE, j, 0) < prm.p_lane_bottom, False).astype(np.int64)
+    bottom = rng.uniform(kc, rng.T_C_LANE, j, 0) < prm.p_lane_bottom
+    lane = (bidir[:, None] & bottom).astype(np.int64)
     u = rng.uniform(kc, rng.T_C_CAR_P, j, 0)
     rank, in_lane = lane_ranks(u, lane, alive)
     spacing = prm.car_length + prm.d0

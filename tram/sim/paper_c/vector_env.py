@@ -48,7 +48,8 @@ class PaperCVecEnv(gym.vector.VectorEnv):
     it ended.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.SAME_STEP,
+                                          "render_modes": []}
 
     def __init__(self, params: PaperCParams | Mapping[str, Any] | None = None, num_envs: int = 1,
                  seed: int = 0, observation: str = "normalized", **overrides: Any) -> None:
@@ -103,7 +104,8 @@ class PaperCVecEnv(gym.vector.VectorEnv):
         outcome, reward = self.sim.step(actions)
         s = self.sim.state
         episode_time = s.substep * self.params.dt_physics
-        episode_return, episode_steps, fallback = s.ep_return.copy(), s.steps.copy(), s.fallback_steps.copy()
+        episode_return, episode_steps = s.ep_return.copy(), s.steps.copy()
+        fallback = s.fallback_steps.copy()
         done = outcome != 0
         idx = np.nonzero(done)[0]
         if idx.size:
