@@ -15,7 +15,7 @@ from typing import Optional
 import typer
 from rich.console import Console
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                           TimeElapsedColumn, TimeRemainingColumn)
+                           TimeElapsedColumn)
 from rich.table import Table
 
 from tram.errors import TramError
@@ -140,18 +140,22 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
     from tram.runner.coordinator import run_jobs
 
     state = {"running": 0, "episodes": 0, "env_steps": 0, "failed": 0, "t0": time.perf_counter()}
+    # ETA from the scheduler's cost model (recorded wall times of earlier runs), not from
+    # the rate of finished jobs: jobs differ in length by orders of magnitude.
     columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TextColumn("ETA"),
-               TimeRemainingColumn()]
+               TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
+               TextColumn("ETA ~{task.fields[eta]}")]
     with Progress(*columns, console=console, transient=False) as progress:
-        task = progress.add_task("jobs", total=len(jobs), info="")
+        task = progress.add_task("jobs", total=len(jobs), info="", eta="?")
 
         def refresh() -> None:
             dt = max(time.perf_counter() - state["t0"], 1e-9)
             info = (f"running {state['running']} · {state['episodes'] / dt:,.0f} episodes/s"
                     f" · {state['env_steps'] / dt:,.0f} train steps/s"
                     f" · failed {state['failed']}")
-            progress.update(task, info=info)
+            eta = state.get("eta")
+            progress.update(task, info=info,
+                            eta="?" if eta is None else _duration(eta))
 
         def events(name: str, data: dict) -> None:
             if name == "start":
@@ -182,6 +186,8 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
                 state["episodes"] += data["n"]
             elif name == "env_steps":
                 state["env_steps"] += data["n"]
+            elif name == "estimate":
+                state["eta"] = data["seconds"]
             elif name == "interrupted":
                 progress.console.print("[yellow]interrupted: unfinished jobs stay pending; "
                                        "rerun the same command to resume[/]")
@@ -189,6 +195,11 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
 
         return run_jobs(store, jobs, workers=workers, eval_batch=eval_batch,
                         retry_failed=retry_failed, lease_timeout_s=lease_timeout, events=events)
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
 
 
 def _print_plan(jobs, statuses, name: str, profile: str) -> None:
@@ -238,15 +249,23 @@ class Fmt(str, Enum):
 @app.command()
 @_one_line_errors("report")
 def report(
-    table: Optional[str] = typer.Option(None, "--table", "-t", help="Thesis table number (3, 4)"),
-    list_tables: bool = typer.Option(False, "--list", help="List the tables tram can regenerate"),
+    table: Optional[str] = typer.Option(None, "--table", "-t",
+                                        help="Table number of --paper's paper (3), or an id (D3)"),
+    figure: Optional[str] = typer.Option(None, "--figure",
+                                         help="Figure number of --paper's paper (5), or an id (D8)"),
+    paper: str = typer.Option("D", "--paper", help="Paper of --table / --figure (default D)"),
+    list_tables: bool = typer.Option(False, "--list",
+                                     help="List the tables and figures tram can regenerate"),
+    experiment: Optional[str] = typer.Option(None, "--experiment", "-x",
+                                             help="Build from this experiment's plan (default: "
+                                             "the experiment that defines the report)"),
+    profile: Optional[str] = typer.Option(None, "--profile", "-p",
+                                          help="Profile of that plan (default: the experiment's)"),
     fmt: Fmt = typer.Option(Fmt.terminal, "--format", "-f", help="Output format"),
     output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write to this file"),
     wide: bool = typer.Option(False, "--wide", help="Every column (the default fits 80 "
                               "columns: the thesis table's columns)"),
-    profile: Optional[str] = typer.Option(None, "--profile", "-p", help="Only runs of this profile"),
-    scenario: Optional[str] = typer.Option(None, "--scenario", help="Override the table's scenario"),
-    figure: Optional[str] = typer.Option(None, "--figure", help="Thesis figure number (5, 6, 8)"),
+    scenario: Optional[str] = typer.Option(None, "--scenario", help="Override the report's scenario"),
     agent: Optional[str] = typer.Option(None, "--agent",
                                         help="Agent to plot (defaults: Fig. 5 dqn, 6 qmdp, "
                                         "8 qmdp-ie)"),
@@ -258,56 +277,130 @@ def report(
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
     experiments: Path = typer.Option(Path("experiments.toml"), "--experiments", "-e", help=EXP_HELP),
 ) -> None:
-    """Regenerate a thesis table or figure from the database, with intervals and the paper's
-    values."""
-    from tram.report.render import to_csv, to_latex, to_markdown, to_rich
-    from tram.report.tables import TABLES, build_outcome_table
+    """Regenerate a thesis table or figure from the runs of one experiment's plan, with
+    intervals and the paper's values. `--table 3` is Paper D's Table 3 (`--paper D`)."""
+    from tram.report.registry import find_report
 
+    if curves:
+        _report_curves(curves, output, db)
+        return
     if belief:
-        _report_belief(scenario or "paperD-4cars", fmt, output, db)
+        _report_belief(scenario or "paperD-4cars", fmt, output, db, experiments, experiment,
+                       profile)
         return
-    if figure is not None or curves:
-        _report_figure(figure, agent, curves, profile, output, fmt, db, episode)
-        return
-    if list_tables or table is None:
-        t = Table(title="tables")
-        t.add_column("option")
-        t.add_column("title")
-        t.add_column("scenario")
-        for spec in TABLES.values():
-            t.add_row(f"--table {spec.number}", spec.title, spec.scenario)
-        for number, title in FIGURES.items():
-            t.add_row(f"--figure {number}", title, "")
-        t.add_row("--curves RUN...", "learning curves of train runs (metrics table)", "")
-        t.add_row("--belief", "particle-filter intention accuracy by time since first seen",
-                  "paperD-4cars")
-        console.print(t)
+    if list_tables or (table is None and figure is None):
+        _print_report_list()
         return
     try:
-        if table not in TABLES:
-            raise TramError(f"unknown table {table!r}", f"valid: {', '.join(TABLES)}")
-        store = _open_store(db, create=False)
-        labels = _paper_labels(experiments)
-        result = build_outcome_table(store, TABLES[table], scenario=scenario, profile=profile,
-                                     paper_labels=labels)
+        if table is not None and figure is not None:
+            raise TramError("pass --table or --figure, not both")
+        spec = find_report(paper, "table" if table is not None else "figure",
+                           table if table is not None else figure)
+        ctx = _report_context(experiments, experiment or spec.experiment, profile, db,
+                              scenario=scenario, agent=agent, episode=episode, output=output)
+        result = spec.build(ctx)
     except TramError as exc:
         _fail(exc)
+    if spec.kind == "table":
+        _emit_table(result, ctx, fmt, output, wide)
+    else:
+        _emit_figure(spec, result, fmt)
+
+
+def _report_context(experiments: Path, experiment: str, profile: str | None, db, **options):
+    """The plan of `experiment` under `profile` (default: its own) and the database."""
+    from tram.config import load_experiments
+    from tram.report.registry import ReportContext
+    from tram.runner.plan import plan
+
+    file = load_experiments(experiments)
+    prof = file.profile(profile or file.experiment(experiment).profile).name
+    jobs = plan(file, experiment, prof)
+    store = _open_store(db, create=False)
+    return ReportContext(store=store, experiments=file, experiment=experiment, profile=prof,
+                         jobs=jobs, **options)
+
+
+def _print_report_list() -> None:
+    from tram.report.registry import reports
+    from tram.report.render import compact_table
+
+    t = compact_table(title="tram report --table N | --figure N [--paper X] [--experiment E]",
+                      show_lines=False)
+    for c in ("id", "option", "title", "experiment"):
+        t.add_column(c)
+    paper = None
+    for r in reports():
+        if r.paper != paper:
+            if paper is not None:
+                t.add_section()
+            paper = r.paper
+            t.add_row(f"[bold]Paper {paper}[/]", "", "", "")
+        option = ("" if r.paper == "D" else f"--paper {r.paper} ") + f"--{r.kind} {r.number}"
+        t.add_row(r.id, option, r.title, r.experiment)
+    t.add_section()
+    t.add_row("[bold]other[/]", "", "", "")
+    t.add_row("", "--curves RUN...", "learning curves of train runs (metrics table)", "")
+    t.add_row("", "--belief", "particle-filter intention accuracy by time since first seen",
+              "paperD")
+    console.print(t)
+
+
+def _emit_table(result, ctx, fmt, output, wide: bool = False) -> None:
+    from tram.report.render import to_csv, to_latex, to_markdown, to_rich
+
     if not result.rows:
-        err_console.print(f"no finished evaluation runs on scenario {result.scenario!r} in "
-                          f"{store.url} (run `tram sweep smoke` or `tram sweep paperD` first)",
-                          highlight=False)
+        err_console.print(f"no finished evaluation runs of experiment {ctx.experiment!r} "
+                          f"(profile {ctx.profile}) on scenario {result.scenario!r} in "
+                          f"{ctx.store.url} (run `tram sweep {ctx.experiment} --profile "
+                          f"{ctx.profile}` first, or pick another --experiment)", highlight=False)
         raise typer.Exit(1)
+    # Said under every table: rows come from this plan's runs only (never an older config's).
+    notes = [f"runs of experiment {ctx.experiment}'s plan (profile {ctx.profile}) only",
+             *result.notes]
+    values = _values_table(result)
     if fmt is Fmt.terminal and output is None:
         console.print(to_rich(result, wide=wide))
+        if values is not None:
+            console.print(values)
+        for note in notes:
+            console.print(note, highlight=False)
         return
-    text = (_terminal_text(to_rich(result, wide=wide), wide) if fmt is Fmt.terminal else
-            {Fmt.md: to_markdown, Fmt.latex: to_latex, Fmt.csv: to_csv}[fmt](result))
-    if output:
-        output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(text)
-        console.print(f"wrote {output}")
+    if fmt is Fmt.terminal:
+        text = _terminal_text(to_rich(result, wide=wide), wide)
+        if values is not None:
+            text += _terminal_text(values, wide)
+        text += "".join(f"{n}\n" for n in notes)
+    elif fmt is Fmt.csv:
+        text = to_csv(result)
+        for note in result.notes:  # a CSV holds rows only: notes go to stderr
+            err_console.print(f"note: {note}", highlight=False)
+    elif fmt is Fmt.latex:
+        text = to_latex(result) + "".join(f"% {n}\n" for n in notes)
     else:
-        sys.stdout.write(text)
+        text = to_markdown(result) + "".join(f"\n_{n}_\n" for n in notes)
+    _write_or_print(text, output)
+
+
+def _values_table(result):
+    """Extra per-episode values (Episode.values) of the rows, where the env or agent reports
+    any: mean ±sd over seeds, and for 0/1 values the share with its Wilson interval."""
+    from tram.report.render import compact_table
+
+    rows = [(r, name, v) for r in result.rows for name, v in sorted(r.values.items())]
+    if not rows:
+        return None
+    t = compact_table(title="per-episode values", show_lines=False,
+                      caption="share: % of episodes where the value is 1 [Wilson 95 %]")
+    for c in ("agent", "thresholds", "value", "mean", "share %", "episodes"):
+        t.add_column(c, justify="left" if c in ("agent", "thresholds", "value") else "right")
+    for r, name, v in rows:
+        sd = "" if v.seed_sd != v.seed_sd else f" ±{v.seed_sd:.3g}"  # NaN: one seed
+        share = (f"{v.share.value:.2f} [{v.share.lo:.1f}, {v.share.hi:.1f}]"
+                 if v.share is not None else "")
+        thr = ", ".join(f"{k}={x:g}" for k, x in r.thresholds.items())
+        t.add_row(r.agent, thr, name, f"{v.mean:.4g}{sd}", share, str(v.n))
+    return t
 
 
 def _terminal_text(renderable, wide: bool = False) -> str:
@@ -326,18 +419,20 @@ def _write_or_print(text: str, output: Path | None) -> None:
         sys.stdout.write(text)
 
 
-def _report_belief(scenario: str, fmt, output, db) -> None:
+def _report_belief(scenario: str, fmt, output, db, experiments, experiment, profile) -> None:
     from tram.report.belief import belief_quality_frame
     from tram.report.render import compact_table
 
     try:
         if fmt in (Fmt.md, Fmt.latex):
             raise TramError(f"--belief has no {fmt.value} output", "use -f terminal or -f csv")
-        store = _open_store(db, create=False)
-        df = belief_quality_frame(store, scenario)
+        ctx = _report_context(experiments, experiment or "paperD", profile, db)
+        df = belief_quality_frame(ctx.store, scenario, run_keys=ctx.eval_keys(scenario))
         if df.empty:
-            raise TramError(f"no belief-agent evaluations on {scenario!r}",
-                            "run `tram sweep paperD` (QMDP, QMDP-IE, QID, QPF) first")
+            raise TramError(f"no belief-agent evaluations of experiment {ctx.experiment!r} "
+                            f"(profile {ctx.profile}) on {scenario!r}",
+                            f"run `tram sweep {ctx.experiment}` (QMDP, QMDP-IE, QID, QPF) "
+                            "first, or pick another --experiment")
     except TramError as exc:
         _fail(exc)
     if fmt is Fmt.csv:
@@ -356,82 +451,48 @@ def _report_belief(scenario: str, fmt, output, db) -> None:
         console.print(t)
 
 
-FIGURES = {
-    "5": "Paper D Fig. 5: DQN without intention against traffic density (1-4 cars)",
-    "6": "Paper D Fig. 6: one episode of a belief agent with the filter's intention bars",
-    "8": "Paper D Fig. 8: QMDP-IE outcomes against zeta_threshold (no retraining)",
-}
-
-
-def _report_figure(figure, agent, curves, profile, output, fmt, db, episode=0) -> None:
+def _report_curves(curves, output, db) -> None:
     from tram.report import figures as F
 
     try:
         store = _open_store(db, create=False)
-        if curves:
-            df = F.curves_frame(store, curves)
-            if df.empty:
-                raise TramError("those runs have no metrics", "learning curves come from "
-                                "train runs: list them with `tram runs --kind train`")
-            path = F.figure_curves(df, output or Path("results") / "figures" / "curves.png")
-            console.print(f"wrote {path}")
-            return
-        if figure not in FIGURES:
-            raise TramError(f"unknown figure {figure!r}", f"valid: {', '.join(FIGURES)}")
-        default = Path("results") / "figures" / f"figure{figure}.png"
-        if figure == "6":
-            path = F.figure_episode(store, agent or "qmdp", output or default, episode=episode)
-            console.print(f"wrote {path}")
-            return
-        if figure == "5":
-            agent = agent or "dqn"
-            df, x, xlabel = F.density_frame(store, agent, profile), "n_cars", \
-                "cars on the crossing lane (per 50 m)"
-        else:
-            agent = agent or "qmdp-ie"
-            df, x, xlabel = F.threshold_frame(store, agent, profile=profile), \
-                "zeta_threshold", "zeta_threshold"
+        df = F.curves_frame(store, curves)
         if df.empty:
-            raise TramError(f"no finished evaluation runs of agent {agent!r} for figure "
-                            f"{figure}", "run `tram sweep density` (Fig. 5) or `tram sweep "
-                            "paperD` (Fig. 8) first, or pass --agent")
+            raise TramError("those runs have no metrics", "learning curves come from "
+                            "train runs: list them with `tram runs --kind train`")
     except TramError as exc:
         _fail(exc)
-    path = F.figure_outcomes(df, x, xlabel, output or default, f"{FIGURES[figure]}: {agent}")
+    path = F.figure_curves(df, output or Path("results") / "figures" / "curves.png")
     console.print(f"wrote {path}")
-    numbers = path.with_suffix(".csv")
+
+
+def _emit_figure(spec, result, fmt) -> None:
+    """A figure's file, then the numbers behind it (CSV beside it, and a table or CSV out)."""
+    console.print(f"wrote {result.path}")
+    df = result.frame
+    if df is None:  # an illustration (Fig. 6) has no numbers
+        return
+    x = result.x
+    numbers = result.path.with_suffix(".csv")
     df.to_csv(numbers, index=False)
     console.print(f"wrote {numbers} (the numbers behind the figure)")
     if fmt is Fmt.csv:
         sys.stdout.write(df.to_csv(index=False))
-    else:
-        from tram.report.render import compact_table
+        return
+    from tram.report.render import compact_table
 
-        t = compact_table(title=FIGURES[figure], show_lines=False,
-                          caption="Wilson intervals and sd over seeds: in the CSV")
-        shown = [x, "goal_pct", "safe_stop_pct", "collision_pct", "deadlock_pct",
-                 "timeout_pct", "success_time_s"]
-        # Headers on two lines, no wider than the numbers: 80 columns hold them whole.
-        t.add_column(x.replace("_", "\n", 1))
-        t.add_column("episodes\n(seeds)", justify="right")
-        for c in shown[1:]:
-            t.add_column(c.replace("_pct", "\n%").replace("_time_s", "\ntime s")
-                         .replace("_", " "), justify="right")
-        for _, r in df.iterrows():
-            t.add_row(str(r[x]), f"{r['episodes']} ({r['seeds']})",
-                      *(f"{r[c]:.2f}" for c in shown[1:]))
-        console.print(t)
-
-
-def _paper_labels(path: Path) -> dict[str, str]:
-    """Agent name -> the thesis's row label, from experiments.toml when it is readable."""
-    from tram.config import load_experiments
-
-    try:
-        file = load_experiments(path)
-    except TramError:
-        return {}
-    return {a.name: a.paper_label for a in file.agents.values() if a.paper_label}
+    t = compact_table(title=spec.title, show_lines=False,
+                      caption="Wilson intervals and sd over seeds: in the CSV")
+    shown = [*(c for c in df.columns if c.endswith("_pct")), "success_time_s"]
+    # Headers on two lines, no wider than the numbers: 80 columns hold them whole.
+    t.add_column(x.replace("_", "\n", 1))
+    t.add_column("episodes\n(seeds)", justify="right")
+    for c in shown:
+        t.add_column(c.replace("_pct", "\n%").replace("_time_s", "\ntime s")
+                     .replace("_", " "), justify="right")
+    for _, r in df.iterrows():
+        t.add_row(str(r[x]), f"{r['episodes']} ({r['seeds']})", *(f"{r[c]:.2f}" for c in shown))
+    console.print(t)
 
 
 def _filter_runs(q, *, agent=None, scenario=None, status=None, kind=None, key=None,

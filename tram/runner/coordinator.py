@@ -25,6 +25,7 @@ from tram.runner import jobs as job_exec
 from tram.runner.executors import Executor, Finished, InProcessExecutor, LocalProcessExecutor
 from tram.runner.plan import Job
 from tram.runner.provenance import provenance
+from tram.runner.schedule import cost_model, priorities, remaining_seconds
 from tram.store.db import DEFAULT_LEASE_TIMEOUT_S, LeaseLost, Store
 
 
@@ -132,16 +133,28 @@ def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
     emit("start", {"total": len(jobs), "done": summary.already_done, "todo": len(pending)})
     if not pending:
         return summary
+    # Longest first, so no core idles at the end while one long training runs alone.
+    model = cost_model(store)
+    rank = priorities(pending, model)
+    pending.sort(key=lambda j: -rank[j.key])
 
     executor = executor or make_executor(workers)
     heartbeat = _Heartbeat(store, owner, interval_s=max(lease_timeout_s / 4, 0.05))
     heartbeat.start()
     running: dict[str, Job] = {}
-    last_release = time.monotonic()
+    started: dict[str, float] = {}
+    last_release = last_estimate = time.monotonic()
     try:
         while pending or running:
             pending, waiting = _submit_ready(store, executor, pending, running, summary, owner,
                                              host, retry_failed, eval_batch, emit)
+            t = time.monotonic()
+            started = {k: started.get(k, t) for k in running}
+            if t - last_estimate > 1.0 or not started:
+                emit("estimate", {"seconds": remaining_seconds(
+                    pending, [(running[k], t0) for k, t0 in started.items()], model,
+                    executor.slots, t)})
+                last_estimate = t
             if not running and not waiting:
                 # Nothing in flight here or elsewhere and nothing submittable: what is left
                 # waits on dependencies that will not finish in this sweep.
