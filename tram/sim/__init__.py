@@ -3,19 +3,31 @@
 Public API: IntersectionParams, Outcome, IntersectionVecEnv (native gymnasium VectorEnv),
 IntersectionEnv (single env), ObservationLayout / split_observation, IntersectionSim (the
 array core), ReferenceVecEnv (per-env Python loop, for tests and benchmarks).
-Importing this package registers "tram/PaperD-Intersection-v0" and "tram/PaperD-Overtake-v0".
+The gymnasium ids ("tram/PaperD-Intersection-v0", ...) are registered by `import tram`
+(tram/sim/registration.py). Names load on first use, so that importing tram.sim.registration
+(as `import tram` does) runs no simulator module.
 """
 
-from .core import IntersectionSim
-from .env import IntersectionEnv
-from .observation import ObservationLayout, split_observation
-from .outcomes import Outcome
-from .params import IntersectionParams
-from .reference import ReferenceVecEnv
-from .registration import INTERSECTION_ID, OVERTAKE_ID, register
-from .vector_env import IntersectionVecEnv
+from __future__ import annotations
 
-register()
+import importlib
+
+from .registration import INTERSECTION_ID, OVERTAKE_ID, register
+
+_LAZY = {
+    "IntersectionSim": ".core", "IntersectionEnv": ".env", "ObservationLayout": ".observation",
+    "split_observation": ".observation", "Outcome": ".outcomes", "IntersectionParams": ".params",
+    "ReferenceVecEnv": ".reference", "IntersectionVecEnv": ".vector_env",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "INTERSECTION_ID", "OVERTAKE_ID", "IntersectionEnv", "IntersectionParams", "IntersectionSim",
