@@ -55,7 +55,7 @@ def test_train_then_eval_then_figures(sql, tmp_path, db_url):
 
     fig = tmp_path / "fig5.png"
     r = run(app, ["report", "--figure", "5", "--agent", "dqn", "--db", db_url, "-o", str(fig),
-                  "-f", "csv"])
+                  "-f", "csv", "-e", str(exp)])
     assert r.exit_code == 0, r.output
     assert fig.read_bytes()[:4] == b"\x89PNG"
     lines = fig.with_suffix(".csv").read_text().splitlines()
@@ -116,17 +116,20 @@ def test_threshold_axis_reuses_one_checkpoint_and_draws_figures_6_and_8(sql, tmp
     assert sql(db_url, "select count(*) from metrics m join runs r on r.key = m.run_key "
                        "where r.kind = 'eval' and m.name = 'intention_brier'")[0][0] > 0
     fig8 = tmp_path / "fig8.png"
-    r = run(app, ["report", "--figure", "8", "--db", db_url, "-o", str(fig8)])
+    r = run(app, ["report", "--figure", "8", "--db", db_url, "-o", str(fig8), "-e", str(exp),
+                  "--experiment", "fig8"])
     assert r.exit_code == 0, r.output
     assert fig8.read_bytes()[:4] == b"\x89PNG"
     assert len(fig8.with_suffix(".csv").read_text().splitlines()) == 4
-    r = run(app, ["report", "--belief", "--db", db_url, "-f", "csv"])
+    r = run(app, ["report", "--belief", "--db", db_url, "-f", "csv", "-e", str(exp),
+                  "--experiment", "fig8"])
     assert r.exit_code == 0, r.output
     header, *rows = r.output.strip().splitlines()
     assert header.startswith("agent,age_s,runs,car_steps") and "brier" in header
     assert rows and all(row.startswith("qmdp-ie,") for row in rows)
     fig6 = tmp_path / "fig6.png"
-    r = run(app, ["report", "--figure", "6", "--agent", "qmdp-ie", "--db", db_url, "-o", str(fig6)])
+    r = run(app, ["report", "--figure", "6", "--agent", "qmdp-ie", "--db", db_url, "-o", str(fig6),
+                  "-e", str(exp), "--experiment", "fig8"])
     assert r.exit_code == 0, r.output
     assert fig6.read_bytes()[:4] == b"\x89PNG"
 

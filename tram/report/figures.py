@@ -12,12 +12,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 from sqlalchemy import select  # noqa: E402
 
-from tram.report.tables import OUTCOMES, TABLES, build_outcome_table  # noqa: E402
+from tram.report.tables import TableSpec, build_outcome_table  # noqa: E402
+from tram.runner.envs import OutcomeSpec  # noqa: E402
 from tram.store.db import Store  # noqa: E402
 from tram.store.models import Metric, Run  # noqa: E402
 
-COLORS = {"goal": "tab:green", "safe_stop": "tab:blue", "collision": "tab:red",
-          "deadlock": "tab:orange", "timeout": "tab:gray"}
+#: Figure points are outcome-table rows without the paper's values.
+_POINTS = TableSpec("", "figure points", "", {}, training_time=False)
 
 DENSITY_SCENARIOS = {1: "paperD-1car", 2: "paperD-2cars", 3: "paperD-3cars", 4: "paperD-4cars"}
 
@@ -27,37 +28,45 @@ def _record(x_name: str, x, scenario: str, row) -> dict:
     rec = {x_name: x, "scenario": scenario, "agent": row.agent, "profile": row.profile,
            "seeds": row.seeds, "episodes": row.episodes, "success_time_s": row.success_time,
            "success_time_seed_sd": row.success_time_sd}
-    for o in OUTCOMES:
-        r = row.rates[o]
+    for o, r in row.rates.items():  # the env kind's outcome labels, in its order
         rec.update({f"{o}_pct": r.value, f"{o}_lo": r.lo, f"{o}_hi": r.hi})
     return rec
 
 
 def density_frame(store: Store, agent: str, profile: str | None = None,
-                  scenarios: dict[int, str] | None = None) -> pd.DataFrame:
-    """The numbers behind Paper D Fig. 5: outcome shares and success time per car count."""
+                  scenarios: dict[int, str] | None = None, run_keys=None,
+                  profile_label: str | None = None) -> pd.DataFrame:
+    """The numbers behind Paper D Fig. 5: outcome shares and success time per car count
+    (only runs in `run_keys`, the plan's, where given; see build_outcome_table)."""
     recs = []
     for n_cars, scen in (scenarios or DENSITY_SCENARIOS).items():
-        table = build_outcome_table(store, TABLES["3"], scenario=scen, profile=profile,
-                                    agents=[agent])
+        table = build_outcome_table(store, _POINTS, scenario=scen,
+                                    profile=profile_label if run_keys is not None else profile,
+                                    agents=[agent], run_keys=run_keys)
         recs += [_record("n_cars", n_cars, scen, row) for row in table.rows]
     return pd.DataFrame.from_records(recs)
 
 
 def threshold_frame(store: Store, agent: str, axis: str = "zeta_threshold",
-                    scenario: str = "paperD-4cars", profile: str | None = None) -> pd.DataFrame:
+                    scenario: str = "paperD-4cars", profile: str | None = None, run_keys=None,
+                    profile_label: str | None = None) -> pd.DataFrame:
     """The numbers behind Paper D Fig. 8: outcome shares and success time per threshold."""
-    table = build_outcome_table(store, TABLES["3"], scenario=scenario, profile=profile,
-                                agents=[agent])
+    table = build_outcome_table(store, _POINTS, scenario=scenario,
+                                profile=profile_label if run_keys is not None else profile,
+                                agents=[agent], run_keys=run_keys)
     df = pd.DataFrame.from_records([_record(axis, row.thresholds[axis], scenario, row)
                                     for row in table.rows if axis in row.thresholds])
     return df.sort_values(axis).reset_index(drop=True) if not df.empty else df
 
 
-def figure_outcomes(df: pd.DataFrame, x: str, xlabel: str, output: Path, title: str) -> Path:
-    """Outcome shares (with Wilson intervals) and success time (±sd over seeds) against x."""
+def figure_outcomes(df: pd.DataFrame, x: str, xlabel: str, output: Path, title: str,
+                    outcomes: OutcomeSpec | None = None) -> Path:
+    """Outcome shares (with Wilson intervals) and success time (±sd over seeds) against x;
+    one curve per outcome label of `outcomes` (default: every `<label>_pct` column)."""
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
-    for o in OUTCOMES:
+    labels = outcomes.labels if outcomes else [c[:-4] for c in df.columns if c.endswith("_pct")]
+    colors = outcomes.colors if outcomes else {}
+    for o in labels:
         if f"{o}_pct" not in df or (df[f"{o}_pct"] == 0).all():
             continue
         # Clipped: matplotlib refuses negative errors, and a bound computed apart from the
@@ -65,7 +74,7 @@ def figure_outcomes(df: pd.DataFrame, x: str, xlabel: str, output: Path, title: 
         err = [(df[f"{o}_pct"] - df[f"{o}_lo"]).clip(lower=0),
                (df[f"{o}_hi"] - df[f"{o}_pct"]).clip(lower=0)]
         ax1.errorbar(df[x], df[f"{o}_pct"], yerr=err, marker="o", capsize=3,
-                     label=o.replace("_", " "), color=COLORS[o])
+                     label=o.replace("_", " "), color=colors.get(o))
     ax1.set(xlabel=xlabel, ylabel="outcome %", ylim=(0, 100))
     ax1.legend()
     ax2.errorbar(df[x], df["success_time_s"], yerr=df["success_time_seed_sd"].fillna(0),

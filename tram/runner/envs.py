@@ -39,12 +39,13 @@ class OutcomeSpec:
     success: tuple[str, ...]
     terminal: tuple[str, ...]
     order: tuple[str, ...] = ()
+    colors: Mapping[str, str] = field(default_factory=dict)  # label -> matplotlib colour
 
     def __post_init__(self) -> None:
         known = set(self.codes.values())
         if 0 in self.codes:
             raise ValueError("outcome code 0 means 'still running' and takes no label")
-        for what in ("success", "terminal", "order"):
+        for what in ("success", "terminal", "order", "colors"):
             unknown = set(getattr(self, what)) - known
             if unknown:
                 raise ValueError(f"OutcomeSpec.{what} names unknown labels {sorted(unknown)}")

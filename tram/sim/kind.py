@@ -18,6 +18,9 @@ OUTCOMES = OutcomeSpec(
     success=tuple(o.label for o in SUCCESS),
     terminal=tuple(o.label for o in TERMINAL),
     order=tuple(o.label for o in TABLE_ORDER),
+    colors={Outcome.GOAL.label: "tab:green", Outcome.SAFE_STOP.label: "tab:blue",
+            Outcome.COLLISION.label: "tab:red", Outcome.DEADLOCK.label: "tab:orange",
+            Outcome.TIMEOUT.label: "tab:gray"},
 )
 
 OBSERVATIONS = {
