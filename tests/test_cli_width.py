@@ -27,7 +27,7 @@ kind = "always_yield"
 [agents.time-gap]
 kind = "time_gap"
 paper_label = "Oracle DQN"
-[experiments.e]
+[experiments.paperD]  # the experiment that defines Paper D's tables
 agents = ["always-take-way", "always-yield", "time-gap"]
 scenarios = ["paperD-4cars"]
 seeds = [0, 1]
@@ -36,6 +36,11 @@ profile = "tiny"
 agents = ["always-yield"]
 scenarios = ["paperD-4cars"]
 seeds = [7]
+profile = "tiny"
+[experiments.density]  # defines Fig. 5; never swept here
+agents = ["always-yield"]
+scenarios = ["paperD-4cars"]
+seeds = [0]
 profile = "tiny"
 """
 AGENTS = ("always-take-way", "always-yield", "time-gap")
@@ -53,7 +58,7 @@ def swept(tmp_path_factory):
     exp = tmp / "experiments.toml"
     exp.write_text(TOML)
     url = f"sqlite:///{tmp / 'tram.db'}"
-    r = tram("sweep", "e", "-e", exp, "--db", url, "--workers", "0")
+    r = tram("sweep", "paperD", "-e", exp, "--db", url, "--workers", "0")
     assert r.exit_code == 0, r.output
     return exp, url
 
@@ -140,7 +145,7 @@ def test_forget_by_experiment(tmp_path, sql):
     exp = tmp_path / "experiments.toml"
     exp.write_text(TOML)
     url = f"sqlite:///{tmp_path / 'tram.db'}"
-    for name in ("e", "other"):
+    for name in ("paperD", "other"):
         assert tram("sweep", name, "-e", exp, "--db", url, "--workers", "0").exit_code == 0
     assert "0 runs match" in tram("forget", "--experiment", "nope", "--db", url).output
     r = tram("forget", "--experiment", "other", "--db", url, "--yes")
@@ -158,15 +163,16 @@ def test_report_failure_is_one_line_exit_2(swept, monkeypatch):
 
     monkeypatch.setattr(render, "to_rich", broken)
     monkeypatch.setattr(figures, "density_frame", broken)
-    for args in (["--table", "3", "-e", exp], ["--figure", "5"]):
-        r = tram("report", *args, "--db", url)
+    for args in (["--table", "3"], ["--figure", "5"]):
+        r = tram("report", *args, "-e", exp, "--db", url)
         assert r.exit_code == 2, r.output
         assert "Traceback" not in r.output and "second line" not in r.output
         (line,) = [ln for ln in r.output.splitlines() if ln.strip()]
         assert line.startswith("error: cannot build the report: ValueError: 'yerr'")
     monkeypatch.setenv("TRAM_TRACEBACK", "1")  # developers can still see the traceback
     with pytest.raises(ValueError):
-        runner.invoke(app, ["report", "--figure", "5", "--db", url], catch_exceptions=False)
+        runner.invoke(app, ["report", "--figure", "5", "-e", str(exp), "--db", url],
+                      catch_exceptions=False)
 
 
 def _rate(k: int, n: int, sd: float) -> Rate:
