@@ -18,21 +18,17 @@ from .state import SimState
 _SPAWN_EPS = 1e-9  # s, float tolerance of the respawn countdown
 
 
-def leaders(p: np.ndarray, alive: np.ndarray, leader_ok: np.ndarray, lane: np.ndarray | None = None):
+def leaders(p: np.ndarray, alive: np.ndarray, leader_ok: np.ndarray):
     """Index of each car's leader (nearest car ahead in the lane) and whether one exists.
 
     Cars are ordered in the lane by (p, slot index): car j is ahead of car i if p_j < p_i, or
     p_j == p_i and j < i. The leader is the last leader-capable (`leader_ok`) car ahead in that
-    order. With `lane` (E, C) given, only cars of the same lane lead each other (Paper C's
-    bidirectional crossing); without it every car shares one lane (Paper D).
-    Returns (lead (E, C) int, has_lead (E, C) bool).
+    order. Returns (lead (E, C) int, has_lead (E, C) bool).
     """
     C = p.shape[1]
     idx = np.arange(C)
     pi, pj = p[:, :, None], p[:, None, :]
     ahead = leader_ok[:, None, :] & ((pj < pi) | ((pj == pi) & (idx[None, None, :] < idx[None, :, None])))
-    if lane is not None:
-        ahead &= lane[:, None, :] == lane[:, :, None]
     cand = np.where(ahead, pj, -np.inf)
     lead = (C - 1) - cand[:, :, ::-1].argmax(axis=2)  # among equal p the higher slot is nearer
     return lead, ahead.any(axis=2) & alive

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tram.sim.dynamics import integrate, leaders, zone_interval
+from tram.sim.dynamics import integrate, zone_interval
 from tram.sim.idm import idm_free_pre, idm_interaction_pre, inv_two_sqrt_ab
 
 from .geometry import (
@@ -34,6 +34,22 @@ TAKE_WAY, GIVE_WAY, FOLLOW_FIRST = 0, 1, 2
 _MOVING = ("ego_p", "ego_v", "ego_a", "substep", "p", "v", "a", "stop", "gen")
 
 
+def lane_leaders(p: np.ndarray, alive: np.ndarray, lane: np.ndarray):
+    """Each car's leader: the nearest alive car ahead in its own lane, cars ordered by
+    (p, slot) as in tram.sim.dynamics.leaders (one sort per env instead of the pairwise
+    comparison; same result). Returns (lead (E, C) int, has_lead (E, C) bool)."""
+    E, C = p.shape
+    group = np.where(alive, lane, 2)  # absent cars sort into a group of their own
+    order = np.lexsort((p, group), axis=1)  # stable: equal p keeps slot order
+    rows = np.arange(E)[:, None]
+    g = group[rows, order]
+    lead = np.zeros((E, C), dtype=np.int64)
+    has_lead = np.zeros((E, C), dtype=bool)
+    lead[rows, order[:, 1:]] = order[:, :-1]
+    has_lead[rows, order[:, 1:]] = (g[:, 1:] == g[:, :-1]) & (g[:, 1:] < 2)
+    return lead, has_lead
+
+
 def car_accelerations(s: PaperCState, prm: PaperCParams) -> np.ndarray:
     """Accelerations of the surrounding cars, (E, C): IDM (free term plus the interaction with
     the car ahead in the same lane). A stopping car treats the start of its conflict zone as a
@@ -41,9 +57,9 @@ def car_accelerations(s: PaperCState, prm: PaperCParams) -> np.ndarray:
     that point; a car that could not stop before it drives through. Cars ignore ego (Sect. 3.1).
     """
     L, eps = prm.car_length, prm.gap_eps
-    lead, has_lead = leaders(s.p, s.alive, s.alive, lane=s.lane)
-    lp = np.take_along_axis(s.p, lead, axis=1)
-    lv = np.take_along_axis(s.v, lead, axis=1)
+    lead, has_lead = lane_leaders(s.p, s.alive, s.lane)
+    rows = np.arange(s.p.shape[0])[:, None]
+    lp, lv = s.p[rows, lead], s.v[rows, lead]
     k = inv_two_sqrt_ab(prm.idm_a, prm.idm_b)
     a_free = idm_free_pre(s.v, 1.0 / s.vdes, prm.idm_a, prm.delta)
     gap = np.maximum(s.p - lp - L, eps)
@@ -109,11 +125,17 @@ def move_back(s: PaperCState, p1: np.ndarray, prm: PaperCParams):
     Sect. 3.1), keeping speed and desired speed, behind the lane's last car if it is near the
     entry (bumper gap d0). Returns (p, moved (E, C) bool)."""
     moved = s.alive & (p1 <= road_end(prm))
+    rows = np.flatnonzero(moved.any(axis=1))  # few: the pairwise part runs on these only
+    if rows.size == 0:
+        return p1, moved
+    alive, lane, q = s.alive[rows], s.lane[rows], p1[rows]
     other = ~np.eye(p1.shape[1], dtype=bool)
-    same = s.alive[:, None, :] & (s.lane[:, None, :] == s.lane[:, :, None]) & other
-    last = np.where(same, p1[:, None, :], -np.inf).max(axis=2)
+    same = alive[:, None, :] & (lane[:, None, :] == lane[:, :, None]) & other
+    last = np.where(same, q[:, None, :], -np.inf).max(axis=2)
     p_new = np.maximum(entry_position(prm), last + prm.car_length + prm.d0)
-    return np.where(moved, p_new, p1), moved
+    p = p1.copy()
+    p[rows] = np.where(moved[rows], p_new, q)
+    return p, moved
 
 
 def physics_step(s: PaperCState, action: np.ndarray, car: np.ndarray, prm: PaperCParams):
@@ -170,7 +192,7 @@ def decision_step(s: PaperCState, action: np.ndarray, car: np.ndarray, prm: Pape
         if not active.any():
             break
         n, out, penalty = physics_step(s, action, car, prm)
-        s = _select(n, s, active)
+        s = n if active.all() else _select(n, s, active)
         r = np.where(out == PaperCOutcome.GOAL, prm.r_goal,
                      np.where(out == PaperCOutcome.COLLISION, prm.r_collision, -penalty))
         reward = reward + np.where(active, r, 0.0)

@@ -48,19 +48,27 @@ def observe(s: PaperCState, prm: PaperCParams, mode: str = "normalized"):
     stopping (E, N) int8: 1 stops, 0 drives through, -1 absent). All in slot order."""
     E, C = s.p.shape
     order = slot_cars(s, prm)
-    take = lambda a: np.take_along_axis(a, order, axis=1)
-    mask = take(s.alive)
-    p_o = take(s.p)
-    p_e = s.ego_p[:, None] + zone_offset(take(s.lane), prm)
-    ego = np.stack([s.ego_p - goal_position(s.bidir, prm), s.ego_v, s.ego_a], axis=1)
-    cars = np.stack([p_e, to_crossing_point(p_e, prm), p_o, to_crossing_point(p_o, prm),
-                     take(s.v), take(s.a)], axis=2)
+    fields = (s.alive, s.lane, s.p, s.v, s.a, s.stop)
+    if prm.slot_order != "fixed":
+        rows = np.arange(E)[:, None]
+        fields = tuple(x[rows, order] for x in fields)
+    mask, lane, p_o, v_o, a_o, stop = fields
+    p_e = s.ego_p[:, None] + zone_offset(lane, prm)
+    ego = np.empty((E, len(EGO_FEATURES)))
+    ego[:, 0], ego[:, 1], ego[:, 2] = s.ego_p - goal_position(s.bidir, prm), s.ego_v, s.ego_a
+    cars = np.empty((E, C, len(CAR_FEATURES)))
+    cars[..., 0], cars[..., 1] = p_e, to_crossing_point(p_e, prm)
+    cars[..., 2], cars[..., 3] = p_o, to_crossing_point(p_o, prm)
+    cars[..., 4], cars[..., 5] = v_o, a_o
     if mode == "normalized":
         ego_scale, car_scale = feature_scales(prm)
-        ego = np.clip(ego / ego_scale, -1.0, 1.0)
-        cars = np.clip(cars / car_scale, -1.0, 1.0)
-    cars = np.where(mask[:, :, None], cars, ABSENT)
-    obs = np.concatenate([ego, cars.reshape(E, C * len(CAR_FEATURES))], axis=1).astype(np.float32)
-    action_mask = np.concatenate([np.ones((E, 2), dtype=bool), mask], axis=1)
-    stopping = np.where(mask, take(s.stop), -1).astype(np.int8)
-    return obs, mask, action_mask, np.ascontiguousarray(order), stopping
+        np.clip(np.divide(ego, ego_scale, out=ego), -1.0, 1.0, out=ego)
+        np.clip(np.divide(cars, car_scale, out=cars), -1.0, 1.0, out=cars)
+    cars[~mask] = ABSENT
+    obs = np.empty((E, ego.shape[1] + cars[0].size), dtype=np.float32)
+    obs[:, : ego.shape[1]] = ego
+    obs[:, ego.shape[1]:] = cars.reshape(E, -1)
+    action_mask = np.ones((E, 2 + C), dtype=bool)
+    action_mask[:, 2:] = mask
+    stopping = np.where(mask, stop, -1).astype(np.int8)
+    return obs, mask.copy(), action_mask, np.ascontiguousarray(order), stopping
