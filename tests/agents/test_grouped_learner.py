@@ -63,7 +63,8 @@ def _assert_members_equal(singles, group, group_losses, atol):
             got = member(getattr(group, which), k).state_dict()
             want = getattr(single, which).state_dict()
             for name in want:
-                torch.testing.assert_close(got[name], want[name], rtol=0, atol=atol, msg=f"{which} {name} k={k}")
+                torch.testing.assert_close(got[name], want[name], rtol=0, atol=atol,
+                                           msg=f"{which} {name} k={k}")
         np.testing.assert_allclose(group_losses[:, k], losses, rtol=1e-6, atol=atol)
 
 
@@ -89,11 +90,12 @@ def test_float32_group_matches_single_learners_over_a_short_run():
 def test_gradient_clipping_is_per_member():
     w = torch.zeros(3, 2, 2, requires_grad=True)
     b = torch.zeros(3, 2, requires_grad=True)
-    w.grad = torch.tensor([[[3.0, 0.0], [0.0, 0.0]], [[0.1, 0.0], [0.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]]])
+    w.grad = torch.zeros(3, 2, 2)
+    w.grad[0, 0, 0], w.grad[1, 0, 0] = 3.0, 0.1
     b.grad = torch.tensor([[4.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
     norms = clip_grad_norm_per_member_([w, b], max_norm=1.0)
     torch.testing.assert_close(norms, torch.tensor([5.0, 0.1, 0.0]))
-    torch.testing.assert_close(w.grad[0, 0, 0], torch.tensor(3.0 / (5.0 + 1e-6)))  # clipped to norm 1
+    torch.testing.assert_close(w.grad[0, 0, 0], torch.tensor(3.0 / (5.0 + 1e-6)))  # to norm 1
     torch.testing.assert_close(b.grad[0, 0], torch.tensor(4.0 / (5.0 + 1e-6)))
     assert w.grad[1, 0, 0] == pytest.approx(0.1)  # below the limit: untouched
 

@@ -96,7 +96,11 @@ def test_stack_and_member_round_trip_and_copies_share_no_storage():
 def test_replay_with_members_keeps_each_members_transitions_apart():
     K, C, D = 3, 5, 2
     buf = ReplayBuffer(C, D, n_actions=2, members=K)
-    rows = lambda start, n: np.arange(start, start + n, dtype=np.float32)[None, :, None] + 100 * np.arange(K)[:, None, None]
+
+    def rows(start, n):  # value = transition id + 100 * member
+        ids = np.arange(start, start + n, dtype=np.float32)
+        return ids[None, :, None] + 100 * np.arange(K)[:, None, None]
+
     for start in (0, 4):  # 8 transitions per member: the first 3 are overwritten
         obs = np.repeat(rows(start, 4), D, axis=-1)
         act = (obs[..., 0] % 2).astype(np.int64)

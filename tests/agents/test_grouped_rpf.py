@@ -91,7 +91,8 @@ def test_a_member_never_learns_from_a_masked_out_experience():
     reward = np.where(np.arange(200) % 2 == 0, 1.0, -1.0).astype(np.float32)
     admit = np.stack([reward > 0, reward < 0, np.ones(200, bool)], axis=1)
     obs = np.full((200, D), 0.3, np.float32)
-    buf.add_batch(obs, np.zeros(200, np.int64), reward, obs, np.ones(200, np.float32), None, admit=admit)
+    buf.add_batch(obs, np.zeros(200, np.int64), reward, obs, np.ones(200, np.float32), None,
+                  admit=admit)
     rng = np.random.default_rng(5)
     for _ in range(400):
         learner.update(buf.sample(32, rng))
@@ -103,7 +104,8 @@ def test_a_member_never_learns_from_a_masked_out_experience():
 # --- randomized prior (C.4) ----------------------------------------------------------------------
 
 def _ensemble(beta, seed=0, K=4):
-    return build_ensemble(paper_c_config(), RPFConfig(members=K, prior_scale=beta), seed, 4, 6, 4, 2)
+    rpf = RPFConfig(members=K, prior_scale=beta)
+    return build_ensemble(paper_c_config(), rpf, seed, 4, 6, 4, 2)
 
 
 def test_q_is_trainable_plus_beta_times_prior_and_the_prior_is_a_different_network():
@@ -165,7 +167,8 @@ def test_thompson_acting_follows_the_member_drawn_for_the_episode():
 def test_rpf_config_validation_and_paper_c_values():
     assert RPFConfig() == RPFConfig(members=10, prior_scale=1.0, p_add=0.5)
     c = paper_c_config()
-    assert (c.batch_size, c.learning_rate, c.gamma, c.replay_size, c.target_update) == (32, 5e-4, 0.99, 500_000, 20_000)
+    got = (c.batch_size, c.learning_rate, c.gamma, c.replay_size, c.target_update)
+    assert got == (32, 5e-4, 0.99, 500_000, 20_000)
     assert c.huber and c.huber_delta == 10.0 and c.dueling and c.car_hidden == (32, 16)
     with pytest.raises(ValueError):
         RPFConfig(p_add=0.0)

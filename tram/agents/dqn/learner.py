@@ -165,7 +165,10 @@ class DQNLearner:
         if self.members is None:
             loss = F.huber_loss(q, y, delta=cfg.huber_delta) if cfg.huber else F.mse_loss(q, y)
         else:  # each member's mean over its own samples; the sum keeps member gradients apart
-            each = F.huber_loss(q, y, reduction="none", delta=cfg.huber_delta) if cfg.huber else (q - y).square()
+            if cfg.huber:
+                each = F.huber_loss(q, y, reduction="none", delta=cfg.huber_delta)
+            else:
+                each = (q - y).square()
             member_loss = each.mean(-1)
             loss = member_loss.sum()
         self.optimizer.zero_grad(set_to_none=True)

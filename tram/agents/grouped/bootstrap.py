@@ -20,11 +20,12 @@ from tram.agents.dqn.replay import ReplayBatch, ReplayBuffer
 class BootstrapReplay:
     """A shared store of `capacity` experiences and K bootstrap subsets of it."""
 
-    def __init__(self, capacity: int, obs_dim: int, members: int, p_add: float, n_actions: int | None = None):
+    def __init__(self, capacity: int, obs_dim: int, members: int, p_add: float,
+                 n_actions: int | None = None):
         self.store = ReplayBuffer(capacity, obs_dim, n_actions)
         self.members = int(members)
         self.p_add = float(p_add)
-        self.admitted = np.zeros((capacity, members), bool)  # admission of the experience in each slot
+        self.admitted = np.zeros((capacity, members), bool)  # who admitted each slot's experience
         self.ring = np.zeros((members, capacity), np.int64)  # member k's slots, from start[k] on
         self.start = np.zeros(members, np.int64)
         self.count = np.zeros(members, np.int64)  # |m_k|
@@ -34,7 +35,10 @@ class BootstrapReplay:
 
     def add_batch(self, obs, action, reward, next_obs, terminated, rng: np.random.Generator,
                   next_mask=None, admit: np.ndarray | None = None) -> None:
-        """Store E experiences; each joins m_k with probability p_add (or as `admit` (E, K) says)."""
+        """Store E experiences; each joins m_k with probability p_add (or as `admit` (E, K) says).
+
+        `rng` draws the admissions; it may be None when `admit` is given.
+        """
         C, K = self.store.capacity, self.members
         size_before = len(self.store)
         slots = self.store.add_batch(obs, action, reward, next_obs, terminated, next_mask)
@@ -59,10 +63,11 @@ class BootstrapReplay:
         return self.ring[k, (self.start[k] + np.arange(self.count[k])) % self.store.capacity]
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> ReplayBatch:
-        """Member k's batch_size experiences, uniform with replacement from m_k: arrays (K, B, ..)."""
+        """Member k's batch_size experiences, uniform with replacement from m_k: (K, B, ..)."""
         if (self.count == 0).any():
             empty = np.flatnonzero(self.count == 0).tolist()
-            raise ValueError(f"members {empty} have admitted no experience yet; raise learning_starts")
+            raise ValueError(f"members {empty} have admitted no experience yet; "
+                             "raise learning_starts")
         j = rng.integers(0, self.count[:, None], size=(self.members, batch_size))
         pos = (self.start[:, None] + j) % self.store.capacity
         return self.store.gather(self.ring[np.arange(self.members)[:, None], pos])

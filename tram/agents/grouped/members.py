@@ -60,13 +60,14 @@ def member(group: nn.Module, k: int) -> nn.Module:
     single = copy.deepcopy(group)
     with torch.no_grad():
         for layer in _dense_layers(single).values():
-            layer.weight = nn.Parameter(layer.weight[k].clone(), requires_grad=layer.weight.requires_grad)
-            layer.bias = nn.Parameter(layer.bias[k].clone(), requires_grad=layer.bias.requires_grad)
+            for name in ("weight", "bias"):
+                p = getattr(layer, name)
+                setattr(layer, name, nn.Parameter(p[k].clone(), requires_grad=p.requires_grad))
     return single
 
 
 def build_group(make: Callable[[], nn.Module], seeds: Sequence[int]) -> nn.Module:
-    """Stack `make()` built under `torch.manual_seed(s)` for each s; the global RNG is left as it was."""
+    """Stack `make()` built under `torch.manual_seed(s)` for each s; the global RNG is untouched."""
     nets = []
     for s in seeds:
         with torch.random.fork_rng(devices=[]):

@@ -60,7 +60,8 @@ def paper_c_config(**overrides) -> DQNConfig:
 
 def member_seeds(seed: int, members: int, stream: int) -> list[int]:
     """Torch seeds of the K members of run `seed`: stream 0 = trainable nets, 1 = priors."""
-    return [int(s) for s in np.random.SeedSequence([int(seed), int(stream)]).generate_state(members)]
+    state = np.random.SeedSequence([int(seed), int(stream)]).generate_state(members)
+    return [int(s) for s in state]
 
 
 class RandomizedPrior(nn.Module):
@@ -133,7 +134,8 @@ def draw_acting_members(rng: np.random.Generator, members: int, nu: np.ndarray |
     return fresh if nu is None else np.where(new_episode, fresh, nu)
 
 
-def thompson_actions(q: np.ndarray, nu: np.ndarray, action_mask: np.ndarray | None = None) -> np.ndarray:
+def thompson_actions(q: np.ndarray, nu: np.ndarray,
+                     action_mask: np.ndarray | None = None) -> np.ndarray:
     """argmax_a Q_nu(s, a) per environment (Algorithm 2 line 9); q is (K, E, A)."""
     q_nu = q[nu, np.arange(q.shape[1])]
     if action_mask is not None:
