@@ -7,11 +7,11 @@
     python tools/mutation.py survivors sim            # diffs of the surviving mutants
 
 Each module (the `[tool.tram-mutation.<module>]` tables of pyproject.toml) gets its own work
-folder, /tmp/tram-mutation/<module> by default: a snapshot of the working tree (tracked and
-untracked, non-ignored files), whose pyproject gets the module's `only_mutate` and test
-selection under [tool.mutmut]. mutmut writes its mutants and results there, never in the
+folder, /tmp/tram-mutation/<module> by default: a snapshot of the committed tree (HEAD; with
+--worktree the working tree, uncommitted changes included), whose pyproject gets the module's
+`only_mutate` and test selection under [tool.mutmut]. mutmut writes its mutants and results there, never in the
 working tree, so other people's test runs never see a mutant. A second run of the same module
-re-snapshots the tree and keeps mutmut's earlier verdicts (mutmut re-tests a function whose
+re-takes the snapshot and keeps mutmut's earlier verdicts (mutmut re-tests a function whose
 code changed); `--rerun` re-tests the selected mutants whatever their verdict, e.g. after
 adding tests.
 
@@ -49,30 +49,31 @@ def modules() -> dict[str, dict]:
     return cfg["tram-mutation"], cfg["mutmut"]
 
 
-def snapshot(work: Path) -> str:
-    """Copy the working tree's tracked and untracked (non-ignored) files into `work`; returns
-    'commit' or 'commit+dirty'."""
-    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT,
-                           check=True, capture_output=True).stdout.decode().split("\0")
+def snapshot(work: Path, worktree: bool = False) -> str:
+    """Put the committed tree (HEAD), or with `worktree` the working tree's tracked and
+    untracked non-ignored files, into `work`; returns the commit, '+dirty' for a worktree
+    snapshot with uncommitted changes."""
+    git = lambda *a: subprocess.run(["git", *a], cwd=ROOT, check=True,
+                                    capture_output=True).stdout
+    head = git("rev-parse", "--short", "HEAD").decode().strip()
     work.mkdir(parents=True, exist_ok=True)
-    for rel in filter(None, files):
-        src = ROOT / rel
-        if not src.is_file():
-            continue  # deleted but still tracked
-        dst = work / rel
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        if not dst.exists() or dst.read_bytes() != src.read_bytes():
-            shutil.copyfile(src, dst)
+    if worktree:
+        files = git("ls-files", "-co", "--exclude-standard", "-z").decode().split("\0")
+        for rel in filter(None, files):
+            src, dst = ROOT / rel, work / rel
+            if src.is_file() and (not dst.exists() or dst.read_bytes() != src.read_bytes()):
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(src, dst)
+        head += "+dirty" if git("status", "--porcelain", "--untracked-files=no").strip() else ""
+    else:
+        files = git("ls-tree", "-r", "-z", "--name-only", "HEAD").decode().split("\0")
+        subprocess.run(f"git archive HEAD | tar -x -C '{work}'", shell=True, cwd=ROOT, check=True)
     known = set(files)
     for top in ("tram", "tests"):  # files deleted since the last snapshot
         for stale in (work / top).rglob("*.py"):
             if str(stale.relative_to(work)) not in known:
                 stale.unlink()
-    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, check=True,
-                          capture_output=True, text=True).stdout.strip()
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                           check=True, capture_output=True, text=True).stdout.strip()
-    return head + ("+dirty" if dirty else "")
+    return head
 
 
 def write_config(work: Path, base: dict, mod: dict) -> None:
@@ -190,7 +191,7 @@ def run(name: str, args) -> None:
     mod = mods[name]
     work = Path(args.workdir or DEFAULT_WORK / name)
     (work / "snapshot.txt").parent.mkdir(parents=True, exist_ok=True)
-    (work / "snapshot.txt").write_text(snapshot(work) + "\n")
+    (work / "snapshot.txt").write_text(snapshot(work, args.worktree) + "\n")
     write_config(work, base, mod)
     generate(work)
     codes = verdicts(work, mod)
@@ -225,6 +226,8 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=20240611, help="seed of the sample")
     p.add_argument("--max-children", type=int, default=2, help="mutants tested in parallel")
     p.add_argument("--rerun", action="store_true", help="re-test mutants that have a verdict")
+    p.add_argument("--worktree", action="store_true",
+                   help="test the working tree with its uncommitted changes (default: HEAD)")
     p.add_argument("--workdir", help=f"work folder (default {DEFAULT_WORK}/MODULE)")
     args = p.parse_args()
     if args.what in ("report", "survivors"):
