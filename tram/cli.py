@@ -102,6 +102,9 @@ def sweep(
     retry_failed: bool = typer.Option(False, "--retry-failed", help="Rerun failed jobs"),
     eval_batch: Optional[int] = typer.Option(None, "--eval-batch",
                                              help="Environments per evaluation batch"),
+    seed_group: Optional[int] = typer.Option(
+        None, "--seed-group", min=1, help="Train up to N seeds of an agent in one execution "
+        "where its kind can (default: the profile's seed_group)"),
     lease_timeout: float = typer.Option(
         120.0, "--lease-timeout", min=1.0, envvar="TRAM_LEASE_TIMEOUT",
         help="Seconds without a heartbeat after which another sweep's job is taken over"),
@@ -127,7 +130,7 @@ def sweep(
                     deps=[d for j in jobs for d in j.dep_rows()])
     n_workers = _cpu_count() if workers is None else max(workers, 0)
     summary = _run_with_progress(store, jobs, n_workers, eval_batch or prof.eval_batch,
-                                 retry_failed, lease_timeout)
+                                 retry_failed, lease_timeout, seed_group or prof.seed_group)
     _print_summary(summary, store.url)
     if summary.interrupted:
         raise typer.Exit(130)
@@ -136,7 +139,7 @@ def sweep(
 
 
 def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
-                       lease_timeout=120.0):
+                       lease_timeout=120.0, seed_group=1):
     from tram.runner.coordinator import run_jobs
 
     state = {"running": 0, "episodes": 0, "env_steps": 0, "failed": 0, "t0": time.perf_counter()}
@@ -194,7 +197,8 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
             refresh()
 
         return run_jobs(store, jobs, workers=workers, eval_batch=eval_batch,
-                        retry_failed=retry_failed, lease_timeout_s=lease_timeout, events=events)
+                        retry_failed=retry_failed, lease_timeout_s=lease_timeout,
+                        group_size=seed_group, events=events)
 
 
 def _duration(seconds: float) -> str:

@@ -45,6 +45,10 @@ class AgentKind:
     #: (params, train, env=EnvKind, env_params=, seed=, total_env_steps=, checkpoint_path=,
     #: on_progress=) -> TrainOutput
     train: Callable[..., TrainOutput] | None = None
+    #: (params, train, env=, env_params=, seeds=[...], total_env_steps=, checkpoint_paths=[...],
+    #: on_progress=) -> [TrainOutput per seed]: trains seeds in one execution over a member
+    #: axis; a seed's result must equal its lone training's (within float tolerance).
+    train_group: Callable[..., list[TrainOutput]] | None = None
     #: True when the agent evaluates another agent's trained weights (QMDP, QMDP-IE).
     uses_weights_from: bool = False
     #: names of the extra per-episode values its agents report (`Agent.episode_values`)

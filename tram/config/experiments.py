@@ -24,6 +24,9 @@ PROFILE_FIELDS: dict[str, tuple[type, Any]] = {
     "eval_batch": (int, 256),  # environments stepped in lockstep during evaluation
     "train_env_steps": (int, 10_000),  # environment steps per training run
     "max_seeds": (int, 0),  # 0 = all seeds of the experiment; n = the first n
+    # train up to this many seeds of one agent in one execution (a member axis), where the
+    # agent kind can; every seed stays its own run, with the result it would have alone
+    "seed_group": (int, 1),
     # overrides per training family: { dqn = { key = value } } for every DQN-trained agent
     "train": (dict, {}),
     "agent_train": (dict, {}),  # per-agent overrides on top: { agent-name = { key = value } }
@@ -45,6 +48,7 @@ class ProfileSpec:
     eval_batch: int = 256
     train_env_steps: int = 10_000
     max_seeds: int = 0
+    seed_group: int = 1
     train: dict[str, Any] = field(default_factory=dict)
     agent_train: dict[str, dict[str, Any]] = field(default_factory=dict)
 
@@ -203,7 +207,7 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
     profiles: dict[str, ProfileSpec] = {}
     for name, table in data.get("profiles", {}).items():
         _check_table(path, f"profiles.{name}", table, {k: t for k, (t, _) in PROFILE_FIELDS.items()})
-        for k in ("eval_episodes", "eval_batch", "train_env_steps"):
+        for k in ("eval_episodes", "eval_batch", "train_env_steps", "seed_group"):
             if k in table and table[k] <= 0:
                 raise ConfigError(f"{path}: 'profiles.{name}.{k}' must be positive, got {table[k]}")
         profiles[name] = ProfileSpec(name=name, **table)

@@ -62,13 +62,18 @@ def init_worker() -> None:
 def execute(job: dict[str, Any], report: Callable[[str, int], None]) -> dict[str, Any]:
     """Entry point in the worker: returns {'ok': True, 'result': ...} or the traceback."""
     try:
+        last = [0]
+
+        def progress(done: int, total: int) -> None:
+            report("env_steps", done - last[0])
+            last[0] = done
+
+        if job["kind"] == "train_group":
+            results = job_exec.run_train_group([m["config"] for m in job["members"]],
+                                               [m["key"] for m in job["members"]],
+                                               job["artifact_root"], on_progress=progress)
+            return {"ok": True, "results": results}
         if job["kind"] == "train":
-            last = [0]
-
-            def progress(done: int, total: int) -> None:
-                report("env_steps", done - last[0])
-                last[0] = done
-
             result = job_exec.run_train(job["config"], job["key"], job["artifact_root"],
                                         on_progress=progress)
         else:
@@ -112,9 +117,13 @@ def make_executor(workers: int) -> Executor:
 
 def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
              retry_failed: bool = False, lease_timeout_s: float = DEFAULT_LEASE_TIMEOUT_S,
-             events: Callable[[str, dict], None] | None = None,
+             group_size: int = 1, events: Callable[[str, dict], None] | None = None,
              executor: Executor | None = None) -> SweepSummary:
-    """Run every job of `jobs` that is not done; `events(name, data)` feeds the progress UI."""
+    """Run every job of `jobs` that is not done; `events(name, data)` feeds the progress UI.
+
+    With `group_size` > 1, train jobs that differ only in seed run up to that many in one
+    execution where their agent kind can train a group; each stays its own run.
+    """
     emit = events or (lambda name, data: None)
     owner, host = lease_owner_id(), socket.gethostname()
     prov = provenance()
@@ -141,18 +150,18 @@ def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
     executor = executor or make_executor(workers)
     heartbeat = _Heartbeat(store, owner, interval_s=max(lease_timeout_s / 4, 0.05))
     heartbeat.start()
-    running: dict[str, Job] = {}
+    running: dict[str, list[Job]] = {}  # executor token -> the runs it computes
     started: dict[str, float] = {}
     last_release = last_estimate = time.monotonic()
     try:
         while pending or running:
             pending, waiting = _submit_ready(store, executor, pending, running, summary, owner,
-                                             host, retry_failed, eval_batch, emit)
+                                             host, retry_failed, eval_batch, group_size, emit)
             t = time.monotonic()
             started = {k: started.get(k, t) for k in running}
             if t - last_estimate > 1.0 or not started:
                 emit("estimate", {"seconds": remaining_seconds(
-                    pending, [(running[k], t0) for k, t0 in started.items()], model,
+                    pending, [(j, started[k]) for k, js in running.items() for j in js], model,
                     executor.slots, t)})
                 last_estimate = t
             if not running and not waiting:
@@ -169,29 +178,48 @@ def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
                 if not isinstance(ev, Finished):
                     emit(ev.name, {"n": ev.n})
                     continue
-                j = running.pop(ev.token)
-                _record(store, j, ev.outcome, prov, owner, summary, emit, len(running))
+                members = running.pop(ev.token)
+                for j, outcome in _member_outcomes(members, ev.outcome):
+                    _record(store, j, outcome, prov, owner, summary, emit, len(running))
     except KeyboardInterrupt:
         summary.interrupted = True
         emit("interrupted", {})
     finally:
         heartbeat.stop()
         executor.shutdown(kill=summary.interrupted or bool(running))
-        store.release(running, owner)
+        # Unfinished runs (a whole group's, when a group is interrupted) go back to pending.
+        store.release([j.key for js in running.values() for j in js], owner)
     return summary
 
 
+def _member_outcomes(members: list[Job], outcome: dict) -> list[tuple[Job, dict]]:
+    """A group's outcome split into each run's: its own result, or the group's error."""
+    if "results" not in outcome:
+        return [(j, outcome) for j in members]
+    return [(j, {"ok": True, "result": outcome["results"][j.key]}) for j in members]
+
+
 def _submit_ready(store, executor, pending, running, summary, owner, host, retry_failed,
-                  eval_batch, emit) -> tuple[list[Job], int]:
-    """Claim and submit every job whose dependencies are done, while slots are free.
+                  eval_batch, group_size, emit) -> tuple[list[Job], int]:
+    """Claim and submit every job whose dependencies are done, while slots are free; train jobs
+    of one seed group go together, up to `group_size`.
 
     Returns the jobs still pending and how many of them another coordinator is running.
     """
     keys = {j.key for j in pending} | {d for j in pending for _, d in j.deps}
     status = store.statuses(keys)
+    claimable = ("pending", "failed") if retry_failed else ("pending",)
+
+    def ready(j: Job) -> bool:
+        return status.get(j.key, "pending") in claimable and all(
+            status.get(d, "pending") == "done" for _, d in j.deps)
+
     still: list[Job] = []
     waiting = 0
+    taken: set[str] = set()
     for j in pending:
+        if j.key in taken:
+            continue
         st = status.get(j.key, "pending")
         if st == "done":  # finished by another coordinator
             summary.done_elsewhere += 1
@@ -202,26 +230,45 @@ def _submit_ready(store, executor, pending, running, summary, owner, host, retry
             summary.blocked.append(j)
             emit("blocked", {"job": j})
             continue
-        if st == "running":  # another coordinator holds it
+        if st == "running" or "running" in dep_status:  # another coordinator holds it
             waiting += 1
             still.append(j)
             continue
-        if all(s == "done" for s in dep_status) and len(running) < executor.slots:
-            if not store.claim(j.key, owner, host, retry_failed=retry_failed):
-                waiting += 1  # taken by another coordinator just now
-                still.append(j)
-                continue
-            executor.submit(j.key, _payload(store, j, eval_batch))
-            running[j.key] = j
-            emit("submitted", {"job": j, "running": len(running)})
-        else:
-            if any(s == "running" for s in dep_status):
-                waiting += 1
+        if not ready(j) or len(running) >= executor.slots:
             still.append(j)
+            continue
+        members = [j] + (_group_mates(j, pending, taken, ready, group_size)
+                         if group_size > 1 else [])
+        claimed = [m for m in members if store.claim(m.key, owner, host, retry_failed)]
+        taken.update(m.key for m in members)
+        lost = [m for m in members if m not in claimed]
+        waiting += len(lost)  # taken by another coordinator just now
+        still.extend(lost)
+        if claimed:
+            executor.submit(claimed[0].key, _payload(store, claimed, eval_batch))
+            running[claimed[0].key] = claimed
+            for m in claimed:
+                emit("submitted", {"job": m, "running": len(running)})
     return still, waiting
 
 
-def _payload(store: Store, j: Job, eval_batch: int) -> dict[str, Any]:
+def _group_mates(j: Job, pending: list[Job], taken: set[str], ready, size: int) -> list[Job]:
+    """Other ready train jobs of j's seed group, when its kind trains groups."""
+    from tram.agents.registry import agent_kinds
+
+    kind = agent_kinds().get(j.agent_kind)
+    if j.kind != "train" or j.group is None or kind is None or kind.train_group is None:
+        return []
+    mates = [m for m in pending if m.group == j.group and m.key != j.key
+             and m.key not in taken and ready(m)]
+    return mates[: size - 1]
+
+
+def _payload(store: Store, members: list[Job], eval_batch: int) -> dict[str, Any]:
+    if len(members) > 1:
+        return {"kind": "train_group", "artifact_root": str(store.artifact_root),
+                "members": [{"key": m.key, "config": m.config} for m in members]}
+    (j,) = members
     checkpoints = {role: store.checkpoint_file(dep) for role, dep in j.deps}
     weights = checkpoints.get("weights")
     return {"key": j.key, "kind": j.kind, "config": j.config, "eval_batch": eval_batch,

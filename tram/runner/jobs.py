@@ -45,6 +45,32 @@ def run_train(config: dict[str, Any], key: str, artifact_root: str | Path,
                      seed=config["seed"], total_env_steps=config["total_env_steps"],
                      checkpoint_path=partial, on_progress=on_progress)
     os.replace(partial, final)  # atomic: a checkpoint file is either whole or absent
+    return _train_result(out, final)
+
+
+def run_train_group(configs: list[dict[str, Any]], keys: list[str], artifact_root: str | Path,
+                    on_progress=None) -> dict[str, dict]:
+    """Train runs that differ only in seed in one execution (the kind's `train_group`): one
+    learner over a member axis. Returns each run's result, as run_train would."""
+    first = configs[0]
+    agent, env = first["agent"], first["env"]
+    kind = agent_kinds()[agent["kind"]]
+    root = Path(artifact_root)
+    root.mkdir(parents=True, exist_ok=True)
+    partials = [root / f"{k}.pt.partial" for k in keys]
+    outs = kind.train_group(agent["params"], agent["train"], env=env_kinds()[env["kind"]],
+                            env_params=env["params"], seeds=[c["seed"] for c in configs],
+                            total_env_steps=first["total_env_steps"], checkpoint_paths=partials,
+                            on_progress=on_progress)
+    results = {}
+    for key, partial, out in zip(keys, partials, outs, strict=True):
+        final = root / f"{key}.pt"
+        os.replace(partial, final)
+        results[key] = _train_result(out, final)
+    return results
+
+
+def _train_result(out, final: Path) -> dict:
     return {"wall_time_s": out.wall_time_s, "metrics": out.metrics,
             "checkpoints": [{"path": final.name, "sha256": file_sha256(final),
                              "bytes": final.stat().st_size}],

@@ -49,6 +49,9 @@ class Job:
     #: (role, key) of every job this one needs done first; role "weights" is the checkpoint an
     #: evaluation loads. Transfer from several source tasks adds more roles.
     deps: tuple[tuple[str, str], ...] = ()
+    #: Train jobs that differ only in seed share a group: the coordinator may train them in one
+    #: execution (one learner over a member axis) when their kind can. Not part of the key.
+    group: str | None = None
 
     @property
     def depends_on(self) -> str | None:
@@ -96,8 +99,10 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
         resolved = _resolved_agent(agent, prof)
         config = {"job": "train", "agent": resolved, "env": _resolved_env(source), "seed": seed,
                   "total_env_steps": prof.train_env_steps}
+        group = config_key({**config, "seed": None})
         job = Job(key=config_key(config), kind="train", experiment=exp.name, agent=agent.name,
-                  agent_kind=agent.kind, scenario=source.name, seed=seed, config=config)
+                  agent_kind=agent.kind, scenario=source.name, seed=seed, config=config,
+                  group=group)
         return train_jobs.setdefault(job.key, job)
 
     for agent_name, scen_name, seed in itertools.product(exp.agents, exp.scenarios, seeds):
