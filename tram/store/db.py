@@ -268,7 +268,7 @@ class Store:
         """Settle the file on disk (fold the WAL into the database) and close connections."""
         if self.engine.dialect.name == "sqlite":
             with contextlib.suppress(OperationalError), self.engine.connect() as c:
-                c.exec_driver_sql("PRAGMA wal_checkpoint(TRUNCATE)")
+                c.exec_driver_sql("PRAGMA wal_checkpoint(PASSIVE)")  # never waits on readers
         self.engine.dispose()
 
 
