@@ -2,7 +2,7 @@
 
 One env step = one decision step (4 Hz: 6 or 7 physics steps of 0.04 s) of one environment,
 observation, masks, info arrays and same-step autoresets included. Compares the vectorised
-PaperCVecEnv (numpy) with the per-environment Python reference
+PaperCVecEnv (numba kernel and pure numpy backends) with the per-environment Python reference
 (tram.sim.paper_c.reference) in the same process; median of several repeats. Single thread:
 the simulator does no BLAS work, numpy runs its elementwise loops on one core.
 
@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from tram.sim.core import resolve_backend
 from tram.sim.paper_c import PaperCParams, PaperCReferenceVecEnv, PaperCVecEnv
 
 
@@ -52,15 +53,20 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=0.5, help="approximate duration of one repeat")
     args = ap.parse_args()
     prm = PaperCParams()
+    numba_ok = resolve_backend("auto", kernel="tram.sim.paper_c.kernel_numba") == "numba"
+    backends = ["numpy"] + (["numba"] if numba_ok else [])
     print(f"python {platform.python_version()}, numpy {np.__version__}, "
           f"{platform.processor() or platform.machine()}")
     print(f"dt_physics {prm.dt_physics} s, substep pattern {prm.substep_pattern}, "
           f"N {prm.n_cars_min}-{prm.n_cars_max}, single thread, median of {args.repeats}")
-    print(f"{'E':>6} {'reference':>12} {'numpy':>12}   ratio(numpy/ref)")
+    print(f"{'E':>6} {'reference':>12} " + " ".join(f"{b:>12}" for b in backends)
+          + "   ratio(each/ref)")
     for E in args.sizes:
         ref = time_env(PaperCReferenceVecEnv(prm, E, seed=0), E, args.seconds, args.repeats)
-        vec = time_env(PaperCVecEnv(prm, E, seed=0), E, args.seconds, args.repeats)
-        print(f"{E:>6} {ref:>12,.0f} {vec:>12,.0f}   {vec / ref:8.1f}x")
+        rates = [time_env(PaperCVecEnv(prm, E, seed=0, backend=b), E, args.seconds, args.repeats)
+                 for b in backends]
+        print(f"{E:>6} {ref:>12,.0f} " + " ".join(f"{r:>12,.0f}" for r in rates) + "   "
+              + " ".join(f"{r / ref:6.1f}x" for r in rates))
 
 
 if __name__ == "__main__":

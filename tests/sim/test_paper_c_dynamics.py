@@ -12,6 +12,20 @@ from tram.sim.paper_c.state import PaperCState
 
 P = PaperCParams()
 FALLBACK = P.fallback_action
+STEP = {"fn": decision_step}
+
+
+@pytest.fixture(autouse=True)
+def step_backend(backend):
+    """Every test runs on the numpy decision step and on the numba kernel (if installed)."""
+    if backend == "numba":
+        from tram.sim.paper_c.kernel_numba import decision_step_numba
+
+        STEP["fn"] = decision_step_numba
+    else:
+        STEP["fn"] = decision_step
+    yield backend
+    STEP["fn"] = decision_step
 
 
 def make_state(ego_p, ego_v, cars=(), ego_a=0.0, bidir=False, prm=P):
@@ -33,7 +47,7 @@ def run(s, action, n, prm=P, car=0):
     """n decision steps with a fixed action; returns (state, outcomes, rewards)."""
     outs, rews = [], []
     for _ in range(n):
-        s, out, r, _ = decision_step(s, np.array([action]), np.array([car]), prm)
+        s, out, r, _ = STEP["fn"](s, np.array([action]), np.array([car]), prm)
         outs.append(int(out[0]))
         rews.append(float(r[0]))
         if out[0]:
@@ -164,9 +178,9 @@ def test_decision_lengths_follow_the_substep_pattern():
     counts = []
     for _ in range(8):
         before = int(s.substep[0])
-        s, _, _, _ = decision_step(s, np.array([1]), np.array([0]), P)
+        s, _, _, _ = STEP["fn"](s, np.array([1]), np.array([0]), P)
         counts.append(int(s.substep[0]) - before)
     assert counts == [6, 6, 6, 7, 6, 6, 6, 7]  # 25 physics steps (1 s) per 4 decisions
     prm = PaperCParams(substep_pattern=[6])
-    s, _, _, _ = decision_step(make_state(60.0, 5.0, prm=prm), np.array([1]), np.array([0]), prm)
+    s, _, _, _ = STEP["fn"](make_state(60.0, 5.0, prm=prm), np.array([1]), np.array([0]), prm)
     assert s.substep[0] == 6 and prm.substep_pattern == (6,)

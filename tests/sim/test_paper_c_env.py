@@ -177,10 +177,11 @@ def test_episodes_do_not_depend_on_batch_size_or_slot():
     ({"slot_order": "distance", "give_way_zone": "first"}, "normalized"),
     ({"substep_pattern": [6], "redraw_stop_on_respawn": False, "ood_speed": 14.0}, "raw"),
 ])
-def test_vector_env_equals_per_env_reference(overrides, observation):
+def test_vector_env_equals_per_env_reference(overrides, observation, backend):
     prm = P.replace(**overrides)
     E = 6
-    vec = PaperCVecEnv(prm, E, seed=7, observation=observation)
+    vec = PaperCVecEnv(prm, E, seed=7, observation=observation, backend=backend)
+    assert vec.sim.backend == backend
     ref = PaperCReferenceVecEnv(prm, E, seed=7, observation=observation)
     o1, i1 = vec.reset()
     o2, i2 = ref.reset()
@@ -200,6 +201,21 @@ def test_vector_env_equals_per_env_reference(overrides, observation):
             assert np.array_equal(i1["final_obs"][i], np.asarray(i2["final_obs"][i], np.float32))
             n_done += 1
     assert n_done >= 10
+
+
+def test_backends_give_bit_identical_states(all_backends):
+    if len(all_backends) < 2:
+        pytest.skip("numba not installed")
+    envs = [PaperCVecEnv(P, 32, seed=12, backend=b) for b in all_backends]
+    for env in envs:
+        env.reset()
+    g = np.random.default_rng(2)
+    for _ in range(200):
+        a = g.integers(0, FALLBACK + 1, 32)
+        outs = [env.step(a) for env in envs]
+        assert np.array_equal(outs[0][0], outs[1][0]) and np.array_equal(outs[0][1], outs[1][1])
+        for k, x in envs[0].sim.state.as_dict().items():
+            assert np.array_equal(x, getattr(envs[1].sim.state, k)), k
 
 
 def test_single_env_check_env_and_equal_to_the_vector_env():

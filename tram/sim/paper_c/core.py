@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from tram.sim.core import resolve_backend
+
 from . import spawn
 from .dynamics import FOLLOW_FIRST, decision_step
 from .observation import MODES, layout, observe, slot_cars
@@ -12,10 +14,11 @@ from .state import PaperCState
 
 
 class PaperCSim:
-    """A batch of E Paper C intersections as arrays (numpy)."""
+    """A batch of E Paper C intersections as arrays. `backend`: "numba" (the compiled decision
+    step of kernel_numba.py, bit-identical), "numpy", or "auto" (numba when it imports)."""
 
     def __init__(self, params: PaperCParams, num_envs: int, seed: int = 0,
-                 observation: str = "normalized") -> None:
+                 observation: str = "normalized", backend: str = "auto") -> None:
         if num_envs < 1:
             raise ValueError("num_envs must be >= 1")
         if observation not in MODES:
@@ -26,6 +29,12 @@ class PaperCSim:
         self.mode = observation
         self.layout = layout(params)
         self.state = PaperCState.empty(self.num_envs, params.n_obs_cars)
+        self.backend = resolve_backend(backend, kernel="tram.sim.paper_c.kernel_numba")
+        self._decision_step = decision_step
+        if self.backend == "numba":
+            from .kernel_numba import decision_step_numba
+
+            self._decision_step = decision_step_numba
 
     def reset_slots(self, env: np.ndarray, episodes: np.ndarray) -> None:
         spawn.reset_slots(self.state, np.asarray(env, dtype=np.int64),
@@ -48,7 +57,7 @@ class PaperCSim:
         slot = np.clip(a - FOLLOW_FIRST, 0, self.params.n_obs_cars - 1)
         # the car the agent saw in that slot
         car = slot_cars(s, self.params)[np.arange(self.num_envs), slot]
-        s, outcome, reward, moved = decision_step(s, a, car, self.params)
+        s, outcome, reward, moved = self._decision_step(s, a, car, self.params)
         if moved.any():
             env, j = np.nonzero(moved)
             spawn.draw_pending(s, env, j, self.params)

@@ -28,9 +28,9 @@ class PaperCEnv(gym.Env):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, params: PaperCParams | Mapping[str, Any] | None = None, seed: int = 0,
-                 observation: str = "normalized", **overrides: Any) -> None:
+                 observation: str = "normalized", backend: str = "auto", **overrides: Any) -> None:
         self.params = make_params(params, overrides)
-        self.sim = PaperCSim(self.params, 1, seed, observation)
+        self.sim = PaperCSim(self.params, 1, seed, observation, backend)
         self.layout = self.sim.layout
         self.fallback_action = self.params.fallback_action
         self.observation_space = observation_space(self.params, observation)

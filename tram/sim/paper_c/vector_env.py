@@ -52,10 +52,11 @@ class PaperCVecEnv(gym.vector.VectorEnv):
                                           "render_modes": []}
 
     def __init__(self, params: PaperCParams | Mapping[str, Any] | None = None, num_envs: int = 1,
-                 seed: int = 0, observation: str = "normalized", **overrides: Any) -> None:
+                 seed: int = 0, observation: str = "normalized", backend: str = "auto",
+                 **overrides: Any) -> None:
         overrides.pop("max_episode_steps", None)  # set by gymnasium.make_vec from the spec
         self.params = make_params(params, overrides)
-        self.sim = PaperCSim(self.params, num_envs, seed, observation)
+        self.sim = PaperCSim(self.params, num_envs, seed, observation, backend)
         self.num_envs = self.sim.num_envs
         self.layout = self.sim.layout
         self.observation_mode = observation
