@@ -173,8 +173,8 @@ def test_episodes_do_not_depend_on_batch_size_or_slot():
 
 
 @pytest.mark.parametrize("overrides, observation", [
-    ({}, "normalized"),
-    ({"slot_order": "distance", "give_way_zone": "first"}, "normalized"),
+    ({}, "observed"),
+    ({"slot_order": "distance", "give_way_zone": "first"}, "observed"),
     ({"substep_pattern": [6], "redraw_stop_on_respawn": False, "ood_speed": 14.0}, "raw"),
 ])
 def test_vector_env_equals_per_env_reference(overrides, observation, backend):
@@ -291,9 +291,9 @@ def test_env_kind_and_gymnasium_ids():
         kind.resolve({"n_cars": 3})
     assert kind.outcomes.label([1, 2, 5]) == ["goal", "collision", "timeout"]
     assert kind.outcomes.success == ("goal",) and "timeout" not in kind.outcomes.terminal
-    assert kind.layout(params, "normalized") == layout(PaperCParams(**params))
+    assert kind.layout(params, "observed") == layout(PaperCParams(**params))
     assert kind.episode_values == ("fallback_steps",)
-    vec = kind.make_vec(params, 4, 0, "normalized")
+    vec = kind.make_vec(params, 4, 0, "observed")
     _, info = vec.reset()
     assert info["bidirectional"].all()
     env = gym.make(PAPER_C_ID)

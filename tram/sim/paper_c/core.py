@@ -18,7 +18,7 @@ class PaperCSim:
     step of kernel_numba.py, bit-identical), "numpy", or "auto" (numba when it imports)."""
 
     def __init__(self, params: PaperCParams, num_envs: int, seed: int = 0,
-                 observation: str = "normalized", backend: str = "auto") -> None:
+                 observation: str = "observed", backend: str = "auto") -> None:
         if num_envs < 1:
             raise ValueError("num_envs must be >= 1")
         if observation not in MODES:

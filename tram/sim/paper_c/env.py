@@ -28,7 +28,7 @@ class PaperCEnv(gym.Env):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, params: PaperCParams | Mapping[str, Any] | None = None, seed: int = 0,
-                 observation: str = "normalized", backend: str = "auto", **overrides: Any) -> None:
+                 observation: str = "observed", backend: str = "auto", **overrides: Any) -> None:
         self.params = make_params(params, overrides)
         self.sim = PaperCSim(self.params, 1, seed, observation, backend)
         self.layout = self.sim.layout

@@ -2,7 +2,8 @@
 store and reports.
 
 Outcomes: goal (the success), collision, timeout (a truncation, Sect. 3.5). One observation
-variant, eq. C.7 already normalised to [-1, 1] by the simulator (Sect. 3.4), so no scaler. The
+variant, "observed": eq. C.7 already normalised to [-1, 1] by the simulator (Sect. 3.4), so
+no scaler. The
 env reports per finished episode how many decisions applied the fallback action a_safe
 (`fallback_steps`, Fig. 7's "criterion violated at least once" is fallback_steps > 0).
 `ood_speed` fixes every surrounding car's desired and initial speed (Sect. 4.2, Fig. 7).
@@ -25,7 +26,8 @@ OUTCOMES = OutcomeSpec(
 )
 
 OBSERVATIONS = {
-    "normalized": "ego and per-car distances, speeds, accelerations of eq. C.7 scaled to [-1, 1]",
+    # the state is the last observation (Sect. 3.2, k-Markov with k = 1)
+    "observed": "ego and per-car distances, speeds, accelerations of eq. C.7 scaled to [-1, 1]",
 }
 
 

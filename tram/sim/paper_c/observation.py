@@ -21,7 +21,7 @@ from .state import PaperCState
 EGO_FEATURES = ("p_goal", "v_ego", "a_ego")
 CAR_FEATURES = ("p_ego_start", "p_ego_cross", "p_start", "p_cross", "v", "a")
 ABSENT = -1.0
-MODES = ("normalized", "raw")
+MODES = ("observed", "raw")  # C.7 normalised to [-1, 1] (the agent's input) | in metres, s
 
 
 def layout(prm: PaperCParams) -> ObservationLayout:
@@ -43,7 +43,7 @@ def slot_cars(s: PaperCState, prm: PaperCParams) -> np.ndarray:
     return np.argsort(np.where(s.alive, s.p, np.inf), axis=1, kind="stable")
 
 
-def observe(s: PaperCState, prm: PaperCParams, mode: str = "normalized"):
+def observe(s: PaperCState, prm: PaperCParams, mode: str = "observed"):
     """Build (obs (E, 3 + 6N) float32, car_mask (E, N), action_mask (E, 2 + N), slot_car (E, N),
     stopping (E, N) int8: 1 stops, 0 drives through, -1 absent). All in slot order."""
     E, C = s.p.shape
@@ -60,7 +60,7 @@ def observe(s: PaperCState, prm: PaperCParams, mode: str = "normalized"):
     cars[..., 0], cars[..., 1] = p_e, to_crossing_point(p_e, prm)
     cars[..., 2], cars[..., 3] = p_o, to_crossing_point(p_o, prm)
     cars[..., 4], cars[..., 5] = v_o, a_o
-    if mode == "normalized":
+    if mode == "observed":
         ego_scale, car_scale = feature_scales(prm)
         np.clip(np.divide(ego, ego_scale, out=ego), -1.0, 1.0, out=ego)
         np.clip(np.divide(cars, car_scale, out=cars), -1.0, 1.0, out=cars)

@@ -205,10 +205,10 @@ class PaperCRefEnv:
         return int(out), total
 
     # --- observation ----------------------------------------------------------------------
-    def observe(self, mode: str = "normalized") -> tuple[list[float], list[bool]]:
+    def observe(self, mode: str = "observed") -> tuple[list[float], list[bool]]:
         prm, W = self.prm, self.prm.lane_width
         P, V, A = prm.pos_scale, prm.v_scale, prm.a_scale
-        norm = mode == "normalized"
+        norm = mode == "observed"
         f = (lambda x, s: _clip1(x / s)) if norm else (lambda x, s: x)
         goal = -((W if self.bidir else 0.0) + 0.5 * W + prm.goal_distance)
         obs = [f(self.ego_p - goal, P), f(self.ego_v, V), f(self.ego_a, A)]
@@ -230,7 +230,7 @@ class PaperCReferenceVecEnv:
     PaperCVecEnv (slot i starts episode i; finished slots take the next indices in order)."""
 
     def __init__(self, params: PaperCParams, num_envs: int, seed: int,
-                 observation: str = "normalized") -> None:
+                 observation: str = "observed") -> None:
         self.prm, self.num_envs, self.seed, self.mode = params, num_envs, seed, observation
         self.envs = [PaperCRefEnv(params, seed) for _ in range(num_envs)]
 

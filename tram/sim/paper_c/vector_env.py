@@ -22,14 +22,14 @@ EPISODE_VALUES = ("fallback_steps",)
 
 def observation_space(prm: PaperCParams, mode: str) -> spaces.Box:
     n = 3 + 6 * prm.n_obs_cars
-    bound = 1.0 if mode == "normalized" else RAW_BOUND
+    bound = 1.0 if mode == "observed" else RAW_BOUND
     return spaces.Box(-bound, bound, shape=(n,), dtype=np.float32)
 
 
 class PaperCVecEnv(gym.vector.VectorEnv):
     """E Paper C intersections (single or bidirectional crossing per episode) stepped together.
 
-    Observation (E, 3 + 6N) float32: eq. C.7 normalised to [-1, 1] ("normalized", default) or
+    Observation (E, 3 + 6N) float32: eq. C.7 normalised to [-1, 1] ("observed", default) or
     in metres and seconds ("raw"); layout in observation.py, empty slots -1. Actions (E,):
     0 take way, 1 give way, 2 + j follow the car in slot j (j < N), and `fallback_action`
     (= 2 + N = 6) for a_safe (Sect. 3.3), which lies outside the learner's action space.
@@ -52,7 +52,7 @@ class PaperCVecEnv(gym.vector.VectorEnv):
                                           "render_modes": []}
 
     def __init__(self, params: PaperCParams | Mapping[str, Any] | None = None, num_envs: int = 1,
-                 seed: int = 0, observation: str = "normalized", backend: str = "auto",
+                 seed: int = 0, observation: str = "observed", backend: str = "auto",
                  **overrides: Any) -> None:
         overrides.pop("max_episode_steps", None)  # set by gymnasium.make_vec from the spec
         self.params = make_params(params, overrides)
