@@ -156,7 +156,9 @@ def test_truncation_bootstraps_and_next_obs_is_the_final_observation(tmp_path, m
 
     class Recording(train_mod.ReplayBuffer):
         def add_batch(self, obs, action, reward, next_obs, terminated, next_mask=None):
-            stored.append((action.copy(), np.asarray(terminated).copy(), next_obs.copy()))
+            # train() is a seed group of one: drop the member axis
+            stored.append((action.reshape(-1).copy(), np.asarray(terminated).reshape(-1).copy(),
+                           next_obs.reshape(-1, next_obs.shape[-1]).copy()))
             super().add_batch(obs, action, reward, next_obs, terminated, next_mask)
 
     monkeypatch.setattr(train_mod, "ReplayBuffer", Recording)

@@ -17,6 +17,7 @@ bootstrap; only true terminal states cut the return.
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -59,6 +60,22 @@ def td_targets(
         a_star = masked_argmax(q_next_target, next_mask)
     q_next = q_next_target.gather(-1, a_star.unsqueeze(-1)).squeeze(-1)
     return reward + gamma * (1.0 - terminated) * q_next
+
+
+def epsilon_greedy(q: np.ndarray, epsilon: float, rng: np.random.Generator,
+                   action_mask: np.ndarray | None = None) -> np.ndarray:
+    """argmax_a q (E, A), or with probability epsilon a uniform available action (Alg. 5 l. 7-11)."""
+    if action_mask is not None:
+        q = np.where(action_mask, q, -np.inf)
+    actions = q.argmax(-1).astype(np.int64)
+    if epsilon > 0:
+        explore = rng.random(len(actions)) < epsilon
+        if explore.any():
+            scores = rng.random(q.shape)
+            if action_mask is not None:
+                scores = np.where(action_mask, scores, -1.0)
+            actions[explore] = scores[explore].argmax(-1)
+    return actions
 
 
 @torch.no_grad()
@@ -119,22 +136,20 @@ class DQNLearner:
         self,
         obs: np.ndarray,
         epsilon: float,
-        rng: np.random.Generator,
+        rng: np.random.Generator | Sequence[np.random.Generator],
         action_mask: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Epsilon-greedy actions (E,) int64; random actions are drawn among available ones."""
+        """Epsilon-greedy actions (E,) int64; random actions are drawn among available ones.
+
+        With a member axis obs is (K, E, D) and `rng` holds one generator per member: member k's
+        exploration draws come from its own stream, as in a run of its own; actions (K, E).
+        """
         q = self.q_values(obs)
-        if action_mask is not None and self.config.q_masking:
-            q = np.where(action_mask, q, -np.inf)
-        actions = q.argmax(-1).astype(np.int64)
-        if epsilon > 0:
-            explore = rng.random(len(actions)) < epsilon
-            if explore.any():
-                scores = rng.random(q.shape)
-                if action_mask is not None and self.config.q_masking:
-                    scores = np.where(action_mask, scores, -1.0)
-                actions[explore] = scores[explore].argmax(-1)
-        return actions
+        mask = action_mask if self.config.q_masking else None
+        if self.members is None:
+            return epsilon_greedy(q, epsilon, rng, mask)
+        return np.stack([epsilon_greedy(q[k], epsilon, rng[k], None if mask is None else mask[k])
+                         for k in range(self.members)])  # numpy draws only: one stream per member
 
     def update(self, batch: ReplayBatch) -> float | np.ndarray:
         """One gradient step on a mini-batch (Algorithm 5 line 16); returns the loss.

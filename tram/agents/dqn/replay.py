@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,12 +77,20 @@ class ReplayBuffer:
         self.added += n - start
         return idx
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> ReplayBatch:
-        """Uniform sample with replacement of `batch_size` stored transitions (per member)."""
+    def sample(self, batch_size: int,
+               rng: np.random.Generator | Sequence[np.random.Generator]) -> ReplayBatch:
+        """Uniform sample with replacement of `batch_size` stored transitions (per member).
+
+        With members, `rng` may be one generator per member: member k's indices then come from
+        its own stream, the draw a run of its own makes.
+        """
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        shape = batch_size if self.members is None else (self.members, batch_size)
-        return self.gather(rng.integers(0, self.size, size=shape))
+        if self.members is None:
+            return self.gather(rng.integers(0, self.size, size=batch_size))
+        if isinstance(rng, np.random.Generator):
+            return self.gather(rng.integers(0, self.size, size=(self.members, batch_size)))
+        return self.gather(np.stack([r.integers(0, self.size, size=batch_size) for r in rng]))
 
     def gather(self, idx: np.ndarray) -> ReplayBatch:
         """The transitions at slots `idx`: (B,), or (K, B) with member k's from buffer k."""

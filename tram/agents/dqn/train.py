@@ -18,8 +18,9 @@ observation="oracle" (D.11), the DQN without intention observation="observed" (D
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ from tram.agents.dqn.learner import DQNLearner
 from tram.agents.dqn.network import InputScaler, build_network
 from tram.agents.dqn.replay import ReplayBuffer
 from tram.agents.dqn.schedules import LinearSchedule
+from tram.agents.grouped.members import build_group, member
 from tram.runner.envs import EnvKind, OutcomeSpec
 from tram.runner.rollout import EpisodeResults, evaluate
 
@@ -75,73 +77,123 @@ def train(
 ) -> TrainResult:
     """Train one DQN on `env_kind` with resolved `env_params`; deterministic given `seed`
     (torch, numpy and environment seeds). `env_factory` replaces the kind's factory (belief
-    environments, toy environments in tests)."""
-    cfg = config
-    start_wall = time.perf_counter()
-    # --- seeding: all randomness flows from `seed` ---
-    torch.set_num_threads(cfg.torch_threads)
-    torch.manual_seed(seed)
-    rng = np.random.default_rng(seed)
-    make_env = env_factory or (lambda n, env_seed, obs: env_kind.make_vec(env_params, n, env_seed, obs))
+    environments, toy environments in tests). A seed group of one (`train_group`)."""
+    return train_group(config, env_kind, env_params, seeds=[seed], observation=observation,
+                       total_env_steps=total_env_steps, checkpoint_paths=[checkpoint_path],
+                       on_progress=on_progress, env_factory=env_factory)[0]
 
-    # --- environment, network, replay ---
-    env = make_env(cfg.num_envs, seed, observation)
+
+def train_group(
+    config: DQNConfig,
+    env_kind: EnvKind,
+    env_params: dict[str, Any] | None,
+    *,
+    seeds: Sequence[int],
+    observation: str,
+    total_env_steps: int,
+    checkpoint_paths: Sequence[str | Path],
+    on_progress: Callable[[int, int], None] | None = None,
+    env_factory: EnvFactory | None = None,
+) -> list[TrainResult]:
+    """Train K DQNs that differ only in seed, as one network with a member axis
+    (tram.agents.grouped): one forward, one backward and one Adam step serve all K.
+
+    Member k has what a run of its own with seed seeds[k] has: its initial weights, its
+    environments (seeded seeds[k]), its numpy generator (exploration and replay indices), its
+    replay buffer, target network and epsilon schedule. So its result does not depend on the
+    seeds beside it, up to float roundoff (tested). Returns one TrainResult per seed; each
+    checkpoint is an ordinary single-network checkpoint. wall_time_s and timing are the group's.
+    """
+    cfg = config
+    K = len(seeds)
+    if K < 1 or len(checkpoint_paths) != K:
+        raise ValueError(f"train_group needs one checkpoint path per seed, got "
+                         f"{len(checkpoint_paths)} for {K} seeds")
+    start_wall = time.perf_counter()
+    # --- seeding: all randomness of member k flows from seeds[k] ---
+    torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(seeds[0])  # only dropout draws from torch's global stream afterwards
+    rngs = [np.random.default_rng(s) for s in seeds]
+    make_env = env_factory or partial(env_kind.make_vec, env_params)  # (num_envs, seed, observation)
+
+    # --- environments, network group, replay ---
+    envs = [make_env(cfg.num_envs, s, observation) for s in seeds]
+    env = envs[0]
     layout = env.layout
     n_actions = int(env.single_action_space.n)
     if cfg.normalize and env_kind.scaler is not None:
         scaler = env_kind.scaler(env_params, layout)
     else:
         scaler = InputScaler.identity(layout.ego_dim, layout.car_features, layout.n_cars)
-    network = build_network(cfg, layout.ego_dim, layout.car_features, layout.n_cars, n_actions)
     # An environment may bring its own network and scaler for a non-flat observation (QPF's
     # particle set, tram.belief.env.BeliefVecEnv): optional hooks, None keeps the defaults.
-    if getattr(env, "make_network", None) is not None:
-        network = env.make_network(cfg, n_actions) or network
-        scaler = env.make_scaler(env_params, cfg.normalize) or scaler
-    learner = DQNLearner(cfg, network)
-    replay = ReplayBuffer(cfg.replay_size, layout.dim, n_actions if cfg.q_masking else None)
-    epsilon = LinearSchedule(cfg.eps_start, cfg.eps_end, cfg.eps_decay_steps)
-    agent = DQNAgent(learner.online, cfg, observation, scaler=scaler)
-    eval_factory = lambda n: make_env(n, cfg.eval_seed, observation)  # noqa: E731  fixed episodes
+    hook = getattr(env, "make_network", None)
 
-    metrics: list[tuple[int, str, float]] = []
+    def make_network():  # member k: built right after torch.manual_seed(seeds[k])
+        network = build_network(cfg, layout.ego_dim, layout.car_features, layout.n_cars, n_actions)
+        return (hook(cfg, n_actions) if hook is not None else None) or network
+
+    if hook is not None:
+        scaler = env.make_scaler(env_params, cfg.normalize) or scaler
+    learner = DQNLearner(cfg, build_group(make_network, seeds))
+    replay = ReplayBuffer(cfg.replay_size, layout.dim, n_actions if cfg.q_masking else None,
+                          members=K)
+    # the same schedule for every member: they all step in lockstep
+    epsilon = LinearSchedule(cfg.eps_start, cfg.eps_end, cfg.eps_decay_steps)
+    eval_factory = lambda n: make_env(n, cfg.eval_seed, observation)  # fixed episodes
+
+    def agent_of(k: int) -> DQNAgent:  # member k as a single-network agent (a copy of its weights)
+        return DQNAgent(member(learner.online, k), cfg, observation, scaler=scaler)
+
+    metrics: list[list[tuple[int, str, float]]] = [[] for _ in range(K)]
     timing = {"simulate": 0.0, "act": 0.0, "learn": 0.0, "store": 0.0, "evaluate": 0.0}
-    env_steps = batch_steps = episodes = 0
+    env_steps = batch_steps = 0
+    episodes = np.zeros(K, np.int64)
     grad_credit, losses, next_eval = 0.0, [], cfg.eval_every
 
     def run_evaluation(step: int) -> None:
         t = time.perf_counter()
-        res = evaluate(agent, eval_factory, cfg.eval_episodes, batch_size=cfg.eval_batch)
-        for name, value in outcome_metrics(res, env_kind.outcomes).items():
-            metrics.append((step, name, value))
-        metrics.append((step, "epsilon", epsilon(step)))
-        if losses:
-            metrics.append((step, "loss", float(np.mean(losses))))
-            losses.clear()
-        metrics.append((step, "train_episodes", float(episodes)))
-        # Wall time so far (evaluations included): learning curves against time, time to a goal.
-        metrics.append((step, "wall_time_s", time.perf_counter() - start_wall))
+        member_loss = np.mean(losses, axis=0) if losses else None
+        losses.clear()
+        for k in range(K):
+            res = evaluate(agent_of(k), eval_factory, cfg.eval_episodes, batch_size=cfg.eval_batch)
+            rows = metrics[k]
+            for name, value in outcome_metrics(res, env_kind.outcomes).items():
+                rows.append((step, name, value))
+            rows.append((step, "epsilon", epsilon(step)))
+            if member_loss is not None:
+                rows.append((step, "loss", float(member_loss[k])))
+            rows.append((step, "train_episodes", float(episodes[k])))
+            # Wall time so far (evaluations included): learning curves against time, time to a goal.
+            rows.append((step, "wall_time_s", time.perf_counter() - start_wall))
         timing["evaluate"] += time.perf_counter() - t
 
-    obs, info = env.reset()
-    obs_n = scaler(obs)
-    mask = info.get("action_mask") if cfg.q_masking else None
+    def masks(infos, key: str, fallback: str | None = None):
+        if not cfg.q_masking or infos[0].get(key, infos[0].get(fallback)) is None:
+            return None
+        return np.stack([np.asarray(i.get(key, i.get(fallback)), bool) for i in infos])
+
+    resets = [e.reset() for e in envs]
+    obs_n = np.stack([scaler(o) for o, _ in resets])  # (K, E, D)
+    mask = masks([i for _, i in resets], "action_mask")
     while env_steps < total_env_steps:
-        # --- act: epsilon-greedy (Alg. 5 lines 7-11) ---
+        # --- act: epsilon-greedy, each member on its own environments (Alg. 5 lines 7-11) ---
         t0 = time.perf_counter()
-        actions = learner.act(obs_n, epsilon(env_steps), rng, mask)
+        actions = learner.act(obs_n, epsilon(env_steps), rngs, mask)
         # --- simulate (line 12) ---
         t1 = time.perf_counter()
-        obs, reward, terminated, truncated, info = env.step(actions)
+        steps = [e.step(a) for e, a in zip(envs, actions)]
+        obs, reward, terminated, truncated, infos = (list(x) for x in zip(*steps))
         # --- store (line 14): o' is the final observation where an episode ended ---
         t2 = time.perf_counter()
-        next_n = scaler(info["final_obs"])
-        next_mask = info.get("final_action_mask", info.get("action_mask")) if cfg.q_masking else None
-        replay.add_batch(obs_n, actions, reward, next_n, terminated, next_mask)
-        done = np.asarray(terminated) | np.asarray(truncated)
-        episodes += int(done.sum())
-        obs_n = next_n if not done.any() else scaler(obs)
-        mask = info.get("action_mask") if cfg.q_masking else None
+        next_n = np.stack([scaler(i["final_obs"]) for i in infos])
+        terminated, truncated = np.asarray(terminated), np.asarray(truncated)
+        replay.add_batch(obs_n, actions, np.asarray(reward), next_n, terminated,
+                         masks(infos, "final_action_mask", "action_mask"))
+        done = terminated | truncated
+        episodes += done.sum(1)
+        obs_n = np.stack([n if not d.any() else scaler(o) for n, d, o in zip(next_n, done, obs)])
+        mask = masks(infos, "action_mask")
         env_steps += cfg.num_envs
         batch_steps += 1
         # --- learn (lines 15-18): a fixed ratio of gradient steps per collected transition ---
@@ -151,7 +203,7 @@ def train(
             n_updates = int(grad_credit)
             grad_credit -= n_updates
             for _ in range(n_updates):
-                losses.append(learner.update(replay.sample(cfg.batch_size, rng)))
+                losses.append(learner.update(replay.sample(cfg.batch_size, rngs)))
         t4 = time.perf_counter()
         timing["act"] += t1 - t0
         timing["simulate"] += t2 - t1
@@ -163,20 +215,20 @@ def train(
             next_eval += cfg.eval_every
         if on_progress is not None:
             on_progress(min(env_steps, total_env_steps), total_env_steps)
-    if not metrics or metrics[-1][0] != env_steps:
+    if not metrics[0] or metrics[0][-1][0] != env_steps:
         run_evaluation(env_steps)
-    env.close()
+    for e in envs:
+        e.close()
 
-    checkpoint_path = Path(checkpoint_path)
-    checkpoint_path.parent.mkdir(parents=True, exist_ok=True)
-    agent.save(checkpoint_path)
-    return TrainResult(
-        checkpoint_path=checkpoint_path,
-        agent=agent,
-        metrics=metrics,
-        wall_time_s=time.perf_counter() - start_wall,
-        env_steps=env_steps,
-        grad_steps=learner.grad_steps,
-        episodes=episodes,
-        timing=timing,
-    )
+    results = []
+    wall = time.perf_counter() - start_wall
+    for k, path in enumerate(checkpoint_paths):
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        agent = agent_of(k)
+        agent.save(path)
+        results.append(TrainResult(checkpoint_path=path, agent=agent, metrics=metrics[k],
+                                   wall_time_s=wall, env_steps=env_steps,
+                                   grad_steps=learner.grad_steps, episodes=int(episodes[k]),
+                                   timing=dict(timing)))
+    return results
