@@ -46,9 +46,9 @@ def test_a_seed_alone_and_inside_a_group_of_five_learn_the_same(tmp_path):
     assert a["layout"] == b["layout"] and a["config"] == b["config"]
     for name, w in a["state_dict"].items():
         torch.testing.assert_close(b["state_dict"][name], w, rtol=0, atol=1e-5, msg=name)
-    exact = lambda m: [r for r in _learned(m) if r[1] != "loss"]  # noqa: E731
+    exact = lambda m: [r for r in _learned(m) if r[1] != "loss"]
     assert exact(alone.metrics) == exact(inside.metrics)  # outcome rates, return, episodes
-    loss = lambda m: [v for _, n, v in m if n == "loss"]  # noqa: E731
+    loss = lambda m: [v for _, n, v in m if n == "loss"]
     np.testing.assert_allclose(loss(inside.metrics), loss(alone.metrics), rtol=1e-5)
     assert {"goal_rate", "collision_rate", "loss"} <= {n for _, n, _ in alone.metrics}
     # the neighbours really are other runs: other weights and other training episodes
