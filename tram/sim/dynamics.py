@@ -39,8 +39,7 @@ def car_accelerations(s: SimState, ego_cleared: np.ndarray, prm: IntersectionPar
 
     Take way: a_free (D.10) plus the interaction with the leader (D.9), i.e. D.8.
     Yield: D.9 against the stop line (d = p, v_leader = 0), min with the leader term (sec. 3.1).
-    A yielding car drives on (take way) once ego has cleared the conflict zone
-    (yield_release = "ego_cleared"). Overtake scenario (sec. 5.6): the conflict car uses D.10
+    A yielding car drives on (take way) once released (yielding_mask, yield_release). Overtake scenario (sec. 5.6): the conflict car uses D.10
     only and is no leader for the others (it passes on the opposite lane).
     """
     L, eps = prm.car_length, prm.gap_eps
@@ -62,11 +61,33 @@ def car_accelerations(s: SimState, ego_cleared: np.ndarray, prm: IntersectionPar
 
 
 def yielding_mask(s: SimState, ego_cleared: np.ndarray, prm: IntersectionParams) -> np.ndarray:
-    """Cars that currently follow the yield behaviour (yield intention, not yet released)."""
+    """Cars that currently follow the yield behaviour (yield intention, not yet released).
+
+    Every rule but "never" releases a yielder once ego has cleared the conflict zone; the
+    "stand_time" and "ego_stopped_or_far" rules also release it earlier (`released`, latched)."""
     y = s.yld & s.alive
-    if prm.yield_release == "ego_cleared":
+    if prm.yield_release != "never":
         y = y & ~ego_cleared[:, None]
+        if prm.yield_release != "ego_cleared":
+            y = y & ~s.released
     return y
+
+
+def released_update(s: SimState, prm: IntersectionParams) -> np.ndarray:
+    """`released` after this substep's release test, from the state at the substep start.
+
+    "stand_time": a yielder that has stood still for yield_release_time s drives on.
+    "ego_stopped_or_far": a standing yielder drives on when ego stands still or is farther than
+    yield_release_distance from the zone. A released car keeps driving (latched) until it
+    leaves; its respawned successor starts unreleased."""
+    if prm.yield_release == "stand_time":
+        cond = s.stand >= prm.release_substeps
+    elif prm.yield_release == "ego_stopped_or_far":
+        ego_ok = (s.ego_v <= prm.v_stop) | (s.ego_p > prm.yield_release_distance)
+        cond = (s.v <= prm.v_stop) & ego_ok[:, None]
+    else:
+        return s.released
+    return s.released | (s.yld & s.alive & cond)
 
 
 def ego_acceleration(ego_p: np.ndarray, ego_v: np.ndarray, action: np.ndarray, prm: IntersectionParams) -> np.ndarray:
@@ -107,55 +128,94 @@ def collisions(ego_p0, ego_p1, p0, p1, alive, prm: IntersectionParams) -> np.nda
     return hit.any(axis=1)
 
 
+def spawn_room(s: SimState, alive: np.ndarray, p1: np.ndarray, prm: IntersectionParams):
+    """Entry position x (E, C) of every slot's next car and whether it has room there (E, C).
+
+    Room: the bumper gap to the nearest car ahead is at least c + v0 * t (respawn_gap_terms,
+    v0 the new car's speed) and, for a car entering behind another ("uniform"), the car behind
+    keeps c + v * t to the new one. At p_lim nothing is behind."""
+    L = prm.car_length
+    c, t = prm.respawn_gap_terms
+    if prm.respawn_position == "p_lim":
+        last = np.where(alive, p1, -np.inf).max(axis=1)
+        x = np.full(p1.shape, prm.p_lim)
+        return x, (prm.p_lim - (last + L))[:, None] >= (c + s.pend_v * t)
+    x = s.pend_p
+    pk, xj = p1[:, None, :], x[:, :, None]  # (E, slot j, car k)
+    ahead = alive[:, None, :] & (pk <= xj)
+    p_a = np.where(ahead, pk, -np.inf).max(axis=2)
+    p_b_all = np.where(alive[:, None, :] & ~ahead, pk, np.inf)
+    b = p_b_all.argmin(axis=2)
+    p_b = np.take_along_axis(p_b_all, b[:, :, None], axis=2)[:, :, 0]
+    v_b = np.take_along_axis(s.v, b, axis=1)
+    return x, (x - (p_a + L) >= c + s.pend_v * t) & (p_b - (x + L) >= c + v_b * t)
+
+
 def traffic(s: SimState, p1: np.ndarray, prm: IntersectionParams):
-    """Removal of cars that passed the intersection and respawn at p_lim (section 4.1).
+    """Removal of cars that passed the intersection and respawn (section 4.1).
 
     A car whose rear left the conflict zone is removed; its slot counts down the pre-drawn
-    delay and then spawns the pre-drawn next generation at p_lim, at most one car per lane and
-    substep, and only if the bumper gap to the last car is at least d0 + v0 * T_gap.
-    Returns (alive, p, v, vdes, ab, yld, overtaker, gen, timer, spawned).
+    delay and then spawns the pre-drawn next generation at its entry position (spawn_room),
+    at most one car per lane and substep: the first ready slot if it has room
+    (respawn_queue = "first"), else the first ready slot that has room ("any").
+    `s.v` holds the speeds after this substep's integration.
+    Returns (changes: dict of SimState fields, spawned (E, C) bool).
     """
-    dt, L = prm.dt_physics, prm.car_length
+    dt = prm.dt_physics
     dead0 = ~s.alive
     timer = np.where(dead0, s.timer - dt, s.timer)
     passed = s.alive & (p1 <= prm.zone_exit)
     alive = s.alive & ~passed
     timer = np.where(passed, s.pend_delay, timer)
     ready = dead0 & (timer <= _SPAWN_EPS)
-    first = ready.argmax(axis=1)
-    any_ready = ready.any(axis=1)
-    last = np.where(alive, p1, -np.inf).max(axis=1)
-    v_new = np.take_along_axis(s.pend_v, first[:, None], axis=1)[:, 0]
-    room = (prm.p_lim - (last + L)) >= (prm.d0 + v_new * prm.T_gap)
-    go = any_ready & room
+    x, room = spawn_room(s, alive, p1, prm)
+    if prm.respawn_queue == "first":
+        first = ready.argmax(axis=1)
+        go = ready.any(axis=1) & np.take_along_axis(room, first[:, None], axis=1)[:, 0]
+    else:
+        ok = ready & room
+        first = ok.argmax(axis=1)
+        go = ok.any(axis=1)
     spawned = np.zeros_like(ready)
     spawned[np.nonzero(go)[0], first[go]] = True
     alive = alive | spawned
-    p = np.where(spawned, prm.p_lim, p1)
-    v = np.where(spawned, s.pend_v, s.v)  # caller replaces v of the moved cars before
-    return (
-        alive, p, v,
-        np.where(spawned, s.pend_vdes, s.vdes),
-        np.where(spawned, s.pend_ab, s.ab),
-        np.where(spawned, s.pend_yld, s.yld),
-        s.overtaker & ~passed & ~spawned,
-        s.gen + spawned,
-        timer,
-        spawned,
-    )
+    v = np.where(spawned, s.pend_v, s.v)
+    changes = {
+        "alive": alive, "p": np.where(spawned, x, p1), "v": v,
+        "vdes": np.where(spawned, s.pend_vdes, s.vdes),
+        "ab": np.where(spawned, s.pend_ab, s.ab),
+        "yld": np.where(spawned, s.pend_yld, s.yld),
+        "overtaker": s.overtaker & ~passed & ~spawned,
+        "gen": s.gen + spawned,
+        "timer": timer,
+        "stand": np.where(alive & ~spawned & (v <= prm.v_stop), s.stand + 1, 0),
+        "released": s.released & alive & ~spawned,
+    }
+    return changes, spawned
 
 
 def stop_outcome(s: SimState, ego_cleared: np.ndarray, prm: IntersectionParams) -> np.ndarray:
-    """After T_stop of ego standstill (sec. 3.1): deadlock if some yielding car stands still
-    waiting for ego, safe stop otherwise (the crossing traffic keeps moving)."""
-    waiting = (yielding_mask(s, ego_cleared, prm) & (s.v <= prm.v_stop)).any(axis=1)
-    return np.where(waiting, Outcome.DEADLOCK, Outcome.SAFE_STOP).astype(np.int8)
+    """After T_stop of ego standstill (secs. 3.1, 4.2): deadlock or safe stop by deadlock_rule.
+
+    "any_yielder": some waiting (unreleased) yielder stands still, anywhere; "near_yielder":
+    one stands within deadlock_distance of its line; "all_standing": every other car stands
+    still and one of them is a waiting yielder. Otherwise a safe stop."""
+    waiting = yielding_mask(s, ego_cleared, prm) & (s.v <= prm.v_stop)
+    if prm.deadlock_rule == "near_yielder":
+        dead = (waiting & (s.p <= prm.deadlock_distance)).any(axis=1)
+    elif prm.deadlock_rule == "all_standing":
+        dead = waiting.any(axis=1) & (~s.alive | (s.v <= prm.v_stop)).all(axis=1)
+    else:
+        dead = waiting.any(axis=1)
+    return np.where(dead, Outcome.DEADLOCK, Outcome.SAFE_STOP).astype(np.int8)
 
 
 def physics_substep(s: SimState, action: np.ndarray, prm: IntersectionParams):
     """One physics substep for every environment. Returns (new state, outcome (E,) int8)."""
     dt = prm.dt_physics
     ego_cleared0 = s.ego_p <= prm.zone_exit
+    if prm.yield_release in ("stand_time", "ego_stopped_or_far"):
+        s = s.replace(released=released_update(s, prm))
     a = car_accelerations(s, ego_cleared0, prm)
     a_e = ego_acceleration(s.ego_p, s.ego_v, action, prm)
     p1, v1 = integrate(s.p, s.v, a, dt)
@@ -163,12 +223,10 @@ def physics_substep(s: SimState, action: np.ndarray, prm: IntersectionParams):
     v1 = np.where(s.alive, v1, s.v)
     ego_p1, ego_v1 = integrate(s.ego_p, s.ego_v, a_e, dt)
     hit = collisions(s.ego_p, ego_p1, s.p, p1, s.alive, prm)
-    alive, p, v, vdes, ab, yld, ovt, gen, timer, _ = traffic(s.replace(v=v1), p1, prm)
+    changes, _ = traffic(s.replace(v=v1), p1, prm)
     stop_count = np.where(ego_v1 <= prm.v_stop, s.stop_count + 1, 0)
-    n = s.replace(
-        ego_p=ego_p1, ego_v=ego_v1, stop_count=stop_count, substep=s.substep + 1,
-        alive=alive, p=p, v=v, vdes=vdes, ab=ab, yld=yld, overtaker=ovt, gen=gen, timer=timer,
-    )
+    n = s.replace(ego_p=ego_p1, ego_v=ego_v1, stop_count=stop_count, substep=s.substep + 1,
+                  **changes)
     ego_cleared = ego_p1 <= prm.zone_exit
     goal = ego_p1 <= -(prm.lane_width + prm.goal_distance)
     stopped = stop_count >= prm.stop_substeps

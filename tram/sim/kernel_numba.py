@@ -51,14 +51,16 @@ def _uniform(key, tag, a, b):
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def _draw_pending(e, j, key, gen, pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, rp):
-    # rp: v0_min, v0_max, vd_min, vd_max, ab_min, ab_max, p_yield, delay_min, delay_max
+def _draw_pending(e, j, key, gen, pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, pend_p, rp):
+    # rp: v0_min, v0_max, vd_min, vd_max, ab_min, ab_max, p_yield, delay_min, delay_max,
+    # p_spawn_min, p_lim
     g = gen + 1
     pend_v[e, j] = rp[0] + (rp[1] - rp[0]) * _uniform(key, _T_V0, j, g)
     pend_vdes[e, j] = rp[2] + (rp[3] - rp[2]) * _uniform(key, _T_VDES, j, g)
     pend_ab[e, j] = rp[4] + (rp[5] - rp[4]) * _uniform(key, _T_AB, j, g)
     pend_yld[e, j] = _uniform(key, _T_YIELD, j, g) < rp[6]
     pend_delay[e, j] = rp[7] + (rp[8] - rp[7]) * _uniform(key, _T_DELAY, j, g)
+    pend_p[e, j] = rp[9] + (rp[10] - rp[9]) * _uniform(key, _T_INIT_P, j, g)
 _COLLISION, _GOAL, _SAFE_STOP, _DEADLOCK, _TIMEOUT = (
     int(Outcome.COLLISION), int(Outcome.GOAL), int(Outcome.SAFE_STOP), int(Outcome.DEADLOCK), int(Outcome.TIMEOUT))
 
@@ -95,9 +97,13 @@ def _interval(p0, p1, ex):
 
 @numba.njit(cache=True, error_model="numpy")
 def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab, yld, overtaker, gen, timer,
-            pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, action, outcome,
+            stand, released, pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, pend_p, action, outcome,
             n_sub, dt, ex, goal_p, a_max, delta, d0, T_gap, L, b_max, eps, ego_vdes, ego_ab,
-            v_stop, stop_sub, limit_sub, p_lim, overtake, release):
+            v_stop, stop_sub, limit_sub, p_lim, overtake, release, rel_mode, rel_sub, rel_dist,
+            dl_mode, dl_dist, gap_c, gap_t, queue_any, uniform_pos):
+    # release: yielders drive on once ego cleared the zone (every yield_release but "never");
+    # rel_mode 1 "stand_time", 2 "ego_stopped_or_far" (else no earlier release);
+    # dl_mode 0 "any_yielder", 1 "near_yielder", 2 "all_standing"
     E, C = p.shape
     acc = np.zeros(C)
     inv_vd = np.empty(C)
@@ -107,6 +113,9 @@ def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab
     cal = np.empty(C, dtype=np.bool_)
     cyl = np.empty(C, dtype=np.bool_)
     cov = np.empty(C, dtype=np.bool_)
+    crel = np.empty(C, dtype=np.bool_)
+    rdy = np.empty(C, dtype=np.bool_)
+    cst = np.empty(C, dtype=np.int64)
     order = np.empty(C, dtype=np.int64)
     ego_inv_vd = 1.0 / ego_vdes
     ego_k = 1.0 / (2.0 * math.sqrt(a_max * ego_ab))
@@ -123,10 +132,21 @@ def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab
             cal[i] = alive[e, i]
             cyl[i] = yld[e, i]
             cov[i] = overtake and overtaker[e, i]
+            crel[i] = released[e, i]
+            cst[i] = stand[e, i]
             inv_vd[i] = 1.0 / vdes[e, i]
             kab[i] = 1.0 / (2.0 * math.sqrt(a_max * ab[e, i]))
         for _k in range(n_sub):
             yielding_on = not (release and ep <= ex)
+            if rel_mode == 1 or rel_mode == 2:  # latched release (dynamics.released_update)
+                ego_ok = ev <= v_stop or ep > rel_dist
+                for i in range(C):
+                    if cal[i] and cyl[i] and not crel[i]:
+                        if rel_mode == 1:
+                            if cst[i] >= rel_sub:
+                                crel[i] = True
+                        elif cv[i] <= v_stop and ego_ok:
+                            crel[i] = True
             # accelerations (eqs. D.8-D.10, sec. 3.1); lane order by (p, slot), insertion sort
             n = 0
             for i in range(C):
@@ -152,7 +172,7 @@ def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab
                     a_lead = _inter(vi, vi - cv[lead], gap, a_max, kab[i], d0, T_gap)
                 if cov[i]:
                     a = a_free
-                elif cyl[i] and yielding_on:
+                elif cyl[i] and yielding_on and not crel[i]:
                     a = _inter(vi, vi, max(cp[i], eps), a_max, kab[i], d0, T_gap)
                     if lead >= 0:
                         a = min(a, a_lead)
@@ -173,8 +193,8 @@ def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab
                 elo, ehi = _interval(ep, ep1, ex)
             ego_in = elo < ehi
             hit = False
-            first = -1
             for i in range(C):
+                rdy[i] = False
                 if cal[i]:
                     v1 = max(cv[i] + acc[i] * dt, 0.0)
                     p1 = cp[i] - 0.5 * (cv[i] + v1) * dt
@@ -184,31 +204,54 @@ def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab
                             hit = True
                     cp[i] = p1
                     cv[i] = v1
+                    cst[i] = cst[i] + 1 if v1 <= v_stop else 0
                     if p1 <= ex:  # traffic: the car passed the intersection (sec. 4.1)
                         cal[i] = False
                         cov[i] = False
+                        crel[i] = False
+                        cst[i] = 0
                         timer[e, i] = pend_delay[e, i]
                 else:
                     timer[e, i] -= dt
-                    if first < 0 and timer[e, i] <= _SPAWN_EPS:
-                        first = i
-            if first >= 0:  # respawn at p_lim if there is room behind the last car
-                last = -np.inf
-                for i in range(C):
-                    if cal[i] and cp[i] > last:
-                        last = cp[i]
-                if p_lim - (last + L) >= d0 + pend_v[e, first] * T_gap:
-                    cal[first] = True
-                    cp[first] = p_lim
-                    cv[first] = pend_v[e, first]
-                    vdes[e, first] = pend_vdes[e, first]
-                    ab[e, first] = pend_ab[e, first]
-                    cyl[first] = pend_yld[e, first]
-                    gen[e, first] += 1
-                    inv_vd[first] = 1.0 / vdes[e, first]
-                    kab[first] = 1.0 / (2.0 * math.sqrt(a_max * ab[e, first]))
-                    _draw_pending(e, first, ep_key[e], gen[e, first], pend_delay, pend_v, pend_vdes, pend_ab,
-                                  pend_yld, rp)
+                    rdy[i] = timer[e, i] <= _SPAWN_EPS
+            first = -1  # respawn: the first ready slot with room (dynamics.spawn_room)
+            x = p_lim
+            for j in range(C):
+                if not rdy[j]:
+                    continue
+                x = pend_p[e, j] if uniform_pos else p_lim
+                p_a = -np.inf
+                p_b = np.inf
+                v_b = 0.0
+                for k in range(C):
+                    if cal[k]:
+                        if not uniform_pos or cp[k] <= x:
+                            p_a = max(p_a, cp[k])
+                        elif cp[k] < p_b:
+                            p_b = cp[k]
+                            v_b = cv[k]
+                room = x - (p_a + L) >= gap_c + pend_v[e, j] * gap_t
+                if uniform_pos:
+                    room = room and p_b - (x + L) >= gap_c + v_b * gap_t
+                if room:
+                    first = j
+                    break
+                if not queue_any:
+                    break
+            if first >= 0:
+                cal[first] = True
+                cp[first] = x
+                cst[first] = 0
+                crel[first] = False
+                cv[first] = pend_v[e, first]
+                vdes[e, first] = pend_vdes[e, first]
+                ab[e, first] = pend_ab[e, first]
+                cyl[first] = pend_yld[e, first]
+                gen[e, first] += 1
+                inv_vd[first] = 1.0 / vdes[e, first]
+                kab[first] = 1.0 / (2.0 * math.sqrt(a_max * ab[e, first]))
+                _draw_pending(e, first, ep_key[e], gen[e, first], pend_delay, pend_v, pend_vdes, pend_ab,
+                              pend_yld, pend_p, rp)
             ep = ep1
             ev = ev1
             sc = sc + 1 if ev1 <= v_stop else 0
@@ -220,10 +263,17 @@ def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab
                 out = _GOAL
             elif sc >= stop_sub:
                 still_yielding = not (release and ep1 <= ex)
-                out = _SAFE_STOP
+                waiting = False
+                all_stand = True
                 for i in range(C):
-                    if cal[i] and cyl[i] and still_yielding and cv[i] <= v_stop:
-                        out = _DEADLOCK
+                    if cal[i]:
+                        standing = cv[i] <= v_stop
+                        if not standing:
+                            all_stand = False
+                        near = dl_mode != 1 or cp[i] <= dl_dist
+                        if cyl[i] and still_yielding and not crel[i] and standing and near:
+                            waiting = True
+                out = _DEADLOCK if waiting and (dl_mode != 2 or all_stand) else _SAFE_STOP
             if out != 0:
                 break
         if out == 0 and ss >= limit_sub:
@@ -239,12 +289,14 @@ def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab
             alive[e, i] = cal[i]
             yld[e, i] = cyl[i]
             overtaker[e, i] = overtaker[e, i] and cov[i]
+            released[e, i] = crel[i]
+            stand[e, i] = cst[i]
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _reset_kernel(env, episodes, seed_mix, rp, geo, overtake, ego_p, ego_v, stop_count, substep, steps, ep_index,
-                  ep_key, ep_return, alive, p, v, vdes, ab, yld, overtaker, gen, timer, pend_delay, pend_v,
-                  pend_vdes, pend_ab, pend_yld):
+                  ep_key, ep_return, alive, p, v, vdes, ab, yld, overtaker, gen, timer, stand, released,
+                  pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, pend_p):
     # geo: p_spawn_min, spacing, span, ego_v0, ego_start_min, ego_start_max
     C = p.shape[1]
     xs = np.empty(C)
@@ -268,7 +320,9 @@ def _reset_kernel(env, episodes, seed_mix, rp, geo, overtake, ego_p, ego_v, stop
             overtaker[e, j] = False
             gen[e, j] = 0
             timer[e, j] = 0.0
-            _draw_pending(e, j, key, 0, pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, rp)
+            stand[e, j] = 0
+            released[e, j] = False
+            _draw_pending(e, j, key, 0, pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, pend_p, rp)
         c = min(np.int64(_uniform(key, _T_CONFLICT, 0, 0) * C), C - 1)
         if overtake:
             overtaker[e, c] = True
@@ -300,14 +354,14 @@ def _noise_uniforms(rows, ep_key, steps, u1, th):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _observe_kernel(rows, observed, sig_p, sig_v, ego_off, dt, logu, th, ep_index, ego_p, ego_v, stop_count, alive,
-                    p, v, yld, gen, obs, oracle, mask, car_id, intention):
+def _observe_kernel(rows, observed, F, sig_p, sig_v, ego_off, dt, logu, th, ep_index, ego_p, ego_v, stop_count,
+                    alive, p, v, yld, released, gen, obs, oracle, mask, car_id, intention):
     """Row r of every output is env rows[r]. logu, th: log(u1) and 2 pi u2 of the noise of row r
     (observed mode only; see _noise_uniforms). Slots sorted by (observed or true distance, slot)
-    with a stable insertion sort; absent slots -1. In oracle mode obs may be oracle itself."""
+    with a stable insertion sort; absent slots -1. F: car features of obs, 2 (observed: noisy
+    p, v; true: exact p, v) or 4 (oracle, where obs may be oracle itself)."""
     C = p.shape[1]
     N = mask.shape[1]
-    F = 2 if observed else 4
     xs = np.empty(C)
     ph = np.empty(C)
     vh = np.empty(C)
@@ -351,7 +405,7 @@ def _observe_kernel(rows, observed, sig_p, sig_v, ego_off, dt, logu, th, ep_inde
             q = 4 + F * m
             if m < n:
                 j = order[m]
-                y = yld[e, j]
+                y = yld[e, j] and not released[e, j]  # the intention that drives the car now
                 oracle[r, o] = p[e, j]
                 oracle[r, o + 1] = v[e, j]
                 oracle[r, o + 2] = 0.0 if y else 1.0
@@ -359,13 +413,16 @@ def _observe_kernel(rows, observed, sig_p, sig_v, ego_off, dt, logu, th, ep_inde
                 if observed:
                     obs[r, q] = ph[j]
                     obs[r, q + 1] = vh[j]
+                elif F == 2:
+                    obs[r, q] = p[e, j]
+                    obs[r, q + 1] = v[e, j]
                 mask[r, m] = True
                 car_id[r, m] = (ep_index[e] << 20) | (j << 16) | gen[e, j]
                 intention[r, m] = 1 if y else 0
             else:
                 for f in range(4):
                     oracle[r, o + f] = -1.0
-                if observed:
+                if F == 2:
                     obs[r, q] = -1.0
                     obs[r, q + 1] = -1.0
                 mask[r, m] = False
@@ -375,7 +432,12 @@ def _observe_kernel(rows, observed, sig_p, sig_v, ego_off, dt, logu, th, ep_inde
 
 def _rand_params(prm: IntersectionParams) -> np.ndarray:
     return np.array([prm.v0_min, prm.v0_max, prm.v_desired_min, prm.v_desired_max, prm.alpha_b_min,
-                     prm.alpha_b_max, prm.p_yield, prm.respawn_delay_min, prm.respawn_delay_max])
+                     prm.alpha_b_max, prm.p_yield, prm.respawn_delay_min, prm.respawn_delay_max,
+                     prm.p_spawn_min, prm.p_lim])
+
+
+_RELEASE_MODES = {"ego_cleared": 0, "stand_time": 1, "ego_stopped_or_far": 2, "never": 3}
+_DEADLOCK_MODES = {"any_yielder": 0, "near_yielder": 1, "all_standing": 2}
 
 
 def decision_step_numba(s: SimState, action: np.ndarray, prm: IntersectionParams, inplace: bool = False):
@@ -388,13 +450,16 @@ def decision_step_numba(s: SimState, action: np.ndarray, prm: IntersectionParams
     E = s.ego_p.shape[0]
     action = np.ascontiguousarray(np.asarray(action, dtype=np.int64).reshape(E))
     outcome = np.zeros(E, dtype=np.int8)
+    gap_c, gap_t = prm.respawn_gap_terms
     _kernel(s.ep_key, _rand_params(prm), s.ego_p, s.ego_v, s.stop_count, s.substep, s.alive, s.p, s.v, s.vdes,
-            s.ab, s.yld, s.overtaker, s.gen, s.timer, s.pend_delay, s.pend_v, s.pend_vdes, s.pend_ab, s.pend_yld,
-            action, outcome,
+            s.ab, s.yld, s.overtaker, s.gen, s.timer, s.stand, s.released, s.pend_delay, s.pend_v, s.pend_vdes,
+            s.pend_ab, s.pend_yld, s.pend_p, action, outcome,
             prm.n_substeps, prm.dt_physics, prm.zone_exit, -(prm.lane_width + prm.goal_distance), prm.a_max,
             prm.delta, prm.d0, prm.T_gap, prm.car_length, prm.b_max, prm.gap_eps, prm.ego_v_desired,
             prm.ego_alpha_b, prm.v_stop, prm.stop_substeps, prm.limit_substeps, prm.p_lim, prm.overtake,
-            prm.yield_release == "ego_cleared")
+            prm.yield_release != "never", _RELEASE_MODES[prm.yield_release], prm.release_substeps,
+            prm.yield_release_distance, _DEADLOCK_MODES[prm.deadlock_rule], prm.deadlock_distance, gap_c, gap_t,
+            prm.respawn_queue == "any", prm.respawn_position == "uniform")
     reward = reward_table(prm)[outcome]
     s.steps += 1
     s.ep_return += reward
@@ -411,7 +476,8 @@ def reset_slots_numba(s: SimState, env: np.ndarray, episodes: np.ndarray, seed: 
     _reset_kernel(np.ascontiguousarray(env, dtype=np.int64), np.ascontiguousarray(episodes, dtype=np.int64),
                   seed_mix, _rand_params(prm), geo, prm.overtake, s.ego_p, s.ego_v, s.stop_count, s.substep,
                   s.steps, s.ep_index, s.ep_key, s.ep_return, s.alive, s.p, s.v, s.vdes, s.ab, s.yld, s.overtaker,
-                  s.gen, s.timer, s.pend_delay, s.pend_v, s.pend_vdes, s.pend_ab, s.pend_yld)
+                  s.gen, s.timer, s.stand, s.released, s.pend_delay, s.pend_v, s.pend_vdes, s.pend_ab, s.pend_yld,
+                  s.pend_p)
 
 
 _NO_NOISE = np.empty((0, 0))
@@ -427,8 +493,9 @@ def observe_numba(s: SimState, prm: IntersectionParams, mode: str, rows: np.ndar
     rows = np.arange(E) if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
     n, N, C = rows.shape[0], prm.n_obs_cars, s.p.shape[1]
     observed = mode == "observed"
-    obs = np.empty((n, 4 + N * (2 if observed else 4)), dtype=np.float32)
-    oracle = np.empty((n, 4 + N * 4), dtype=np.float32) if observed else obs
+    F = 4 if mode == "oracle" else 2
+    obs = np.empty((n, 4 + N * F), dtype=np.float32)
+    oracle = np.empty((n, 4 + N * 4), dtype=np.float32) if F == 2 else obs
     mask = np.empty((n, N), dtype=bool)
     car_id = np.empty((n, N), dtype=np.int64)
     intention = np.empty((n, N), dtype=np.int8)
@@ -439,9 +506,9 @@ def observe_numba(s: SimState, prm: IntersectionParams, mode: str, rows: np.ndar
         np.log(u1, out=u1)
     else:
         u1 = th = _NO_NOISE
-    _observe_kernel(rows, observed, prm.sigma_p, prm.sigma_v, prm.lane_width + prm.goal_distance, prm.dt_physics,
-                    u1, th, s.ep_index, s.ego_p, s.ego_v, s.stop_count, s.alive, s.p, s.v, s.yld, s.gen, obs, oracle,
-                    mask, car_id, intention)
-    if not observed:
+    _observe_kernel(rows, observed, F, prm.sigma_p, prm.sigma_v, prm.lane_width + prm.goal_distance,
+                    prm.dt_physics, u1, th, s.ep_index, s.ego_p, s.ego_v, s.stop_count, s.alive, s.p, s.v, s.yld,
+                    s.released, s.gen, obs, oracle, mask, car_id, intention)
+    if F == 4:
         oracle = obs.copy()
     return obs, oracle, mask, car_id, intention

@@ -26,6 +26,7 @@ OUTCOMES = OutcomeSpec(
 OBSERVATIONS = {
     "observed": "noisy positions and speeds of the observed cars (eq. D.12)",
     "oracle": "true positions, speeds and one-hot intentions (eq. D.11)",
+    "true": "true positions and speeds without intentions (D.11 less zeta; ch. 4.2)",
 }
 
 #: Accepted `ood_speed` range, m/s (choice: from below the training range 2-7 m/s up to the
@@ -40,7 +41,9 @@ def _params(params: Any):
 
 
 def resolve(params: dict[str, Any]) -> dict[str, Any]:
-    return _params(params).to_dict()
+    """Every parameter, less those added by issue 9 while they hold their old value
+    (IntersectionParams.compact_dict): a `paperD-easy` config keeps its pre-issue-9 run keys."""
+    return _params(params).compact_dict()
 
 
 def make_vec(params: dict[str, Any], num_envs: int, seed: int, observation: str):

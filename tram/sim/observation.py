@@ -1,4 +1,6 @@
-"""Observations of the Paper D intersection: noisy D.12-D.14 and the oracle state D.11.
+"""Observations of the Paper D intersection: noisy D.12-D.14, the oracle state D.11, and the
+true state without intentions ("true": D.11 less zeta, the fully observable MDP without
+intention of ch. 4.2).
 
 Flat float32 vector: ego features then N car slots of F features each. Car slots are sorted by
 (observed) distance to the intersection, nearest first; absent slots hold -1 (as in the
@@ -18,8 +20,11 @@ from .state import SimState
 EGO_FEATURES = ("p_goal", "p_int", "v_ego", "t_stop")
 OBSERVED_CAR_FEATURES = ("p_hat", "v_hat")
 ORACLE_CAR_FEATURES = ("p", "v", "zeta_tw", "zeta_yd")
+TRUE_CAR_FEATURES = ("p", "v")
 ABSENT = -1.0
-MODES = ("observed", "oracle")
+MODES = ("observed", "oracle", "true")
+_CAR_FEATURES = {"observed": OBSERVED_CAR_FEATURES, "oracle": ORACLE_CAR_FEATURES,
+                 "true": TRUE_CAR_FEATURES}
 
 
 @dataclass(frozen=True)
@@ -36,7 +41,7 @@ class ObservationLayout:
     def for_mode(cls, mode: str, n_cars: int = 4) -> "ObservationLayout":
         if mode not in MODES:
             raise ValueError(f"observation must be one of {MODES}, got {mode!r}")
-        names = OBSERVED_CAR_FEATURES if mode == "observed" else ORACLE_CAR_FEATURES
+        names = _CAR_FEATURES[mode]
         return cls(len(EGO_FEATURES), n_cars, len(names), EGO_FEATURES, names)
 
     @property
@@ -80,8 +85,9 @@ def observe(s: SimState, prm: IntersectionParams, mode: str):
     """Build (obs, oracle_obs, car_mask, car_id, intention), all with the same slot order.
 
     Slots are sorted by the distance the agent sees: observed (noisy) for mode "observed",
-    true for "oracle". car_id = episode << 20 | slot << 16 | generation; intention is
-    0 = take way, 1 = yield, -1 = absent.
+    true for "oracle" and "true". car_id = episode << 20 | slot << 16 | generation; intention
+    is the one that drives the car now: 0 = take way (a released yielder included, see
+    dynamics.released_update), 1 = yield, -1 = absent.
     """
     E, C = s.p.shape
     N = prm.n_obs_cars
@@ -94,7 +100,7 @@ def observe(s: SimState, prm: IntersectionParams, mode: str):
     order = np.argsort(sort_key, axis=1, kind="stable")
     take = lambda a: np.take_along_axis(a, order, axis=1)  # noqa: E731
     mask = take(s.alive)
-    yld = take(s.yld)
+    yld = take(s.yld & ~s.released)
     cars_true = np.stack([take(s.p), take(s.v), (~yld).astype(np.float64), yld.astype(np.float64)], axis=2)
     oracle = np.full((E, N, 4), ABSENT)
     oracle[:, :C] = np.where(mask[:, :, None], cars_true, ABSENT)
@@ -109,6 +115,10 @@ def observe(s: SimState, prm: IntersectionParams, mode: str):
     if mode == "observed":
         cars = np.full((E, N, 2), ABSENT)
         cars[:, :C] = np.where(mask[:, :, None], np.stack([take(p_hat), take(v_hat)], axis=2), ABSENT)
+        obs = np.concatenate([ego, cars.reshape(E, N * 2)], axis=1).astype(np.float32)
+    elif mode == "true":
+        cars = np.full((E, N, 2), ABSENT)
+        cars[:, :C] = np.where(mask[:, :, None], cars_true[:, :, :2], ABSENT)
         obs = np.concatenate([ego, cars.reshape(E, N * 2)], axis=1).astype(np.float32)
     else:
         obs = oracle_obs

@@ -25,6 +25,31 @@ def physics_substeps(dt_decision: float, dt_physics: float) -> int:
     return int(round(ratio))
 
 
+#: yield_release: "ego_cleared": a yielder waits at its line until ego's rear has left the
+#: conflict zone; "stand_time": also drives on after standing still yield_release_time s;
+#: "ego_stopped_or_far": a standing yielder also drives on when ego stands still or is farther
+#: than yield_release_distance from the zone; "never": yielders never drive on.
+YIELD_RELEASES = ("ego_cleared", "stand_time", "ego_stopped_or_far", "never")
+#: deadlock_rule, when ego has stood T_stop: "any_yielder": deadlock if some waiting (unreleased)
+#: yielder stands still anywhere; "near_yielder": only a standing waiting yielder within
+#: deadlock_distance of its line counts; "all_standing": every other car stands still and one
+#: of them is a waiting yielder ("the other vehicles are at standstill and waiting", sec. 3.1).
+DEADLOCK_RULES = ("any_yielder", "near_yielder", "all_standing")
+#: respawn_gap: "safe" d0 + v0 T_gap, "d0" d0 only, "none" no overlap (gap >= 0).
+RESPAWN_GAPS = ("safe", "d0", "none")
+RESPAWN_QUEUES = ("first", "any")
+RESPAWN_POSITIONS = ("p_lim", "uniform")
+
+#: The rules of the simulator before issue 9 (scenario preset `paperD-easy`): values of the
+#: parameters added by issue 9 that reproduce it. A resolved config omits these parameters
+#: while they hold these values, so run keys made before issue 9 stay valid (tram/sim/kind.py).
+LEGACY_RULES: dict[str, Any] = {
+    "yield_release_time": 4.0, "yield_release_distance": 30.0, "deadlock_rule": "any_yielder",
+    "deadlock_distance": 5.0, "respawn_gap": "safe", "respawn_queue": "first",
+    "respawn_position": "p_lim",
+}
+
+
 @dataclass(frozen=True)
 class IntersectionParams:
     """Frozen simulator parameters (thesis defaults; units in comments)."""
@@ -48,7 +73,21 @@ class IntersectionParams:
     p_yield: float = 0.5  # probability that a spawned car has intention "yield" (choice)
     respawn_delay_min: float = 0.0  # s, delay before a passed car re-enters at p_lim (choice)
     respawn_delay_max: float = 4.0  # s
-    yield_release: str = "ego_cleared"  # when a yielding car drives on: "ego_cleared"|"never" (choice)
+    #: when a yielding car drives on (choice, sec. 3.1): see YIELD_RELEASES
+    yield_release: str = "ego_cleared"
+    yield_release_time: float = 4.0  # s, T of "stand_time": standstill before a yielder goes
+    yield_release_distance: float = 30.0  # m, d of "ego_stopped_or_far"
+    #: which standing cars make a stop a deadlock (choice, secs. 3.1, 4.2): see DEADLOCK_RULES
+    deadlock_rule: str = "any_yielder"
+    deadlock_distance: float = 5.0  # m, "near_yielder": a yielder this close to its line counts
+    #: bumper gap a respawned car needs to the car ahead (choice, sec. 4.1): see RESPAWN_GAPS
+    respawn_gap: str = "safe"
+    #: which ready slot may respawn in a substep: "first" ready slot only, or "any" (the first
+    #: ready slot that has room); at most one car enters per substep either way (choice)
+    respawn_queue: str = "first"
+    #: where a respawned car enters: "p_lim" (the lane start) or "uniform" (a new p_n^0,
+    #: uniform in [p_spawn_min, p_lim], where it has room) (choice, sec. 4.1)
+    respawn_position: str = "p_lim"
     overtake: bool = False  # sec. 5.6: the conflict car uses only the free-road term D.10
 
     # --- IDM (eqs. D.7-D.10, Table 2) ----------------------------------------------------
@@ -105,8 +144,15 @@ class IntersectionParams:
         span = self.p_lim - self.p_spawn_min
         if span < (self.n_cars - 1) * (self.car_length + self.d0):
             raise ValueError("p_lim - p_spawn_min too short for n_cars with gap car_length + d0")
-        if self.yield_release not in ("ego_cleared", "never"):
-            raise ValueError("yield_release must be 'ego_cleared' or 'never'")
+        for name, valid in (("yield_release", YIELD_RELEASES), ("deadlock_rule", DEADLOCK_RULES),
+                            ("respawn_gap", RESPAWN_GAPS), ("respawn_queue", RESPAWN_QUEUES),
+                            ("respawn_position", RESPAWN_POSITIONS)):
+            if getattr(self, name) not in valid:
+                raise ValueError(f"{name} must be one of {', '.join(valid)}, got {getattr(self, name)!r}")
+        if self.yield_release_time < 0 or self.yield_release_distance < 0 or self.deadlock_distance < 0:
+            raise ValueError("yield_release_time, yield_release_distance and deadlock_distance must be >= 0")
+        if self.b_max <= 0:
+            raise ValueError("b_max must be positive (a very large value disables the floor)")
         if not 0.0 <= self.p_yield <= 1.0:
             raise ValueError("p_yield must be in [0, 1]")
 
@@ -120,6 +166,16 @@ class IntersectionParams:
     def zone_exit(self) -> float:
         """Position (m) at which a vehicle's rear leaves the conflict zone: -(W + L)."""
         return -(self.lane_width + self.car_length)
+
+    @property
+    def release_substeps(self) -> int:
+        """Consecutive standstill substeps after which "stand_time" releases a yielder."""
+        return round(self.yield_release_time / self.dt_physics)
+
+    @property
+    def respawn_gap_terms(self) -> tuple[float, float]:
+        """(constant m, time gap s) of the bumper gap a respawned car needs: c + v0 * t."""
+        return {"safe": (self.d0, self.T_gap), "d0": (self.d0, 0.0), "none": (0.0, 0.0)}[self.respawn_gap]
 
     @property
     def stop_substeps(self) -> int:
@@ -142,7 +198,10 @@ class IntersectionParams:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any] | None = None) -> "IntersectionParams":
-        """Build from a mapping of overrides; unknown keys raise ValueError."""
+        """Build from a mapping of overrides; unknown keys raise ValueError.
+
+        A mapping that spells out every parameter older than issue 9 is a resolved config
+        (`compact_dict`): the parameters it omits hold their LEGACY_RULES value."""
         d = dict(d or {})
         valid = cls.field_names()
         for key in d:
@@ -150,7 +209,16 @@ class IntersectionParams:
                 raise ValueError(
                     f"unknown IntersectionParams key {key!r}; valid keys: {', '.join(valid)}"
                 )
+        if set(valid) - set(LEGACY_RULES) <= set(d):
+            d = {**LEGACY_RULES, **d}
         return cls(**d)
+
+    def compact_dict(self) -> dict[str, Any]:
+        """to_dict() less the parameters added by issue 9 that hold their LEGACY_RULES value:
+        the resolved config of a scenario, so that a config of the rules before issue 9
+        (preset `paperD-easy`) keeps the run keys it had."""
+        return {k: v for k, v in self.to_dict().items()
+                if k not in LEGACY_RULES or v != LEGACY_RULES[k]}
 
     def replace(self, **changes: Any) -> "IntersectionParams":
         return self.from_dict({**self.to_dict(), **changes})

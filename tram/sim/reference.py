@@ -49,11 +49,12 @@ def _interval(p0: float, p1: float, exit_: float) -> tuple[float, float]:
 
 
 class Car:
-    __slots__ = ("alive", "p", "v", "vdes", "ab", "yld", "overtaker", "gen", "timer")
+    __slots__ = ("alive", "p", "v", "vdes", "ab", "yld", "overtaker", "gen", "timer", "stand", "released")
 
     def __init__(self) -> None:
         self.alive, self.p, self.v, self.vdes, self.ab = False, 0.0, 0.0, 0.0, 0.0
         self.yld, self.overtaker, self.gen, self.timer = False, False, 0, 0.0
+        self.stand, self.released = 0, False
 
 
 class RefEnv:
@@ -89,6 +90,7 @@ class RefEnv:
         c = min(int(self._u(rng.T_CONFLICT, 0, 0) * C), C - 1)
         for j, car in enumerate(self.cars):
             car.alive, car.p, car.gen, car.timer, car.overtaker = True, prm.p_spawn_min + xs[j] + j * spacing, 0, 0.0, False
+            car.stand, car.released = 0, False
             car.v, car.vdes, car.ab, car.yld = self._car_values(j, 0)
             if prm.overtake and j == c:
                 car.overtaker, car.yld = True, False
@@ -100,7 +102,32 @@ class RefEnv:
 
     # --- dynamics -------------------------------------------------------------------------
     def _yielding(self, car: Car, ego_cleared: bool) -> bool:
-        return car.alive and car.yld and not (self.prm.yield_release == "ego_cleared" and ego_cleared)
+        rule = self.prm.yield_release
+        return car.alive and car.yld and not car.released and not (rule != "never" and ego_cleared)
+
+    def _release(self) -> None:
+        prm = self.prm
+        ego_ok = self.ego_v <= prm.v_stop or self.ego_p > prm.yield_release_distance
+        for car in self.cars:
+            if not (car.alive and car.yld):
+                continue
+            if prm.yield_release == "stand_time" and car.stand >= prm.release_substeps:
+                car.released = True
+            if prm.yield_release == "ego_stopped_or_far" and car.v <= prm.v_stop and ego_ok:
+                car.released = True
+
+    def _room(self, j: int, x: float, v0: float) -> bool:
+        prm = self.prm
+        c, t = prm.respawn_gap_terms
+        alive = [car for car in self.cars if car.alive]
+        ahead = [car.p for car in alive if prm.respawn_position == "p_lim" or car.p <= x]
+        behind = [car for car in alive if prm.respawn_position == "uniform" and car.p > x]
+        if x - (max(ahead, default=-math.inf) + prm.car_length) < c + v0 * t:
+            return False
+        if behind:
+            b = min(behind, key=lambda car: car.p)
+            return b.p - (x + prm.car_length) >= c + b.v * t
+        return True
 
     def _car_acc(self, i: int, ego_cleared: bool) -> float:
         prm, car = self.prm, self.cars[i]
@@ -137,6 +164,7 @@ class RefEnv:
     def substep_once(self, action: int) -> int:
         prm, dt, ex = self.prm, self.prm.dt_physics, self.prm.zone_exit
         ego_cleared0 = self.ego_p <= ex
+        self._release()
         accs = [self._car_acc(i, ego_cleared0) if c.alive else 0.0 for i, c in enumerate(self.cars)]
         a_e = self._ego_acc(action)
         ev1 = max(self.ego_v + a_e * dt, 0.0)
@@ -160,17 +188,24 @@ class RefEnv:
             car.p, car.v = new[j]
             if dead0[j]:
                 car.timer -= dt
-            elif car.p <= ex:
-                car.alive, car.overtaker = False, False
-                car.timer = self._delay(j, car.gen + 1)
+            else:
+                car.stand = car.stand + 1 if car.v <= prm.v_stop else 0
+                if car.p <= ex:
+                    car.alive, car.overtaker, car.released, car.stand = False, False, False, 0
+                    car.timer = self._delay(j, car.gen + 1)
         for j, car in enumerate(self.cars):
             if dead0[j] and car.timer <= _SPAWN_EPS:
-                last = max((c.p for c in self.cars if c.alive), default=-math.inf)
-                v0, vdes, ab, yld = self._car_values(j, car.gen + 1)
-                if prm.p_lim - (last + prm.car_length) >= prm.d0 + v0 * prm.T_gap:
-                    car.alive, car.p, car.v, car.vdes, car.ab, car.yld = True, prm.p_lim, v0, vdes, ab, yld
-                    car.gen += 1
-                break  # at most one candidate per substep: the first ready slot
+                g = car.gen + 1
+                v0, vdes, ab, yld = self._car_values(j, g)
+                x = prm.p_lim
+                if prm.respawn_position == "uniform":
+                    x = prm.p_spawn_min + (prm.p_lim - prm.p_spawn_min) * self._u(rng.T_INIT_P, j, g)
+                if self._room(j, x, v0):
+                    car.alive, car.p, car.v, car.vdes, car.ab, car.yld = True, x, v0, vdes, ab, yld
+                    car.gen, car.stand, car.released = g, 0, False
+                    break  # at most one car per substep
+                if prm.respawn_queue == "first":
+                    break  # only the first ready slot is a candidate
         self.ego_p, self.ego_v = ep1, ev1
         self.stop_count = self.stop_count + 1 if ev1 <= prm.v_stop else 0
         self.substep += 1
@@ -180,7 +215,11 @@ class RefEnv:
             return Outcome.GOAL
         if self.stop_count >= prm.stop_substeps:
             ego_cleared = ep1 <= ex
-            waiting = any(self._yielding(c, ego_cleared) and c.v <= prm.v_stop for c in self.cars)
+            waiting = [c for c in self.cars if self._yielding(c, ego_cleared) and c.v <= prm.v_stop]
+            if prm.deadlock_rule == "near_yielder":
+                waiting = [c for c in waiting if c.p <= prm.deadlock_distance]
+            if prm.deadlock_rule == "all_standing" and any(c.v > prm.v_stop for c in self.cars if c.alive):
+                waiting = []
             return Outcome.DEADLOCK if waiting else Outcome.SAFE_STOP
         return Outcome.NONE
 
@@ -214,10 +253,12 @@ class RefEnv:
         rows.sort(key=lambda r: (r[0], r[1]))
         obs, orc, ids = list(ego), list(ego), []
         for _, j, ph, vh, c in rows:
-            obs += [ph, vh] if mode == "observed" else [c.p, c.v, float(not c.yld), float(c.yld)]
-            orc += [c.p, c.v, float(not c.yld), float(c.yld)]
+            y = c.yld and not c.released  # the intention that drives the car now
+            true = [c.p, c.v, float(not y), float(y)]
+            obs += {"observed": [ph, vh], "true": true[:2]}.get(mode, true)
+            orc += true
             ids.append((self.ep << 20) | (j << 16) | c.gen)
-        F = 2 if mode == "observed" else 4
+        F = 4 if mode == "oracle" else 2
         obs += [-1.0] * (F * (prm.n_obs_cars - len(rows)))
         orc += [-1.0] * (4 * (prm.n_obs_cars - len(rows)))
         ids += [-1] * (prm.n_obs_cars - len(rows))

@@ -31,6 +31,13 @@ def draw_delay(key: np.ndarray, slot: np.ndarray, gen: np.ndarray, prm: Intersec
     return _scaled(rng.uniform(key, rng.T_DELAY, slot, gen), prm.respawn_delay_min, prm.respawn_delay_max)
 
 
+def draw_entry(key: np.ndarray, slot: np.ndarray, gen: np.ndarray, prm: IntersectionParams) -> np.ndarray:
+    """Entry position of generation `gen` >= 1 of `slot` for respawn_position = "uniform": a new
+    p_n^0 uniform in [p_spawn_min, p_lim] (sec. 4.1). Tag T_INIT_P at gen >= 1 (the initial
+    positions use gen 0)."""
+    return _scaled(rng.uniform(key, rng.T_INIT_P, slot, gen), prm.p_spawn_min, prm.p_lim)
+
+
 def draw_pending(s: SimState, env: np.ndarray, slot: np.ndarray, prm: IntersectionParams) -> None:
     """Pre-draw generation gen+1 for the given (env, slot) pairs, in place."""
     if env.size == 0:
@@ -43,6 +50,7 @@ def draw_pending(s: SimState, env: np.ndarray, slot: np.ndarray, prm: Intersecti
     s.pend_vdes[env, slot] = vdes
     s.pend_ab[env, slot] = ab
     s.pend_yld[env, slot] = yld
+    s.pend_p[env, slot] = draw_entry(key, slot, g, prm)
 
 
 def initial_positions(key: np.ndarray, prm: IntersectionParams) -> np.ndarray:
@@ -96,4 +104,6 @@ def reset_slots(s: SimState, env: np.ndarray, episodes: np.ndarray, seed: int, p
     s.overtaker[env] = overtaker
     s.gen[env] = 0
     s.timer[env] = 0.0
+    s.stand[env] = 0
+    s.released[env] = False
     draw_pending(s, np.repeat(env, C), np.tile(np.arange(C), n), prm)

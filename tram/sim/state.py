@@ -61,11 +61,14 @@ class SimState(ArrayState):
     overtaker: np.ndarray  # bool, the conflict car of the overtake scenario (sec. 5.6)
     gen: np.ndarray  # int64, spawn generation of the car in the slot
     timer: np.ndarray  # s, respawn countdown of an empty slot
+    stand: np.ndarray  # int64, consecutive substeps the car has stood still (v <= v_stop)
+    released: np.ndarray  # bool, a yielding car that drives on (yield_release rule, latched)
     pend_delay: np.ndarray  # next generation: respawn delay (s)
     pend_v: np.ndarray  # next generation: initial speed
     pend_vdes: np.ndarray  # next generation: desired speed
     pend_ab: np.ndarray  # next generation: alpha_b
     pend_yld: np.ndarray  # next generation: intention
+    pend_p: np.ndarray  # next generation: entry position of respawn_position = "uniform"
 
     @classmethod
     def empty(cls, num_envs: int, n_cars: int) -> "SimState":
@@ -77,7 +80,8 @@ class SimState(ArrayState):
             ego_p=f(E), ego_v=f(E), stop_count=i(E), substep=i(E), steps=i(E), ep_index=i(E),
             ep_key=np.zeros(E, dtype=np.uint64), ep_return=f(E),
             alive=b(E, C), p=f(E, C), v=f(E, C), vdes=f(E, C), ab=f(E, C), yld=b(E, C),
-            overtaker=b(E, C), gen=i(E, C), timer=f(E, C), pend_delay=f(E, C), pend_v=f(E, C),
-            pend_vdes=f(E, C), pend_ab=f(E, C), pend_yld=b(E, C),
+            overtaker=b(E, C), gen=i(E, C), timer=f(E, C), stand=i(E, C), released=b(E, C),
+            pend_delay=f(E, C), pend_v=f(E, C), pend_vdes=f(E, C), pend_ab=f(E, C),
+            pend_yld=b(E, C), pend_p=f(E, C),
         )
 
