@@ -7,7 +7,10 @@ import pytest
 
 from tram.report.figures import _record, figure_outcomes
 from tram.report.stats import wilson_interval
-from tram.report.tables import OUTCOMES, Rate, Row
+from tram.report.tables import Rate, Row
+from tram.sim.kind import OUTCOMES as PAPER_D
+
+OUTCOMES = PAPER_D.labels
 
 PNG = b"\x89PNG"
 

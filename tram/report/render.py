@@ -11,7 +11,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from tram.report.tables import OUTCOMES, OutcomeTable, Row
+from tram.report.tables import OutcomeTable, Row
 
 HEAD = {"goal": "Goal reached %", "safe_stop": "Safe stop %", "collision": "Collision %",
         "deadlock": "Deadlock %", "timeout": "Timeout %"}
@@ -32,8 +32,8 @@ def _thr(row: Row) -> str:
 
 def display_rows(table: OutcomeTable) -> tuple[list[str], list[tuple[str, list[str]]]]:
     """Header and (style, cells) rows: ours, then the paper's row labelled as such."""
-    cols = ["Agent", "Profile", "Thresholds", "Seeds", "Episodes", *HEAD.values(),
-            "Success time s"]
+    cols = ["Agent", "Profile", "Thresholds", "Seeds", "Episodes",
+            *(_head(o) for o in _outcomes(table)), "Success time s"]
     if table.spec.training_time:
         cols.append("Training time h")
     rows: list[tuple[str, list[str]]] = []
@@ -41,14 +41,14 @@ def display_rows(table: OutcomeTable) -> tuple[list[str], list[tuple[str, list[s
         st = _fmt(r.success_time) + ("" if math.isnan(r.success_time_sd)
                                      else f" ±{r.success_time_sd:.2f}")
         cells = [r.agent, r.profile, _thr(r), str(r.seeds), str(r.episodes),
-                 *(_rate_cell(r.rates[o]) for o in OUTCOMES), st]
+                 *(_rate_cell(r.rates[o]) for o in _outcomes(table)), st]
         if table.spec.training_time:
             cells.append(_fmt(r.training_time_h, 3))
         rows.append(("ours", cells))
         if r.paper:
             p = r.paper
             pc = [f"paper: {r.paper_label}", "thesis", "", "", "2000",
-                  *(_fmt(p.get(o)) for o in OUTCOMES), _fmt(p.get("success_time"))]
+                  *(_fmt(p.get(o)) for o in _outcomes(table)), _fmt(p.get("success_time"))]
             if table.spec.training_time:
                 pc.append(_fmt(p.get("training_time_h"), 0))
             rows.append(("paper", pc))
@@ -81,7 +81,11 @@ def to_text(renderable, width: int) -> str:
 
 
 def _outcomes(table: OutcomeTable) -> tuple[str, ...]:
-    return tuple(getattr(table, "outcomes", ()) or OUTCOMES)  # the env kind's, where known
+    """The columns: the env kind's outcome labels in its order (`OutcomeTable.outcomes`); a
+    table built by hand without them shows its rows' outcomes."""
+    if table.outcomes:
+        return tuple(table.outcomes)
+    return tuple(dict.fromkeys(o for r in table.rows for o in r.rates))
 
 
 def _head(o: str) -> str:
@@ -205,19 +209,25 @@ def to_frame(table: OutcomeTable) -> pd.DataFrame:
         rec = {"source": "ours", "agent": r.agent, "profile": r.profile,
                "thresholds": _thr(r), "scenario": table.scenario, "seeds": r.seeds,
                "episodes": r.episodes}
-        for o in OUTCOMES:
+        for o in _outcomes(table):
             q = r.rates[o]
             rec.update({f"{o}_pct": q.value, f"{o}_wilson_lo": q.lo, f"{o}_wilson_hi": q.hi,
                         f"{o}_seed_sd": q.seed_sd})
         rec.update({"success_time_s": r.success_time, "success_time_seed_sd": r.success_time_sd,
                     "training_time_h": r.training_time_h, "code_versions": " ".join(r.code_versions),
                     "run_keys": " ".join(k[:12] for k in r.run_keys)})
+        for name, v in sorted(r.values.items()):  # extra per-episode values (Row.values)
+            rec.update({f"{name}_mean": v.mean, f"{name}_seed_sd": v.seed_sd, f"{name}_n": v.n})
+            if v.share is not None:
+                rec.update({f"{name}_share_pct": v.share.value,
+                            f"{name}_share_wilson_lo": v.share.lo,
+                            f"{name}_share_wilson_hi": v.share.hi})
         recs.append(rec)
         if r.paper:
             p = {"source": "paper", "agent": r.paper_label, "scenario": table.scenario,
                  "episodes": 2000, "success_time_s": r.paper.get("success_time"),
                  "training_time_h": r.paper.get("training_time_h")}
-            p.update({f"{o}_pct": r.paper.get(o) for o in OUTCOMES})
+            p.update({f"{o}_pct": r.paper.get(o) for o in _outcomes(table)})
             recs.append(p)
     return pd.DataFrame.from_records(recs)
 

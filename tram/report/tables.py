@@ -28,10 +28,6 @@ from tram.runner.envs import OutcomeSpec, env_kinds
 from tram.store.db import Store
 from tram.store.models import Episode, Run, Sweep, SweepRun
 
-#: Transitional, for tram/report/render.py until it reads `OutcomeTable.outcomes`: Paper D's
-#: labels, taken from its env kind (not spelled here). New code uses `table.outcomes`.
-OUTCOMES = env_kinds()["paperD"].outcomes.labels
-
 
 @dataclass(frozen=True)
 class TableSpec:

@@ -31,8 +31,10 @@ class DQNAgent:
         seed: int = 0,
         scaler: InputScaler | None = None,
     ):
-        if observation not in ("observed", "oracle"):
-            raise ValueError(f"observation must be 'observed' or 'oracle', got {observation!r}")
+        # Which variants exist is the env kind's to say (checked when experiments.toml loads).
+        if not isinstance(observation, str) or not observation:
+            raise ValueError(f"observation must name an env kind's observation variant, "
+                             f"got {observation!r}")
         self.network = network  # may be the learner's online network: its mode is left alone
         self.scaler = scaler or InputScaler.identity(network.ego_dim, network.car_features, network.n_cars)
         self.config = config
@@ -98,7 +100,7 @@ class DQNAgent:
         )
 
     @classmethod
-    def load(cls, path: str | Path, device: str = "cpu", epsilon: float = 0.0) -> "DQNAgent":
+    def load(cls, path: str | Path, device: str = "cpu", epsilon: float = 0.0) -> DQNAgent:
         ckpt = torch.load(Path(path), map_location=device, weights_only=True)
         if ckpt.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: not a {CHECKPOINT_FORMAT} checkpoint")
