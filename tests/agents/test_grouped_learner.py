@@ -68,10 +68,11 @@ def _assert_members_equal(singles, group, group_losses, atol):
         np.testing.assert_allclose(group_losses[:, k], losses, rtol=1e-6, atol=atol)
 
 
-@pytest.mark.parametrize("variant", ["mse, clipped", "dueling, huber, clipped"])
+@pytest.mark.parametrize("variant", ["mse, clipped", "dueling, huber, clipped", "max target, mse"])
 def test_member_k_of_a_group_equals_the_single_learner_with_seed_k(variant):
     cfg = DQNConfig(batch_size=16, learning_rate=3e-3, target_update=50, max_grad_norm=1.0,
-                    dueling="dueling" in variant, huber="huber" in variant, huber_delta=1.0)
+                    dueling="dueling" in variant, huber="huber" in variant, huber_delta=1.0,
+                    double="max target" not in variant)
     # members 1 and 3 get large rewards: their gradient norms exceed max_grad_norm and are
     # clipped, the others' are not; a global clip over the group would scale them all.
     singles, group, losses = _run_both(cfg, 300, np.float64, scales=(0.1, 30.0, 0.1, 30.0, 1.0))
