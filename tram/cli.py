@@ -139,7 +139,9 @@ def sweep(
 
 
 def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
-                       lease_timeout=120.0, seed_group=1):
+                       lease_timeout=120.0, seed_group=1, out=None):
+    """Run `jobs` with a progress bar on `out` (default stdout; `tram eval` keeps stdout for
+    its table)."""
     from tram.runner.coordinator import run_jobs
 
     state = {"running": 0, "episodes": 0, "env_steps": 0, "failed": 0, "t0": time.perf_counter()}
@@ -148,7 +150,7 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
     columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
                TextColumn("ETA ~{task.fields[eta]}")]
-    with Progress(*columns, console=console, transient=False) as progress:
+    with Progress(*columns, console=out or console, transient=False) as progress:
         task = progress.add_task("jobs", total=len(jobs), info="", eta="?")
 
         def refresh() -> None:
@@ -223,14 +225,15 @@ def _print_plan(jobs, statuses, name: str, profile: str) -> None:
     console.print(t)
 
 
-def _print_summary(summary, url: str) -> None:
+def _print_summary(summary, url: str, out=None) -> None:
     elsewhere = (f", {summary.done_elsewhere} done by another sweep meanwhile"
                  if summary.done_elsewhere else "")
-    console.print(f"{summary.total} jobs: {summary.already_done} already done, {summary.ran} ran"
-                  f"{elsewhere}, "
-                  f"{len(summary.failed)} failed, {len(summary.blocked)} blocked by failed "
-                  f"dependencies, {summary.skipped_failed} failed earlier (not retried) · {url}",
-                  highlight=False)
+    (out or console).print(
+        f"{summary.total} jobs: {summary.already_done} already done, {summary.ran} ran"
+        f"{elsewhere}, "
+        f"{len(summary.failed)} failed, {len(summary.blocked)} blocked by failed "
+        f"dependencies, {summary.skipped_failed} failed earlier (not retried) · {url}",
+        highlight=False)
     if summary.failed or summary.skipped_failed:
         err_console.print("some jobs failed: inspect with `tram runs --status failed` and "
                           "`tram show RUN`; rerun them with `--retry-failed`", highlight=False)
@@ -497,6 +500,110 @@ def _emit_figure(spec, result, fmt) -> None:
     for _, r in df.iterrows():
         t.add_row(str(r[x]), f"{r['episodes']} ({r['seeds']})", *(f"{r[c]:.2f}" for c in shown))
     console.print(t)
+
+
+@app.command("eval")
+@_one_line_errors("evaluation")
+def eval_cmd(
+    ood_speed: Optional[list[str]] = typer.Option(
+        None, "--ood-speed", help="Every surrounding vehicle's desired speed, m/s: a value (20), "
+        "a list (10,15,20) or a range lo:hi[:step] with its end included (10:20:2 = 10, 12, "
+        "..., 20); the env kind's `ood_speed` override"),
+    override: Optional[list[str]] = typer.Option(
+        None, "--override", help="Any evaluation override of the env kind, NAME=VALUES "
+        "(--ood-speed 20 = --override ood_speed=20)"),
+    experiment: str = typer.Option("paperC", "--experiment", "-x",
+                                   help="Experiment whose trained agents are evaluated"),
+    profile: Optional[str] = typer.Option(None, "--profile", "-p",
+                                          help="Profile of its plan (default: the experiment's)"),
+    agent: Optional[list[str]] = typer.Option(None, "--agent", "-a",
+                                              help="Only these agents (repeatable)"),
+    scenario: Optional[list[str]] = typer.Option(None, "--scenario",
+                                                 help="Only these scenarios (repeatable)"),
+    cv_safe: Optional[list[str]] = typer.Option(
+        None, "--cv-safe", help="Values of the c_v_safe threshold axis (e.g. 0.1,0.2), "
+        "replacing the experiment's"),
+    threshold: Optional[list[str]] = typer.Option(
+        None, "--threshold", help="Values of any threshold axis, AXIS=VALUES "
+        "(e.g. zeta_threshold=0.5,0.9)"),
+    episodes: Optional[int] = typer.Option(None, "--episodes", "-n",
+                                           help="Episodes per run (default: the profile's)"),
+    workers: Optional[int] = typer.Option(None, "--workers", "-w",
+                                          help="Worker processes (default: one per core; "
+                                          "0 = run in this process)"),
+    eval_batch: Optional[int] = typer.Option(None, "--eval-batch",
+                                             help="Environments per evaluation batch"),
+    retry_failed: bool = typer.Option(False, "--retry-failed", help="Rerun failed evaluations"),
+    lease_timeout: float = typer.Option(
+        120.0, "--lease-timeout", min=1.0, envvar="TRAM_LEASE_TIMEOUT",
+        help="Seconds without a heartbeat after which another process's job is taken over"),
+    fmt: Fmt = typer.Option(Fmt.terminal, "--format", "-f", help="Output format"),
+    output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write to this file"),
+    db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
+    experiments: Path = typer.Option(Path("experiments.toml"), "--experiments", "-e",
+                                     help=EXP_HELP),
+) -> None:
+    """Evaluate an experiment's trained agents out of distribution, e.g. `tram eval --ood-speed
+    20` (Paper C Fig. 7): outcome rates and fallback use per agent, speed and threshold, each
+    with its Wilson interval. Evaluations are stored runs: a second call recomputes nothing."""
+    from tram.config import load_experiments
+    from tram.report import eval_table as E
+    from tram.runner import evaluate_plan as P
+    from tram.runner.provenance import code_version
+
+    try:
+        overrides: dict[str, tuple[float, ...]] = {}
+        if ood_speed:
+            overrides["ood_speed"] = tuple(v for t in ood_speed
+                                           for v in P.parse_values(t, "--ood-speed"))
+        for text in override or ():
+            name, values = P.parse_assignment(text, "--override")
+            overrides[name] = overrides.get(name, ()) + values
+        thresholds: dict[str, tuple[float, ...]] = {}
+        if cv_safe:
+            thresholds["c_v_safe"] = tuple(v for t in cv_safe
+                                           for v in P.parse_values(t, "--cv-safe"))
+        for text in threshold or ():
+            name, values = P.parse_assignment(text, "--threshold")
+            thresholds[name] = thresholds.get(name, ()) + values
+        file = load_experiments(experiments)  # everything is checked before the database
+        request = P.EvalRequest(experiment=experiment, profile=profile,
+                              overrides={k: tuple(dict.fromkeys(v)) for k, v in overrides.items()},
+                              agents=tuple(agent or ()), scenarios=tuple(scenario or ()),
+                              thresholds={k: tuple(dict.fromkeys(v))
+                                          for k, v in thresholds.items()},
+                              episodes=episodes)
+        ev = P.plan_eval(file, request)
+        store = _open_store(db, create=False)
+        missing = ev.missing_trainings(store.statuses(ev.trainings))
+        if missing:
+            names = sorted({j.agent for j in missing})
+            cmd = f"tram sweep {ev.experiment}" + (f" --profile {ev.profile}" if profile else "")
+            raise TramError(f"no trained agent {', '.join(map(repr, names))} of experiment "
+                            f"'{ev.experiment}' (profile {ev.profile}) in {store.url}: "
+                            f"{len(missing)} of {len(ev.trainings)} training runs not done",
+                            f"run `{cmd}` first")
+    except TramError as exc:
+        _fail(exc)
+    jobs = ev.jobs
+    sha = hashlib.sha256(experiments.read_bytes()).hexdigest()
+    store.add_sweep(ev.experiment, ev.profile, sha, code_version()[0], [j.row() for j in jobs],
+                    deps=[d for j in jobs for d in j.dep_rows()])
+    n_workers = _cpu_count() if workers is None else max(workers, 0)
+    summary = _run_with_progress(store, jobs, n_workers, eval_batch or ev.eval_batch,
+                                 retry_failed, lease_timeout, out=err_console)
+    _print_summary(summary, store.url, out=err_console)  # stdout holds the table alone
+    if summary.interrupted:
+        raise typer.Exit(130)
+    if not summary.ok:
+        raise typer.Exit(1)
+    table = E.build_eval_table(store, ev)
+    if fmt is Fmt.terminal and output is None:
+        console.print(E.to_rich(table))
+        return
+    render = {Fmt.terminal: lambda t: _terminal_text(E.to_rich(t)), Fmt.md: E.to_markdown,
+              Fmt.latex: E.to_latex, Fmt.csv: E.to_csv}[fmt]
+    _write_or_print(render(table), output)
 
 
 def _filter_runs(q, *, agent=None, scenario=None, status=None, kind=None, key=None,

@@ -1,0 +1,244 @@
+"""The table of `tram eval`: outcomes at evaluation-time env overrides (Paper C Fig. 7).
+
+One row per scenario × agent × thresholds × override values (e.g. `ood_speed`), built with the
+outcome-table code of `tram.report.tables` from the runs of one `EvalPlan`: every outcome label
+of the env kind, pooled over seeds with its Wilson 95 % interval and the sd over seeds; and for
+every extra per-episode value the runs report (Paper C's `fallback_steps`), the share of
+episodes where it is > 0 (Fig. 7's "criterion violated at least once": a_safe used) with its
+Wilson interval, and its mean. The thesis gives Fig. 7 as a plot only, so there are no paper
+values to print beside ours.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from dataclasses import dataclass, field
+
+import pandas as pd
+
+from tram.report.render import _tex, compact_table
+from tram.report.tables import (
+    Rate,
+    TableSpec,
+    _episode_values,
+    build_outcome_table,
+    value_summaries,
+)
+from tram.runner.envs import env_kinds
+
+REFERENCE = ("reference: Paper C Fig. 7 (collisions and a_safe use against the surrounding "
+             "vehicles' set speed); the thesis gives it as a plot, without values")
+
+
+@dataclass
+class ValueStat:
+    """One extra per-episode value over a row's episodes."""
+
+    mean: float
+    positive: Rate  # percent of episodes where the value is > 0, Wilson interval, sd over seeds
+
+
+@dataclass
+class EvalRow:
+    scenario: str
+    agent: str
+    overrides: dict[str, float]
+    thresholds: dict[str, float]
+    seeds: int
+    episodes: int
+    rates: dict[str, Rate]
+    values: dict[str, ValueStat]
+    run_keys: list[str]
+
+
+@dataclass
+class EvalTable:
+    experiment: str
+    profile: str
+    override_names: tuple[str, ...]
+    outcomes: tuple[str, ...] = ()  # the env kind's labels, in its order
+    value_names: tuple[str, ...] = ()
+    rows: list[EvalRow] = field(default_factory=list)
+    unknown: dict[str, int] = field(default_factory=dict)  # labels the env kind does not know
+
+    @property
+    def title(self) -> str:
+        over = ", ".join(self.override_names) or "no override"
+        return (f"Evaluation at {over} — experiment {self.experiment} (profile {self.profile})")
+
+    @property
+    def notes(self) -> list[str]:
+        return [*(f"unknown outcome {k!r}: {n} episodes (in the totals, in no column)"
+                  for k, n in sorted(self.unknown.items())), REFERENCE]
+
+
+def build_eval_table(store, plan) -> EvalTable:
+    """Rows of the finished runs of `plan` (a `tram.runner.evaluate_plan.EvalPlan`)."""
+    table = EvalTable(plan.experiment, plan.profile, plan.override_names)
+    groups: dict[tuple[str, str], list[str]] = {}
+    env_of: dict[str, str] = {}
+    for j in plan.jobs:
+        over = json.dumps(j.config.get("eval_overrides", {}), sort_keys=True)
+        groups.setdefault((j.scenario, over), []).append(j.key)
+        env_of[j.scenario] = j.config["env"]["kind"]
+    kinds = {env_of[s] for s, _ in groups}
+    if len(kinds) == 1:  # one env kind: its labels make the columns
+        table.outcomes = env_kinds()[next(iter(kinds))].outcomes.labels
+    else:  # several: every label, in first-seen order
+        table.outcomes = tuple(dict.fromkeys(
+            lab for k in sorted(kinds) for lab in env_kinds()[k].outcomes.labels))
+    names: dict[str, None] = {}
+    for (scenario, over), keys in groups.items():
+        spec = TableSpec("eval", table.title, scenario, paper={}, training_time=False)
+        part = build_outcome_table(store, spec, scenario=scenario, profile=plan.profile,
+                                   run_keys=keys, outcomes=env_kinds()[env_of[scenario]].outcomes,
+                                   experiment=plan.experiment)
+        for label, n in part.unknown.items():
+            table.unknown[label] = table.unknown.get(label, 0) + n
+        values = _episode_values(store, sorted({k for r in part.rows for k in r.run_keys}))
+        for r in part.rows:
+            mine = values[values["key"].isin(r.run_keys)]
+            stats = _value_stats(mine, r.values)
+            names.update(dict.fromkeys(stats))
+            nan = Rate(math.nan, math.nan, math.nan, math.nan, r.episodes)
+            table.rows.append(EvalRow(
+                scenario=scenario, agent=r.agent, overrides=json.loads(over),
+                thresholds=r.thresholds, seeds=r.seeds, episodes=r.episodes,
+                rates={o: r.rates.get(o, nan) for o in table.outcomes}, values=stats,
+                run_keys=r.run_keys))
+    table.value_names = tuple(sorted(names))
+    table.rows.sort(key=lambda r: (r.scenario, r.agent, sorted(r.thresholds.items()),
+                                   sorted(r.overrides.items())))
+    return table
+
+
+def _value_stats(frame: pd.DataFrame, summaries) -> dict[str, ValueStat]:
+    """Share of episodes with value > 0 (Wilson, sd over runs) and the mean, per value."""
+    if frame.empty:
+        return {}
+    frame = frame.assign(value=pd.to_numeric(frame["value"], errors="coerce")).dropna()
+    positive = value_summaries(frame.assign(value=(frame["value"] > 0).astype(float)))
+    return {name: ValueStat(summaries[name].mean if name in summaries else math.nan,
+                            positive[name].share)
+            for name in sorted(positive) if positive[name].share is not None}
+
+
+# --- rendering ------------------------------------------------------------------------------
+
+
+def _over(r: EvalRow) -> str:
+    return ", ".join(f"{v:g}" for _, v in sorted(r.overrides.items())) or "—"
+
+
+def _thr(r: EvalRow, short: bool = False) -> str:
+    name = (lambda k: k.removesuffix("_threshold")) if short else (lambda k: k)
+    return ", ".join(f"{name(k)}={v:g}" for k, v in r.thresholds.items()) or "—"
+
+
+def _head(label: str) -> str:
+    return label.replace("_", " ").capitalize()
+
+
+def _cell(q: Rate, sep: str = "\n") -> str:
+    if math.isnan(q.value):
+        return "—"
+    sd = "" if math.isnan(q.seed_sd) else f"{sep}±{q.seed_sd:.1f}"
+    return f"{q.value:.2f}{sep}{q.lo:.1f}–{q.hi:.1f}{sd}"
+
+
+def to_rich(table: EvalTable):
+    """The terminal table: each rate over three lines (value, Wilson interval, sd over
+    seeds); thresholds and episodes under the agent's name, so 80 columns hold it."""
+    from rich.text import Text
+
+    multi = len({r.scenario for r in table.rows}) > 1
+    t = compact_table(title=table.title,
+                      caption="rates: % pooled over seeds, Wilson 95 % interval below, ±sd over "
+                              "seeds; '>0 %': share of episodes where the value is > 0\n"
+                              + "\n".join(table.notes))
+    t.add_column("Agent")
+    t.add_column("\n".join(n.replace("_", "\n") for n in table.override_names) or "override",
+                 justify="right")
+    for o in table.outcomes:
+        t.add_column(f"{_head(o)}\n%", justify="right")
+    for v in table.value_names:
+        t.add_column(f"{v.replace('_', chr(10))}\n>0 %", justify="right")
+    for r in table.rows:
+        first = [r.agent, f"[{r.scenario}]" if multi else "", _thr(r, short=True)
+                 if r.thresholds else "", f"n={r.episodes}, {r.seeds} seeds"]
+        cells = ["\n".join(x for x in first if x), _over(r),
+                 *(_cell(r.rates[o]) for o in table.outcomes),
+                 *(_cell(r.values[v].positive) if v in r.values else "—"
+                   for v in table.value_names)]
+        t.add_row(*(Text(c) for c in cells))  # Text: brackets are not markup
+    return t
+
+
+def _columns(table: EvalTable) -> list[str]:
+    return ["Scenario", "Agent", "Thresholds", *table.override_names, "Seeds", "Episodes",
+            *(f"{_head(o)} %" for o in table.outcomes),
+            *(f"{v} >0 %" for v in table.value_names), *(f"{v} mean" for v in table.value_names)]
+
+
+def _cells(table: EvalTable, r: EvalRow) -> list[str]:
+    def wide(q: Rate) -> str:
+        if math.isnan(q.value):
+            return "—"
+        sd = "" if math.isnan(q.seed_sd) else f" ±{q.seed_sd:.1f}"
+        return f"{q.value:.2f} [{q.lo:.1f}, {q.hi:.1f}]{sd}"
+
+    return [r.scenario, r.agent, _thr(r), *(f"{r.overrides.get(n, math.nan):g}"
+                                           for n in table.override_names),
+            str(r.seeds), str(r.episodes), *(wide(r.rates[o]) for o in table.outcomes),
+            *(wide(r.values[v].positive) if v in r.values else "—" for v in table.value_names),
+            *(f"{r.values[v].mean:.3g}" if v in r.values else "—" for v in table.value_names)]
+
+
+LEGEND = ("rates: % pooled over seeds [Wilson 95 % interval] ±sd over seeds; '>0 %': share of "
+          "episodes where the value is > 0")
+
+
+def to_markdown(table: EvalTable) -> str:
+    cols = _columns(table)
+    out = [f"**{table.title}**", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    out += ["| " + " | ".join(_cells(table, r)) + " |" for r in table.rows]
+    out += ["", f"_{LEGEND}_", *(f"\n_{n}_" for n in table.notes)]
+    return "\n".join(out) + "\n"
+
+
+def to_latex(table: EvalTable) -> str:
+    cols = _columns(table)
+    lines = [r"\begin{table}", r"\centering", r"\small",
+             r"\caption{" + _tex(f"{table.title}. {LEGEND}. {REFERENCE}.") + "}",
+             r"\begin{tabular}{" + "l" * 3 + "r" * (len(cols) - 3) + "}", r"\toprule",
+             " & ".join(_tex(c) for c in cols) + r" \\", r"\midrule"]
+    lines += [" & ".join(_tex(c) for c in _cells(table, r)) + r" \\" for r in table.rows]
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"
+
+
+def to_frame(table: EvalTable) -> pd.DataFrame:
+    """Tidy numbers: one line per row, every rate with its interval and sd over seeds."""
+    recs = []
+    for r in table.rows:
+        rec = {"scenario": r.scenario, "agent": r.agent, "thresholds": _thr(r),
+               **{n: r.overrides.get(n) for n in table.override_names},
+               "seeds": r.seeds, "episodes": r.episodes}
+        named = [(f"{o}", r.rates[o]) for o in table.outcomes]
+        named += [(f"{v}_positive", r.values[v].positive) for v in table.value_names
+                  if v in r.values]
+        for name, q in named:
+            rec.update({f"{name}_pct": q.value, f"{name}_wilson_lo": q.lo,
+                        f"{name}_wilson_hi": q.hi, f"{name}_seed_sd": q.seed_sd})
+        rec.update({f"{v}_mean": r.values[v].mean for v in table.value_names if v in r.values})
+        rec["run_keys"] = " ".join(k[:12] for k in r.run_keys)
+        recs.append(rec)
+    return pd.DataFrame.from_records(recs)
+
+
+def to_csv(table: EvalTable) -> str:
+    buf = io.StringIO()
+    to_frame(table).to_csv(buf, index=False)
+    return buf.getvalue()
