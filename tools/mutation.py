@@ -40,7 +40,7 @@ EQUIVALENT = ROOT / "tools" / "mutation-equivalent.txt"
 DEFAULT_WORK = Path(os.environ.get("TRAM_MUTATION_DIR", "/tmp/tram-mutation"))
 KILLED = {1, 3, 36, -24, 24, 152, 255}  # mutmut exit codes: test failure, pytest error, timeout
 TIMEOUT = {36, -24, 24, 152, 255}
-SURVIVED, NO_TESTS, NOT_RUN, SKIPPED = {0}, {5, 33}, {None}, {34}
+SURVIVED, NO_TESTS, NOT_RUN, SKIPPED = {0}, {5, 33}, {None, 2}, {34}  # 2: interrupted
 MUTMUT = [sys.executable, "-c", "import sys; from mutmut.__main__ import cli; sys.exit(cli())"]
 
 
@@ -201,7 +201,9 @@ def run(name: str, args) -> None:
     (work / "selection.json").write_text(json.dumps({"seed": args.seed, "sample": args.sample,
                                                      "names": names}, indent=0))
     eq = equivalents()
-    todo = [m for m in names if m not in eq and (args.rerun or codes[m] is None)]
+    again = SURVIVED | NO_TESTS if args.survivors else set()
+    todo = [m for m in names if m not in eq
+            and (args.rerun or codes[m] in NOT_RUN or codes[m] in again)]
     print(f"{name}: {len(codes)} mutants, {len(names)} selected, {len(todo)} to run in {work}",
           flush=True)
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
@@ -226,6 +228,8 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=20240611, help="seed of the sample")
     p.add_argument("--max-children", type=int, default=2, help="mutants tested in parallel")
     p.add_argument("--rerun", action="store_true", help="re-test mutants that have a verdict")
+    p.add_argument("--survivors", action="store_true",
+                   help="re-test the surviving mutants of the selection (after adding tests)")
     p.add_argument("--worktree", action="store_true",
                    help="test the working tree with its uncommitted changes (default: HEAD)")
     p.add_argument("--workdir", help=f"work folder (default {DEFAULT_WORK}/MODULE)")
