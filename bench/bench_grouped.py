@@ -1,15 +1,17 @@
 """Benchmark one learner over a member axis against single networks, on one core.
 
-    OMP_NUM_THREADS=1 python bench/bench_grouped.py [--repeats 5] [--steps 300] [--compile]
+    OMP_NUM_THREADS=1 python bench/bench_grouped.py [--repeats 7] [--seconds 0.5] [--compile]
 
-1. gradient steps/s at batch 128 (Paper D network, synthetic replay): a single network, and
-   groups of 5 and 10 seeds (member-steps/s = K x group steps/s), with the ratio to the single;
+1. gradient steps/s at batch 128 (Paper D network, synthetic replay, sampling included): a
+   single network, and groups of 5 and 10 seeds (member-steps/s = K x group steps/s), with the
+   ratio to the single network;
 2. one gradient step of Paper C's ensemble RPF (K = 10, beta = 1, p_add = 0.5, batch 32,
    bootstrap replay) as one module, beside a loop over 10 separate networks (each its own
-   trainable + prior network, learner and Adam), timed in the same run;
-3. with --compile: the same steps with the online and target networks under torch.compile
-   (the loop baseline of 2 stays eager).
-Every number is the median over repeats; ratios are within this run.
+   trainable + prior network, learner and Adam);
+3. with --compile: the same steps with the online and target networks under torch.compile,
+   beside eager.
+The contenders of each comparison are timed in interleaved blocks (A B C A B C ...), so load
+from other processes hits them alike; every rate is the median over the repeats.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import argparse
 import os
 import statistics
 import time
+from collections.abc import Callable
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -42,6 +45,7 @@ from tram.agents.grouped import (
 )
 
 EGO, CARS = 4, 4
+Step = Callable[[], None]
 
 
 def _fill(add, n: int, dim: int, rng: np.random.Generator, lead: tuple[int, ...] = ()) -> None:
@@ -51,17 +55,24 @@ def _fill(add, n: int, dim: int, rng: np.random.Generator, lead: tuple[int, ...]
         (rng.random(lead + (n,)) < 0.1).astype(np.float32))
 
 
-def _rate(step, n_steps: int, repeats: int, warmup: int = 30) -> float:
-    """Median steps/s of `step()` over `repeats` timed blocks of n_steps."""
-    for _ in range(warmup):
-        step()
-    rates = []
-    for _ in range(repeats):
+def interleaved_rates(steps: dict[str, Step], repeats: int, seconds: float) -> dict[str, float]:
+    """Median calls/s of each step, timed in interleaved blocks of about `seconds` each."""
+    sizes = {}
+    for name, step in steps.items():  # warm up, then size each block to about `seconds`
         t = time.perf_counter()
-        for _ in range(n_steps):
+        n = 0
+        while time.perf_counter() - t < 0.2 or n < 10:
             step()
-        rates.append(n_steps / (time.perf_counter() - t))
-    return statistics.median(rates)
+            n += 1
+        sizes[name] = max(1, int(n / (time.perf_counter() - t) * seconds))
+    rates: dict[str, list[float]] = {name: [] for name in steps}
+    for _ in range(repeats):
+        for name, step in steps.items():
+            t = time.perf_counter()
+            for _ in range(sizes[name]):
+                step()
+            rates[name].append(sizes[name] / (time.perf_counter() - t))
+    return {name: statistics.median(r) for name, r in rates.items()}
 
 
 def _compiled(learner: DQNLearner) -> DQNLearner:
@@ -70,9 +81,8 @@ def _compiled(learner: DQNLearner) -> DQNLearner:
     return learner
 
 
-def seed_group_rate(cfg: DQNConfig, feats: int, K: int | None, n_steps: int, repeats: int,
-                    compile_: bool = False) -> float:
-    """Group steps/s of K seeds (K=None: the single network) at cfg.batch_size."""
+def seed_group_step(cfg: DQNConfig, feats: int, K: int | None, compile_: bool = False) -> Step:
+    """One gradient step of K seeds (K=None: the single network) at cfg.batch_size."""
     rng = np.random.default_rng(0)
     dim = EGO + CARS * feats
     make = lambda: build_network(cfg, EGO, feats, CARS)
@@ -81,11 +91,11 @@ def seed_group_rate(cfg: DQNConfig, feats: int, K: int | None, n_steps: int, rep
         _compiled(learner)
     buf = ReplayBuffer(cfg.replay_size, dim, members=K)
     _fill(buf.add_batch, cfg.replay_size, dim, rng, () if K is None else (K,))
-    return _rate(lambda: learner.update(buf.sample(cfg.batch_size, rng)), n_steps, repeats)
+    return lambda: learner.update(buf.sample(cfg.batch_size, rng))
 
 
-def ensemble_rates(n_steps: int, repeats: int, compile_: bool = False) -> tuple[float, float]:
-    """(one-module steps/s, loop-over-10 steps/s) for Paper C's K = 10 ensemble at batch 32."""
+def ensemble_steps(compile_: bool = False) -> tuple[Step, Step]:
+    """(one module, loop over 10 networks): a gradient step of Paper C's K = 10 ensemble."""
     cfg, rpf = paper_c_config(replay_size=20_000), RPFConfig()
     feats = 6
     dim = EGO + CARS * feats
@@ -107,47 +117,42 @@ def ensemble_rates(n_steps: int, repeats: int, compile_: bool = False) -> tuple[
             learner.update(ReplayBatch(b.obs[k], b.action[k], b.reward[k], b.next_obs[k],
                                        b.terminated[k]))
 
-    one = _rate(lambda: grouped.update(buf.sample(cfg.batch_size, rng)), n_steps, repeats)
-    many = _rate(loop_step, max(1, n_steps // 5), repeats, warmup=10)
-    return one, many
+    return (lambda: grouped.update(buf.sample(cfg.batch_size, rng))), loop_step
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--steps", type=int, default=300, help="gradient steps per timed block")
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--seconds", type=float, default=0.5, help="length of one timed block")
     ap.add_argument("--compile", action="store_true", help="also time under torch.compile")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, median of {args.repeats}")
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, "
+          f"median of {args.repeats} interleaved blocks")
     cfg = DQNConfig(replay_size=20_000)
-    blocks = lambda K: max(1, args.steps // (K or 1) * 2)  # shorter timed blocks for groups
     for feats, obs in ((2, "observed"), (4, "oracle")):
-        single = seed_group_rate(cfg, feats, None, args.steps, args.repeats)
-        print(f"Paper D net ({obs}), batch 128: single {single:7.0f} grad steps/s")
+        steps = {K: seed_group_step(cfg, feats, K) for K in (None, 5, 10)}
+        r = interleaved_rates(steps, args.repeats, args.seconds)
+        print(f"Paper D net ({obs}), batch 128: single {r[None]:7.0f} grad steps/s")
         for K in (5, 10):
-            group = seed_group_rate(cfg, feats, K, blocks(K), args.repeats)
-            print(f"  group of {K:2d}: {group:7.0f} group steps/s = {K * group:7.0f} "
-                  f"member-steps/s, {K * group / single:4.2f}x the single network")
-    one, many = ensemble_rates(args.steps, args.repeats)
-    print(f"Paper C ensemble RPF K=10, batch 32: one module {one:6.0f} steps/s, "
-          f"loop over 10 networks {many:6.1f} steps/s: {one / many:4.1f}x")
+            print(f"  group of {K:2d}: {r[K]:7.0f} group steps/s = {K * r[K]:7.0f} "
+                  f"member-steps/s, {K * r[K] / r[None]:4.2f}x the single network")
+    one, loop = ensemble_steps()
+    r = interleaved_rates({"one": one, "loop": loop}, args.repeats, args.seconds)
+    print(f"Paper C ensemble RPF K=10, batch 32: one module {r['one']:6.0f} steps/s, "
+          f"loop over 10 networks {r['loop']:6.1f} steps/s: {r['one'] / r['loop']:4.1f}x")
     if not args.compile:
         return
-    import torch._dynamo as dynamo
-
     for K in (None, 10):
-        eager = seed_group_rate(cfg, 2, K, blocks(K), args.repeats)
-        dynamo.reset()
-        compiled = seed_group_rate(cfg, 2, K, blocks(K), args.repeats, compile_=True)
+        steps = {"eager": seed_group_step(cfg, 2, K), "compiled": seed_group_step(cfg, 2, K, True)}
+        r = interleaved_rates(steps, args.repeats, args.seconds)
         name = "single" if K is None else f"group of {K}"
-        print(f"torch.compile, {name}: {compiled:6.0f} vs eager {eager:6.0f} steps/s: "
-              f"{compiled / eager:4.2f}x")
-    dynamo.reset()
-    compiled, _ = ensemble_rates(args.steps, args.repeats, compile_=True)
-    eager, _ = ensemble_rates(args.steps, args.repeats)
-    print(f"torch.compile, ensemble K=10: {compiled:6.0f} vs eager {eager:6.0f} steps/s: "
-          f"{compiled / eager:4.2f}x")
+        print(f"torch.compile, {name}: {r['compiled']:6.0f} vs eager {r['eager']:6.0f} steps/s: "
+              f"{r['compiled'] / r['eager']:4.2f}x")
+    steps = {"eager": ensemble_steps()[0], "compiled": ensemble_steps(compile_=True)[0]}
+    r = interleaved_rates(steps, args.repeats, args.seconds)
+    print(f"torch.compile, ensemble K=10: {r['compiled']:6.0f} vs eager {r['eager']:6.0f} "
+          f"steps/s: {r['compiled'] / r['eager']:4.2f}x")
 
 
 if __name__ == "__main__":
