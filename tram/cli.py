@@ -539,6 +539,8 @@ def eval_cmd(
         help="Seconds without a heartbeat after which another process's job is taken over"),
     fmt: Fmt = typer.Option(Fmt.terminal, "--format", "-f", help="Output format"),
     output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write to this file"),
+    wide: bool = typer.Option(False, "--wide", help="Also the means of continuous per-episode "
+                              "values (the default fits 80 columns)"),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
     experiments: Path = typer.Option(Path("experiments.toml"), "--experiments", "-e",
                                      help=EXP_HELP),
@@ -599,9 +601,10 @@ def eval_cmd(
         raise typer.Exit(1)
     table = E.build_eval_table(store, ev)
     if fmt is Fmt.terminal and output is None:
-        console.print(E.to_rich(table))
+        console.print(E.to_rich(table, wide=wide))
         return
-    render = {Fmt.terminal: lambda t: _terminal_text(E.to_rich(t)), Fmt.md: E.to_markdown,
+    render = {Fmt.terminal: lambda t: _terminal_text(E.to_rich(t, wide=wide), wide),
+              Fmt.md: E.to_markdown,
               Fmt.latex: E.to_latex, Fmt.csv: E.to_csv}[fmt]
     _write_or_print(render(table), output)
 

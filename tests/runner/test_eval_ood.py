@@ -228,15 +228,18 @@ def test_eval_end_to_end_idempotent_and_refusals_leave_the_database_intact(
 
 
 class _QuarterFallback(AlwaysYield):
-    """Reports `fallback_steps` = 2 for every fourth episode, 0 otherwise."""
+    """Reports `fallback_steps` = 2 for every fourth episode, 0 otherwise, and a continuous
+    `spread` = index / 2 + 0.25."""
 
     def episode_values(self, done, info):
-        return {"fallback_steps": np.where(np.asarray(info["episode_index"]) % 4 == 0, 2.0, 0.0)}
+        idx = np.asarray(info["episode_index"])
+        return {"fallback_steps": np.where(idx % 4 == 0, 2.0, 0.0), "spread": idx / 2 + 0.25}
 
 
 def test_share_of_episodes_with_a_declared_value_above_zero(tmp_path, db_url, monkeypatch):
     base = registry.AGENT_KINDS["always_yield"]
-    kind = dataclasses.replace(base, name="fake_fallback", episode_values=("fallback_steps",),
+    kind = dataclasses.replace(base, name="fake_fallback",
+                               episode_values=("fallback_steps", "spread"),
                                build=lambda params, layout, *a, **k: _QuarterFallback(layout))
     monkeypatch.setitem(registry.AGENT_KINDS, "fake_fallback", kind)
     exp = write(tmp_path, TOML + '[agents.fb]\nkind = "fake_fallback"\n'
@@ -253,8 +256,20 @@ def test_share_of_episodes_with_a_declared_value_above_zero(tmp_path, db_url, mo
     assert float(rec["fallback_steps_positive_wilson_lo"]) == pytest.approx(100 * lo)
     assert float(rec["fallback_steps_positive_wilson_hi"]) == pytest.approx(100 * hi)
     assert float(rec["fallback_steps_mean"]) == pytest.approx(0.5)
-    r = tram("eval", "--ood-speed", "10", *common)
+    assert float(rec["spread_mean"]) == pytest.approx(np.arange(16).mean() / 2 + 0.25)
+    # A count is shown as its share > 0, a continuous value as its mean.
+    r = tram("eval", "--ood-speed", "10", *common, "-f", "md")
+    header = r.stdout.splitlines()[2]
+    assert "fallback_steps >0 %" in header and "spread mean" in header
+    assert "spread >0 %" not in header
+    r = tram("eval", "--ood-speed", "10", *common)  # 80 columns: the share, not the mean
     assert "fallback" in r.stdout and "25.00" in r.stdout
+    assert "--wide adds the mean of spread" in " ".join(r.stdout.split())
+    out = tmp_path / "table.txt"
+    assert tram("eval", "--ood-speed", "10", *common, "--wide", "-o", out).exit_code == 0
+    lines = out.read_text().splitlines()
+    head = next(i for i, line in enumerate(lines) if "Agent" in line)
+    assert lines[head].split()[-1] == "mean" and lines[head + 2].split()[-1] == "4"
 
 
 # --- Paper C: the env kind's own fallback count and speed range ----------------------------

@@ -3,10 +3,11 @@
 One row per scenario × agent × thresholds × override values (e.g. `ood_speed`), built with the
 outcome-table code of `tram.report.tables` from the runs of one `EvalPlan`: every outcome label
 of the env kind, pooled over seeds with its Wilson 95 % interval and the sd over seeds; and for
-every extra per-episode value the runs report (Paper C's `fallback_steps`), the share of
-episodes where it is > 0 (Fig. 7's "criterion violated at least once": a_safe used) with its
-Wilson interval, and its mean. The thesis gives Fig. 7 as a plot only, so there are no paper
-values to print beside ours.
+every extra per-episode value the runs report: for a count or flag (whole numbers in every
+episode, e.g. Paper C's `fallback_steps`) the share of episodes where it is > 0 (Fig. 7's
+"criterion violated at least once": a_safe used) with its Wilson interval; for a continuous
+value (e.g. a mean c_v) its mean with the sd over seeds. The CSV has both for every value.
+The thesis gives Fig. 7 as a plot only, so there are no paper values to print beside ours.
 """
 
 from __future__ import annotations
@@ -19,13 +20,8 @@ from dataclasses import dataclass, field
 import pandas as pd
 
 from tram.report.render import _tex, compact_table
-from tram.report.tables import (
-    Rate,
-    TableSpec,
-    _episode_values,
-    build_outcome_table,
-    value_summaries,
-)
+from tram.report.stats import seed_spread, wilson_interval
+from tram.report.tables import Rate, TableSpec, _episode_values, build_outcome_table
 from tram.runner.envs import env_kinds
 
 REFERENCE = ("reference: Paper C Fig. 7 (collisions and a_safe use against the surrounding "
@@ -37,7 +33,10 @@ class ValueStat:
     """One extra per-episode value over a row's episodes."""
 
     mean: float
-    positive: Rate  # percent of episodes where the value is > 0, Wilson interval, sd over seeds
+    mean_sd: float  # sd over runs (seeds) of the per-run mean
+    #: percent of episodes where the value is > 0, Wilson interval, sd over seeds
+    positive: Rate
+    whole: bool  # whole numbers in every episode: a count or a flag
 
 
 @dataclass
@@ -58,15 +57,19 @@ class EvalTable:
     experiment: str
     profile: str
     override_names: tuple[str, ...]
+    units: dict[str, str] = field(default_factory=dict)  # override name -> unit
     outcomes: tuple[str, ...] = ()  # the env kind's labels, in its order
     value_names: tuple[str, ...] = ()
+    #: value names shown as a share of episodes > 0 (counts, flags); the rest as a mean
+    share_values: frozenset[str] = frozenset()
     rows: list[EvalRow] = field(default_factory=list)
     unknown: dict[str, int] = field(default_factory=dict)  # labels the env kind does not know
 
     @property
     def title(self) -> str:
-        over = ", ".join(self.override_names) or "no override"
-        return (f"Evaluation at {over} — experiment {self.experiment} (profile {self.profile})")
+        over = ", ".join(n + (f" ({self.units[n]})" if self.units.get(n) else "")
+                         for n in self.override_names) or "no override"
+        return f"Evaluation at {over} — experiment {self.experiment} (profile {self.profile})"
 
     @property
     def notes(self) -> list[str]:
@@ -76,7 +79,7 @@ class EvalTable:
 
 def build_eval_table(store, plan) -> EvalTable:
     """Rows of the finished runs of `plan` (a `tram.runner.evaluate_plan.EvalPlan`)."""
-    table = EvalTable(plan.experiment, plan.profile, plan.override_names)
+    table = EvalTable(plan.experiment, plan.profile, plan.override_names, dict(plan.units))
     groups: dict[tuple[str, str], list[str]] = {}
     env_of: dict[str, str] = {}
     for j in plan.jobs:
@@ -100,7 +103,7 @@ def build_eval_table(store, plan) -> EvalTable:
         values = _episode_values(store, sorted({k for r in part.rows for k in r.run_keys}))
         for r in part.rows:
             mine = values[values["key"].isin(r.run_keys)]
-            stats = _value_stats(mine, r.values)
+            stats = _value_stats(mine)
             names.update(dict.fromkeys(stats))
             nan = Rate(math.nan, math.nan, math.nan, math.nan, r.episodes)
             table.rows.append(EvalRow(
@@ -109,20 +112,30 @@ def build_eval_table(store, plan) -> EvalTable:
                 rates={o: r.rates.get(o, nan) for o in table.outcomes}, values=stats,
                 run_keys=r.run_keys))
     table.value_names = tuple(sorted(names))
+    table.share_values = frozenset(v for v in names if all(
+        r.values[v].whole for r in table.rows if v in r.values))
     table.rows.sort(key=lambda r: (r.scenario, r.agent, sorted(r.thresholds.items()),
                                    sorted(r.overrides.items())))
     return table
 
 
-def _value_stats(frame: pd.DataFrame, summaries) -> dict[str, ValueStat]:
-    """Share of episodes with value > 0 (Wilson, sd over runs) and the mean, per value."""
+def _value_stats(frame: pd.DataFrame) -> dict[str, ValueStat]:
+    """Per value: mean (sd over runs), and the share of episodes where it is > 0 with its
+    Wilson interval (sd over runs); NaN (an episode that reported none) is left out."""
     if frame.empty:
         return {}
     frame = frame.assign(value=pd.to_numeric(frame["value"], errors="coerce")).dropna()
-    positive = value_summaries(frame.assign(value=(frame["value"] > 0).astype(float)))
-    return {name: ValueStat(summaries[name].mean if name in summaries else math.nan,
-                            positive[name].share)
-            for name in sorted(positive) if positive[name].share is not None}
+    out = {}
+    for name, g in frame.groupby("name"):
+        v = g["value"].to_numpy(float)
+        per_run = g.groupby("key")["value"]
+        k, n = int((v > 0).sum()), len(v)
+        lo, hi = wilson_interval(k, n)
+        share_sd = 100 * seed_spread(per_run.apply(lambda x: float((x > 0).mean())).tolist())
+        out[str(name)] = ValueStat(float(v.mean()), seed_spread(per_run.mean().tolist()),
+                                   Rate(100 * k / n, 100 * lo, 100 * hi, share_sd, n),
+                                   whole=bool((v == v.round()).all()))
+    return out
 
 
 # --- rendering ------------------------------------------------------------------------------
@@ -148,38 +161,56 @@ def _cell(q: Rate, sep: str = "\n") -> str:
     return f"{q.value:.2f}{sep}{q.lo:.1f}–{q.hi:.1f}{sd}"
 
 
-def to_rich(table: EvalTable):
+def to_rich(table: EvalTable, wide: bool = False):
     """The terminal table: each rate over three lines (value, Wilson interval, sd over
-    seeds); thresholds and episodes under the agent's name, so 80 columns hold it."""
+    seeds); thresholds and episodes under the agent's name. By default the outcomes and the
+    counts' shares > 0 (Fig. 7's quantities), so 80 columns hold it; `wide` adds the means of
+    continuous values."""
     from rich.text import Text
 
     multi = len({r.scenario for r in table.rows}) > 1
-    t = compact_table(title=table.title,
-                      caption="rates: % pooled over seeds, Wilson 95 % interval below, ±sd over "
-                              "seeds; '>0 %': share of episodes where the value is > 0\n"
-                              + "\n".join(table.notes))
+    shown = [v for v in table.value_names if wide or v in table.share_values]
+    hidden = [v for v in table.value_names if v not in shown]
+    legend = "rates: % pooled over seeds, Wilson 95 % interval below, ±sd over seeds"
+    if table.share_values:
+        legend += "; '>0 %': share of episodes where the value is > 0"
+    if set(shown) - table.share_values:
+        legend += "; 'mean': over episodes, ±sd over seeds"
+    if hidden:
+        legend += f"; --wide adds the mean of {', '.join(hidden)}"
+    t = compact_table(title=table.title, caption="\n".join([legend, *table.notes]))
     t.add_column("Agent")
     t.add_column("\n".join(n.replace("_", "\n") for n in table.override_names) or "override",
                  justify="right")
     for o in table.outcomes:
         t.add_column(f"{_head(o)}\n%", justify="right")
-    for v in table.value_names:
-        t.add_column(f"{v.replace('_', chr(10))}\n>0 %", justify="right")
+    for v in shown:
+        unit = ">0 %" if v in table.share_values else "mean"
+        t.add_column(f"{v.replace('_', chr(10))}\n{unit}", justify="right")
     for r in table.rows:
         first = [r.agent, f"[{r.scenario}]" if multi else "", _thr(r, short=True)
                  if r.thresholds else "", f"n={r.episodes}, {r.seeds} seeds"]
         cells = ["\n".join(x for x in first if x), _over(r),
                  *(_cell(r.rates[o]) for o in table.outcomes),
-                 *(_cell(r.values[v].positive) if v in r.values else "—"
-                   for v in table.value_names)]
+                 *(_value_cell(table, r, v) for v in shown)]
         t.add_row(*(Text(c) for c in cells))  # Text: brackets are not markup
     return t
+
+
+def _value_cell(table: EvalTable, r: EvalRow, v: str, sep: str = "\n") -> str:
+    if v not in r.values:
+        return "—"
+    if v in table.share_values:
+        return _cell(r.values[v].positive, sep)
+    x = r.values[v]
+    return f"{x.mean:.3g}" + ("" if math.isnan(x.mean_sd) else f"{sep}±{x.mean_sd:.2g}")
 
 
 def _columns(table: EvalTable) -> list[str]:
     return ["Scenario", "Agent", "Thresholds", *table.override_names, "Seeds", "Episodes",
             *(f"{_head(o)} %" for o in table.outcomes),
-            *(f"{v} >0 %" for v in table.value_names), *(f"{v} mean" for v in table.value_names)]
+            *(f"{v} >0 %" for v in table.value_names if v in table.share_values),
+            *(f"{v} mean" for v in table.value_names)]
 
 
 def _cells(table: EvalTable, r: EvalRow) -> list[str]:
@@ -192,12 +223,15 @@ def _cells(table: EvalTable, r: EvalRow) -> list[str]:
     return [r.scenario, r.agent, _thr(r), *(f"{r.overrides.get(n, math.nan):g}"
                                            for n in table.override_names),
             str(r.seeds), str(r.episodes), *(wide(r.rates[o]) for o in table.outcomes),
-            *(wide(r.values[v].positive) if v in r.values else "—" for v in table.value_names),
-            *(f"{r.values[v].mean:.3g}" if v in r.values else "—" for v in table.value_names)]
+            *(wide(r.values[v].positive) if v in r.values else "—" for v in table.value_names
+              if v in table.share_values),
+            *(f"{r.values[v].mean:.3g}" + ("" if math.isnan(r.values[v].mean_sd)
+                                            else f" ±{r.values[v].mean_sd:.2g}")
+              if v in r.values else "—" for v in table.value_names)]
 
 
 LEGEND = ("rates: % pooled over seeds [Wilson 95 % interval] ±sd over seeds; '>0 %': share of "
-          "episodes where the value is > 0")
+          "episodes where the value is > 0; 'mean': over episodes ±sd over seeds")
 
 
 def to_markdown(table: EvalTable) -> str:
@@ -232,7 +266,8 @@ def to_frame(table: EvalTable) -> pd.DataFrame:
         for name, q in named:
             rec.update({f"{name}_pct": q.value, f"{name}_wilson_lo": q.lo,
                         f"{name}_wilson_hi": q.hi, f"{name}_seed_sd": q.seed_sd})
-        rec.update({f"{v}_mean": r.values[v].mean for v in table.value_names if v in r.values})
+        for v in (v for v in table.value_names if v in r.values):
+            rec.update({f"{v}_mean": r.values[v].mean, f"{v}_mean_seed_sd": r.values[v].mean_sd})
         rec["run_keys"] = " ".join(k[:12] for k in r.run_keys)
         recs.append(rec)
     return pd.DataFrame.from_records(recs)

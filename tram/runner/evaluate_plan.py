@@ -102,6 +102,7 @@ class EvalPlan:
     #: the experiment's train jobs these evaluations load (key -> job)
     trainings: dict[str, Job]
     override_names: tuple[str, ...]
+    units: dict[str, str] = field(default_factory=dict)  # override name -> unit ("m/s")
 
     def missing_trainings(self, statuses: Mapping[str, str]) -> list[Job]:
         """The trainings that are not done, given `store.statuses(...)` of their keys."""
@@ -162,7 +163,9 @@ def plan_eval(file: ExperimentsFile, request: EvalRequest) -> EvalPlan:
             jobs.setdefault(job.key, job)
     return EvalPlan(experiment=exp.name, profile=prof.name, eval_batch=prof.eval_batch,
                     jobs=list(jobs.values()), trainings=trainings,
-                    override_names=tuple(request.overrides))
+                    override_names=tuple(request.overrides),
+                    units={n: env_kinds()[file.scenarios[scenarios[0]].env].eval_overrides[n].unit
+                           for n in request.overrides})
 
 
 def _combinations(overrides: Mapping[str, Sequence[float]]) -> list[dict[str, float]]:
