@@ -138,6 +138,20 @@ def _dqn_train(params: dict, train: dict, *, env, env_params: dict, seed: int,
                        summary={"stage_seconds": dict(result.timing), "episodes": result.episodes})
 
 
+# --- Ensemble RPF (Paper C §2.2-2.3) -------------------------------------------------------
+
+
+def _rpf(name: str) -> Callable:
+    """tram.agents.ensemble.kind.<name>, imported on first call (it loads torch)."""
+
+    def call(*args, **kwargs):
+        from tram.agents.ensemble import kind
+
+        return getattr(kind, name)(*args, **kwargs)
+
+    return call
+
+
 # --- belief-state agents (Paper D §3.3) ---------------------------------------------------
 # tram.agents.belief_agents imports torch (about a second): load it only when a kind is used,
 # so validating experiments.toml stays fast.
@@ -180,7 +194,14 @@ AGENT_KINDS: dict[str, AgentKind] = {
         AgentKind(name="dqn", description="double DQN (Paper D Alg. 5, Fig. 2 network)",
                   trainable=True, resolve=_dqn_resolve, build=_dqn_build,
                   observation=lambda params: params.get("observation", "observed"),
-                  env_kinds=("paperD",), train=_dqn_train, train_family="dqn"),
+                  env_kinds=("paperD", "paperC"), train=_dqn_train, train_family="dqn"),
+        AgentKind(name="rpf", description="Ensemble RPF with the confidence criterion "
+                  "(Paper C Alg. 2, eq. C.6; Table 2)", trainable=True,
+                  resolve=_rpf("resolve"), build=_rpf("build"),
+                  observation=lambda params: params.get("observation", "observed"),
+                  env_kinds=("paperC",), thresholds=("c_v_safe", "cv_mean_floor"),
+                  train=_rpf("train"), episode_values=("fallback_used", "cv_mean", "cv_max"),
+                  train_family="rpf"),
         _belief_kind("qpf", "QPF: DQN over the whole particle set, mean layer (Paper D Fig. 3)",
                      trainable=True),
         _belief_kind("qid", "QID: DQN on the observation plus the intention marginal (D.19)",
