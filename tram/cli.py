@@ -490,6 +490,15 @@ def _emit_figure(spec, result, fmt) -> None:
 
     t = compact_table(title=spec.title, show_lines=False,
                       caption="Wilson intervals and sd over seeds: in the CSV")
+    if getattr(result, "shown", ()):  # the figure names its columns (e.g. Paper C's curves)
+        t.caption = "every column: in the CSV"
+        for c in (x, *result.shown):
+            t.add_column(c.replace("_", "\n", 1), justify="left" if c == x else "right")
+        fmt_cell = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)
+        for _, r in df.iterrows():
+            t.add_row(*(fmt_cell(r[c]) for c in (x, *result.shown)))
+        console.print(t)
+        return
     shown = [*(c for c in df.columns if c.endswith("_pct")), "success_time_s"]
     # Headers on two lines, no wider than the numbers: 80 columns hold them whole.
     t.add_column(x.replace("_", "\n", 1))
@@ -521,8 +530,8 @@ def eval_cmd(
     scenario: Optional[list[str]] = typer.Option(None, "--scenario",
                                                  help="Only these scenarios (repeatable)"),
     cv_safe: Optional[list[str]] = typer.Option(
-        None, "--cv-safe", help="Values of the c_v_safe threshold axis (e.g. 0.1,0.2), "
-        "replacing the experiment's"),
+        None, "--cv-safe", help="Values of the c_v_safe threshold axis (e.g. 0.1,0.2,inf; inf: "
+        "no criterion), replacing the experiment's"),
     threshold: Optional[list[str]] = typer.Option(
         None, "--threshold", help="Values of any threshold axis, AXIS=VALUES "
         "(e.g. zeta_threshold=0.5,0.9)"),
@@ -564,9 +573,9 @@ def eval_cmd(
         thresholds: dict[str, tuple[float, ...]] = {}
         if cv_safe:
             thresholds["c_v_safe"] = tuple(v for t in cv_safe
-                                           for v in P.parse_values(t, "--cv-safe"))
+                                           for v in P.parse_values(t, "--cv-safe", inf=True))
         for text in threshold or ():
-            name, values = P.parse_assignment(text, "--threshold")
+            name, values = P.parse_assignment(text, "--threshold", inf=True)
             thresholds[name] = thresholds.get(name, ()) + values
         file = load_experiments(experiments)  # everything is checked before the database
         request = P.EvalRequest(experiment=experiment, profile=profile,

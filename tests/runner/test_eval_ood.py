@@ -79,6 +79,14 @@ def test_parse_values_rejects_bad_input(text):
     assert "--ood-speed" in exc.value.line()
 
 
+def test_thresholds_may_be_inf_speeds_may_not():
+    assert parse_values("0.2,inf", "--cv-safe", inf=True) == (0.2, float("inf"))
+    with pytest.raises(TramError):
+        parse_values("inf", "--ood-speed")
+    with pytest.raises(TramError):
+        parse_values("0:inf", "--cv-safe", inf=True)  # a range has finite ends
+
+
 # --- planning -----------------------------------------------------------------------------
 
 
@@ -117,6 +125,24 @@ def test_plan_adds_the_override_to_each_eval_of_the_experiment(tmp_path, fake_th
         ("go", "{}"), ("go", "{}"), ("thr", '{"zeta_threshold": 0.7}'),
         ("thr", '{"zeta_threshold": 0.7}')]
     assert {j.config["episodes"] for j in ev.jobs} == {3} and ev.trainings == {}
+
+
+def test_threshold_values_replace_the_axis_and_inf_is_stored(tmp_path, db_url,
+                                                              fake_threshold_kind):
+    text = TOML + ('[agents.thr]\nkind = "fake_thr"\n[experiments.t]\nagents = ["thr", "go"]\n'
+                   'scenarios = ["s"]\nseeds = [0]\nprofile = "tiny"\n'
+                   'thresholds = { zeta_threshold = [0.5] }\n')
+    exp = write(tmp_path, text)
+    assert tram("db", "upgrade", "--db", db_url).exit_code == 0
+    args = ("eval", "--ood-speed", "20", "--threshold", "zeta_threshold=0.7,inf", "-x", "t",
+            "-e", exp, "--db", db_url, "--workers", "0", "-f", "csv")
+    r = tram(*args)
+    assert r.exit_code == 0, r.output
+    assert "3 jobs: 0 already done, 3 ran" in r.stderr  # go once, thr at 0.7 and inf
+    thr = sorted(line.split(",")[2] for line in r.stdout.splitlines()[1:])
+    assert thr == ["zeta_threshold=0.7", "zeta_threshold=inf", "—"]
+    again = tram(*args)
+    assert "3 already done, 0 ran" in again.stderr and again.stdout == r.stdout
 
 
 @pytest.mark.parametrize("request_kw, message", [

@@ -33,21 +33,24 @@ MAX_VALUES = 200
 _NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 
 
-def _number(text: str, option: str) -> float:
+def _number(text: str, option: str, inf: bool = False) -> float:
+    if inf and text.strip().lower() in ("inf", "+inf"):
+        return math.inf  # a threshold that never binds (c_v_safe = inf: no criterion)
     if not _NUMBER.match(text.strip()):
         raise TramError(f"{option}: {text.strip()!r} is not a number",
                         "write a value (20), a list (10,15,20) or a range lo:hi[:step] "
-                        "(10:20:2)")
+                        "(10:20:2)" + (", or inf" if inf else ""))
     return float(text)
 
 
-def parse_values(text: str, option: str = "value") -> tuple[float, ...]:
+def parse_values(text: str, option: str = "value", inf: bool = False) -> tuple[float, ...]:
     """`20` -> (20,); `10,15,20` -> a list; `lo:hi[:step]` -> lo, lo+step, ... up to and
-    including hi (when hi is a whole number of steps from lo; step defaults to 1)."""
+    including hi (when hi is a whole number of steps from lo; step defaults to 1). With `inf`,
+    a single value may be `inf` (thresholds)."""
     out: list[float] = []
     for part in text.split(","):
         if ":" not in part:
-            out.append(_number(part, option))
+            out.append(_number(part, option, inf))
             continue
         bits = part.split(":")
         if len(bits) not in (2, 3):
@@ -69,13 +72,13 @@ def parse_values(text: str, option: str = "value") -> tuple[float, ...]:
     return tuple(dict.fromkeys(out))  # in order, each once
 
 
-def parse_assignment(text: str, option: str) -> tuple[str, tuple[float, ...]]:
+def parse_assignment(text: str, option: str, inf: bool = False) -> tuple[str, tuple[float, ...]]:
     """`name=values` (values as `parse_values`), e.g. `zeta_threshold=0.5,0.9`."""
     name, sep, values = text.partition("=")
     if not sep or not name.strip():
         raise TramError(f"{option}: {text!r} is not NAME=VALUES", f"e.g. {option} "
                         "zeta_threshold=0.5,0.9")
-    return name.strip(), parse_values(values, f"{option} {name.strip()}")
+    return name.strip(), parse_values(values, f"{option} {name.strip()}", inf)
 
 
 @dataclass(frozen=True)
