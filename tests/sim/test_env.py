@@ -77,8 +77,19 @@ def test_single_env_episode_equals_vector_episode():
         assert info["episode_index"] == k
 
 
+#: The rule options of issue 9 (tram/sim/params.py), beside the defaults, in the equivalence tests.
+RULE_OPTIONS = [
+    {"yield_release": "stand_time", "yield_release_time": 2.0, "deadlock_rule": "all_standing"},
+    {"yield_release": "ego_stopped_or_far", "deadlock_rule": "near_yielder", "respawn_gap": "d0",
+     "respawn_queue": "any"},
+    {"respawn_position": "uniform", "respawn_gap": "none", "respawn_queue": "any",
+     "respawn_delay_max": 1.0, "b_max": 1e9, "ego_start_min": 0.0, "ego_start_max": 1e3},
+]
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
-@pytest.mark.parametrize("overrides", [{}, {"overtake": True}, {"n_cars": 2, "respawn_delay_max": 0.5}])
+@pytest.mark.parametrize("overrides", [{}, {"overtake": True}, {"n_cars": 2, "respawn_delay_max": 0.5},
+                                       *RULE_OPTIONS])
 def test_vectorised_equals_reference(seed, overrides, all_backends):
     prm = IntersectionParams(**overrides)
     E = 6
@@ -235,8 +246,9 @@ def test_final_obs_semantics():
         env.step(np.full(E, 2))
 
 
-@pytest.mark.parametrize("observation", ["observed", "oracle"])
-@pytest.mark.parametrize("overrides", [{}, {"overtake": True}, {"n_cars": 2, "respawn_delay_max": 0.5}])
+@pytest.mark.parametrize("observation", ["observed", "oracle", "true"])
+@pytest.mark.parametrize("overrides", [{}, {"overtake": True}, {"n_cars": 2, "respawn_delay_max": 0.5},
+                                       *RULE_OPTIONS])
 def test_numba_observations_bit_identical_to_numpy(observation, overrides, all_backends):
     """The numba observation kernel (noise, slot sort, -1 filling, oracle features) and the
     numpy path agree bit for bit, on every step, for the returned obs and every info array."""
@@ -264,6 +276,8 @@ def test_numba_observations_bit_identical_to_numpy(observation, overrides, all_b
             np.testing.assert_array_equal(i0[k], i1[k], err_msg=k)
         n_done += int(i0["_final_obs"].sum())
     assert n_done > 20
+    for k, a in envs[0].sim.state.as_dict().items():  # every state field, bit for bit
+        np.testing.assert_array_equal(a, getattr(envs[1].sim.state, k), err_msg=k)
     # a subset of rows, in any order, as used for the final observations
     idx = np.array([5, 0, 63, 17, 17])
     for a, b in zip(envs[0].sim.observe(idx), envs[1].sim.observe(idx)):

@@ -100,3 +100,6 @@ FIG_6 = register_report(ReportSpec(
 FIG_8 = register_report(ReportSpec(
     "D", "8", "figure", "Paper D Fig. 8: QMDP-IE outcomes against zeta_threshold (no retraining)",
     "paperD", _fig8, scenario="paperD-4cars", options={"--agent": "qmdp-ie"}))
+
+# Issue 9's calibration report (Dcal: candidate rule sets against the thesis) registers itself.
+from tram.report import paper_d_calibration  # noqa: E402,F401

@@ -148,9 +148,11 @@ class IntersectionParams:
                             ("respawn_gap", RESPAWN_GAPS), ("respawn_queue", RESPAWN_QUEUES),
                             ("respawn_position", RESPAWN_POSITIONS)):
             if getattr(self, name) not in valid:
-                raise ValueError(f"{name} must be one of {', '.join(valid)}, got {getattr(self, name)!r}")
-        if self.yield_release_time < 0 or self.yield_release_distance < 0 or self.deadlock_distance < 0:
-            raise ValueError("yield_release_time, yield_release_distance and deadlock_distance must be >= 0")
+                raise ValueError(f"{name} must be one of {', '.join(valid)}, "
+                                 f"got {getattr(self, name)!r}")
+        for name in ("yield_release_time", "yield_release_distance", "deadlock_distance"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0")
         if self.b_max <= 0:
             raise ValueError("b_max must be positive (a very large value disables the floor)")
         if not 0.0 <= self.p_yield <= 1.0:
@@ -175,7 +177,8 @@ class IntersectionParams:
     @property
     def respawn_gap_terms(self) -> tuple[float, float]:
         """(constant m, time gap s) of the bumper gap a respawned car needs: c + v0 * t."""
-        return {"safe": (self.d0, self.T_gap), "d0": (self.d0, 0.0), "none": (0.0, 0.0)}[self.respawn_gap]
+        terms = {"safe": (self.d0, self.T_gap), "d0": (self.d0, 0.0), "none": (0.0, 0.0)}
+        return terms[self.respawn_gap]
 
     @property
     def stop_substeps(self) -> int:
