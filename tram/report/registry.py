@@ -21,7 +21,7 @@ import pandas as pd
 from tram.errors import TramError
 
 #: Modules that register reports when imported.
-PROVIDERS = ("tram.report.paper_d",)
+PROVIDERS = ("tram.report.paper_d", "tram.report.paper_c")
 KINDS = ("table", "figure")
 
 
@@ -62,6 +62,8 @@ class FigureReport:
     path: Path
     frame: pd.DataFrame | None = None
     x: str | None = None  # the frame's x column, shown first
+    #: the columns the terminal shows after x (default: outcome shares and success time)
+    shown: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
