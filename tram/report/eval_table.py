@@ -188,8 +188,9 @@ def to_rich(table: EvalTable, wide: bool = False):
         unit = ">0 %" if v in table.share_values else "mean"
         t.add_column(f"{v.replace('_', chr(10))}\n{unit}", justify="right")
     for r in table.rows:
+        seeds = f"{r.seeds} seed" + "s" * (r.seeds != 1)
         first = [r.agent, f"[{r.scenario}]" if multi else "", _thr(r, short=True)
-                 if r.thresholds else "", f"n={r.episodes}, {r.seeds} seeds"]
+                 if r.thresholds else "", f"n={r.episodes}, {seeds}"]
         cells = ["\n".join(x for x in first if x), _over(r),
                  *(_cell(r.rates[o]) for o in table.outcomes),
                  *(_value_cell(table, r, v) for v in shown)]
