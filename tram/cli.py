@@ -491,11 +491,13 @@ def _emit_figure(spec, result, fmt) -> None:
     t = compact_table(title=spec.title, show_lines=False,
                       caption="Wilson intervals and sd over seeds: in the CSV")
     if getattr(result, "shown", ()):  # the figure names its columns (e.g. Paper C's curves)
-        t.caption = "every column: in the CSV"
+        last = df.tail(20)  # per-step frames run long: their end (e.g. before a collision)
+        t.caption = "every column" + (f" and all {len(df)} rows" if len(last) < len(df)
+                                      else "") + ": in the CSV"
         for c in (x, *result.shown):
             t.add_column(c.replace("_", "\n", 1), justify="left" if c == x else "right")
         fmt_cell = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)
-        for _, r in df.iterrows():
+        for _, r in last.iterrows():
             t.add_row(*(fmt_cell(r[c]) for c in (x, *result.shown)))
         console.print(t)
         return

@@ -114,7 +114,7 @@ def figure_ood(df: pd.DataFrame, output: Path, title: str) -> Path:
     return _save(fig, output)
 
 
-def _scene(ax, frame, replay, view: float = 45.0) -> None:
+def _scene(ax, frame, replay, view: float) -> None:
     """The crossing at one decision: ego left to right (colour = its action), lane 0's cars
     from the top, lane 1's (bidirectional crossing) from the bottom; stopping cars hatched."""
     W, L = replay.lane_width, replay.car_length
@@ -130,8 +130,8 @@ def _scene(ax, frame, replay, view: float = 45.0) -> None:
                                hatch="//" if stops else None, edgecolor="k", linewidth=0.5))
         ax.text(lane * W + W + 0.6, y + L / 2, f"{v:.0f}", fontsize=7, va="center",
                 clip_on=True)
-    ax.set_xlim(-view, view / 2)
-    ax.set_ylim(-view / 2 - 5, view / 2 + 10)
+    ax.set_xlim(-view, 15)
+    ax.set_ylim(-view, view)
     ax.set_aspect("equal")
     ax.set_xticks([])
     ax.set_yticks([])
@@ -142,6 +142,10 @@ def figure_ood_episode(runs: dict[str, object], output: Path, title: str, c_v_sa
                        n_panels: int = 6) -> Path:
     """Fig. 8: one episode, a row of scenes per policy and c_v of the chosen action below."""
     names = list(runs)
+    # wide enough for ego's start (50-60 m before the zone) and every car on the way
+    reach = [f.ego_p for r in runs.values() for f in r.frames]
+    reach += [p for r in runs.values() for f in r.frames for _, p, _, _ in f.cars]
+    view = max(20.0, min(max(reach) + 8.0, 70.0))
     fig = plt.figure(figsize=(2.4 * n_panels, 2.6 * len(names) + 3.2), constrained_layout=True)
     grid = fig.add_gridspec(len(names) + 1, n_panels, height_ratios=[1] * len(names) + [1.3])
     for r, name in enumerate(names):
@@ -150,7 +154,7 @@ def figure_ood_episode(runs: dict[str, object], output: Path, title: str, c_v_sa
                                      min(n_panels, len(rep.frames))).round().astype(int))
         for c, i in enumerate(pick):
             ax = fig.add_subplot(grid[r, c])
-            _scene(ax, rep.frames[i], rep)
+            _scene(ax, rep.frames[i], rep, view)
             if c == 0:
                 ax.set_ylabel(f"{name}\n({rep.outcome})", fontsize=8)
     ax = fig.add_subplot(grid[len(names), :])
