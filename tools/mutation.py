@@ -9,11 +9,12 @@
 Each module (the `[tool.tram-mutation.<module>]` tables of pyproject.toml) gets its own work
 folder, /tmp/tram-mutation/<module> by default: a snapshot of the committed tree (HEAD; with
 --worktree the working tree, uncommitted changes included), whose pyproject gets the module's
-`only_mutate` and test selection under [tool.mutmut]. mutmut writes its mutants and results there, never in the
-working tree, so other people's test runs never see a mutant. A second run of the same module
-re-takes the snapshot and keeps mutmut's earlier verdicts (mutmut re-tests a function whose
-code changed); `--rerun` re-tests the selected mutants whatever their verdict, e.g. after
-adding tests.
+`only_mutate` and test selection under [tool.mutmut]. mutmut writes its mutants and results
+there, never in the working tree, so other people's test runs never see a mutant. A second run
+of the same module re-takes the snapshot; if the module's files changed it starts afresh, if
+only other files (tests, other packages) changed it keeps the verdicts (tests are only ever
+added: a killed mutant stays killed) and
+`--survivors` re-tests the survivors; `--rerun` re-tests every selected mutant.
 
 Kill rate = (killed + timeout) / (mutants - equivalent), where "no tests" counts as survived
 and `tools/mutation-equivalent.txt` lists mutants that cannot change behaviour, each with its
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
+import hashlib
 import json
 import math
 import os
@@ -76,6 +78,21 @@ def snapshot(work: Path, worktree: bool = False) -> str:
     return head
 
 
+def keep(rel: str, mod: dict) -> bool:
+    """Whether the module mutates the file `rel` (only_mutate minus do_not_mutate)."""
+    return (any(fnmatch.fnmatch(rel, p) for p in mod["only_mutate"])
+            and not any(fnmatch.fnmatch(rel, p) for p in mod.get("do_not_mutate", [])))
+
+
+def tree_hash(work: Path, which) -> str:
+    """sha256 of the snapshot's tram/ and tests/ .py files for which `which(path)` holds."""
+    h = hashlib.sha256()
+    for f in sorted([*(work / "tram").rglob("*.py"), *(work / "tests").rglob("*.py")]):
+        if which(f):
+            h.update(str(f.relative_to(work)).encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
 def write_config(work: Path, base: dict, mod: dict) -> None:
     """The snapshot's [tool.mutmut]: the shared settings plus the module's files and tests."""
     cfg = {**base, "only_mutate": mod["only_mutate"],
@@ -100,10 +117,7 @@ def verdicts(work: Path, mod: dict) -> dict[str, int | None]:
     """mutant name -> mutmut exit code (None = not run) of the module's files."""
     out: dict[str, int | None] = {}
     for meta in sorted((work / "mutants").rglob("*.py.meta")):
-        rel = str(meta.relative_to(work / "mutants"))[: -len(".meta")]
-        if not any(fnmatch.fnmatch(rel, p) for p in mod["only_mutate"]):
-            continue
-        if any(fnmatch.fnmatch(rel, p) for p in mod.get("do_not_mutate", [])):
+        if not keep(str(meta.relative_to(work / "mutants"))[: -len(".meta")], mod):
             continue
         out.update(json.loads(meta.read_text())["exit_code_by_key"])
     return out
@@ -193,6 +207,18 @@ def run(name: str, args) -> None:
     (work / "snapshot.txt").parent.mkdir(parents=True, exist_ok=True)
     (work / "snapshot.txt").write_text(snapshot(work, args.worktree) + "\n")
     write_config(work, base, mod)
+    # mutmut's own change detection misses new functions (they show as "no tests"): changed
+    # module files start a fresh measurement, other changes only a fresh record of which tests
+    # run which function
+    mine = lambda f: keep(str(f.relative_to(work)), mod)
+    code = tree_hash(work, mine)
+    tests = tree_hash(work, lambda f: not mine(f))
+    old = json.loads((work / "hashes.json").read_text()) if (work / "hashes.json").exists() else {}
+    if old.get("code") != code:
+        shutil.rmtree(work / "mutants", ignore_errors=True)
+    elif old.get("tests") != tests:
+        (work / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)
+    (work / "hashes.json").write_text(json.dumps({"code": code, "tests": tests}))
     generate(work)
     codes = verdicts(work, mod)
     names = sorted(codes)
