@@ -116,7 +116,9 @@ class DQNLearner:
         # dropout makes the online network stochastic: then Q(s', .) for the argmax is taken in eval mode
         self._stochastic = any(isinstance(m, nn.Dropout) and m.p > 0 for m in self.online.modules())
         self.grad_steps = 0
-        self._concat = True
+        # one online pass over [s; s'] saves per-op overhead on small networks; an arithmetic-bound
+        # network (QPF's particle set) sets concat_double_forward = False to skip the s' backward
+        self._concat = bool(getattr(network, "concat_double_forward", True))
 
     def sync_target(self) -> None:
         """theta^- <- theta (Algorithm 5 line 18)."""
