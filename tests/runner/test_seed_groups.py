@@ -1,6 +1,7 @@
 """Seed groups: train jobs that differ only in seed run in one execution, each its own run."""
 
 import dataclasses
+import json
 from pathlib import Path
 
 import pytest
@@ -101,3 +102,39 @@ def test_an_interrupted_group_puts_every_member_back_to_pending(tmp_path, db_url
     assert summary.interrupted
     assert sql(db_url, "select status, count(*), max(lease_owner) from runs group by status") \
         == [("pending", 3, None)]
+
+
+def test_a_sweep_trains_dqn_seeds_in_one_group(tmp_path, db_url, sql):
+    """The dqn kind trains a seed group; every seed is its own done run with a checkpoint."""
+    from typer.testing import CliRunner
+
+    from tram.cli import app
+
+    exp = tmp_path / "experiments.toml"
+    exp.write_text("""
+[profiles.tiny]
+eval_episodes = 4
+eval_batch = 4
+train_env_steps = 256
+seed_group = 3
+train.dqn = { learning_starts = 64, eps_decay_steps = 128, eval_every = 128, eval_episodes = 4, eval_batch = 4, num_envs = 8 }
+[scenarios.s]
+env = "paperD"
+params = { n_cars = 1 }
+[agents.d]
+kind = "dqn"
+params = { observation = "oracle" }
+[experiments.e]
+agents = ["d"]
+scenarios = ["s"]
+seeds = [0, 1, 2]
+profile = "tiny"
+""")
+    r = CliRunner().invoke(app, ["sweep", "e", "-e", str(exp), "--db", db_url, "--workers", "0"])
+    assert r.exit_code == 0, r.output
+    assert sql(db_url, "select kind, status, count(*) from runs group by kind, status") == \
+        [("eval", "done", 3), ("train", "done", 3)]
+    assert sql(db_url, "select count(distinct sha256) from checkpoints") == [(3,)]
+    summaries = [json.loads(s) for (s,) in sql(db_url, "select summary from runs "
+                                                       "where kind = 'train'")]
+    assert [(s["seed_group"], s["env_steps"]) for s in summaries] == [(3, 256)] * 3

@@ -132,7 +132,24 @@ def _dqn_train(params: dict, train: dict, *, env, env_params: dict, seed: int,
                        seed=seed, observation=params["observation"],
                        total_env_steps=total_env_steps, checkpoint_path=checkpoint_path,
                        on_progress=on_progress)
-    return TrainOutput(checkpoint=Path(checkpoint_path), metrics=list(result.metrics),
+    return _train_output(result)
+
+
+def _dqn_train_group(params: dict, train: dict, *, env, env_params: dict, seeds: list[int],
+                     total_env_steps: int, checkpoint_paths: list[Path],
+                     on_progress=None) -> list[TrainOutput]:
+    """Seeds of one agent in one execution over a member axis (tram.agents.grouped)."""
+    from tram.agents.dqn.config import DQNConfig
+    from tram.agents.dqn.train import train_group
+
+    results = train_group(DQNConfig.from_dict(train), env, env_params, seeds=seeds,
+                          observation=params["observation"], total_env_steps=total_env_steps,
+                          checkpoint_paths=checkpoint_paths, on_progress=on_progress)
+    return [_train_output(r) for r in results]
+
+
+def _train_output(result) -> TrainOutput:
+    return TrainOutput(checkpoint=Path(result.checkpoint_path), metrics=list(result.metrics),
                        wall_time_s=result.wall_time_s, env_steps=result.env_steps,
                        grad_steps=result.grad_steps,
                        summary={"stage_seconds": dict(result.timing), "episodes": result.episodes})
@@ -194,7 +211,8 @@ AGENT_KINDS: dict[str, AgentKind] = {
         AgentKind(name="dqn", description="double DQN (Paper D Alg. 5, Fig. 2 network)",
                   trainable=True, resolve=_dqn_resolve, build=_dqn_build,
                   observation=lambda params: params.get("observation", "observed"),
-                  env_kinds=("paperD", "paperC"), train=_dqn_train, train_family="dqn"),
+                  env_kinds=("paperD", "paperC"), train=_dqn_train,
+                  train_group=_dqn_train_group, train_family="dqn"),
         AgentKind(name="rpf", description="Ensemble RPF with the confidence criterion "
                   "(Paper C Alg. 2, eq. C.6; Table 2)", trainable=True,
                   resolve=_rpf("resolve"), build=_rpf("build"),

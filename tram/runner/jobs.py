@@ -67,6 +67,8 @@ def run_train_group(configs: list[dict[str, Any]], keys: list[str], artifact_roo
         final = root / f"{key}.pt"
         os.replace(partial, final)
         results[key] = _train_result(out, final)
+        # Provenance: trained beside len(keys) - 1 other seeds (equal up to float roundoff).
+        results[key]["summary"]["seed_group"] = len(keys)
     return results
 
 
