@@ -242,6 +242,10 @@ def run(name: str, args) -> None:
     s = summarise(name, work, mod)
     (work / "report.json").write_text(json.dumps(s, indent=1))
     print_summary(s)
+    if todo and s["counts"]["not_run"] == len(todo):  # mutmut stopped before any mutant
+        lines = (work / "mutmut.log").read_text(errors="replace").replace("\r", "\n").splitlines()
+        print("\n".join(x for x in lines[-40:] if "Running" not in x and "Generating" not in x))
+        sys.exit(1)
 
 
 def main() -> None:
