@@ -105,6 +105,9 @@ def sweep(
     seed_group: Optional[int] = typer.Option(
         None, "--seed-group", min=1, help="Train up to N seeds of an agent in one execution "
         "where its kind can (default: the profile's seed_group)"),
+    snapshot_every: Optional[int] = typer.Option(
+        None, "--snapshot-every", min=0, help="Env steps between resumable training snapshots "
+        "(default: the profile's snapshot_every; 0 = none)"),
     lease_timeout: float = typer.Option(
         120.0, "--lease-timeout", min=1.0, envvar="TRAM_LEASE_TIMEOUT",
         help="Seconds without a heartbeat after which another sweep's job is taken over"),
@@ -130,7 +133,10 @@ def sweep(
                     deps=[d for j in jobs for d in j.dep_rows()])
     n_workers = _cpu_count() if workers is None else max(workers, 0)
     summary = _run_with_progress(store, jobs, n_workers, eval_batch or prof.eval_batch,
-                                 retry_failed, lease_timeout, seed_group or prof.seed_group)
+                                 retry_failed, lease_timeout,
+                                 seed_group=seed_group or prof.seed_group,
+                                 snapshot_every=prof.snapshot_every if snapshot_every is None
+                                 else snapshot_every)
     _print_summary(summary, store.url)
     if summary.interrupted:
         raise typer.Exit(130)
@@ -139,7 +145,7 @@ def sweep(
 
 
 def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
-                       lease_timeout=120.0, seed_group=1, out=None):
+                       lease_timeout=120.0, seed_group=1, out=None, snapshot_every=0):
     """Run `jobs` with a progress bar on `out` (default stdout; `tram eval` keeps stdout for
     its table)."""
     from tram.runner.coordinator import run_jobs
@@ -200,7 +206,8 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
 
         return run_jobs(store, jobs, workers=workers, eval_batch=eval_batch,
                         retry_failed=retry_failed, lease_timeout_s=lease_timeout,
-                        group_size=seed_group, events=events)
+                        group_size=seed_group, snapshot_every=snapshot_every,
+                        events=events)
 
 
 def _duration(seconds: float) -> str:

@@ -318,5 +318,9 @@ def test_agent_protocol():
     cfg = DQNConfig()
     agent = DQNAgent(build_network(cfg, 4, 2, 4), cfg)
     assert isinstance(agent, Agent) and agent.observation == "observed"
-    with pytest.raises(ValueError):
-        DQNAgent(build_network(cfg, 4, 2, 4), cfg, observation="belief")
+    # Any env kind's variant name is accepted (the env kind validates it at load); an empty
+    # or non-string one is not.
+    assert DQNAgent(build_network(cfg, 4, 2, 4), cfg, observation="true").observation == "true"
+    for bad in ("", None):
+        with pytest.raises(ValueError):
+            DQNAgent(build_network(cfg, 4, 2, 4), cfg, observation=bad)

@@ -152,7 +152,7 @@ def test_paper_d_declares_its_contract():
     assert kind.outcomes.labels == ("goal", "safe_stop", "collision", "deadlock", "timeout")
     assert set(kind.outcomes.success) == {"goal", "safe_stop"}
     assert "timeout" not in kind.outcomes.terminal
-    assert set(kind.observations) == {"observed", "oracle"}
+    assert set(kind.observations) == {"observed", "oracle", "true"}
     lay = kind.layout(kind.resolve({"p_lim": 60.0}), "oracle")
     assert lay.car_features == 4
     scaler = kind.scaler(kind.resolve({"p_lim": 60.0}), lay)

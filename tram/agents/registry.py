@@ -49,6 +49,8 @@ class AgentKind:
     #: on_progress=) -> [TrainOutput per seed]: trains seeds in one execution over a member
     #: axis; a seed's result must equal its lone training's (within float tolerance).
     train_group: Callable[..., list[TrainOutput]] | None = None
+    #: train/train_group accept snapshot_path= and snapshot_every= (resumable training)
+    resumable: bool = False
     #: True when the agent evaluates another agent's trained weights (QMDP, QMDP-IE).
     uses_weights_from: bool = False
     #: names of the extra per-episode values its agents report (`Agent.episode_values`)
@@ -123,28 +125,37 @@ def _dqn_build(params: dict, layout, checkpoint=None, thresholds=None, *, env=No
     return DQNAgent.load(checkpoint)
 
 
+def _snapshot(path: Path | None, every: int):
+    from tram.agents.dqn.snapshot import Snapshot
+
+    return Snapshot(Path(path), int(every)) if path is not None and every > 0 else None
+
+
 def _dqn_train(params: dict, train: dict, *, env, env_params: dict, seed: int,
-               total_env_steps: int, checkpoint_path: Path, on_progress=None) -> TrainOutput:
+               total_env_steps: int, checkpoint_path: Path, on_progress=None,
+               snapshot_path: Path | None = None, snapshot_every: int = 0) -> TrainOutput:
     from tram.agents.dqn.config import DQNConfig
     from tram.agents.dqn.train import train as train_dqn
 
     result = train_dqn(DQNConfig.from_dict(train), env, env_params,
                        seed=seed, observation=params["observation"],
                        total_env_steps=total_env_steps, checkpoint_path=checkpoint_path,
-                       on_progress=on_progress)
+                       on_progress=on_progress, snapshot=_snapshot(snapshot_path, snapshot_every))
     return _train_output(result)
 
 
 def _dqn_train_group(params: dict, train: dict, *, env, env_params: dict, seeds: list[int],
-                     total_env_steps: int, checkpoint_paths: list[Path],
-                     on_progress=None) -> list[TrainOutput]:
+                     total_env_steps: int, checkpoint_paths: list[Path], on_progress=None,
+                     snapshot_path: Path | None = None,
+                     snapshot_every: int = 0) -> list[TrainOutput]:
     """Seeds of one agent in one execution over a member axis (tram.agents.grouped)."""
     from tram.agents.dqn.config import DQNConfig
     from tram.agents.dqn.train import train_group
 
     results = train_group(DQNConfig.from_dict(train), env, env_params, seeds=seeds,
                           observation=params["observation"], total_env_steps=total_env_steps,
-                          checkpoint_paths=checkpoint_paths, on_progress=on_progress)
+                          checkpoint_paths=checkpoint_paths, on_progress=on_progress,
+                          snapshot=_snapshot(snapshot_path, snapshot_every))
     return [_train_output(r) for r in results]
 
 
@@ -152,7 +163,8 @@ def _train_output(result) -> TrainOutput:
     return TrainOutput(checkpoint=Path(result.checkpoint_path), metrics=list(result.metrics),
                        wall_time_s=result.wall_time_s, env_steps=result.env_steps,
                        grad_steps=result.grad_steps,
-                       summary={"stage_seconds": dict(result.timing), "episodes": result.episodes})
+                       summary={"stage_seconds": dict(result.timing), "episodes": result.episodes,
+                                "resumed_from": result.resumed_from})
 
 
 # --- Ensemble RPF (Paper C §2.2-2.3) -------------------------------------------------------
@@ -212,7 +224,7 @@ AGENT_KINDS: dict[str, AgentKind] = {
                   trainable=True, resolve=_dqn_resolve, build=_dqn_build,
                   observation=lambda params: params.get("observation", "observed"),
                   env_kinds=("paperD", "paperC"), train=_dqn_train,
-                  train_group=_dqn_train_group, train_family="dqn"),
+                  train_group=_dqn_train_group, train_family="dqn", resumable=True),
         AgentKind(name="rpf", description="Ensemble RPF with the confidence criterion "
                   "(Paper C Alg. 2, eq. C.6; Table 2)", trainable=True,
                   resolve=_rpf("resolve"), build=_rpf("build"),

@@ -27,6 +27,9 @@ PROFILE_FIELDS: dict[str, tuple[type, Any]] = {
     # train up to this many seeds of one agent in one execution (a member axis), where the
     # agent kind can; every seed stays its own run, with the result it would have alone
     "seed_group": (int, 1),
+    # resumable trainings save their whole state every this many env steps (0: never), so a
+    # killed sweep repeats at most this much of a training; not part of any run key
+    "snapshot_every": (int, 50_000),
     # overrides per training family: { dqn = { key = value } } for every DQN-trained agent
     "train": (dict, {}),
     "agent_train": (dict, {}),  # per-agent overrides on top: { agent-name = { key = value } }
@@ -49,6 +52,7 @@ class ProfileSpec:
     train_env_steps: int = 10_000
     max_seeds: int = 0
     seed_group: int = 1
+    snapshot_every: int = 50_000
     train: dict[str, Any] = field(default_factory=dict)
     agent_train: dict[str, dict[str, Any]] = field(default_factory=dict)
 

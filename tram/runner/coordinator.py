@@ -71,11 +71,13 @@ def execute(job: dict[str, Any], report: Callable[[str, int], None]) -> dict[str
         if job["kind"] == "train_group":
             results = job_exec.run_train_group([m["config"] for m in job["members"]],
                                                [m["key"] for m in job["members"]],
-                                               job["artifact_root"], on_progress=progress)
+                                               job["artifact_root"], on_progress=progress,
+                                               snapshot_every=job.get("snapshot_every", 0))
             return {"ok": True, "results": results}
         if job["kind"] == "train":
             result = job_exec.run_train(job["config"], job["key"], job["artifact_root"],
-                                        on_progress=progress)
+                                        on_progress=progress,
+                                        snapshot_every=job.get("snapshot_every", 0))
         else:
             result = job_exec.run_eval(job["config"], job.get("checkpoint"), job["eval_batch"],
                                        on_progress=lambda n: report("episodes", n))
@@ -117,12 +119,14 @@ def make_executor(workers: int) -> Executor:
 
 def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
              retry_failed: bool = False, lease_timeout_s: float = DEFAULT_LEASE_TIMEOUT_S,
-             group_size: int = 1, events: Callable[[str, dict], None] | None = None,
+             group_size: int = 1, snapshot_every: int = 0,
+             events: Callable[[str, dict], None] | None = None,
              executor: Executor | None = None) -> SweepSummary:
     """Run every job of `jobs` that is not done; `events(name, data)` feeds the progress UI.
 
     With `group_size` > 1, train jobs that differ only in seed run up to that many in one
-    execution where their agent kind can train a group; each stays its own run.
+    execution where their agent kind can train a group; each stays its own run. Resumable
+    kinds save their training state every `snapshot_every` env steps (0: never).
     """
     emit = events or (lambda name, data: None)
     owner, host = lease_owner_id(), socket.gethostname()
@@ -148,6 +152,7 @@ def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
     pending.sort(key=lambda j: -rank[j.key])
 
     executor = executor or make_executor(workers)
+    settings = {"eval_batch": eval_batch, "snapshot_every": snapshot_every}  # to every payload
     heartbeat = _Heartbeat(store, owner, interval_s=max(lease_timeout_s / 4, 0.05))
     heartbeat.start()
     running: dict[str, list[Job]] = {}  # executor token -> the runs it computes
@@ -156,7 +161,7 @@ def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
     try:
         while pending or running:
             pending, waiting = _submit_ready(store, executor, pending, running, summary, owner,
-                                             host, retry_failed, eval_batch, group_size, emit)
+                                             host, retry_failed, settings, group_size, emit)
             t = time.monotonic()
             started = {k: started.get(k, t) for k in running}
             if t - last_estimate > 1.0 or not started:
@@ -200,7 +205,7 @@ def _member_outcomes(members: list[Job], outcome: dict) -> list[tuple[Job, dict]
 
 
 def _submit_ready(store, executor, pending, running, summary, owner, host, retry_failed,
-                  eval_batch, group_size, emit) -> tuple[list[Job], int]:
+                  settings, group_size, emit) -> tuple[list[Job], int]:
     """Claim and submit every job whose dependencies are done, while slots are free; train jobs
     of one seed group go together, up to `group_size`.
 
@@ -245,7 +250,7 @@ def _submit_ready(store, executor, pending, running, summary, owner, host, retry
         waiting += len(lost)  # taken by another coordinator just now
         still.extend(lost)
         if claimed:
-            executor.submit(claimed[0].key, _payload(store, claimed, eval_batch))
+            executor.submit(claimed[0].key, _payload(store, claimed, settings))
             running[claimed[0].key] = claimed
             for m in claimed:
                 emit("submitted", {"job": m, "running": len(running)})
@@ -264,14 +269,14 @@ def _group_mates(j: Job, pending: list[Job], taken: set[str], ready, size: int) 
     return mates[: size - 1]
 
 
-def _payload(store: Store, members: list[Job], eval_batch: int) -> dict[str, Any]:
+def _payload(store: Store, members: list[Job], settings: dict[str, Any]) -> dict[str, Any]:
     if len(members) > 1:
         return {"kind": "train_group", "artifact_root": str(store.artifact_root),
-                "members": [{"key": m.key, "config": m.config} for m in members]}
+                "members": [{"key": m.key, "config": m.config} for m in members], **settings}
     (j,) = members
     checkpoints = {role: store.checkpoint_file(dep) for role, dep in j.deps}
     weights = checkpoints.get("weights")
-    return {"key": j.key, "kind": j.kind, "config": j.config, "eval_batch": eval_batch,
+    return {"key": j.key, "kind": j.kind, "config": j.config, **settings,
             "artifact_root": str(store.artifact_root),
             "checkpoints": {r: str(p) if p else None for r, p in checkpoints.items()},
             "checkpoint": str(weights) if weights else None}

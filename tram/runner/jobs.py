@@ -31,25 +31,39 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def _snapshot_kwargs(kind, root: Path, key: str, snapshot_every: int) -> dict:
+    """Where a resumable kind keeps the state it resumes from after a kill."""
+    if not kind.resumable or snapshot_every <= 0:
+        return {}
+    return {"snapshot_path": root / f"{key}.resume.pt", "snapshot_every": snapshot_every}
+
+
 def run_train(config: dict[str, Any], key: str, artifact_root: str | Path,
-              on_progress=None) -> dict:
-    """Train; the checkpoint goes to `<artifact_root>/<key>.pt`, recorded relative to the root."""
+              on_progress=None, snapshot_every: int = 0) -> dict:
+    """Train; the checkpoint goes to `<artifact_root>/<key>.pt`, recorded relative to the root.
+
+    A resumable kind saves its state every `snapshot_every` env steps to `<key>.resume.pt` and
+    goes on from there when the job is run again after a kill; the file goes when the job ends.
+    """
     agent, env = config["agent"], config["env"]
     kind = agent_kinds()[agent["kind"]]
     root = Path(artifact_root)
     root.mkdir(parents=True, exist_ok=True)
     final = root / f"{key}.pt"
     partial = root / f"{key}.pt.partial"
+    snap = _snapshot_kwargs(kind, root, key, snapshot_every)
     out = kind.train(agent["params"], agent["train"], env=env_kinds()[env["kind"]],
                      env_params=env["params"],
                      seed=config["seed"], total_env_steps=config["total_env_steps"],
-                     checkpoint_path=partial, on_progress=on_progress)
+                     checkpoint_path=partial, on_progress=on_progress, **snap)
     os.replace(partial, final)  # atomic: a checkpoint file is either whole or absent
+    if snap:
+        snap["snapshot_path"].unlink(missing_ok=True)
     return _train_result(out, final)
 
 
 def run_train_group(configs: list[dict[str, Any]], keys: list[str], artifact_root: str | Path,
-                    on_progress=None) -> dict[str, dict]:
+                    on_progress=None, snapshot_every: int = 0) -> dict[str, dict]:
     """Train runs that differ only in seed in one execution (the kind's `train_group`): one
     learner over a member axis. Returns each run's result, as run_train would."""
     first = configs[0]
@@ -58,10 +72,13 @@ def run_train_group(configs: list[dict[str, Any]], keys: list[str], artifact_roo
     root = Path(artifact_root)
     root.mkdir(parents=True, exist_ok=True)
     partials = [root / f"{k}.pt.partial" for k in keys]
+    # A group resumes only as the same group: its snapshot is named after its first member
+    # and records every member's seed.
+    snap = _snapshot_kwargs(kind, root, keys[0], snapshot_every)
     outs = kind.train_group(agent["params"], agent["train"], env=env_kinds()[env["kind"]],
                             env_params=env["params"], seeds=[c["seed"] for c in configs],
                             total_env_steps=first["total_env_steps"], checkpoint_paths=partials,
-                            on_progress=on_progress)
+                            on_progress=on_progress, **snap)
     results = {}
     for key, partial, out in zip(keys, partials, outs, strict=True):
         final = root / f"{key}.pt"
@@ -69,6 +86,8 @@ def run_train_group(configs: list[dict[str, Any]], keys: list[str], artifact_roo
         results[key] = _train_result(out, final)
         # Provenance: trained beside len(keys) - 1 other seeds (equal up to float roundoff).
         results[key]["summary"]["seed_group"] = len(keys)
+    if snap:
+        snap["snapshot_path"].unlink(missing_ok=True)
     return results
 
 

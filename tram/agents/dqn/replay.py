@@ -45,6 +45,24 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.size
 
+    _ARRAYS = ("obs", "next_obs", "action", "reward", "terminated", "next_mask")
+
+    def state_dict(self) -> dict:
+        """The filled part of the buffer and its cursor (for resumable training)."""
+        n = self.size
+        fill = slice(0, n) if self.members is None else (slice(None), slice(0, n))
+        arrays = {a: getattr(self, a)[fill].copy() for a in self._ARRAYS
+                  if getattr(self, a) is not None}
+        return {"pos": self.pos, "size": self.size, "added": self.added, **arrays}
+
+    def load_state_dict(self, state: dict) -> None:
+        n = int(state["size"])
+        fill = slice(0, n) if self.members is None else (slice(None), slice(0, n))
+        for a in self._ARRAYS:
+            if getattr(self, a) is not None:
+                getattr(self, a)[fill] = state[a]
+        self.pos, self.size, self.added = int(state["pos"]), n, int(state["added"])
+
     def _slots(self, i):
         """Index of slots `i` in every member's buffer (slots are the last-but-data axis)."""
         return i if self.members is None else (slice(None), i)

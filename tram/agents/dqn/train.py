@@ -33,6 +33,7 @@ from tram.agents.dqn.learner import DQNLearner
 from tram.agents.dqn.network import InputScaler, build_network
 from tram.agents.dqn.replay import ReplayBuffer
 from tram.agents.dqn.schedules import LinearSchedule
+from tram.agents.dqn.snapshot import Snapshot
 from tram.agents.grouped.members import build_group, member
 from tram.runner.envs import EnvKind, OutcomeSpec
 from tram.runner.rollout import EpisodeResults, evaluate
@@ -52,6 +53,7 @@ class TrainResult:
     grad_steps: int = 0
     episodes: int = 0
     timing: dict[str, float] = field(default_factory=dict)  # seconds per stage
+    resumed_from: int = 0  # env step of the snapshot this training went on from (0: none)
 
 
 def outcome_metrics(res: EpisodeResults, outcomes: OutcomeSpec) -> dict[str, float]:
@@ -74,13 +76,14 @@ def train(
     checkpoint_path: str | Path,
     on_progress: Callable[[int, int], None] | None = None,
     env_factory: EnvFactory | None = None,
+    snapshot: Snapshot | None = None,
 ) -> TrainResult:
     """Train one DQN on `env_kind` with resolved `env_params`; deterministic given `seed`
     (torch, numpy and environment seeds). `env_factory` replaces the kind's factory (belief
     environments, toy environments in tests). A seed group of one (`train_group`)."""
     return train_group(config, env_kind, env_params, seeds=[seed], observation=observation,
                        total_env_steps=total_env_steps, checkpoint_paths=[checkpoint_path],
-                       on_progress=on_progress, env_factory=env_factory)[0]
+                       on_progress=on_progress, env_factory=env_factory, snapshot=snapshot)[0]
 
 
 def train_group(
@@ -94,6 +97,7 @@ def train_group(
     checkpoint_paths: Sequence[str | Path],
     on_progress: Callable[[int, int], None] | None = None,
     env_factory: EnvFactory | None = None,
+    snapshot: Snapshot | None = None,
 ) -> list[TrainResult]:
     """Train K DQNs that differ only in seed, as one network with a member axis
     (tram.agents.grouped): one forward, one backward and one Adam step serve all K.
@@ -103,6 +107,10 @@ def train_group(
     replay buffer, target network and epsilon schedule. So its result does not depend on the
     seeds beside it, up to float roundoff (tested). Returns one TrainResult per seed; each
     checkpoint is an ordinary single-network checkpoint. wall_time_s and timing are the group's.
+
+    With `snapshot`, the loop's whole state is saved every `snapshot.every` env steps, and a
+    snapshot of this very training (same config, seeds and budget) is resumed from: a training
+    killed mid-way repeats at most one interval of work.
     """
     cfg = config
     K = len(seeds)
@@ -173,7 +181,48 @@ def train_group(
             return None
         return np.stack([np.asarray(i.get(key, i.get(fallback)), bool) for i in infos])
 
-    resets = [e.reset() for e in envs]
+    # --- resume: the state of an earlier attempt of this very training, if it left one ---
+    identity = {"config": cfg.to_dict(), "seeds": list(seeds), "observation": observation,
+                "total_env_steps": int(total_env_steps)}
+    resumed_from, next_snapshot = 0, None
+    state = snapshot.load(identity) if snapshot is not None else None
+    if state is not None:
+        learner.online.load_state_dict(state["online"])
+        learner.target.load_state_dict(state["target"])
+        learner.optimizer.load_state_dict(state["optimizer"])
+        learner.grad_steps = state["grad_steps"]
+        replay.load_state_dict(state["replay"])
+        for g, st in zip(rngs, state["rngs"], strict=True):
+            g.bit_generator.state = st
+        torch.set_rng_state(state["torch_rng"])
+        env_steps, batch_steps = state["env_steps"], state["batch_steps"]
+        episodes[:] = state["episodes"]
+        grad_credit, next_eval = state["grad_credit"], state["next_eval"]
+        losses.extend(state["losses"])
+        for rows, saved in zip(metrics, state["metrics"], strict=True):
+            rows.extend(saved)
+        timing.update(state["timing"])
+        start_wall -= state["wall_s"]  # wall time counts every attempt's work
+        resumed_from = env_steps
+    if snapshot is not None:
+        next_snapshot = env_steps + snapshot.every
+
+    def save_snapshot() -> None:
+        snapshot.save(identity, {
+            "online": learner.online.state_dict(), "target": learner.target.state_dict(),
+            "optimizer": learner.optimizer.state_dict(), "grad_steps": learner.grad_steps,
+            "replay": replay.state_dict(), "rngs": [g.bit_generator.state for g in rngs],
+            "torch_rng": torch.get_rng_state(), "env_steps": env_steps,
+            "batch_steps": batch_steps, "episodes": episodes.copy(),
+            "grad_credit": grad_credit, "next_eval": next_eval, "losses": list(losses),
+            "metrics": [list(m) for m in metrics], "timing": dict(timing),
+            "wall_s": time.perf_counter() - start_wall})
+
+    # Slot i starts episode i and finished slots take the next indices (the vector envs'
+    # rule): a resumed member starts its next unused episodes, never a repeat of old ones.
+    resets = [e.reset(seed=s, options={"episode_start": cfg.num_envs + int(n)})
+              if state is not None else e.reset()
+              for e, s, n in zip(envs, seeds, episodes, strict=True)]
     obs_n = np.stack([scaler(o) for o, _ in resets])  # (K, E, D)
     mask = masks([i for _, i in resets], "action_mask")
     while env_steps < total_env_steps:
@@ -215,6 +264,9 @@ def train_group(
             next_eval += cfg.eval_every
         if on_progress is not None:
             on_progress(min(env_steps, total_env_steps), total_env_steps)
+        if next_snapshot is not None and next_snapshot <= env_steps < total_env_steps:
+            save_snapshot()
+            next_snapshot += snapshot.every
     if not metrics[0] or metrics[0][-1][0] != env_steps:
         run_evaluation(env_steps)
     for e in envs:
@@ -230,5 +282,5 @@ def train_group(
         results.append(TrainResult(checkpoint_path=path, agent=agent, metrics=metrics[k],
                                    wall_time_s=wall, env_steps=env_steps,
                                    grad_steps=learner.grad_steps, episodes=int(episodes[k]),
-                                   timing=dict(timing)))
+                                   timing=dict(timing), resumed_from=resumed_from))
     return results
