@@ -8,7 +8,6 @@ bench/bench_env.py and (b) the oracle of the equivalence test. Nothing here is v
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
@@ -16,6 +15,7 @@ from . import rng
 from .observation import ObservationLayout
 from .outcomes import Outcome
 from .params import IntersectionParams
+from .reference_loop import ReferenceLoop, ScalarEnv
 
 _SPAWN_EPS = 1e-9
 
@@ -49,7 +49,7 @@ def _interval(p0: float, p1: float, exit_: float) -> tuple[float, float]:
 
 
 class Car:
-    __slots__ = ("alive", "p", "v", "vdes", "ab", "yld", "overtaker", "gen", "timer", "stand", "released")
+    __slots__ = ("ab", "alive", "gen", "overtaker", "p", "released", "stand", "timer", "v", "vdes", "yld")
 
     def __init__(self) -> None:
         self.alive, self.p, self.v, self.vdes, self.ab = False, 0.0, 0.0, 0.0, 0.0
@@ -57,17 +57,14 @@ class Car:
         self.stand, self.released = 0, False
 
 
-class RefEnv:
+class RefEnv(ScalarEnv):
     """One environment of the intersection, scalar code."""
 
-    def __init__(self, prm: IntersectionParams, seed: int) -> None:
-        self.prm, self.seed = prm, seed
-        self.cars = [Car() for _ in range(prm.n_cars)]
+    car_type = Car
+    slots = "n_cars"
+    prm: IntersectionParams
 
     # --- draws ----------------------------------------------------------------------------
-    def _u(self, tag: int, a: int, b: int) -> float:
-        return rng.uniform_scalar(self.key, tag, a, b)
-
     def _car_values(self, j: int, g: int):
         prm, u = self.prm, self._u
         v0 = prm.v0_min + (prm.v0_max - prm.v0_min) * u(rng.T_V0, j, g)
@@ -135,9 +132,9 @@ class RefEnv:
         for j, other in enumerate(self.cars):
             if j == i or not other.alive or (prm.overtake and other.overtaker):
                 continue
-            if other.p < car.p or (other.p == car.p and j < i):
-                if lead is None or other.p >= lead.p:
-                    lead = other
+            ahead = other.p < car.p or (other.p == car.p and j < i)
+            if ahead and (lead is None or other.p >= lead.p):
+                lead = other
         a_free = idm_free(car.v, car.vdes, prm.a_max, prm.delta)
         a_lead = 0.0
         if lead is not None:
@@ -265,53 +262,17 @@ class RefEnv:
         return obs, orc, ids
 
 
-class ReferenceVecEnv:
+class ReferenceVecEnv(ReferenceLoop):
     """A list of RefEnv with the same episode counter and same-step autoreset as the
     vectorised IntersectionVecEnv (slot i starts episode i; finished slots take the next
-    indices in slot order)."""
+    indices in slot order). info: oracle_obs, car_id; after a step also outcome,
+    episode_index, episode_time, final_obs (a list: None where the episode goes on)."""
 
-    def __init__(self, params: IntersectionParams, num_envs: int, seed: int, observation: str = "observed") -> None:
-        self.prm, self.num_envs, self.seed, self.mode = params, num_envs, seed, observation
+    env_type = RefEnv
+    outcomes = Outcome
+    observed = (("oracle_obs", np.float32), ("car_id", np.int64))
+
+    def __init__(self, params: IntersectionParams, num_envs: int, seed: int,
+                 observation: str = "observed") -> None:
+        super().__init__(params, num_envs, seed, observation)
         self.layout = ObservationLayout.for_mode(observation, params.n_obs_cars)
-        self.envs = [RefEnv(params, seed) for _ in range(num_envs)]
-
-    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start episodes 0..E-1 (of `seed` if given)."""
-        if seed is not None:
-            self.seed = int(seed)
-        for i, e in enumerate(self.envs):
-            e.seed = self.seed
-            e.reset(i)
-        self.next_episode = self.num_envs
-        obs = [e.observe(self.mode) for e in self.envs]
-        return np.array([o[0] for o in obs], dtype=np.float32), {
-            "oracle_obs": np.array([o[1] for o in obs], dtype=np.float32),
-            "car_id": np.array([o[2] for o in obs], dtype=np.int64),
-        }
-
-    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        E = self.num_envs
-        outcome = np.zeros(E, dtype=np.int8)
-        reward = np.zeros(E)
-        ep_index = np.zeros(E, dtype=np.int64)
-        ep_time = np.zeros(E)
-        final_obs = [None] * E
-        obs, orc, ids = [], [], []
-        for i, e in enumerate(self.envs):
-            out, r = e.step(int(actions[i]))
-            outcome[i], reward[i], ep_index[i] = out, r, e.ep
-            ep_time[i] = e.substep * self.prm.dt_physics
-            if out != Outcome.NONE:
-                final_obs[i] = e.observe(self.mode)[0]
-                e.reset(self.next_episode)
-                self.next_episode += 1
-            o = e.observe(self.mode)
-            obs.append(o[0]), orc.append(o[1]), ids.append(o[2])
-        info = {
-            "outcome": outcome, "episode_index": ep_index, "episode_time": ep_time,
-            "oracle_obs": np.array(orc, dtype=np.float32), "car_id": np.array(ids, dtype=np.int64),
-            "final_obs": final_obs,
-        }
-        term = (outcome != 0) & (outcome != Outcome.TIMEOUT)
-        trunc = outcome == Outcome.TIMEOUT
-        return np.array(obs, dtype=np.float32), reward, term, trunc, info

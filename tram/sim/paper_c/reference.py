@@ -10,12 +10,12 @@ vectorised.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
 from tram.sim import rng
 from tram.sim.reference import _interval, idm_free, idm_interaction
+from tram.sim.reference_loop import ReferenceLoop, ScalarEnv
 
 from .outcomes import PaperCOutcome
 from .params import PaperCParams
@@ -33,15 +33,12 @@ def _clip1(x: float) -> float:
     return min(max(x, -1.0), 1.0)
 
 
-class PaperCRefEnv:
+class PaperCRefEnv(ScalarEnv):
     """One Paper C environment, scalar code."""
 
-    def __init__(self, prm: PaperCParams, seed: int) -> None:
-        self.prm, self.seed = prm, seed
-        self.cars = [RefCar() for _ in range(prm.n_obs_cars)]
-
-    def _u(self, tag: int, a: int, b: int) -> float:
-        return rng.uniform_scalar(self.key, tag, a, b)
+    car_type = RefCar
+    slots = "n_obs_cars"
+    prm: PaperCParams
 
     # --- reset ----------------------------------------------------------------------------
     def reset(self, episode: int) -> None:
@@ -225,47 +222,14 @@ class PaperCRefEnv:
         return obs, mask
 
 
-class PaperCReferenceVecEnv:
+class PaperCReferenceVecEnv(ReferenceLoop):
     """A list of PaperCRefEnv with the episode counter and same-step autoreset of
-    PaperCVecEnv (slot i starts episode i; finished slots take the next indices in order)."""
+    PaperCVecEnv (slot i starts episode i; finished slots take the next indices in order).
+    info: car_mask; after a step also outcome, episode_index, episode_time, episode_return,
+    fallback_steps, final_obs (a list: None where the episode goes on)."""
 
-    def __init__(self, params: PaperCParams, num_envs: int, seed: int,
-                 observation: str = "observed") -> None:
-        self.prm, self.num_envs, self.seed, self.mode = params, num_envs, seed, observation
-        self.envs = [PaperCRefEnv(params, seed) for _ in range(num_envs)]
-
-    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        if seed is not None:
-            self.seed = int(seed)
-        for i, e in enumerate(self.envs):
-            e.seed = self.seed
-            e.reset(i)
-        self.next_episode = self.num_envs
-        obs = [e.observe(self.mode) for e in self.envs]
-        info = {"car_mask": np.array([o[1] for o in obs])}
-        return np.array([o[0] for o in obs], dtype=np.float32), info
-
-    def step(self, actions):
-        """(obs, reward, terminated, truncated, info) like PaperCVecEnv.step (fewer info keys)."""
-        E = self.num_envs
-        outcome = np.zeros(E, dtype=np.int8)
-        reward, ep_time, ep_return = np.zeros(E), np.zeros(E), np.zeros(E)
-        ep_index, fallback = np.zeros(E, dtype=np.int64), np.zeros(E, dtype=np.int64)
-        final_obs: list[Any] = [None] * E
-        obs, masks = [], []
-        for i, e in enumerate(self.envs):
-            out, r = e.step(int(actions[i]))
-            outcome[i], reward[i], ep_index[i] = out, r, e.ep
-            ep_time[i] = e.substep * self.prm.dt_physics
-            ep_return[i], fallback[i] = e.ret, e.fallback_steps
-            if out != PaperCOutcome.NONE:
-                final_obs[i] = e.observe(self.mode)[0]
-                e.reset(self.next_episode)
-                self.next_episode += 1
-            o, m = e.observe(self.mode)
-            obs.append(o), masks.append(m)
-        info = {"outcome": outcome, "episode_index": ep_index, "episode_time": ep_time,
-                "episode_return": ep_return, "fallback_steps": fallback, "final_obs": final_obs,
-                "car_mask": np.array(masks)}
-        trunc = outcome == PaperCOutcome.TIMEOUT
-        return np.array(obs, dtype=np.float32), reward, (outcome != 0) & ~trunc, trunc, info
+    env_type = PaperCRefEnv
+    outcomes = PaperCOutcome
+    observed = (("car_mask", bool),)
+    episode_fields = (("episode_return", "ret", np.float64),
+                      ("fallback_steps", "fallback_steps", np.int64))
