@@ -32,7 +32,7 @@ def test_single_env_timeout_is_truncation_and_ends_the_episode():
     env.reset()
     env.step(1)
     _, reward, term, trunc, info = env.step(1)  # always yield: no collision, 4 s limit
-    assert (term, trunc) == (False, True)
+    assert (term, trunc) == (False, True) and reward == -0.01  # a timeout earns the step reward
     assert info["outcome"] == Outcome.TIMEOUT and info["outcome_label"] == "timeout"
     assert info["episode_time"] == 4.0 and info["episode_return"] == pytest.approx(-0.02)
     with pytest.raises(RuntimeError, match="episode finished"):
