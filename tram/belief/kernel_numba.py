@@ -19,9 +19,10 @@ from tram.sim import rng
 from .params import FilterParams
 from .particle_filter import BeliefState, StepNoise, noise_pairs
 
-_JIT = dict(cache=True, error_model="numpy", fastmath=True)
+# (selects `a if a > b else b` stand for max() throughout: numba's min/max builtins do not vectorise)
+_JIT = {"cache": True, "error_model": "numpy", "fastmath": True}
 # the noise kernel is compiled without fastmath: its bits must follow tram/sim/rng.py exactly
-_JIT_RNG = dict(cache=True, error_model="numpy")
+_JIT_RNG = {"cache": True, "error_model": "numpy"}
 
 _U30, _U27, _U31, _U32, _U11, _U56 = (np.uint64(x) for x in (30, 27, 31, 32, 11, 56))
 _UM1, _UM2, _UGOLD, _ULOW = np.uint64(rng.M1), np.uint64(rng.M2), np.uint64(rng.GOLDEN), np.uint64(0xFFFFFFFF)
@@ -63,9 +64,11 @@ def _icdf(u):
 
 
 @numba.njit(**_JIT_RNG)
-def _icdf_many(u, z):
+def _icdf_many(u, z, tail):
     """z = _icdf(u) elementwise, bit for bit: the central branch for every element first (a
-    select-free loop LLVM vectorises), then the tail branch for the ~15 % with |u - 1/2| > 0.425."""
+    select-free loop LLVM vectorises), then the tail branch for the ~15 % with |u - 1/2| > 0.425,
+    gathered first without branches (`tail`: an int64 scratch of u's size) so that the random
+    15 % cost no mispredicted jumps."""
     n = u.size
     for i in range(n):
         q = u[i] - 0.5
@@ -73,9 +76,12 @@ def _icdf_many(u, z):
         num = (((((((_A[0] * r + _A[1]) * r + _A[2]) * r + _A[3]) * r + _A[4]) * r + _A[5]) * r + _A[6]) * r + _A[7])
         den = (((((((_B[0] * r + _B[1]) * r + _B[2]) * r + _B[3]) * r + _B[4]) * r + _B[5]) * r + _B[6]) * r + _B[7])
         z[i] = q * num / den
+    k = 0
     for i in range(n):
-        if abs(u[i] - 0.5) > 0.425:
-            z[i] = _icdf(u[i])
+        tail[k] = i
+        k += abs(u[i] - 0.5) > 0.425
+    for t in range(k):
+        z[tail[t]] = _icdf(u[tail[t]])
 
 
 @numba.njit(**_JIT_RNG)
@@ -87,6 +93,9 @@ def _draw_kernel(keys, steps, present, new, flip_u, accel, resample_u, init, t_f
     uf = np.empty(2 * L)  # flip uniforms, then the accel uniforms and normals, index 2 (m H + j) + half
     ua = np.empty(2 * L)
     za = np.empty(2 * L)
+    tail = np.empty(2 * L, np.int64)
+    upv = np.empty(2 * M)  # a new car's (z_p, z_v) uniforms and normals, index 2 m + (0 | 1)
+    zpv = np.empty(2 * M)
     k_new = 0
     for e in range(E):
         key = keys[e]
@@ -98,7 +107,7 @@ def _draw_kernel(keys, steps, present, new, flip_u, accel, resample_u, init, t_f
             uf[2 * i + 1] = np.float64(h & _ULOW) * _TWO_M32
             ua[2 * i] = (np.float64(g >> _U32) + 0.5) * _TWO_M32
             ua[2 * i + 1] = (np.float64(g & _ULOW) + 0.5) * _TWO_M32
-        _icdf_many(ua, za)
+        _icdf_many(ua, za, tail)
         for m in range(M):
             for n in range(N):
                 if present[e, n]:
@@ -112,10 +121,14 @@ def _draw_kernel(keys, steps, present, new, flip_u, accel, resample_u, init, t_f
             if not new[e, n]:
                 continue
             for m in range(M):
+                g = _bits(key, t_pv, a, m * N + n)
+                upv[2 * m] = (np.float64(g >> _U32) + 0.5) * _TWO_M32
+                upv[2 * m + 1] = (np.float64(g & _ULOW) + 0.5) * _TWO_M32
+            _icdf_many(upv, zpv, tail)
+            for m in range(M):
                 b = m * N + n
-                g = _bits(key, t_pv, a, b)
-                init[k_new, m, 0] = _icdf((np.float64(g >> _U32) + 0.5) * _TWO_M32)
-                init[k_new, m, 1] = _icdf((np.float64(g & _ULOW) + 0.5) * _TWO_M32)
+                init[k_new, m, 0] = zpv[2 * m]
+                init[k_new, m, 1] = zpv[2 * m + 1]
                 init[k_new, m, 2] = _uniform(key, t_vd, a, b)
                 init[k_new, m, 3] = _uniform(key, t_ab, a, b)
                 init[k_new, m, 4] = _uniform(key, t_ord, a, b)
@@ -174,16 +187,18 @@ def _predict_env(P, V, Y, INV, K, NZ, present, released, n_sub, dt, a_max, delta
                 k = K[i, m]
                 # D.9 with the leader (0 without one)
                 gl = p - best[m] - L
-                gl = gl if gl > eps else eps
+                gl = gl if gl > eps else eps  # noqa: FURB136
                 nl = v * T_gap + v * (v - blv[m]) * k
-                nl = nl if nl > 0.0 else 0.0
-                ql = (d0 + nl) / gl
-                a_lead = -a_max * (ql * ql) * has[m]
+                nl = nl if nl > 0.0 else 0.0  # noqa: FURB136
                 # D.9 against the stop line (d = p, v_leader = 0)
-                gs = p if p > eps else eps
+                gs = p if p > eps else eps  # noqa: FURB136
                 ns = v * T_gap + v * v * k
-                ns = ns if ns > 0.0 else 0.0
-                qs = (d0 + ns) / gs
+                ns = ns if ns > 0.0 else 0.0  # noqa: FURB136
+                # one division for both quotients (the loop's bottleneck); equal to rounding
+                inv = 1.0 / (gl * gs)
+                ql = (d0 + nl) * gs * inv
+                a_lead = -a_max * (ql * ql) * has[m]
+                qs = (d0 + ns) * gl * inv
                 a_stop = -a_max * (qs * qs)
                 # D.10 free road
                 r = v * INV[i, m]
@@ -191,7 +206,7 @@ def _predict_env(P, V, Y, INV, K, NZ, present, released, n_sub, dt, a_max, delta
                 a_free = a_max * (1.0 - r2 * r2)  # delta = 4 (Table 2); other deltas use numpy
                 a_yield = a_stop if (a_stop < a_lead or has[m] == 0.0) else a_lead
                 a = a_yield if (Y[i, m] and yielding) else a_free + a_lead
-                a = a if a > -b_max else -b_max
+                a = a if a > -b_max else -b_max  # noqa: FURB136
                 A[i, m] = a + NZ[i, m]
         for i in range(N):
             if not present[i]:
@@ -199,9 +214,79 @@ def _predict_env(P, V, Y, INV, K, NZ, present, released, n_sub, dt, a_max, delta
             for m in range(M):
                 v = V[i, m]
                 v1 = v + A[i, m] * dt
-                v1 = v1 if v1 > 0.0 else 0.0
+                v1 = v1 if v1 > 0.0 else 0.0  # noqa: FURB136
                 P[i, m] = P[i, m] - 0.5 * (v + v1) * dt
                 V[i, m] = v1
+
+
+_LOG2E, _LN2_HI, _LN2_LO = 1.4426950408889634, 0.6931471803691238, 1.9082149292705877e-10
+_EXP_C = tuple(1.0 / math.factorial(i) for i in range(14))  # Taylor to r^13: < 1e-17 on |r| <= ln2/2
+
+
+@numba.njit(**_JIT_RNG)
+def _exp_many(x, out, bits):
+    """out = exp(x) for x <= 0, in loops LLVM vectorises (math.exp is a scalar libm call):
+    x = k ln2 + r (Cody-Waite, without fastmath), exp(r) by its Taylor series, 2^k from the
+    exponent bits (`bits`: an int64 scratch of x's size). Within 2 ulp of exp; 0 below -708,
+    where exp is under 1e-307 (a particle weight of nothing)."""
+    n = x.size
+    for i in range(n):
+        xi = x[i] if x[i] > -708.0 else -708.0  # noqa: FURB136
+        k = math.floor(xi * _LOG2E + 0.5)
+        r = (xi - k * _LN2_HI) - k * _LN2_LO
+        p = _EXP_C[13]
+        for c in range(12, -1, -1):
+            p = p * r + _EXP_C[c]
+        out[i] = p if x[i] > -708.0 else 0.0
+        bits[i] = np.int64(k + 1023.0) << 52
+    scale = bits.view(np.float64)
+    for i in range(n):
+        out[i] = out[i] * scale[i]
+
+
+@numba.njit(**_JIT)
+def _kth_smallest(a, k):
+    """The k-th smallest value of a (0-based; Hoare's selection, reorders a in place)."""
+    lo, hi = 0, a.size - 1
+    while lo < hi:
+        pivot = a[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return a[k]
+    return a[k]
+
+
+@numba.njit(**_JIT)
+def _upper_half(u, scratch, out):
+    """out[m] = (rank of u[m] in a stable ascending sort) >= M // 2, without sorting: the
+    particles Algorithm 3 makes yield (same split as np.argsort(u, kind="stable"))."""
+    M = u.size
+    h = M // 2
+    for m in range(M):
+        scratch[m] = u[m]
+    t = _kth_smallest(scratch, h)
+    r = 0  # ties with t take ranks in slot order, after every value below t
+    for m in range(M):
+        r += u[m] < t
+    for m in range(M):
+        if u[m] == t:
+            out[m] = r >= h
+            r += 1
+        else:
+            out[m] = u[m] > t
 
 
 @numba.njit(**_JIT)
@@ -231,6 +316,10 @@ def _update_kernel(ids, age, p_in, v_in, y_in, inv_in, k_in, logw_in, ego_cleare
     w = np.empty(M)
     lw = np.empty(M)
     idx = np.empty(M, np.int64)
+    scratch = np.empty(M)
+    half = np.empty(M, np.bool_)
+    lw_c = np.empty(M)
+    ebits = np.empty(M, np.int64)
     k_new = 0
     log_m = math.log(M)
     for e in range(E):
@@ -253,10 +342,7 @@ def _update_kernel(ids, age, p_in, v_in, y_in, inv_in, k_in, logw_in, ego_cleare
             for n in range(N):
                 P[n, m] = p_in[e, m, n]
                 V[n, m] = v_in[e, m, n]
-                yy = y_in[e, m, n]
-                if present[n] and np.float64(flip_u[e, m, n]) < xi:
-                    yy = not yy
-                Y[n, m] = yy
+                Y[n, m] = y_in[e, m, n] ^ (present[n] & (np.float64(flip_u[e, m, n]) < xi))  # no jump
                 INV[n, m] = inv_in[e, m, n]
                 K[n, m] = k_in[e, m, n]
                 NZ[n, m] = sigma_a * np.float64(accel[e, m, n])
@@ -277,10 +363,12 @@ def _update_kernel(ids, age, p_in, v_in, y_in, inv_in, k_in, logw_in, ego_cleare
                 lw[m] += -0.5 * (zp * zp + zv * zv)
         mx = -np.inf
         for m in range(M):
-            mx = lw[m] if lw[m] > mx else mx
+            mx = lw[m] if lw[m] > mx else mx  # noqa: FURB136
+        for m in range(M):
+            lw_c[m] = lw[m] - mx
+        _exp_many(lw_c, w, ebits)
         tot = 0.0
         for m in range(M):
-            w[m] = math.exp(lw[m] - mx)
             tot += w[m]
         lse = mx + math.log(tot)
         s2 = 0.0
@@ -330,13 +418,13 @@ def _update_kernel(ids, age, p_in, v_in, y_in, inv_in, k_in, logw_in, ego_cleare
                 continue
             z = init[k_new]
             k_new += 1
-            order = np.argsort(z[:, 4], kind="mergesort")
-            for r in range(M):
-                y_o[e, order[r], n] = r >= M // 2
+            _upper_half(z[:, 4], scratch, half)
+            for m in range(M):
+                y_o[e, m, n] = half[m]
             for m in range(M):
                 p_o[e, m, n] = p_hat[e, n] + sigma_p * z[m, 0]
                 vv = v_hat[e, n] + sigma_v * z[m, 1]
-                v_o[e, m, n] = vv if vv > 0.0 else 0.0
+                v_o[e, m, n] = vv if vv > 0.0 else 0.0  # noqa: FURB136
                 if sampled:
                     vd = fp[13] + (fp[14] - fp[13]) * z[m, 2]
                     ab = fp[15] + (fp[16] - fp[15]) * z[m, 3]
@@ -366,7 +454,7 @@ def update_numba(s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared, no
         inv_vdes=np.empty((E, M, N)), k_ab=np.empty((E, M, N)), logw=np.empty((E, M)), ess=np.empty(E),
         resampled=np.empty(E, bool), ego_cleared=np.asarray(ego_cleared, bool).copy(),
     )
-    f64 = lambda a: np.ascontiguousarray(a, np.float64)  # noqa: E731
+    f64 = lambda a: np.ascontiguousarray(a, np.float64)
     c = np.ascontiguousarray
     _update_kernel(
         c(s.ids), c(s.age), c(s.p), c(s.v), c(s.yld), c(s.inv_vdes), c(s.k_ab), c(s.logw), c(s.ego_cleared),
