@@ -6,9 +6,12 @@ the flat QPF input of `ParticleLayout`: ego, M x N x F particle cars, M weights.
 reduction is the weight-averaged Q, sum_m w_m Q(b_m, .), which is Fig. 3's DepthMean when the
 weights are equal (always right after resampling).
 
-The forward is one batched operation over (batch x particles) and does only the arithmetic
-that differs between particles (the 60 ms of the old forward went to copies and a head
-that did not need to run per particle; see `ParticleSetNet.forward`):
+The forward is one batched operation over (batch x particles) and runs per particle only
+what differs between particles. A gradient step is bound by arithmetic and memory traffic on
+(B x M x N) rows, not by per-op overhead (~150 ops, ~1 ms); the earlier forward spent its
+time on the ego encoding copied into every particle (a 144- instead of 128-wide joint layer
+and its backward), the head per particle, out-of-place relus, and a learner pass over [s; s']
+that back-propagated through s' for nothing (bench/bench_qpf.py --profile). Here:
 
     ego encoder and its share of the first joint layer   once per belief   (.., J)
     car encoder, pooling, car share of the joint layer    (.. x M x N) rows (.., M, J)
