@@ -29,10 +29,12 @@ params = { n_cars = 4, yield_release = "stand_time" }
 kind = "always_take_way"
 [agents.dqn-true]
 kind = "always_yield"
+[agents.dqn]
+kind = "always_yield"
 [agents.time-gap]
 kind = "time_gap"
 [experiments.calibrate-paperD]
-agents = ["oracle-dqn", "dqn-true", "time-gap"]
+agents = ["oracle-dqn", "dqn-true", "dqn", "time-gap"]
 scenarios = ["cal-a-1car", "cal-a-4cars", "cal-b-1car", "cal-b-4cars"]
 seeds = [0]
 profile = "cal"
@@ -46,6 +48,8 @@ OUTCOMES = {  # (agent, scenario) -> recorded episodes
     ("oracle-dqn", "cal-b-4cars"): [C] * 20,
     ("dqn-true", "cal-b-1car"): [G] * 20,
     ("dqn-true", "cal-b-4cars"): [G] * 20,
+    ("dqn", "cal-a-1car"): [G] * 20,  # the noisy-observation DQN: all goal at 4 cars too
+    ("dqn", "cal-a-4cars"): [G] * 20,
 }
 
 
@@ -81,14 +85,19 @@ def test_calibration_report_ranks_candidates_by_distance(db_url, tmp_path):
     assert r.exit_code == 0, r.output
     rows = {row["candidate"]: row for row in csv.DictReader(out.with_suffix(".csv").open())}
     assert "candidate,episodes,seeds,distance_pp" in r.output  # the same numbers on stdout
-    assert list(rows) == ["a", "b", "thesis"]  # nearest first, the thesis last
-    # a: Oracle 1.05 pp off, the DQN rows on the thesis: mean (1.05 + 0 + 0) / 3
-    assert float(rows["a"]["distance_pp"]) == pytest.approx(1.05 / 3)
+    # nearest first, the thesis last; a candidate per variant of the DQN without intention
+    assert list(rows) == ["a/true", "a/noisy", "b/true", "b/noisy", "thesis"]
+    # a/true: Oracle 1.05 pp off, the DQN rows on the thesis: mean (1.05 + 0 + 0) / 3
+    assert float(rows["a/true"]["distance_pp"]) == pytest.approx(1.05 / 3)
+    # a/noisy: the same Oracle, the noisy DQN all goal at 4 cars (65 pp off)
+    assert float(rows["a/noisy"]["distance_pp"]) == pytest.approx((1.05 + 0.0 + 65.0) / 3)
     # b: Oracle all collisions (98.95), DQN at 1 car on target (0), at 4 cars all goal (65)
-    assert float(rows["b"]["distance_pp"]) == pytest.approx((98.95 + 0.0 + 65.0) / 3)
-    assert float(rows["b"]["oracle4_coll"]) == 100.0
+    assert float(rows["b/true"]["distance_pp"]) == pytest.approx((98.95 + 0.0 + 65.0) / 3)
+    assert float(rows["b/true"]["oracle4_coll"]) == 100.0
+    # b has no noisy DQN runs with outcomes given here: its default outcomes [C, G] count
+    assert float(rows["b/noisy"]["dqn4_coll"]) == 50.0
     assert float(rows["thesis"]["dqn4_safe"]) == 50.0
-    assert rows["a"]["targets"] == "3"
+    assert rows["a/true"]["targets"] == "3" and rows["a/true"]["rules"] == "a"
     assert out.exists() and (tmp_path / "cal-detail.csv").exists()
     detail = list(csv.DictReader((tmp_path / "cal-detail.csv").open()))
     assert {(d["candidate"], d["agent"], d["n_cars"]) for d in detail} >= {

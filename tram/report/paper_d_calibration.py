@@ -11,6 +11,11 @@ thesis states for the agents it can compare:
 - the DQN without intention at 4 cars: §5.1, "approximately 35 %" goal, "50 %" safe stop,
   "15 %" collision.
 
+The thesis's DQN without intention is either on the true state (ch. 4.2: "two fully
+observable MDPs") or on the noisy observation (§5.3 contrasts it with the Oracle "trained on
+the true state"): a candidate is a rule set with one of the two (agents `dqn-true`, `dqn`),
+labelled `<rules>/true` or `<rules>/noisy`.
+
 Distance of a candidate: the mean, over those target rows, of the total variation distance
 between the measured outcome shares and the thesis's, in percentage points,
 TV = 1/2 sum_o |ours_o - thesis_o| over goal, safe stop, collision, deadlock and timeout
@@ -36,8 +41,11 @@ from tram.report.registry import (
 )
 from tram.report.tables import TableSpec, build_outcome_table
 
-#: Agent names of the compared agents in experiments.toml.
-ORACLE, NO_INTENTION = "oracle-dqn", "dqn-true"
+#: Agent names of the compared agents in experiments.toml: the Oracle DQN and the DQN without
+#: intention, on the true state ("true", ch. 4.2) or on the noisy observation (D.12). A
+#: candidate is a rule set and one of these variants.
+ORACLE = "oracle-dqn"
+NO_INTENTION = {"dqn-true": "true", "dqn": "noisy"}
 SCRIPTED = ("always-take-way", "always-yield", "time-gap")
 OUTCOMES = ("goal", "safe_stop", "collision", "deadlock", "timeout")
 SCENARIO = re.compile(r"^cal-(?P<candidate>.+)-(?P<n>\d+)cars?$")
@@ -57,10 +65,10 @@ class Target:
 TARGETS = (
     Target("oracle4", ORACLE, 4, {"goal": 84.50, "safe_stop": 14.45, "collision": 1.05,
                                   "deadlock": 0.0}, "Table 3, Oracle DQN"),
-    Target("dqn1", NO_INTENTION, 1, {"goal": 100.0, "safe_stop": 0.0, "collision": 0.0,
+    Target("dqn1", "dqn-true", 1, {"goal": 100.0, "safe_stop": 0.0, "collision": 0.0,
                                      "deadlock": 0.0}, "§5.1: low density, no collisions, "
                                                         "deadlocks or safe stops"),
-    Target("dqn4", NO_INTENTION, 4, {"goal": 35.0, "safe_stop": 50.0, "collision": 15.0,
+    Target("dqn4", "dqn-true", 4, {"goal": 35.0, "safe_stop": 50.0, "collision": 15.0,
                                      "deadlock": 0.0}, "§5.1: 4 cars, ~35 % goal, 50 % safe "
                                                        "stop, 15 % collision"),
 )
@@ -105,15 +113,20 @@ def calibration_detail(ctx: ReportContext) -> pd.DataFrame:
     return pd.DataFrame.from_records(recs)
 
 
+def _agent(t: Target, no_intention: str) -> str:
+    return ORACLE if t.agent == ORACLE else no_intention
+
+
 def calibration_frame(detail: pd.DataFrame) -> pd.DataFrame:
-    """One row per candidate: its distance to the thesis and the compared shares, then the
-    thesis's own row (candidate "thesis", distance 0)."""
+    """One row per candidate (rule set / variant of the DQN without intention): its distance
+    to the thesis and the compared shares, then the thesis's own row (distance 0)."""
     recs = []
-    for cand, g in detail.groupby("candidate", sort=False):
-        rec: dict = {"candidate": cand, "episodes": 0, "seeds": 0}
+    for (rules, no_int), g in _candidate_groups(detail):
+        rec: dict = {"candidate": f"{rules}/{NO_INTENTION.get(no_int, no_int)}", "rules": rules,
+                     "episodes": 0, "seeds": 0}
         dists = []
         for t in TARGETS:
-            hit = g[(g["agent"] == t.agent) & (g["n_cars"] == t.n_cars)]
+            hit = g[(g["agent"] == _agent(t, no_int)) & (g["n_cars"] == t.n_cars)]
             if hit.empty:
                 continue
             r = hit.iloc[0]
@@ -129,7 +142,8 @@ def calibration_frame(detail: pd.DataFrame) -> pd.DataFrame:
         rec["distance_pp"] = sum(dists) / len(dists) if dists else math.nan
         rec["targets"] = len(dists)
         recs.append(rec)
-    thesis: dict = {"candidate": "thesis", "episodes": 0, "seeds": 0, "distance_pp": 0.0,
+    thesis: dict = {"candidate": "thesis", "rules": "thesis", "episodes": 0, "seeds": 0,
+                    "distance_pp": 0.0,
                     "targets": len(TARGETS), "oracle4_time": ORACLE_SUCCESS_TIME}
     for t in TARGETS:
         for o, v in t.shares.items():
@@ -139,6 +153,14 @@ def calibration_frame(detail: pd.DataFrame) -> pd.DataFrame:
     df = pd.concat([df, pd.DataFrame.from_records([thesis])], ignore_index=True)
     first = ["candidate", "episodes", "seeds", "distance_pp"]
     return df[first + [c for c in df.columns if c not in first]]
+
+
+def _candidate_groups(detail: pd.DataFrame):
+    """((rule set, no-intention agent), its rows) for every no-intention agent that ran."""
+    for rules, g in detail.groupby("candidate", sort=False):
+        variants = [a for a in NO_INTENTION if a in set(g["agent"])] or ["dqn-true"]
+        for a in variants:
+            yield (rules, a), g
 
 
 #: The columns the terminal shows (the CSV has every one): <target>_<outcome> in % of
@@ -157,6 +179,7 @@ def figure_calibration(frame: pd.DataFrame, detail: pd.DataFrame, output: Path) 
     colors = {"goal": "tab:green", "safe_stop": "tab:blue", "collision": "tab:red",
               "deadlock": "tab:orange", "timeout": "tab:gray"}
     order = [c for c in frame["candidate"] if c != "thesis"]
+    rules_of = dict(zip(frame["candidate"], frame.get("rules", frame["candidate"])))
     n = len(TARGETS) + 1
     fig, axes = plt.subplots(1, n, figsize=(4 * n, 0.45 * len(order) + 2.5),
                              layout="constrained", sharey=True)
@@ -166,7 +189,9 @@ def figure_calibration(frame: pd.DataFrame, detail: pd.DataFrame, output: Path) 
             if cand == "thesis":
                 shares = t.shares
             else:
-                hit = detail[(detail["candidate"] == cand) & (detail["agent"] == t.agent)
+                no_int = {v: a for a, v in NO_INTENTION.items()}.get(cand.rsplit("/", 1)[-1])
+                hit = detail[(detail["candidate"] == rules_of[cand])
+                             & (detail["agent"] == _agent(t, no_int or "dqn-true"))
                              & (detail["n_cars"] == t.n_cars)]
                 if hit.empty:
                     continue
@@ -177,7 +202,8 @@ def figure_calibration(frame: pd.DataFrame, detail: pd.DataFrame, output: Path) 
                 label = o.replace("_", " ") if y == 0 else None
                 ax.barh(y, w, left=left, color=colors[o], label=label)
                 left += w
-        ax.set(title=f"{t.agent}, {t.n_cars} car{'s' if t.n_cars > 1 else ''}\n({t.source})",
+        who = "Oracle DQN" if t.agent == ORACLE else "DQN without intention"
+        ax.set(title=f"{who}, {t.n_cars} car{'s' if t.n_cars > 1 else ''}\n({t.source})",
                xlabel="outcome %", xlim=(0, 100))
         ax.title.set_fontsize(8)
     axes[0].set_yticks(range(len(labels)), labels)
