@@ -7,7 +7,8 @@
    simulate / act / learn split, if tram.sim.vector_env is importable;
 3. wall time until the Oracle DQN's greedy evaluation first reaches a goal rate (default the
    paper's 84.5 %, Table 3) with collisions at most the paper's 1.05 %.
-Prints medians over repeats.
+Prints medians over repeats, each rate beside its ratio to the first row of its part (the
+Paper D default network; one gradient step per env step), timed in the same process.
 """
 
 from __future__ import annotations
@@ -20,13 +21,14 @@ import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import numpy as np
+import torch
 
-from tram.agents.dqn import DQNConfig, DQNLearner, ReplayBuffer, build_network  # noqa: E402
+from tram.agents.dqn import DQNConfig, DQNLearner, ReplayBuffer, build_network
 
 
-def grad_steps_per_s(cfg: DQNConfig, car_features: int, n_steps: int, repeats: int) -> float:
+def grad_steps_per_s(cfg: DQNConfig, car_features: int, n_steps: int, repeats: int,
+                     warmup: int = 200) -> float:
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     dim = 4 + 4 * car_features
@@ -35,7 +37,7 @@ def grad_steps_per_s(cfg: DQNConfig, car_features: int, n_steps: int, repeats: i
     n = cfg.replay_size
     buf.add_batch(rng.normal(size=(n, dim)).astype(np.float32), rng.integers(0, 2, n), rng.normal(size=n),
                   rng.normal(size=(n, dim)).astype(np.float32), rng.random(n) < 0.1)
-    for _ in range(200):
+    for _ in range(warmup):
         learner.update(buf.sample(cfg.batch_size, rng))
     rates = []
     for _ in range(repeats):
@@ -50,6 +52,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--grad-steps", type=int, default=1000)
+    ap.add_argument("--warmup", type=int, default=200, help="gradient steps before timing")
     ap.add_argument("--train-steps", type=int, default=20_000)
     ap.add_argument("--goal-rate", type=float, default=0.845)
     ap.add_argument("--max-collision-rate", type=float, default=0.0105)
@@ -63,10 +66,12 @@ def main() -> None:
         "dropout 0.2": DQNConfig(dropout=0.2),
         "max-pool over cars": DQNConfig(car_reduce="max"),
     }
+    base: dict[str, float] = {}
     for name, cfg in variants.items():
         for feats, obs in ((2, "observed"), (4, "oracle")):
-            r = grad_steps_per_s(cfg, feats, args.grad_steps, args.repeats)
-            print(f"grad steps/s  {name:32s} {obs:8s}: {r:8.0f}")
+            r = grad_steps_per_s(cfg, feats, args.grad_steps, args.repeats, args.warmup)
+            base.setdefault(obs, r)
+            print(f"grad steps/s  {name:32s} {obs:8s}: {r:8.0f}  {r / base[obs]:5.2f}x default")
 
     try:
         from tram.sim.params import IntersectionParams
@@ -74,27 +79,35 @@ def main() -> None:
         print("tram.sim not available: skipping training throughput")
         return
     from tram.agents.dqn.train import train
+    from tram.runner.envs import env_kinds
 
+    paper_d = env_kinds()["paperD"]
+    params = paper_d.resolve(IntersectionParams().to_dict())  # as a sweep hands them to train
+
+    base_env = None
     for ratio in (1.0, 0.25):
         cfg = DQNConfig(grad_steps_per_env_step=ratio, eval_every=10**12, eval_episodes=20, eval_batch=20)
         rows = []
         for rep in range(max(1, args.repeats // 2)):
             with tempfile.TemporaryDirectory() as d:
-                res = train(cfg, IntersectionParams(), seed=rep, observation="observed",
+                res = train(cfg, paper_d, params, seed=rep, observation="observed",
                             total_env_steps=args.train_steps, checkpoint_path=f"{d}/b.pt")
             loop = sum(res.timing[k] for k in ("simulate", "act", "learn", "store"))
             rows.append((res.env_steps / loop, res.grad_steps / loop, res.timing))
-        med = lambda i: statistics.median(r[i] for r in rows)  # noqa: E731
-        split = {k: statistics.median(r[2][k] for r in rows) for k in ("simulate", "act", "learn", "store")}
+        env_rate = statistics.median(r[0] for r in rows)
+        grad_rate = statistics.median(r[1] for r in rows)
+        base_env = base_env or env_rate
+        split = {k: statistics.median(r[2][k] for r in rows)
+                 for k in ("simulate", "act", "learn", "store")}
         total = sum(split.values())
-        print(f"train (num_envs={cfg.num_envs}, grad/env step {ratio}): {med(0):8.0f} env steps/s, "
-              f"{med(1):6.0f} grad steps/s; split "
+        print(f"train (num_envs={cfg.num_envs}, grad/env step {ratio}): {env_rate:8.0f} env steps/s "
+              f"({env_rate / base_env:4.2f}x grad/env 1), {grad_rate:6.0f} grad steps/s; split "
               + ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in split.items()))
 
     # --- 3. wall time to a given evaluation goal rate (Oracle DQN, Table 2 defaults) ---------
     cfg = DQNConfig(eval_every=5_000, eval_episodes=200, eps_decay_steps=30_000)
     with tempfile.TemporaryDirectory() as d:
-        res = train(cfg, IntersectionParams(), seed=0, observation="oracle",
+        res = train(cfg, paper_d, params, seed=0, observation="oracle",
                     total_env_steps=args.goal_budget, checkpoint_path=f"{d}/g.pt")
     by_step: dict[int, dict[str, float]] = {}
     for step, name, value in res.metrics:
