@@ -182,15 +182,3 @@ def check_ood_speed(speed: float) -> float:
         raise ValueError(f"ood_speed must be within [{lo:g}, {hi:g}] m/s (Paper C Fig. 7), "
                          f"got {v:g}")
     return v
-
-
-def make_params(params: PaperCParams | Mapping[str, Any] | None,
-                overrides: Mapping[str, Any]) -> PaperCParams:
-    """PaperCParams from an instance, a dict of overrides, or None, plus keyword overrides."""
-    if params is None:
-        base: dict[str, Any] = {}
-    elif isinstance(params, PaperCParams):
-        base = params.to_dict()
-    else:
-        base = dict(params)
-    return PaperCParams.from_dict({**base, **overrides})
