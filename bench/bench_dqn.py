@@ -100,9 +100,9 @@ def main() -> None:
         split = {k: statistics.median(r[2][k] for r in rows)
                  for k in ("simulate", "act", "learn", "store")}
         total = sum(split.values())
-        print(f"train (num_envs={cfg.num_envs}, grad/env step {ratio}): {env_rate:8.0f} env steps/s "
-              f"({env_rate / base_env:4.2f}x grad/env 1), {grad_rate:6.0f} grad steps/s; split "
-              + ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in split.items()))
+        print(f"train (num_envs={cfg.num_envs}, grad/env step {ratio}): {env_rate:8.0f} env "
+              f"steps/s ({env_rate / base_env:4.2f}x grad/env 1), {grad_rate:6.0f} grad steps/s; "
+              "split " + ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in split.items()))
 
     # --- 3. wall time to a given evaluation goal rate (Oracle DQN, Table 2 defaults) ---------
     cfg = DQNConfig(eval_every=5_000, eval_episodes=200, eps_decay_steps=30_000)

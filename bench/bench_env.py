@@ -5,7 +5,8 @@ observation noise, sorting, info arrays and same-step autoresets included. Compa
 vectorised IntersectionVecEnv (numba kernel and pure numpy backends) with the per-environment
 Python reference (tram.sim.reference) in the same process; median of several repeats.
 
-    python bench/bench_env.py [--sizes 1 256 4096] [--repeats 5] [--seconds 0.5] [--dt-physics 0.25]
+    python bench/bench_env.py [--sizes 1 256 4096] [--repeats 5] [--seconds 0.5]
+                              [--dt-physics 0.25]
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import envbench  # first: pins every thread pool to one thread before numpy load
 import numpy as np
 
 from tram.sim import IntersectionParams, IntersectionVecEnv, ReferenceVecEnv
-from tram.sim.core import resolve_backend
 
 
 def actions_for(E: int, n: int, seed: int = 0) -> np.ndarray:
@@ -26,14 +26,12 @@ def main() -> None:
     ap = envbench.parser(__doc__)
     ap.add_argument("--dt-physics", type=float, default=None)
     args = ap.parse_args()
-    prm = IntersectionParams() if args.dt_physics is None else IntersectionParams(dt_physics=args.dt_physics)
-    backends = ["numpy"] + (["numba"] if resolve_backend("auto") == "numba" else [])
-    print(envbench.machine())
-    print(f"dt_decision {prm.dt_decision} s, dt_physics {prm.dt_physics} s ({prm.n_substeps} substeps), "
-          f"n_cars {prm.n_cars}, single thread, median of {args.repeats}")
-    envbench.compare(lambda E: ReferenceVecEnv(prm, E, seed=0),
-                     lambda E, b: IntersectionVecEnv(prm, E, seed=0, backend=b),
-                     backends, actions_for, args)
+    dt = {} if args.dt_physics is None else {"dt_physics": args.dt_physics}
+    prm = IntersectionParams(**dt)
+    envbench.compare(f"dt_decision {prm.dt_decision} s, dt_physics {prm.dt_physics} s "
+                     f"({prm.n_substeps} substeps), n_cars {prm.n_cars}", "tram.sim.kernel_numba",
+                     lambda E: ReferenceVecEnv(prm, E, seed=0),
+                     lambda E, b: IntersectionVecEnv(prm, E, seed=0, backend=b), actions_for, args)
 
 
 if __name__ == "__main__":

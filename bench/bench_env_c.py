@@ -13,7 +13,6 @@ from __future__ import annotations
 import envbench  # first: pins every thread pool to one thread before numpy loads
 import numpy as np
 
-from tram.sim.core import resolve_backend
 from tram.sim.paper_c import PaperCParams, PaperCReferenceVecEnv, PaperCVecEnv
 
 
@@ -26,14 +25,10 @@ def actions_for(E: int, n: int, seed: int = 0) -> np.ndarray:
 def main() -> None:
     args = envbench.parser(__doc__).parse_args()
     prm = PaperCParams()
-    numba_ok = resolve_backend("auto", kernel="tram.sim.paper_c.kernel_numba") == "numba"
-    backends = ["numpy"] + (["numba"] if numba_ok else [])
-    print(envbench.machine())
-    print(f"dt_physics {prm.dt_physics} s, substep pattern {prm.substep_pattern}, "
-          f"N {prm.n_cars_min}-{prm.n_cars_max}, single thread, median of {args.repeats}")
-    envbench.compare(lambda E: PaperCReferenceVecEnv(prm, E, seed=0),
-                     lambda E, b: PaperCVecEnv(prm, E, seed=0, backend=b),
-                     backends, actions_for, args)
+    envbench.compare(f"dt_physics {prm.dt_physics} s, substep pattern {prm.substep_pattern}, "
+                     f"N {prm.n_cars_min}-{prm.n_cars_max}", "tram.sim.paper_c.kernel_numba",
+                     lambda E: PaperCReferenceVecEnv(prm, E, seed=0),
+                     lambda E, b: PaperCVecEnv(prm, E, seed=0, backend=b), actions_for, args)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ import argparse
 import platform
 import statistics
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -35,11 +35,6 @@ def parser(doc: str) -> argparse.ArgumentParser:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=0.5, help="approximate duration of one repeat")
     return ap
-
-
-def machine() -> str:
-    return (f"python {platform.python_version()}, numpy {np.__version__}, "
-            f"{platform.processor() or platform.machine()}")
 
 
 def time_env(env: Any, actions_for: Actions, E: int, seconds: float, repeats: int) -> float:
@@ -60,10 +55,18 @@ def time_env(env: Any, actions_for: Actions, E: int, seconds: float, repeats: in
     return statistics.median(rates)
 
 
-def compare(reference: Callable[[int], Any], vectorised: Callable[[int, str], Any],
-            backends: Sequence[str], actions_for: Actions, args: argparse.Namespace) -> None:
-    """One row per batch size E: the reference's rate, each backend's, and each one's ratio to
-    the reference. `reference(E)` and `vectorised(E, backend)` build the envs (seed 0)."""
+def compare(setting: str, kernel: str, reference: Callable[[int], Any],
+            vectorised: Callable[[int, str], Any], actions_for: Actions,
+            args: argparse.Namespace) -> None:
+    """Print the machine and `setting`, then one row per batch size E: the reference's rate,
+    each backend's (numba where `kernel` imports), and each one's ratio to the reference.
+    `reference(E)` and `vectorised(E, backend)` build the envs (seed 0)."""
+    from tram.sim.core import resolve_backend
+
+    backends = ["numpy"] + (["numba"] if resolve_backend("auto", kernel=kernel) == "numba" else [])
+    print(f"python {platform.python_version()}, numpy {np.__version__}, "
+          f"{platform.processor() or platform.machine()}")
+    print(f"{setting}, single thread, median of {args.repeats}")
     print(f"{'E':>6} {'reference':>12} " + " ".join(f"{b:>12}" for b in backends)
           + "   ratio(each/ref)")
     for E in args.sizes:

@@ -8,6 +8,8 @@ bench/bench_env.py and (b) the oracle of the equivalence test. Nothing here is v
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -37,6 +39,27 @@ def idm_interaction(v: float, dv: float, d: float, a_max: float, alpha_b: float,
     dyn = v * T_gap + v * dv * (1.0 / (2.0 * math.sqrt(a_max * alpha_b)))
     q = (d0 + max(dyn, 0.0)) / d
     return -a_max * (q * q)
+
+
+def lead_car(cars: list, i: int, same_road: Callable[[Any], bool]) -> Any:
+    """The nearest alive car ahead of cars[i] among those `same_road` accepts (at equal
+    positions the lower slot is ahead), or None."""
+    car, lead = cars[i], None
+    for j, other in enumerate(cars):
+        if j == i or not other.alive or not same_road(other):
+            continue
+        ahead = other.p < car.p or (other.p == car.p and j < i)
+        if ahead and (lead is None or other.p >= lead.p):
+            lead = other
+    return lead
+
+
+def lead_interaction(car: Any, lead: Any, a_max: float, alpha_b: float, prm: Any) -> float:
+    """Eq. D.9 towards the car ahead (bumper gap floored at gap_eps); 0 without one."""
+    if lead is None:
+        return 0.0
+    gap = max(car.p - lead.p - prm.car_length, prm.gap_eps)
+    return idm_interaction(car.v, car.v - lead.v, gap, a_max, alpha_b, prm.d0, prm.T_gap)
 
 
 def _interval(p0: float, p1: float, exit_: float) -> tuple[float, float]:
@@ -128,18 +151,9 @@ class RefEnv(ScalarEnv):
 
     def _car_acc(self, i: int, ego_cleared: bool) -> float:
         prm, car = self.prm, self.cars[i]
-        lead = None
-        for j, other in enumerate(self.cars):
-            if j == i or not other.alive or (prm.overtake and other.overtaker):
-                continue
-            ahead = other.p < car.p or (other.p == car.p and j < i)
-            if ahead and (lead is None or other.p >= lead.p):
-                lead = other
+        lead = lead_car(self.cars, i, lambda other: not (prm.overtake and other.overtaker))
         a_free = idm_free(car.v, car.vdes, prm.a_max, prm.delta)
-        a_lead = 0.0
-        if lead is not None:
-            gap = max(car.p - lead.p - prm.car_length, prm.gap_eps)
-            a_lead = idm_interaction(car.v, car.v - lead.v, gap, prm.a_max, car.ab, prm.d0, prm.T_gap)
+        a_lead = lead_interaction(car, lead, prm.a_max, car.ab, prm)
         if prm.overtake and car.overtaker:
             a = a_free
         elif self._yielding(car, ego_cleared):

@@ -61,7 +61,8 @@ class ReferenceLoop:
     observed: ClassVar[tuple[tuple[str, Any], ...]] = ()
     episode_fields: ClassVar[tuple[tuple[str, str, Any], ...]] = ()
 
-    def __init__(self, params: Any, num_envs: int, seed: int, observation: str = "observed") -> None:
+    def __init__(self, params: Any, num_envs: int, seed: int,
+                 observation: str = "observed") -> None:
         self.prm, self.num_envs, self.seed, self.mode = params, num_envs, seed, observation
         self.envs: list[ScalarEnv] = [self.env_type(params, seed) for _ in range(num_envs)]
 
@@ -80,7 +81,7 @@ class ReferenceLoop:
         self.next_episode = self.num_envs
         return self._pack([e.observe(self.mode) for e in self.envs])
 
-    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """(obs, reward, terminated, truncated, info) like the VectorEnv (fewer info keys)."""
         E = self.num_envs
         outcome = np.zeros(E, dtype=np.int8)

@@ -14,7 +14,13 @@ import math
 import numpy as np
 
 from tram.sim import rng
-from tram.sim.reference import _interval, idm_free, idm_interaction
+from tram.sim.reference import (
+    _interval,
+    idm_free,
+    idm_interaction,
+    lead_car,
+    lead_interaction,
+)
 from tram.sim.reference_loop import ReferenceLoop, ScalarEnv
 
 from .outcomes import PaperCOutcome
@@ -84,19 +90,9 @@ class PaperCRefEnv(ScalarEnv):
     # --- dynamics -------------------------------------------------------------------------
     def _car_acc(self, i: int) -> float:
         prm, car = self.prm, self.cars[i]
-        lead = None
-        for j, other in enumerate(self.cars):
-            if j == i or not other.alive or other.lane != car.lane:
-                continue
-            ahead = other.p < car.p or (other.p == car.p and j < i)
-            if ahead and (lead is None or other.p >= lead.p):
-                lead = other
+        lead = lead_car(self.cars, i, lambda other: other.lane == car.lane)
         a_free = idm_free(car.v, car.vdes, prm.idm_a, prm.delta)
-        a_lead = 0.0
-        if lead is not None:
-            gap = max(car.p - lead.p - prm.car_length, prm.gap_eps)
-            a_lead = idm_interaction(car.v, car.v - lead.v, gap, prm.idm_a, prm.idm_b, prm.d0,
-                                     prm.T_gap)
+        a_lead = lead_interaction(car, lead, prm.idm_a, prm.idm_b, prm)
         a_int = a_lead
         if car.stop and car.p > 0.0:
             a_line = idm_interaction(car.v, car.v, max(car.p, prm.gap_eps), prm.idm_a, prm.idm_b,
