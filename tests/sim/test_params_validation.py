@@ -13,7 +13,8 @@ from tram.sim.params import physics_substeps
     ({"dt_physics": 0.0}, "dt_decision must be a positive integer multiple of dt_phys"),
     ({"dt_physics": -0.25}, "dt_decision must be a positive integer multiple"),
     ({"dt_physics": 0.3}, "dt_decision must be a positive integer multiple"),
-    ({"dt_physics": 4.0}, "dt_decision must be a positive integer multiple"),  # ratio 0.5 rounds to 0 substeps
+    # ratio 0.5 rounds to 0 substeps
+    ({"dt_physics": 4.0}, "dt_decision must be a positive integer multiple"),
     ({"n_cars": 0}, r"need 1 <= n_cars <= n_obs_cars"),
     ({"n_cars": 5, "n_obs_cars": 4}, r"need 1 <= n_cars <= n_obs_cars"),
     ({"n_cars": 16, "n_obs_cars": 16, "p_lim": 500.0}, r"n_cars must be <= 15 \(car ids"),
