@@ -174,7 +174,7 @@ def _fig6(ctx: ReportContext) -> FigureReport:
     df = D.trace_frame(base, ACTION_NAMES)
     df.insert(0, "episode", index)
     title = (f"{FIG_6.title}\n{agent} seed {run.seed}, episode {index}: {base.outcome} without "
-             f"the criterion, {crit.outcome} with c_v_safe = {CV_SAFE:g} (t = 0: the episode's "
+             f"the criterion,\n{crit.outcome} with c_v_safe = {CV_SAFE:g} (t = 0: the episode's "
              "end)")
     path = figure_trace(df, _output(ctx, "6"), title, CV_SAFE)
     return FigureReport(path, df, "t_to_end", shown=("action", "fallback", "cv_chosen",
