@@ -163,10 +163,11 @@ def _candidate_groups(detail: pd.DataFrame):
             yield (rules, a), g
 
 
-#: The columns the terminal shows (the CSV has every one): <target>_<outcome> in % of
-#: episodes, distance in percentage points, oracle4_time the Oracle's success time (s).
+#: The columns the terminal shows (the CSV has every one, the Oracle's success time
+#: oracle4_time and each target's distance <target>_tv among them): <target>_<outcome> in %
+#: of episodes, the distance in percentage points.
 SHOWN = ("distance_pp", "oracle4_goal", "oracle4_safe", "oracle4_coll", "dqn1_goal",
-         "dqn4_goal", "dqn4_safe", "dqn4_coll", "oracle4_time")
+         "dqn4_goal", "dqn4_safe", "dqn4_coll")
 
 
 def figure_calibration(frame: pd.DataFrame, detail: pd.DataFrame, output: Path) -> Path:

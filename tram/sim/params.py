@@ -73,12 +73,14 @@ class IntersectionParams:
     p_yield: float = 0.5  # probability that a spawned car has intention "yield" (choice)
     respawn_delay_min: float = 0.0  # s, delay before a passed car re-enters at p_lim (choice)
     respawn_delay_max: float = 4.0  # s
-    #: when a yielding car drives on (choice, sec. 3.1): see YIELD_RELEASES
-    yield_release: str = "ego_cleared"
+    #: when a yielding car drives on (choice, sec. 3.1): see YIELD_RELEASES. Defaults from the
+    #: calibration of issue 9 (docs/results/paperD-calibration.md); the rules before it are
+    #: LEGACY_RULES plus yield_release = "ego_cleared" (scenario preset `paperD-easy`)
+    yield_release: str = "stand_time"
     yield_release_time: float = 4.0  # s, T of "stand_time": standstill before a yielder goes
     yield_release_distance: float = 30.0  # m, d of "ego_stopped_or_far"
     #: which standing cars make a stop a deadlock (choice, secs. 3.1, 4.2): see DEADLOCK_RULES
-    deadlock_rule: str = "any_yielder"
+    deadlock_rule: str = "all_standing"
     deadlock_distance: float = 5.0  # m, "near_yielder": a yielder this close to its line counts
     #: bumper gap a respawned car needs to the car ahead (choice, sec. 4.1): see RESPAWN_GAPS
     respawn_gap: str = "safe"
