@@ -121,15 +121,25 @@ def test_vectorised_equals_reference(seed, overrides, all_backends):
         np.testing.assert_array_equal(envs[0].sim.state.p, envs[1].sim.state.p)
 
 
+#: The rules before issue 9 (scenario preset paperD-easy): yielders wait until ego cleared.
+EASY = IntersectionParams(yield_release="ego_cleared", deadlock_rule="any_yielder")
+
+
 def test_always_yield_never_collides(backend):
     E = 64
-    env = IntersectionVecEnv(P, E, seed=0, backend=backend)
-    agent = AlwaysYield(env.layout)
-    finished, _ = run(env, lambda o, i: agent.act(o, i), 40)
-    outs = Counter(o for o, *_ in finished.values())
-    assert sum(outs.values()) > 100
-    assert set(outs) <= {Outcome.SAFE_STOP, Outcome.DEADLOCK}
-    assert outs[Outcome.DEADLOCK] > 0 and outs[Outcome.SAFE_STOP] > 0
+    shares = {}
+    for name, prm in (("default", P), ("easy", EASY)):
+        env = IntersectionVecEnv(prm, E, seed=0, backend=backend)
+        agent = AlwaysYield(env.layout)
+        finished, _ = run(env, lambda o, i: agent.act(o, i), 40)  # noqa: B023
+        outs = Counter(o for o, *_ in finished.values())
+        assert sum(outs.values()) > 100
+        assert set(outs) <= {Outcome.SAFE_STOP, Outcome.DEADLOCK}
+        assert outs[Outcome.SAFE_STOP] > 0
+        shares[name] = outs[Outcome.DEADLOCK] / sum(outs.values())
+    # old rules: standing yielders block ego for good (deadlocks); the thesis's deadlock rule
+    # with yielders that drive on after 4 s makes most long stops safe stops (issue 9)
+    assert shares["easy"] > 0.3 and shares["default"] < 0.1
 
 
 def test_timeout_is_truncation():
