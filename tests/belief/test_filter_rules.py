@@ -1,6 +1,6 @@
 """Particle-filter rules against hand-computed values, on the default backend (numba where
-installed): Algorithm 4's weight update, ESS and resampling threshold, Algorithm 3's
-initialisation.
+installed) and the numpy path: Algorithm 4's weight update, ESS and resampling threshold,
+Algorithm 3's initialisation.
 
 Particles are set up so the prediction step leaves them where they are (standing cars that
 yield: v = 0 and a negative stop-line term keep v' = 0, p' = p), with xi = 0 and sigma_a = 0,
@@ -23,8 +23,13 @@ PRIOR = np.array([0.1, 0.2, 0.3, 0.4])
 LL = np.array([-0.125, 0.0, -0.125, -0.5])
 
 
-def _filter(**overrides) -> ParticleFilter:
-    prm = FilterParams(n_particles=4, xi=0.0, sigma_a=0.0,
+@pytest.fixture(params=["auto", "numpy"])
+def backend(request):
+    return request.param
+
+
+def _filter(backend: str = "auto", **overrides) -> ParticleFilter:
+    prm = FilterParams(n_particles=4, xi=0.0, sigma_a=0.0, backend=backend,
                        **{"resample_threshold": 0.0, **overrides})
     pf = ParticleFilter(prm, num_envs=1, n_cars=1, seed=5)
     s = pf.state
@@ -46,19 +51,19 @@ def _observe(pf: ParticleFilter, p_hat: float = 31.0, v_hat: float = 0.0):
 
 def test_default_backend_is_the_kernel_when_numba_is_installed():
     pytest.importorskip("numba")
-    assert _filter().backend == "numba"
+    assert _filter().backend == "numba" and _filter("numpy").backend == "numpy"
 
 
-def test_standing_particles_stay_put():
-    s = _observe(_filter())
+def test_standing_particles_stay_put(backend):
+    s = _observe(_filter(backend))
     np.testing.assert_array_equal(s.p[0, :, 0], P0)
     np.testing.assert_array_equal(s.v[0, :, 0], 0.0)
     assert s.yld[0].all() and s.age[0, 0] == 4 and s.ids[0, 0] == CAR_ID
 
 
-def test_weights_carry_the_prior_between_resamplings():
+def test_weights_carry_the_prior_between_resamplings(backend):
     # Alg. 4 with carry_weights (default): w' = w * likelihood / sum
-    s = _observe(_filter())
+    s = _observe(_filter(backend))
     expect = PRIOR * np.exp(LL)
     expect /= expect.sum()
     np.testing.assert_allclose(np.exp(s.logw[0]), expect, rtol=1e-9)
@@ -66,22 +71,22 @@ def test_weights_carry_the_prior_between_resamplings():
     assert not s.resampled[0]
 
 
-def test_literal_algorithm_drops_the_prior():
+def test_literal_algorithm_drops_the_prior(backend):
     # carry_weights = False (Alg. 4 l. 14 read literally): w' = likelihood / sum
-    s = _observe(_filter(carry_weights=False))
+    s = _observe(_filter(backend, carry_weights=False))
     expect = np.exp(LL) / np.exp(LL).sum()
     np.testing.assert_allclose(np.exp(s.logw[0]), expect, rtol=1e-9)
 
 
-def test_velocity_enters_the_likelihood_with_sigma_v():
+def test_velocity_enters_the_likelihood_with_sigma_v(backend):
     # v_hat = 1, sigma_v = 0.5: every particle (v = 0) gets -(1 / 0.5)^2 / 2 = -2 more: same
     # normalised weights; with v differing per particle the velocity term decides
-    pf = _filter(sigma_v=0.5)
+    pf = _filter(backend, sigma_v=0.5)
     pf.state.v[0, :, 0] = 0.0
     s = _observe(pf, v_hat=1.0)
     expect = PRIOR * np.exp(LL)
     np.testing.assert_allclose(np.exp(s.logw[0]), expect / expect.sum(), rtol=1e-9)
-    pf = _filter(sigma_p=1e6)  # positions uninformative
+    pf = _filter(backend, sigma_p=1e6)  # positions uninformative
     pf.state.p[0, :, 0] = 31.0
     s = _observe(pf, v_hat=0.0)
     np.testing.assert_allclose(np.exp(s.logw[0]), PRIOR, rtol=1e-9)
@@ -93,18 +98,18 @@ def _posterior_ess() -> float:
     return float(1.0 / (w * w).sum())
 
 
-def test_ess_is_one_over_sum_of_squared_weights():
-    s = _observe(_filter())
+def test_ess_is_one_over_sum_of_squared_weights(backend):
+    s = _observe(_filter(backend))
     assert s.ess[0] == pytest.approx(_posterior_ess(), rel=1e-9)
     # w = [0.1109, 0.2514, 0.3328, 0.3049]: sum w^2 = 0.2792
     assert _posterior_ess() == pytest.approx(3.5815, abs=1e-4)
 
 
 @pytest.mark.parametrize("margin, resampled", [(+0.01, True), (-0.01, False)])
-def test_resampling_happens_exactly_below_the_threshold(margin, resampled):
+def test_resampling_happens_exactly_below_the_threshold(margin, resampled, backend):
     # Alg. 4 l. 19: resample where ESS < M_threshold
     ess = _posterior_ess()
-    pf = _filter(resample_threshold=ess + margin)
+    pf = _filter(backend, resample_threshold=ess + margin)
     steps, key = int(pf.steps[0]), pf.keys.copy()
     s = _observe(pf)
     assert bool(s.resampled[0]) is resampled
@@ -120,10 +125,10 @@ def test_resampling_happens_exactly_below_the_threshold(margin, resampled):
     np.testing.assert_allclose(np.exp(s.logw[0]), 0.25, rtol=1e-12)  # uniform after resampling
 
 
-def test_new_car_is_initialised_around_its_first_observation_half_and_half():
+def test_new_car_is_initialised_around_its_first_observation_half_and_half(backend):
     # Algorithm 3 with resample_on_new_car: the old car's particles are resampled first (w = 1/M
     # holds for the joint particles), the new car starts at N(p_hat, sigma_p^2), N(v_hat, sigma_v^2)
-    prm = FilterParams(n_particles=4, xi=0.0, sigma_a=0.0, resample_threshold=0.0)
+    prm = FilterParams(n_particles=4, xi=0.0, sigma_a=0.0, resample_threshold=0.0, backend=backend)
     pf = ParticleFilter(prm, num_envs=1, n_cars=2, seed=5)
     key, steps = pf.keys.copy(), pf.steps.copy()
     cars = np.array([[[20.0, 3.0], [-1.0, -1.0]]])
