@@ -17,6 +17,10 @@ from tram.sim.params import physics_substeps
 
 CAR_PARAMS = ("sampled", "nominal")
 YIELD_RELEASE = ("ego_cleared", "never")
+#: The simulator's release rules that the prediction cannot follow (a particle has no
+#: standstill timer, and ego's future is unknown): the filter predicts "ego_cleared" for them
+#: and leaves an earlier release to the intention switch xi (Table 2; docs/assumptions.md).
+ENV_RELEASE = {"stand_time": "ego_cleared", "ego_stopped_or_far": "ego_cleared"}
 BACKENDS = ("auto", "numpy", "numba")
 
 #: IntersectionParams fields the filter copies in `from_env` (same name in both dataclasses).
@@ -130,7 +134,7 @@ class FilterParams:
             for name in ENV_FIELDS:
                 value = get(name, None)
                 if value is not None:
-                    base[name] = value
+                    base[name] = ENV_RELEASE.get(value, value) if name == "yield_release" else value
         return cls.from_dict({**base, **overrides})
 
     def replace(self, **changes: Any) -> "FilterParams":
