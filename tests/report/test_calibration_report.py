@@ -99,6 +99,11 @@ def test_calibration_report_ranks_candidates_by_distance(db_url, tmp_path):
     assert float(rows["thesis"]["dqn4_safe"]) == 50.0
     assert rows["a/true"]["targets"] == "3" and rows["a/true"]["rules"] == "a"
     assert out.exists() and (tmp_path / "cal-detail.csv").exists()
+    # the same report by its number in Paper D
+    r = CliRunner().invoke(app, ["report", "--paper", "D", "--figure", "cal", "--db", db_url,
+                                 "-e", str(exp), "-o", str(tmp_path / "again.png"), "-f", "csv"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "again.csv").read_text() == out.with_suffix(".csv").read_text()
     detail = list(csv.DictReader((tmp_path / "cal-detail.csv").open()))
     assert {(d["candidate"], d["agent"], d["n_cars"]) for d in detail} >= {
         ("a", "time-gap", "1"), ("b", "oracle-dqn", "4")}

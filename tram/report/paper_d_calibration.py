@@ -2,7 +2,7 @@
 
 `tram sweep calibrate-paperD` evaluates every candidate rule set (scenarios named
 `cal-<candidate>-<n>car[s]`, each at 1 and 4 cars) with the scripted agents and small-budget
-DQNs; this report (`tram report --figure Dcal`) sets each candidate beside the figures the
+DQNs; this report (`tram report --figure cal`, id Dcal) sets each candidate beside the figures the
 thesis states for the agents it can compare:
 
 - the Oracle DQN at 4 cars: Table 3, 84.50 / 14.45 / 1.05 / 0.00 % goal / safe stop /

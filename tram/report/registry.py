@@ -114,7 +114,7 @@ def reports() -> list[ReportSpec]:
 def find_report(paper: str, kind: str, number: str) -> ReportSpec:
     """`--paper D --table 3` (or `--table D3`) -> its spec; a one-line error names the valid."""
     number = str(number)
-    if number[:1].isalpha():  # an id such as D3 names the paper itself
+    if number[:1].isupper():  # an id such as D3 names the paper itself (Dcal: D's "cal")
         paper, number = number[:1], number[1:]
     paper = paper.upper()
     for r in reports():
