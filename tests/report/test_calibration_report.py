@@ -15,10 +15,10 @@ CAL_TOML = """
 eval_episodes = 20
 [scenarios.cal-a-1car]
 env = "paperD"
-params = { n_cars = 1 }
+params = { n_cars = 1, yield_release = "ego_cleared" }
 [scenarios.cal-a-4cars]
 env = "paperD"
-params = { n_cars = 4 }
+params = { n_cars = 4, yield_release = "ego_cleared" }
 [scenarios.cal-b-1car]
 env = "paperD"
 params = { n_cars = 1, yield_release = "stand_time" }
