@@ -42,7 +42,14 @@ def record(E: int, steps: int, seed: int = 0):
     out = []
     for _ in range(steps + 1):
         ego, cars = split_observation(obs, env.layout)
-        out.append((ego.astype(np.float64), cars.astype(np.float64), info["car_id"].copy(), info["car_mask"].copy()))
+        out.append(
+            (
+                ego.astype(np.float64),
+                cars.astype(np.float64),
+                info["car_id"].copy(),
+                info["car_mask"].copy(),
+            )
+        )
         obs, _, _, _, info = env.step(rng.integers(0, 2, E))
     return out
 
@@ -76,8 +83,16 @@ def rate_reference(seq, E: int, repeats: int, max_updates: int = 6) -> float:
         for step, (ego_t, cars_t, ids_t, mask_t) in enumerate(seq[1 : 1 + max_updates], start=1):
             _, _, new = associate(s.ids, ids_t, mask_t)
             noise = draw_noise(keys, np.full(E, step), s.present, new, prm.n_particles)
-            s = update_reference(s, cars_t[..., 0], cars_t[..., 1], ids_t, mask_t, ego_t[:, 1] <= prm.zone_exit,
-                                 noise, prm)
+            s = update_reference(
+                s,
+                cars_t[..., 0],
+                cars_t[..., 1],
+                ids_t,
+                mask_t,
+                ego_t[:, 1] <= prm.zone_exit,
+                noise,
+                prm,
+            )
             n += E
         rates.append(n / (clock() - t))
     return statistics.median(rates)
@@ -100,22 +115,37 @@ def main() -> None:
     except ImportError:
         backends = ["numpy"]
     kind = "wall-clock" if args.wall else "CPU-time"
-    print(f"particle filter, M = 100, N = 4, single thread; median of {args.repeats} repeats; {kind} updates/s")
+    print(
+        f"particle filter, M = 100, N = 4, single thread; median of {args.repeats} repeats; {kind} updates/s"
+    )
     ratio = f" {'numba/numpy':>11}" if len(backends) == 2 else ""
-    print(f"{'E':>6} " + " ".join(f"{b:>12}" for b in backends) + f" {'loop (ref)':>12} {'best/loop':>10}" + ratio)
+    print(
+        f"{'E':>6} "
+        + " ".join(f"{b:>12}" for b in backends)
+        + f" {'loop (ref)':>12} {'best/loop':>10}"
+        + ratio
+    )
     for E in args.envs:
         seq = record(E, args.steps)
         rates = {b: rate_filter(b, seq, E, args.repeats) for b in backends}
         k = min(E, 4)  # the loop is slow; its rate per env does not depend on E
-        ref = rate_reference([tuple(a[:k] for a in step) for step in seq], k, max(1, args.repeats // 2))
+        ref = rate_reference(
+            [tuple(a[:k] for a in step) for step in seq], k, max(1, args.repeats // 2)
+        )
         best = max(rates.values())
-        line = f"{E:>6} " + " ".join(f"{rates[b]:>12,.0f}" for b in backends) + f" {ref:>12,.0f} {best / ref:>9.0f}x"
+        line = (
+            f"{E:>6} "
+            + " ".join(f"{rates[b]:>12,.0f}" for b in backends)
+            + f" {ref:>12,.0f} {best / ref:>9.0f}x"
+        )
         if ratio:
             line += f" {rates['numba'] / rates['numpy']:>10.1f}x"
         print(line, flush=True)
         if E == 1024:
-            print(f"  E = 1024: {best:,.0f} updates/s per core against the target {TARGET:,}: "
-                  f"{'met' if best >= TARGET else f'{best / TARGET:.0%} of it'}")
+            print(
+                f"  E = 1024: {best:,.0f} updates/s per core against the target {TARGET:,}: "
+                f"{'met' if best >= TARGET else f'{best / TARGET:.0%} of it'}"
+            )
 
 
 if __name__ == "__main__":

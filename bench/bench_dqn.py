@@ -27,16 +27,22 @@ import torch
 from tram.agents.dqn import DQNConfig, DQNLearner, ReplayBuffer, build_network
 
 
-def grad_steps_per_s(cfg: DQNConfig, car_features: int, n_steps: int, repeats: int,
-                     warmup: int = 200) -> float:
+def grad_steps_per_s(
+    cfg: DQNConfig, car_features: int, n_steps: int, repeats: int, warmup: int = 200
+) -> float:
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     dim = 4 + 4 * car_features
     learner = DQNLearner(cfg, build_network(cfg, 4, car_features, 4))
     buf = ReplayBuffer(cfg.replay_size, dim)
     n = cfg.replay_size
-    buf.add_batch(rng.normal(size=(n, dim)).astype(np.float32), rng.integers(0, 2, n), rng.normal(size=n),
-                  rng.normal(size=(n, dim)).astype(np.float32), rng.random(n) < 0.1)
+    buf.add_batch(
+        rng.normal(size=(n, dim)).astype(np.float32),
+        rng.integers(0, 2, n),
+        rng.normal(size=n),
+        rng.normal(size=(n, dim)).astype(np.float32),
+        rng.random(n) < 0.1,
+    )
     for _ in range(warmup):
         learner.update(buf.sample(cfg.batch_size, rng))
     rates = []
@@ -86,44 +92,75 @@ def main() -> None:
 
     base_env = None
     for ratio in (1.0, 0.25):
-        cfg = DQNConfig(grad_steps_per_env_step=ratio, eval_every=10**12, eval_episodes=20, eval_batch=20)
+        cfg = DQNConfig(
+            grad_steps_per_env_step=ratio, eval_every=10**12, eval_episodes=20, eval_batch=20
+        )
         rows = []
         for rep in range(max(1, args.repeats // 2)):
             with tempfile.TemporaryDirectory() as d:
-                res = train(cfg, paper_d, params, seed=rep, observation="observed",
-                            total_env_steps=args.train_steps, checkpoint_path=f"{d}/b.pt")
+                res = train(
+                    cfg,
+                    paper_d,
+                    params,
+                    seed=rep,
+                    observation="observed",
+                    total_env_steps=args.train_steps,
+                    checkpoint_path=f"{d}/b.pt",
+                )
             loop = sum(res.timing[k] for k in ("simulate", "act", "learn", "store"))
             rows.append((res.env_steps / loop, res.grad_steps / loop, res.timing))
         env_rate = statistics.median(r[0] for r in rows)
         grad_rate = statistics.median(r[1] for r in rows)
         base_env = base_env or env_rate
-        split = {k: statistics.median(r[2][k] for r in rows)
-                 for k in ("simulate", "act", "learn", "store")}
+        split = {
+            k: statistics.median(r[2][k] for r in rows)
+            for k in ("simulate", "act", "learn", "store")
+        }
         total = sum(split.values())
-        print(f"train (num_envs={cfg.num_envs}, grad/env step {ratio}): {env_rate:8.0f} env "
-              f"steps/s ({env_rate / base_env:4.2f}x grad/env 1), {grad_rate:6.0f} grad steps/s; "
-              "split " + ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in split.items()))
+        print(
+            f"train (num_envs={cfg.num_envs}, grad/env step {ratio}): {env_rate:8.0f} env "
+            f"steps/s ({env_rate / base_env:4.2f}x grad/env 1), {grad_rate:6.0f} grad steps/s; "
+            "split " + ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in split.items())
+        )
 
     # --- 3. wall time to a given evaluation goal rate (Oracle DQN, Table 2 defaults) ---------
     cfg = DQNConfig(eval_every=5_000, eval_episodes=200, eps_decay_steps=30_000)
     with tempfile.TemporaryDirectory() as d:
-        res = train(cfg, paper_d, params, seed=0, observation="oracle",
-                    total_env_steps=args.goal_budget, checkpoint_path=f"{d}/g.pt")
+        res = train(
+            cfg,
+            paper_d,
+            params,
+            seed=0,
+            observation="oracle",
+            total_env_steps=args.goal_budget,
+            checkpoint_path=f"{d}/g.pt",
+        )
     by_step: dict[int, dict[str, float]] = {}
     for step, name, value in res.metrics:
         by_step.setdefault(step, {})[name] = value
-    hit = next((s for s in sorted(by_step) if by_step[s].get("goal_rate", 0) >= args.goal_rate
-                and by_step[s].get("collision_rate", 1) <= args.max_collision_rate), None)
+    hit = next(
+        (
+            s
+            for s in sorted(by_step)
+            if by_step[s].get("goal_rate", 0) >= args.goal_rate
+            and by_step[s].get("collision_rate", 1) <= args.max_collision_rate
+        ),
+        None,
+    )
     if hit is None:
-        print(f"time to goal: not reached within {args.goal_budget} env steps "
-              f"({res.wall_time_s:.0f} s)")
+        print(
+            f"time to goal: not reached within {args.goal_budget} env steps "
+            f"({res.wall_time_s:.0f} s)"
+        )
     else:
         m = by_step[hit]
-        print(f"time to goal >= {args.goal_rate:.1%} with collisions <= "
-              f"{args.max_collision_rate:.2%} (Oracle DQN, 200 eval episodes): "
-              f"{m['wall_time_s']:.0f} s wall, {hit} env steps "
-              f"(goal {m['goal_rate']:.1%}, collision {m['collision_rate']:.1%}); "
-              f"the paper's Oracle DQN trained for 31 h")
+        print(
+            f"time to goal >= {args.goal_rate:.1%} with collisions <= "
+            f"{args.max_collision_rate:.2%} (Oracle DQN, 200 eval episodes): "
+            f"{m['wall_time_s']:.0f} s wall, {hit} env steps "
+            f"(goal {m['goal_rate']:.1%}, collision {m['collision_rate']:.1%}); "
+            f"the paper's Oracle DQN trained for 31 h"
+        )
 
 
 if __name__ == "__main__":

@@ -28,10 +28,15 @@ def main() -> None:
     args = ap.parse_args()
     dt = {} if args.dt_physics is None else {"dt_physics": args.dt_physics}
     prm = IntersectionParams(**dt)
-    envbench.compare(f"dt_decision {prm.dt_decision} s, dt_physics {prm.dt_physics} s "
-                     f"({prm.n_substeps} substeps), n_cars {prm.n_cars}", "tram.sim.kernel_numba",
-                     lambda E: ReferenceVecEnv(prm, E, seed=0),
-                     lambda E, b: IntersectionVecEnv(prm, E, seed=0, backend=b), actions_for, args)
+    envbench.compare(
+        f"dt_decision {prm.dt_decision} s, dt_physics {prm.dt_physics} s "
+        f"({prm.n_substeps} substeps), n_cars {prm.n_cars}",
+        "tram.sim.kernel_numba",
+        lambda E: ReferenceVecEnv(prm, E, seed=0),
+        lambda E, b: IntersectionVecEnv(prm, E, seed=0, backend=b),
+        actions_for,
+        args,
+    )
 
 
 if __name__ == "__main__":

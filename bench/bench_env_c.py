@@ -25,10 +25,15 @@ def actions_for(E: int, n: int, seed: int = 0) -> np.ndarray:
 def main() -> None:
     args = envbench.parser(__doc__).parse_args()
     prm = PaperCParams()
-    envbench.compare(f"dt_physics {prm.dt_physics} s, substep pattern {prm.substep_pattern}, "
-                     f"N {prm.n_cars_min}-{prm.n_cars_max}", "tram.sim.paper_c.kernel_numba",
-                     lambda E: PaperCReferenceVecEnv(prm, E, seed=0),
-                     lambda E, b: PaperCVecEnv(prm, E, seed=0, backend=b), actions_for, args)
+    envbench.compare(
+        f"dt_physics {prm.dt_physics} s, substep pattern {prm.substep_pattern}, "
+        f"N {prm.n_cars_min}-{prm.n_cars_max}",
+        "tram.sim.paper_c.kernel_numba",
+        lambda E: PaperCReferenceVecEnv(prm, E, seed=0),
+        lambda E, b: PaperCVecEnv(prm, E, seed=0, backend=b),
+        actions_for,
+        args,
+    )
 
 
 if __name__ == "__main__":

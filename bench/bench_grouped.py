@@ -49,10 +49,13 @@ Step = Callable[[], None]
 
 
 def _fill(add, n: int, dim: int, rng: np.random.Generator, lead: tuple[int, ...] = ()) -> None:
-    add(rng.normal(size=lead + (n, dim)).astype(np.float32), rng.integers(0, 2, lead + (n,)),
+    add(
+        rng.normal(size=lead + (n, dim)).astype(np.float32),
+        rng.integers(0, 2, lead + (n,)),
         rng.normal(size=lead + (n,)).astype(np.float32),
         rng.normal(size=lead + (n, dim)).astype(np.float32),
-        (rng.random(lead + (n,)) < 0.1).astype(np.float32))
+        (rng.random(lead + (n,)) < 0.1).astype(np.float32),
+    )
 
 
 def interleaved_rates(steps: dict[str, Step], repeats: int, seconds: float) -> dict[str, float]:
@@ -105,8 +108,10 @@ def ensemble_steps(compile_: bool = False) -> tuple[Step, Step]:
     ensemble = build_ensemble(cfg, rpf, 0, EGO, feats, CARS)
     grouped = DQNLearner(cfg, ensemble)
     beta = rpf.prior_scale
-    separate = [RandomizedPrior(member(ensemble.trainable, k), member(ensemble.prior, k), beta)
-                for k in range(rpf.members)]
+    separate = [
+        RandomizedPrior(member(ensemble.trainable, k), member(ensemble.prior, k), beta)
+        for k in range(rpf.members)
+    ]
     loop = [DQNLearner(cfg, net) for net in separate]
     if compile_:  # the loop stays eager: ten compiled copies would hit dynamo's recompile limit
         _compiled(grouped)
@@ -114,8 +119,9 @@ def ensemble_steps(compile_: bool = False) -> tuple[Step, Step]:
     def loop_step() -> None:
         b = buf.sample(cfg.batch_size, rng)  # the same (K, B) draw, one member's rows each
         for k, learner in enumerate(loop):
-            learner.update(ReplayBatch(b.obs[k], b.action[k], b.reward[k], b.next_obs[k],
-                                       b.terminated[k]))
+            learner.update(
+                ReplayBatch(b.obs[k], b.action[k], b.reward[k], b.next_obs[k], b.terminated[k])
+            )
 
     return (lambda: grouped.update(buf.sample(cfg.batch_size, rng))), loop_step
 
@@ -127,32 +133,42 @@ def main() -> None:
     ap.add_argument("--compile", action="store_true", help="also time under torch.compile")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, "
-          f"median of {args.repeats} interleaved blocks")
+    print(
+        f"torch {torch.__version__}, threads {torch.get_num_threads()}, "
+        f"median of {args.repeats} interleaved blocks"
+    )
     cfg = DQNConfig(replay_size=20_000)
     for feats, obs in ((2, "observed"), (4, "oracle")):
         steps = {K: seed_group_step(cfg, feats, K) for K in (None, 5, 10)}
         r = interleaved_rates(steps, args.repeats, args.seconds)
         print(f"Paper D net ({obs}), batch 128: single {r[None]:7.0f} grad steps/s")
         for K in (5, 10):
-            print(f"  group of {K:2d}: {r[K]:7.0f} group steps/s = {K * r[K]:7.0f} "
-                  f"member-steps/s, {K * r[K] / r[None]:4.2f}x the single network")
+            print(
+                f"  group of {K:2d}: {r[K]:7.0f} group steps/s = {K * r[K]:7.0f} "
+                f"member-steps/s, {K * r[K] / r[None]:4.2f}x the single network"
+            )
     one, loop = ensemble_steps()
     r = interleaved_rates({"one": one, "loop": loop}, args.repeats, args.seconds)
-    print(f"Paper C ensemble RPF K=10, batch 32: one module {r['one']:6.0f} steps/s, "
-          f"loop over 10 networks {r['loop']:6.1f} steps/s: {r['one'] / r['loop']:4.1f}x")
+    print(
+        f"Paper C ensemble RPF K=10, batch 32: one module {r['one']:6.0f} steps/s, "
+        f"loop over 10 networks {r['loop']:6.1f} steps/s: {r['one'] / r['loop']:4.1f}x"
+    )
     if not args.compile:
         return
     for K in (None, 10):
         steps = {"eager": seed_group_step(cfg, 2, K), "compiled": seed_group_step(cfg, 2, K, True)}
         r = interleaved_rates(steps, args.repeats, args.seconds)
         name = "single" if K is None else f"group of {K}"
-        print(f"torch.compile, {name}: {r['compiled']:6.0f} vs eager {r['eager']:6.0f} steps/s: "
-              f"{r['compiled'] / r['eager']:4.2f}x")
+        print(
+            f"torch.compile, {name}: {r['compiled']:6.0f} vs eager {r['eager']:6.0f} steps/s: "
+            f"{r['compiled'] / r['eager']:4.2f}x"
+        )
     steps = {"eager": ensemble_steps()[0], "compiled": ensemble_steps(compile_=True)[0]}
     r = interleaved_rates(steps, args.repeats, args.seconds)
-    print(f"torch.compile, ensemble K=10: {r['compiled']:6.0f} vs eager {r['eager']:6.0f} "
-          f"steps/s: {r['compiled'] / r['eager']:4.2f}x")
+    print(
+        f"torch.compile, ensemble K=10: {r['compiled']:6.0f} vs eager {r['eager']:6.0f} "
+        f"steps/s: {r['compiled'] / r['eager']:4.2f}x"
+    )
 
 
 if __name__ == "__main__":

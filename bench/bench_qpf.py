@@ -59,8 +59,16 @@ class LoopParticleSetNet(ParticleSetNet):
 
 
 def make_learner(cls, cfg: DQNConfig, M: int, state: dict) -> DQNLearner:
-    net = cls(EGO, FEATURES, CARS, 2, M, ego_hidden=cfg.ego_hidden, car_hidden=cfg.car_hidden,
-              joint_hidden=cfg.joint_hidden)
+    net = cls(
+        EGO,
+        FEATURES,
+        CARS,
+        2,
+        M,
+        ego_hidden=cfg.ego_hidden,
+        car_hidden=cfg.car_hidden,
+        joint_hidden=cfg.joint_hidden,
+    )
     net.load_state_dict(state)
     return DQNLearner(cfg, net)
 
@@ -73,7 +81,9 @@ def replay(dim: int, M: int, n: int, rng: np.random.Generator) -> ReplayBuffer:
     w = rng.random((n, M)).astype(np.float32)
     obs[:, -M:] = w / w.sum(1, keepdims=True)
     buf = ReplayBuffer(n, dim)
-    buf.add_batch(obs, rng.integers(0, 2, n), rng.normal(size=n), np.roll(obs, 1, axis=0), rng.random(n) < 0.1)
+    buf.add_batch(
+        obs, rng.integers(0, 2, n), rng.normal(size=n), np.roll(obs, 1, axis=0), rng.random(n) < 0.1
+    )
     return buf
 
 
@@ -81,7 +91,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--steps", type=int, default=10, help="gradient steps per timed block")
-    ap.add_argument("--loop-steps", type=int, default=2, help="gradient steps per block of the loop")
+    ap.add_argument(
+        "--loop-steps", type=int, default=2, help="gradient steps per block of the loop"
+    )
     ap.add_argument("--batch", type=int, default=128)
     ap.add_argument("--particles", type=int, default=100)
     ap.add_argument("--profile", action="store_true")
@@ -93,15 +105,23 @@ def main() -> None:
     state = build_particle_network(cfg, EGO, FEATURES, CARS, 2, M).state_dict()
     rng = np.random.default_rng(0)
     buf = replay(EGO + M * (CARS * FEATURES + 1), M, 2048, rng)
-    learners = {name: make_learner(cls, cfg, M, state) for name, cls in
-                (("batched", ParticleSetNet), ("before", PreviousParticleSetNet), ("loop", LoopParticleSetNet))}
+    learners = {
+        name: make_learner(cls, cfg, M, state)
+        for name, cls in (
+            ("batched", ParticleSetNet),
+            ("before", PreviousParticleSetNet),
+            ("loop", LoopParticleSetNet),
+        )
+    }
 
     x = torch.from_numpy(buf.sample(8, rng).obs)
     with torch.no_grad():
         q = {k: lr.online(x) for k, lr in learners.items()}
     err = max(float((q[k] - q["loop"]).abs().max()) for k in q)
-    print(f"torch {torch.__version__}, 1 thread, batch {B}, M = {M} particles x {CARS} cars; "
-          f"max |Q - Q_loop| = {err:.1e}")
+    print(
+        f"torch {torch.__version__}, 1 thread, batch {B}, M = {M} particles x {CARS} cars; "
+        f"max |Q - Q_loop| = {err:.1e}"
+    )
 
     steps = {"batched": args.steps, "before": args.steps, "loop": args.loop_steps}
     wall: dict[str, list[float]] = {k: [] for k in learners}
@@ -122,8 +142,10 @@ def main() -> None:
     print(f"{'':10s} {'wall':>8s} {'cpu':>8s} {'loop/this (cpu)':>16s}")
     for name, (w, c) in med.items():
         print(f"{name:10s} {w:8.1f} {c:8.1f} {med['loop'][1] / c:15.1f}x")
-    print(f"batched vs before: {med['before'][1] / med['batched'][1]:.2f}x (cpu); "
-          f"target <= 10 ms: {'met' if med['batched'][1] <= 10 else 'not met'} ({med['batched'][1]:.1f} ms cpu)")
+    print(
+        f"batched vs before: {med['before'][1] / med['batched'][1]:.2f}x (cpu); "
+        f"target <= 10 ms: {'met' if med['batched'][1] <= 10 else 'not met'} ({med['batched'][1]:.1f} ms cpu)"
+    )
 
     if args.profile:
         from torch.profiler import ProfilerActivity, profile
@@ -132,8 +154,14 @@ def main() -> None:
         with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
             for b in batches[: args.steps]:
                 lr.update(b)
-        print(prof.key_averages(group_by_input_shape=True).table(
-            sort_by="self_cpu_time_total", row_limit=25, max_name_column_width=32, max_shapes_column_width=70))
+        print(
+            prof.key_averages(group_by_input_shape=True).table(
+                sort_by="self_cpu_time_total",
+                row_limit=25,
+                max_name_column_width=32,
+                max_shapes_column_width=70,
+            )
+        )
 
 
 if __name__ == "__main__":

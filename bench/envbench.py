@@ -11,8 +11,13 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-             "NUMBA_NUM_THREADS"):
+for _var in (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "NUMBA_NUM_THREADS",
+):
     os.environ[_var] = "1"
 
 import argparse
@@ -55,23 +60,38 @@ def time_env(env: Any, actions_for: Actions, E: int, seconds: float, repeats: in
     return statistics.median(rates)
 
 
-def compare(setting: str, kernel: str, reference: Callable[[int], Any],
-            vectorised: Callable[[int, str], Any], actions_for: Actions,
-            args: argparse.Namespace) -> None:
+def compare(
+    setting: str,
+    kernel: str,
+    reference: Callable[[int], Any],
+    vectorised: Callable[[int, str], Any],
+    actions_for: Actions,
+    args: argparse.Namespace,
+) -> None:
     """Print the machine and `setting`, then one row per batch size E: the reference's rate,
     each backend's (numba where `kernel` imports), and each one's ratio to the reference.
     `reference(E)` and `vectorised(E, backend)` build the envs (seed 0)."""
     from tram.sim.core import resolve_backend
 
     backends = ["numpy"] + (["numba"] if resolve_backend("auto", kernel=kernel) == "numba" else [])
-    print(f"python {platform.python_version()}, numpy {np.__version__}, "
-          f"{platform.processor() or platform.machine()}")
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, "
+        f"{platform.processor() or platform.machine()}"
+    )
     print(f"{setting}, single thread, median of {args.repeats}")
-    print(f"{'E':>6} {'reference':>12} " + " ".join(f"{b:>12}" for b in backends)
-          + "   ratio(each/ref)")
+    print(
+        f"{'E':>6} {'reference':>12} "
+        + " ".join(f"{b:>12}" for b in backends)
+        + "   ratio(each/ref)"
+    )
     for E in args.sizes:
         ref = time_env(reference(E), actions_for, E, args.seconds, args.repeats)
-        rates = [time_env(vectorised(E, b), actions_for, E, args.seconds, args.repeats)
-                 for b in backends]
-        print(f"{E:>6} {ref:>12,.0f} " + " ".join(f"{r:>12,.0f}" for r in rates) + "   "
-              + " ".join(f"{r / ref:6.1f}x" for r in rates))
+        rates = [
+            time_env(vectorised(E, b), actions_for, E, args.seconds, args.repeats) for b in backends
+        ]
+        print(
+            f"{E:>6} {ref:>12,.0f} "
+            + " ".join(f"{r:>12,.0f}" for r in rates)
+            + "   "
+            + " ".join(f"{r / ref:6.1f}x" for r in rates)
+        )

@@ -16,8 +16,18 @@ BENCH = Path(__file__).resolve().parents[1] / "bench"
 RUNS = {
     "bench_env.py": ["--sizes", "2", "--repeats", "1", "--seconds", "0.001"],
     "bench_env_c.py": ["--sizes", "2", "--repeats", "1", "--seconds", "0.001"],
-    "bench_dqn.py": ["--repeats", "1", "--grad-steps", "2", "--warmup", "1", "--train-steps", "64",
-                     "--goal-budget", "64"],
+    "bench_dqn.py": [
+        "--repeats",
+        "1",
+        "--grad-steps",
+        "2",
+        "--warmup",
+        "1",
+        "--train-steps",
+        "64",
+        "--goal-budget",
+        "64",
+    ],
 }
 
 
@@ -26,7 +36,13 @@ def test_benchmark_runs_and_prints_ratios(script):
     if not (BENCH / script).exists():
         pytest.skip("no bench/ in this tree")
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    out = subprocess.run([sys.executable, str(BENCH / script), *RUNS[script]], env=env,
-                         capture_output=True, text=True, timeout=300, check=False)
+    out = subprocess.run(
+        [sys.executable, str(BENCH / script), *RUNS[script]],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert re.search(r"\d\.\d+x", out.stdout), out.stdout  # rates beside their ratios

@@ -48,8 +48,9 @@ runner = CliRunner()
 
 
 def tram(*args, columns=80):
-    return runner.invoke(app, [str(a) for a in args], env={"COLUMNS": str(columns)},
-                         catch_exceptions=False)
+    return runner.invoke(
+        app, [str(a) for a in args], env={"COLUMNS": str(columns)}, catch_exceptions=False
+    )
 
 
 @pytest.fixture(scope="module")
@@ -110,9 +111,15 @@ def test_report_table_at_80_columns_shows_every_interval_whole(swept, sql):
     for agent in AGENTS:
         assert agent in r.output
     assert "Oracle DQN" in r.output  # the paper's row, from time-gap's paper_label
-    counts = {(a, o): n for a, o, n in sql(url, "select r.agent, e.outcome, count(*) from runs r "
-                                                "join episodes e on e.run_key = r.key "
-                                                "group by r.agent, e.outcome")}
+    counts = {
+        (a, o): n
+        for a, o, n in sql(
+            url,
+            "select r.agent, e.outcome, count(*) from runs r "
+            "join episodes e on e.run_key = r.key "
+            "group by r.agent, e.outcome",
+        )
+    }
     for agent in AGENTS:
         n = sum(v for (a, _), v in counts.items() if a == agent)
         for outcome in ("goal", "safe_stop", "collision", "deadlock"):
@@ -171,8 +178,9 @@ def test_report_failure_is_one_line_exit_2(swept, monkeypatch):
         assert line.startswith("error: cannot build the report: ValueError: 'yerr'")
     monkeypatch.setenv("TRAM_TRACEBACK", "1")  # developers can still see the traceback
     with pytest.raises(ValueError):
-        runner.invoke(app, ["report", "--figure", "5", "-e", str(exp), "--db", url],
-                      catch_exceptions=False)
+        runner.invoke(
+            app, ["report", "--figure", "5", "-e", str(exp), "--db", url], catch_exceptions=False
+        )
 
 
 def _rate(k: int, n: int, sd: float) -> Rate:
@@ -184,17 +192,47 @@ def test_to_rich_at_80_columns_keeps_thresholds_intervals_and_paper_rows():
     """The renderer alone, with thresholds and a training-time column (Table 3's widest)."""
     n = 2000
     counts = {"goal": 1999, "safe_stop": 1, "collision": 0, "deadlock": 0, "timeout": 0}
-    row = Row(agent="always-take-way", profile="paper", thresholds={"zeta_threshold": 0.95},
-              seeds=5, episodes=n, rates={o: _rate(k, n, 0.1) for o, k in counts.items()},
-              success_time=15.49, success_time_sd=math.nan, training_time_h=123.456,
-              run_keys=[], code_versions=[], paper_label="QMDP-IE",
-              paper={"goal": 80.0, "safe_stop": 18.15, "collision": 1.35, "deadlock": 0.5,
-                     "success_time": 17.14, "training_time_h": None})
-    spec = TableSpec("3", "Paper D Table 3: result summary for the 4-car scenario",
-                     "paperD-4cars", {"QMDP-IE": row.paper}, training_time=True)
+    row = Row(
+        agent="always-take-way",
+        profile="paper",
+        thresholds={"zeta_threshold": 0.95},
+        seeds=5,
+        episodes=n,
+        rates={o: _rate(k, n, 0.1) for o, k in counts.items()},
+        success_time=15.49,
+        success_time_sd=math.nan,
+        training_time_h=123.456,
+        run_keys=[],
+        code_versions=[],
+        paper_label="QMDP-IE",
+        paper={
+            "goal": 80.0,
+            "safe_stop": 18.15,
+            "collision": 1.35,
+            "deadlock": 0.5,
+            "success_time": 17.14,
+            "training_time_h": None,
+        },
+    )
+    spec = TableSpec(
+        "3",
+        "Paper D Table 3: result summary for the 4-car scenario",
+        "paperD-4cars",
+        {"QMDP-IE": row.paper},
+        training_time=True,
+    )
     table = OutcomeTable(spec=spec, scenario="paperD-4cars", rows=[row])
     text = to_text(to_rich(table), 80)
     assert_fits(text)
-    for s in ("always-take-way", "zeta=0.95", "n=2000, 5 seeds", "paper:", "QMDP-IE",
-              "99.95", "99.7–100.0", "0.0–0.2", "123.456"):
+    for s in (
+        "always-take-way",
+        "zeta=0.95",
+        "n=2000, 5 seeds",
+        "paper:",
+        "QMDP-IE",
+        "99.95",
+        "99.7–100.0",
+        "0.0–0.2",
+        "123.456",
+    ):
         assert s in text, s

@@ -55,8 +55,7 @@ def snapshot(work: Path, worktree: bool = False) -> str:
     """Put the committed tree (HEAD), or with `worktree` the working tree's tracked and
     untracked non-ignored files, into `work`; returns the commit, '+dirty' for a worktree
     snapshot with uncommitted changes."""
-    git = lambda *a: subprocess.run(["git", *a], cwd=ROOT, check=True,
-                                    capture_output=True).stdout
+    git = lambda *a: subprocess.run(["git", *a], cwd=ROOT, check=True, capture_output=True).stdout
     head = git("rev-parse", "--short", "HEAD").decode().strip()
     work.mkdir(parents=True, exist_ok=True)
     if worktree:
@@ -80,8 +79,9 @@ def snapshot(work: Path, worktree: bool = False) -> str:
 
 def keep(rel: str, mod: dict) -> bool:
     """Whether the module mutates the file `rel` (only_mutate minus do_not_mutate)."""
-    return (any(fnmatch.fnmatch(rel, p) for p in mod["only_mutate"])
-            and not any(fnmatch.fnmatch(rel, p) for p in mod.get("do_not_mutate", [])))
+    return any(fnmatch.fnmatch(rel, p) for p in mod["only_mutate"]) and not any(
+        fnmatch.fnmatch(rel, p) for p in mod.get("do_not_mutate", [])
+    )
 
 
 def tree_hash(work: Path, which) -> str:
@@ -95,9 +95,12 @@ def tree_hash(work: Path, which) -> str:
 
 def write_config(work: Path, base: dict, mod: dict) -> None:
     """The snapshot's [tool.mutmut]: the shared settings plus the module's files and tests."""
-    cfg = {**base, "only_mutate": mod["only_mutate"],
-           "do_not_mutate": base.get("do_not_mutate", []) + mod.get("do_not_mutate", []),
-           "pytest_add_cli_args_test_selection": mod["tests"]}
+    cfg = {
+        **base,
+        "only_mutate": mod["only_mutate"],
+        "do_not_mutate": base.get("do_not_mutate", []) + mod.get("do_not_mutate", []),
+        "pytest_add_cli_args_test_selection": mod["tests"],
+    }
     text = (work / "pyproject.toml").read_text()
     text = re.sub(r"\n\[tool\.mutmut\]\n(?:(?!\n\[).)*", "\n", text, flags=re.DOTALL)
     lines = ["", "[tool.mutmut]"] + [f"{k} = {json.dumps(v)}" for k, v in cfg.items()]
@@ -106,10 +109,12 @@ def write_config(work: Path, base: dict, mod: dict) -> None:
 
 def generate(work: Path) -> None:
     """Let mutmut write the mutants (no tests run), in a child process with cwd = work."""
-    code = ("import os; from mutmut.__main__ import copy_src_dir, copy_also_copy_files, "
-            "setup_source_paths, store_lines_covered_by_tests, create_mutants; "
-            "os.makedirs('mutants', exist_ok=True); copy_src_dir(); copy_also_copy_files(); "
-            "setup_source_paths(); store_lines_covered_by_tests(); create_mutants(2)")
+    code = (
+        "import os; from mutmut.__main__ import copy_src_dir, copy_also_copy_files, "
+        "setup_source_paths, store_lines_covered_by_tests, create_mutants; "
+        "os.makedirs('mutants', exist_ok=True); copy_src_dir(); copy_also_copy_files(); "
+        "setup_source_paths(); store_lines_covered_by_tests(); create_mutants(2)"
+    )
     subprocess.run([sys.executable, "-c", code], cwd=work, check=True, stdout=subprocess.DEVNULL)
 
 
@@ -154,8 +159,15 @@ def summarise(name: str, work: Path, mod: dict) -> dict:
     eq = equivalents()
     pick = [m for m in chosen if m in codes]
     rows: dict[str, list[int]] = {}
-    counts = {"killed": 0, "timeout": 0, "survived": 0, "no_tests": 0, "not_run": 0,
-              "equivalent": 0, "skipped": 0}
+    counts = {
+        "killed": 0,
+        "timeout": 0,
+        "survived": 0,
+        "no_tests": 0,
+        "not_run": 0,
+        "equivalent": 0,
+        "skipped": 0,
+    }
     survivors = []
     for m in pick:
         c = codes[m]
@@ -180,20 +192,36 @@ def summarise(name: str, work: Path, mod: dict) -> dict:
     n = sum(r[1] for r in rows.values())
     k = counts["killed"] + counts["timeout"]
     lo, hi = wilson(k, n)
-    return {"module": name, "population": len(codes), "sampled": len(pick) < len(codes),
-            "selected": len(pick), "tested": n, "killed_or_timeout": k, "rate": k / n if n else 0.0,
-            "wilson95": [lo, hi], "counts": counts, "files": rows, "survivors": survivors,
-            "snapshot": (work / "snapshot.txt").read_text().strip()
-            if (work / "snapshot.txt").exists() else "?"}
+    return {
+        "module": name,
+        "population": len(codes),
+        "sampled": len(pick) < len(codes),
+        "selected": len(pick),
+        "tested": n,
+        "killed_or_timeout": k,
+        "rate": k / n if n else 0.0,
+        "wilson95": [lo, hi],
+        "counts": counts,
+        "files": rows,
+        "survivors": survivors,
+        "snapshot": (work / "snapshot.txt").read_text().strip()
+        if (work / "snapshot.txt").exists()
+        else "?",
+    }
 
 
 def print_summary(s: dict) -> None:
-    what = f"sample of {s['selected']} of {s['population']}" if s["sampled"] else \
-        f"all {s['population']}"
+    what = (
+        f"sample of {s['selected']} of {s['population']}"
+        if s["sampled"]
+        else f"all {s['population']}"
+    )
     lo, hi = s["wilson95"]
-    print(f"{s['module']}: {s['killed_or_timeout']}/{s['tested']} killed = {100 * s['rate']:.1f} % "
-          f"(Wilson 95 % {100 * lo:.1f}-{100 * hi:.1f} %), {what} mutants, "
-          f"snapshot {s['snapshot']}")
+    print(
+        f"{s['module']}: {s['killed_or_timeout']}/{s['tested']} killed = {100 * s['rate']:.1f} % "
+        f"(Wilson 95 % {100 * lo:.1f}-{100 * hi:.1f} %), {what} mutants, "
+        f"snapshot {s['snapshot']}"
+    )
     print("    " + ", ".join(f"{k} {v}" for k, v in s["counts"].items() if v))
     for file, (k, n) in sorted(s["files"].items()):
         if n:
@@ -224,21 +252,31 @@ def run(name: str, args) -> None:
     names = sorted(codes)
     if args.sample and args.sample < len(names):
         names = sorted(random.Random(args.seed).sample(names, args.sample))
-    (work / "selection.json").write_text(json.dumps({"seed": args.seed, "sample": args.sample,
-                                                     "names": names}, indent=0))
+    (work / "selection.json").write_text(
+        json.dumps({"seed": args.seed, "sample": args.sample, "names": names}, indent=0)
+    )
     eq = equivalents()
     again = SURVIVED | NO_TESTS if args.survivors else set()
-    todo = [m for m in names if m not in eq
-            and (args.rerun or codes[m] in NOT_RUN or codes[m] in again)]
-    print(f"{name}: {len(codes)} mutants, {len(names)} selected, {len(todo)} to run in {work}",
-          flush=True)
+    todo = [
+        m for m in names if m not in eq and (args.rerun or codes[m] in NOT_RUN or codes[m] in again)
+    ]
+    print(
+        f"{name}: {len(codes)} mutants, {len(names)} selected, {len(todo)} to run in {work}",
+        flush=True,
+    )
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
     chunk = 400  # names per mutmut call (argument length); verdicts persist between calls
     with open(work / "mutmut.log", "a") as log:
         for i in range(0, len(todo), chunk):
             cmd = ["nice", "-n", "10", *MUTMUT, "run", "--max-children", str(args.max_children)]
-            subprocess.run(cmd + todo[i:i + chunk], cwd=work, env=env, stdout=log,
-                           stderr=subprocess.STDOUT, check=False)
+            subprocess.run(
+                cmd + todo[i : i + chunk],
+                cwd=work,
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                check=False,
+            )
     s = summarise(name, work, mod)
     (work / "report.json").write_text(json.dumps(s, indent=1))
     print_summary(s)
@@ -253,15 +291,22 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("what", help=f"a module ({', '.join(mods)}), 'report' or 'survivors'")
     p.add_argument("names", nargs="*", help="modules, for report / survivors")
-    p.add_argument("--sample", type=int, default=0,
-                   help="test a random sample of this many mutants")
+    p.add_argument(
+        "--sample", type=int, default=0, help="test a random sample of this many mutants"
+    )
     p.add_argument("--seed", type=int, default=20240611, help="seed of the sample")
     p.add_argument("--max-children", type=int, default=2, help="mutants tested in parallel")
     p.add_argument("--rerun", action="store_true", help="re-test mutants that have a verdict")
-    p.add_argument("--survivors", action="store_true",
-                   help="re-test the surviving mutants of the selection (after adding tests)")
-    p.add_argument("--worktree", action="store_true",
-                   help="test the working tree with its uncommitted changes (default: HEAD)")
+    p.add_argument(
+        "--survivors",
+        action="store_true",
+        help="re-test the surviving mutants of the selection (after adding tests)",
+    )
+    p.add_argument(
+        "--worktree",
+        action="store_true",
+        help="test the working tree with its uncommitted changes (default: HEAD)",
+    )
     p.add_argument("--workdir", help=f"work folder (default {DEFAULT_WORK}/MODULE)")
     args = p.parse_args()
     if args.what in ("report", "survivors"):
@@ -279,8 +324,10 @@ def main() -> None:
             for m in s["survivors"]:
                 subprocess.run([*MUTMUT, "show", m], cwd=work, check=False)
         if args.what == "report" and total_n:
-            print(f"all: {total_k}/{total_n} = {100 * total_k / total_n:.1f} % "
-                  "(tested mutants pooled)")
+            print(
+                f"all: {total_k}/{total_n} = {100 * total_k / total_n:.1f} % "
+                "(tested mutants pooled)"
+            )
         return
     if args.what not in mods:
         p.error(f"unknown module {args.what!r}; modules: {', '.join(mods)}")

@@ -14,14 +14,17 @@ from typing import Optional
 
 import typer
 from rich.console import Console
-from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                           TimeElapsedColumn)
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from tram.errors import TramError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="tram: learning when to drive in uncertain intersection scenarios.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="tram: learning when to drive in uncertain intersection scenarios.",
+)
 console = Console()
 err_console = Console(stderr=True)
 
@@ -37,6 +40,7 @@ def _fail(exc: TramError) -> None:
 def _one_line_errors(what: str):
     """A command so decorated never ends in a traceback: an unexpected failure becomes one
     error line naming it, exit 2, like bad input (TRAM_TRACEBACK=1 re-raises it instead)."""
+
     def decorate(fn):
         @functools.wraps(fn)
         def command(*args, **kwargs):
@@ -50,10 +54,16 @@ def _one_line_errors(what: str):
                 if os.environ.get("TRAM_TRACEBACK"):
                     raise
                 first = (str(exc).strip().splitlines() or [""])[0]
-                _fail(TramError(f"cannot build the {what}: {type(exc).__name__}: {first}",
-                                "a bug in tram, not in your input: rerun with TRAM_TRACEBACK=1 "
-                                "for the traceback and report it"))
+                _fail(
+                    TramError(
+                        f"cannot build the {what}: {type(exc).__name__}: {first}",
+                        "a bug in tram, not in your input: rerun with TRAM_TRACEBACK=1 "
+                        "for the traceback and report it",
+                    )
+                )
+
         return command
+
     return decorate
 
 
@@ -89,28 +99,48 @@ def _cpu_count() -> int:
 
 @app.command()
 def sweep(
-    name: str = typer.Argument(..., help="Experiment name in experiments.toml (e.g. smoke, paperD)"),
-    profile: Optional[str] = typer.Option(None, "--profile", "-p",
-                                          help="Budget profile (smoke, quick, paper)"),
-    workers: Optional[int] = typer.Option(None, "--workers", "-w",
-                                          help="Worker processes (default: one per core; "
-                                          "0 = run in this process)"),
+    name: str = typer.Argument(
+        ..., help="Experiment name in experiments.toml (e.g. smoke, paperD)"
+    ),
+    profile: Optional[str] = typer.Option(
+        None, "--profile", "-p", help="Budget profile (smoke, quick, paper)"
+    ),
+    workers: Optional[int] = typer.Option(
+        None,
+        "--workers",
+        "-w",
+        help="Worker processes (default: one per core; 0 = run in this process)",
+    ),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
-    experiments: Path = typer.Option(Path("experiments.toml"), "--experiments", "-e",
-                                     help=EXP_HELP),
+    experiments: Path = typer.Option(
+        Path("experiments.toml"), "--experiments", "-e", help=EXP_HELP
+    ),
     dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan and exit"),
     retry_failed: bool = typer.Option(False, "--retry-failed", help="Rerun failed jobs"),
-    eval_batch: Optional[int] = typer.Option(None, "--eval-batch",
-                                             help="Environments per evaluation batch"),
+    eval_batch: Optional[int] = typer.Option(
+        None, "--eval-batch", help="Environments per evaluation batch"
+    ),
     seed_group: Optional[int] = typer.Option(
-        None, "--seed-group", min=1, help="Train up to N seeds of an agent in one execution "
-        "where its kind can (default: the profile's seed_group)"),
+        None,
+        "--seed-group",
+        min=1,
+        help="Train up to N seeds of an agent in one execution "
+        "where its kind can (default: the profile's seed_group)",
+    ),
     snapshot_every: Optional[int] = typer.Option(
-        None, "--snapshot-every", min=0, help="Env steps between resumable training snapshots "
-        "(default: the profile's snapshot_every; 0 = none)"),
+        None,
+        "--snapshot-every",
+        min=0,
+        help="Env steps between resumable training snapshots "
+        "(default: the profile's snapshot_every; 0 = none)",
+    ),
     lease_timeout: float = typer.Option(
-        120.0, "--lease-timeout", min=1.0, envvar="TRAM_LEASE_TIMEOUT",
-        help="Seconds without a heartbeat after which another sweep's job is taken over"),
+        120.0,
+        "--lease-timeout",
+        min=1.0,
+        envvar="TRAM_LEASE_TIMEOUT",
+        help="Seconds without a heartbeat after which another sweep's job is taken over",
+    ),
 ) -> None:
     """Run every job of an experiment that is not done yet (resumable, idempotent). Several
     sweeps may run on one database at once: each job runs exactly once."""
@@ -129,14 +159,25 @@ def sweep(
         _print_plan(jobs, store.statuses(j.key for j in jobs), name, prof.name)
         return
     sha = hashlib.sha256(experiments.read_bytes()).hexdigest()
-    store.add_sweep(name, prof.name, sha, code_version()[0], [j.row() for j in jobs],
-                    deps=[d for j in jobs for d in j.dep_rows()])
+    store.add_sweep(
+        name,
+        prof.name,
+        sha,
+        code_version()[0],
+        [j.row() for j in jobs],
+        deps=[d for j in jobs for d in j.dep_rows()],
+    )
     n_workers = _cpu_count() if workers is None else max(workers, 0)
-    summary = _run_with_progress(store, jobs, n_workers, eval_batch or prof.eval_batch,
-                                 retry_failed, lease_timeout,
-                                 seed_group=seed_group or prof.seed_group,
-                                 snapshot_every=prof.snapshot_every if snapshot_every is None
-                                 else snapshot_every)
+    summary = _run_with_progress(
+        store,
+        jobs,
+        n_workers,
+        eval_batch or prof.eval_batch,
+        retry_failed,
+        lease_timeout,
+        seed_group=seed_group or prof.seed_group,
+        snapshot_every=prof.snapshot_every if snapshot_every is None else snapshot_every,
+    )
     _print_summary(summary, store.url)
     if summary.interrupted:
         raise typer.Exit(130)
@@ -144,8 +185,17 @@ def sweep(
         raise typer.Exit(1)
 
 
-def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
-                       lease_timeout=120.0, seed_group=1, out=None, snapshot_every=0):
+def _run_with_progress(
+    store,
+    jobs,
+    workers,
+    eval_batch,
+    retry_failed=False,
+    lease_timeout=120.0,
+    seed_group=1,
+    out=None,
+    snapshot_every=0,
+):
     """Run `jobs` with a progress bar on `out` (default stdout; `tram eval` keeps stdout for
     its table)."""
     from tram.runner.coordinator import run_jobs
@@ -153,20 +203,26 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
     state = {"running": 0, "episodes": 0, "env_steps": 0, "failed": 0, "t0": time.perf_counter()}
     # ETA from the scheduler's cost model (recorded wall times of earlier runs), not from
     # the rate of finished jobs: jobs differ in length by orders of magnitude.
-    columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
-               TextColumn("ETA ~{task.fields[eta]}")]
+    columns = [
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA ~{task.fields[eta]}"),
+    ]
     with Progress(*columns, console=out or console, transient=False) as progress:
         task = progress.add_task("jobs", total=len(jobs), info="", eta="?")
 
         def refresh() -> None:
             dt = max(time.perf_counter() - state["t0"], 1e-9)
-            info = (f"running {state['running']} · {state['episodes'] / dt:,.0f} episodes/s"
-                    f" · {state['env_steps'] / dt:,.0f} train steps/s"
-                    f" · failed {state['failed']}")
+            info = (
+                f"running {state['running']} · {state['episodes'] / dt:,.0f} episodes/s"
+                f" · {state['env_steps'] / dt:,.0f} train steps/s"
+                f" · failed {state['failed']}"
+            )
             eta = state.get("eta")
-            progress.update(task, info=info,
-                            eta="?" if eta is None else _duration(eta))
+            progress.update(task, info=info, eta="?" if eta is None else _duration(eta))
 
         def events(name: str, data: dict) -> None:
             if name == "start":
@@ -178,16 +234,20 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
                 progress.advance(task)
                 if name == "done" and not progress.console.is_terminal:
                     j = data["job"]  # logs get a line per job; terminals have the bar
-                    progress.console.print(f"done {j.kind} {j.agent} / {j.scenario} seed {j.seed}"
-                                           f" ({data['result'].get('wall_time_s', 0):.1f} s)",
-                                           highlight=False)
+                    progress.console.print(
+                        f"done {j.kind} {j.agent} / {j.scenario} seed {j.seed}"
+                        f" ({data['result'].get('wall_time_s', 0):.1f} s)",
+                        highlight=False,
+                    )
                 if name == "failed":
                     state["failed"] += 1
                     j = data["job"]
                     last = data["error"].strip().splitlines()[-1]
-                    progress.console.print(f"[red]failed[/] {j.kind} {j.agent} / {j.scenario} "
-                                           f"seed {j.seed} ({j.key[:12]}): {last}",
-                                           highlight=False)
+                    progress.console.print(
+                        f"[red]failed[/] {j.kind} {j.agent} / {j.scenario} "
+                        f"seed {j.seed} ({j.key[:12]}): {last}",
+                        highlight=False,
+                    )
             elif name in ("blocked", "done_elsewhere"):
                 progress.advance(task)
             elif name == "lease_lost":
@@ -200,14 +260,23 @@ def _run_with_progress(store, jobs, workers, eval_batch, retry_failed=False,
             elif name == "estimate":
                 state["eta"] = data["seconds"]
             elif name == "interrupted":
-                progress.console.print("[yellow]interrupted: unfinished jobs stay pending; "
-                                       "rerun the same command to resume[/]")
+                progress.console.print(
+                    "[yellow]interrupted: unfinished jobs stay pending; "
+                    "rerun the same command to resume[/]"
+                )
             refresh()
 
-        return run_jobs(store, jobs, workers=workers, eval_batch=eval_batch,
-                        retry_failed=retry_failed, lease_timeout_s=lease_timeout,
-                        group_size=seed_group, snapshot_every=snapshot_every,
-                        events=events)
+        return run_jobs(
+            store,
+            jobs,
+            workers=workers,
+            eval_batch=eval_batch,
+            retry_failed=retry_failed,
+            lease_timeout_s=lease_timeout,
+            group_size=seed_group,
+            snapshot_every=snapshot_every,
+            events=events,
+        )
 
 
 def _duration(seconds: float) -> str:
@@ -223,27 +292,43 @@ def _print_plan(jobs, statuses, name: str, profile: str) -> None:
         counts[(j.agent, j.scenario, j.kind, statuses.get(j.key, "new"))] += 1
     t = Table(title=f"plan: experiment {name}, profile {profile} ({len(jobs)} jobs)")
     for c in ("agent", "scenario", "kind", "done", "pending", "failed", "running"):
-        t.add_column(c, justify="right" if c in ("done", "pending", "failed", "running") else "left")
+        t.add_column(
+            c, justify="right" if c in ("done", "pending", "failed", "running") else "left"
+        )
     keys = sorted({k[:3] for k in counts})
     for agent, scen, kind in keys:
-        get = lambda s: counts[(agent, scen, kind, s)]  # noqa: E731
-        t.add_row(agent, scen, kind, str(get("done")), str(get("pending") + get("new")),
-                  str(get("failed")), str(get("running")))
+        get = lambda s, a=agent, sc=scen, k=kind: counts[(a, sc, k, s)]
+        t.add_row(
+            agent,
+            scen,
+            kind,
+            str(get("done")),
+            str(get("pending") + get("new")),
+            str(get("failed")),
+            str(get("running")),
+        )
     console.print(t)
 
 
 def _print_summary(summary, url: str, out=None) -> None:
-    elsewhere = (f", {summary.done_elsewhere} done by another sweep meanwhile"
-                 if summary.done_elsewhere else "")
+    elsewhere = (
+        f", {summary.done_elsewhere} done by another sweep meanwhile"
+        if summary.done_elsewhere
+        else ""
+    )
     (out or console).print(
         f"{summary.total} jobs: {summary.already_done} already done, {summary.ran} ran"
         f"{elsewhere}, "
         f"{len(summary.failed)} failed, {len(summary.blocked)} blocked by failed "
         f"dependencies, {summary.skipped_failed} failed earlier (not retried) · {url}",
-        highlight=False)
+        highlight=False,
+    )
     if summary.failed or summary.skipped_failed:
-        err_console.print("some jobs failed: inspect with `tram runs --status failed` and "
-                          "`tram show RUN`; rerun them with `--retry-failed`", highlight=False)
+        err_console.print(
+            "some jobs failed: inspect with `tram runs --status failed` and "
+            "`tram show RUN`; rerun them with `--retry-failed`",
+            highlight=False,
+        )
 
 
 class Status(str, Enum):
@@ -263,33 +348,52 @@ class Fmt(str, Enum):
 @app.command()
 @_one_line_errors("report")
 def report(
-    table: Optional[str] = typer.Option(None, "--table", "-t",
-                                        help="Table number of --paper's paper (3), or an id (D3)"),
-    figure: Optional[str] = typer.Option(None, "--figure",
-                                         help="Figure number of --paper's paper (5), or an id (D8)"),
+    table: Optional[str] = typer.Option(
+        None, "--table", "-t", help="Table number of --paper's paper (3), or an id (D3)"
+    ),
+    figure: Optional[str] = typer.Option(
+        None, "--figure", help="Figure number of --paper's paper (5), or an id (D8)"
+    ),
     paper: str = typer.Option("D", "--paper", help="Paper of --table / --figure (default D)"),
-    list_tables: bool = typer.Option(False, "--list",
-                                     help="List the tables and figures tram can regenerate"),
-    experiment: Optional[str] = typer.Option(None, "--experiment", "-x",
-                                             help="Build from this experiment's plan (default: "
-                                             "the experiment that defines the report)"),
-    profile: Optional[str] = typer.Option(None, "--profile", "-p",
-                                          help="Profile of that plan (default: the experiment's)"),
+    list_tables: bool = typer.Option(
+        False, "--list", help="List the tables and figures tram can regenerate"
+    ),
+    experiment: Optional[str] = typer.Option(
+        None,
+        "--experiment",
+        "-x",
+        help="Build from this experiment's plan (default: the experiment that defines the report)",
+    ),
+    profile: Optional[str] = typer.Option(
+        None, "--profile", "-p", help="Profile of that plan (default: the experiment's)"
+    ),
     fmt: Fmt = typer.Option(Fmt.terminal, "--format", "-f", help="Output format"),
     output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write to this file"),
-    wide: bool = typer.Option(False, "--wide", help="Every column (the default fits 80 "
-                              "columns: the thesis table's columns)"),
-    scenario: Optional[str] = typer.Option(None, "--scenario", help="Override the report's scenario"),
-    agent: Optional[str] = typer.Option(None, "--agent",
-                                        help="Agent to plot (defaults: Fig. 5 dqn, 6 qmdp, "
-                                        "8 qmdp-ie)"),
+    wide: bool = typer.Option(
+        False,
+        "--wide",
+        help="Every column (the default fits 80 columns: the thesis table's columns)",
+    ),
+    scenario: Optional[str] = typer.Option(
+        None, "--scenario", help="Override the report's scenario"
+    ),
+    agent: Optional[str] = typer.Option(
+        None, "--agent", help="Agent to plot (defaults: Fig. 5 dqn, 6 qmdp, 8 qmdp-ie)"
+    ),
     episode: int = typer.Option(0, "--episode", help="Evaluation episode drawn by --figure 6"),
-    belief: bool = typer.Option(False, "--belief", help="Particle-filter quality: intention "
-                                "Brier score, log loss, accuracy by time since first seen"),
-    curves: Optional[list[str]] = typer.Option(None, "--curves",
-                                               help="Plot learning curves of these train runs"),
+    belief: bool = typer.Option(
+        False,
+        "--belief",
+        help="Particle-filter quality: intention "
+        "Brier score, log loss, accuracy by time since first seen",
+    ),
+    curves: Optional[list[str]] = typer.Option(
+        None, "--curves", help="Plot learning curves of these train runs"
+    ),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
-    experiments: Path = typer.Option(Path("experiments.toml"), "--experiments", "-e", help=EXP_HELP),
+    experiments: Path = typer.Option(
+        Path("experiments.toml"), "--experiments", "-e", help=EXP_HELP
+    ),
 ) -> None:
     """Regenerate a thesis table or figure from the runs of one experiment's plan, with
     intervals and the paper's values. `--table 3` is Paper D's Table 3 (`--paper D`)."""
@@ -299,8 +403,9 @@ def report(
         _report_curves(curves, output, db)
         return
     if belief:
-        _report_belief(scenario or "paperD-4cars", fmt, output, db, experiments, experiment,
-                       profile)
+        _report_belief(
+            scenario or "paperD-4cars", fmt, output, db, experiments, experiment, profile
+        )
         return
     if list_tables or (table is None and figure is None):
         _print_report_list()
@@ -308,10 +413,21 @@ def report(
     try:
         if table is not None and figure is not None:
             raise TramError("pass --table or --figure, not both")
-        spec = find_report(paper, "table" if table is not None else "figure",
-                           table if table is not None else figure)
-        ctx = _report_context(experiments, experiment or spec.experiment, profile, db,
-                              scenario=scenario, agent=agent, episode=episode, output=output)
+        spec = find_report(
+            paper,
+            "table" if table is not None else "figure",
+            table if table is not None else figure,
+        )
+        ctx = _report_context(
+            experiments,
+            experiment or spec.experiment,
+            profile,
+            db,
+            scenario=scenario,
+            agent=agent,
+            episode=episode,
+            output=output,
+        )
         result = spec.build(ctx)
     except TramError as exc:
         _fail(exc)
@@ -331,16 +447,18 @@ def _report_context(experiments: Path, experiment: str, profile: str | None, db,
     prof = file.profile(profile or file.experiment(experiment).profile).name
     jobs = plan(file, experiment, prof)
     store = _open_store(db, create=False)
-    return ReportContext(store=store, experiments=file, experiment=experiment, profile=prof,
-                         jobs=jobs, **options)
+    return ReportContext(
+        store=store, experiments=file, experiment=experiment, profile=prof, jobs=jobs, **options
+    )
 
 
 def _print_report_list() -> None:
     from tram.report.registry import reports
     from tram.report.render import compact_table
 
-    t = compact_table(title="tram report --table N | --figure N [--paper X] [--experiment E]",
-                      show_lines=False)
+    t = compact_table(
+        title="tram report --table N | --figure N [--paper X] [--experiment E]", show_lines=False
+    )
     for c in ("id", "option", "title", "experiment"):
         t.add_column(c)
     paper = None
@@ -355,8 +473,9 @@ def _print_report_list() -> None:
     t.add_section()
     t.add_row("[bold]other[/]", "", "", "")
     t.add_row("", "--curves RUN...", "learning curves of train runs (metrics table)", "")
-    t.add_row("", "--belief", "particle-filter intention accuracy by time since first seen",
-              "paperD")
+    t.add_row(
+        "", "--belief", "particle-filter intention accuracy by time since first seen", "paperD"
+    )
     console.print(t)
 
 
@@ -364,14 +483,19 @@ def _emit_table(result, ctx, fmt, output, wide: bool = False) -> None:
     from tram.report.render import to_csv, to_latex, to_markdown, to_rich
 
     if not result.rows:
-        err_console.print(f"no finished evaluation runs of experiment {ctx.experiment!r} "
-                          f"(profile {ctx.profile}) on scenario {result.scenario!r} in "
-                          f"{ctx.store.url} (run `tram sweep {ctx.experiment} --profile "
-                          f"{ctx.profile}` first, or pick another --experiment)", highlight=False)
+        err_console.print(
+            f"no finished evaluation runs of experiment {ctx.experiment!r} "
+            f"(profile {ctx.profile}) on scenario {result.scenario!r} in "
+            f"{ctx.store.url} (run `tram sweep {ctx.experiment} --profile "
+            f"{ctx.profile}` first, or pick another --experiment)",
+            highlight=False,
+        )
         raise typer.Exit(1)
     # Said under every table: rows come from this plan's runs only (never an older config's).
-    notes = [f"runs of experiment {ctx.experiment}'s plan (profile {ctx.profile}) only",
-             *result.notes]
+    notes = [
+        f"runs of experiment {ctx.experiment}'s plan (profile {ctx.profile}) only",
+        *result.notes,
+    ]
     values = _values_table(result)
     if fmt is Fmt.terminal and output is None:
         console.print(to_rich(result, wide=wide))
@@ -404,14 +528,20 @@ def _values_table(result):
     rows = [(r, name, v) for r in result.rows for name, v in sorted(r.values.items())]
     if not rows:
         return None
-    t = compact_table(title="per-episode values", show_lines=False,
-                      caption="share: % of episodes where the value is 1 [Wilson 95 %]")
+    t = compact_table(
+        title="per-episode values",
+        show_lines=False,
+        caption="share: % of episodes where the value is 1 [Wilson 95 %]",
+    )
     for c in ("agent", "thresholds", "value", "mean", "share %", "episodes"):
         t.add_column(c, justify="left" if c in ("agent", "thresholds", "value") else "right")
     for r, name, v in rows:
         sd = "" if v.seed_sd != v.seed_sd else f" ±{v.seed_sd:.3g}"  # NaN: one seed
-        share = (f"{v.share.value:.2f} [{v.share.lo:.1f}, {v.share.hi:.1f}]"
-                 if v.share is not None else "")
+        share = (
+            f"{v.share.value:.2f} [{v.share.lo:.1f}, {v.share.hi:.1f}]"
+            if v.share is not None
+            else ""
+        )
         thr = ", ".join(f"{k}={x:g}" for k, x in r.thresholds.items())
         t.add_row(r.agent, thr, name, f"{v.mean:.4g}{sd}", share, str(v.n))
     return t
@@ -443,18 +573,24 @@ def _report_belief(scenario: str, fmt, output, db, experiments, experiment, prof
         ctx = _report_context(experiments, experiment or "paperD", profile, db)
         df = belief_quality_frame(ctx.store, scenario, run_keys=ctx.eval_keys(scenario))
         if df.empty:
-            raise TramError(f"no belief-agent evaluations of experiment {ctx.experiment!r} "
-                            f"(profile {ctx.profile}) on {scenario!r}",
-                            f"run `tram sweep {ctx.experiment}` (QMDP, QMDP-IE, QID, QPF) "
-                            "first, or pick another --experiment")
+            raise TramError(
+                f"no belief-agent evaluations of experiment {ctx.experiment!r} "
+                f"(profile {ctx.profile}) on {scenario!r}",
+                f"run `tram sweep {ctx.experiment}` (QMDP, QMDP-IE, QID, QPF) "
+                "first, or pick another --experiment",
+            )
     except TramError as exc:
         _fail(exc)
     if fmt is Fmt.csv:
         _write_or_print(df.to_csv(index=False), output)
         return
-    t = compact_table(title=f"particle-filter intention estimate vs ground truth ({scenario}); "
-                      "lower Brier / log loss is better", caption="age: seconds since the car "
-                      "was first observed; count-weighted over evaluation runs", show_lines=False)
+    t = compact_table(
+        title=f"particle-filter intention estimate vs ground truth ({scenario}); "
+        "lower Brier / log loss is better",
+        caption="age: seconds since the car "
+        "was first observed; count-weighted over evaluation runs",
+        show_lines=False,
+    )
     for c in df.columns:
         t.add_column(c, justify="left" if c == "agent" else "right")
     for _, r in df.iterrows():
@@ -472,8 +608,10 @@ def _report_curves(curves, output, db) -> None:
         store = _open_store(db, create=False)
         df = F.curves_frame(store, curves)
         if df.empty:
-            raise TramError("those runs have no metrics", "learning curves come from "
-                            "train runs: list them with `tram runs --kind train`")
+            raise TramError(
+                "those runs have no metrics",
+                "learning curves come from train runs: list them with `tram runs --kind train`",
+            )
     except TramError as exc:
         _fail(exc)
     path = F.figure_curves(df, output or Path("results") / "figures" / "curves.png")
@@ -495,12 +633,16 @@ def _emit_figure(spec, result, fmt) -> None:
         return
     from tram.report.render import compact_table
 
-    t = compact_table(title=spec.title, show_lines=False,
-                      caption="Wilson intervals and sd over seeds: in the CSV")
+    t = compact_table(
+        title=spec.title, show_lines=False, caption="Wilson intervals and sd over seeds: in the CSV"
+    )
     if getattr(result, "shown", ()):  # the figure names its columns (e.g. Paper C's curves)
         last = df.tail(20)  # per-step frames run long: their end (e.g. before a collision)
-        t.caption = "every column" + (f" and all {len(df)} rows" if len(last) < len(df)
-                                      else "") + ": in the CSV"
+        t.caption = (
+            "every column"
+            + (f" and all {len(df)} rows" if len(last) < len(df) else "")
+            + ": in the CSV"
+        )
         for c in (x, *result.shown):
             t.add_column(c.replace("_", "\n", 1), justify="left" if c == x else "right")
         fmt_cell = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)
@@ -513,8 +655,10 @@ def _emit_figure(spec, result, fmt) -> None:
     t.add_column(x.replace("_", "\n", 1))
     t.add_column("episodes\n(seeds)", justify="right")
     for c in shown:
-        t.add_column(c.replace("_pct", "\n%").replace("_time_s", "\ntime s")
-                     .replace("_", " "), justify="right")
+        t.add_column(
+            c.replace("_pct", "\n%").replace("_time_s", "\ntime s").replace("_", " "),
+            justify="right",
+        )
     for _, r in df.iterrows():
         t.add_row(str(r[x]), f"{r['episodes']} ({r['seeds']})", *(f"{r[c]:.2f}" for c in shown))
     console.print(t)
@@ -524,44 +668,72 @@ def _emit_figure(spec, result, fmt) -> None:
 @_one_line_errors("evaluation")
 def eval_cmd(
     ood_speed: Optional[list[str]] = typer.Option(
-        None, "--ood-speed", help="Every surrounding vehicle's desired speed, m/s: a value (20), "
+        None,
+        "--ood-speed",
+        help="Every surrounding vehicle's desired speed, m/s: a value (20), "
         "a list (10,15,20) or a range lo:hi[:step] with its end included (10:20:2 = 10, 12, "
-        "..., 20); the env kind's `ood_speed` override"),
+        "..., 20); the env kind's `ood_speed` override",
+    ),
     override: Optional[list[str]] = typer.Option(
-        None, "--override", help="Any evaluation override of the env kind, NAME=VALUES "
-        "(--ood-speed 20 = --override ood_speed=20)"),
-    experiment: str = typer.Option("paperC", "--experiment", "-x",
-                                   help="Experiment whose trained agents are evaluated"),
-    profile: Optional[str] = typer.Option(None, "--profile", "-p",
-                                          help="Profile of its plan (default: the experiment's)"),
-    agent: Optional[list[str]] = typer.Option(None, "--agent", "-a",
-                                              help="Only these agents (repeatable)"),
-    scenario: Optional[list[str]] = typer.Option(None, "--scenario",
-                                                 help="Only these scenarios (repeatable)"),
+        None,
+        "--override",
+        help="Any evaluation override of the env kind, NAME=VALUES "
+        "(--ood-speed 20 = --override ood_speed=20)",
+    ),
+    experiment: str = typer.Option(
+        "paperC", "--experiment", "-x", help="Experiment whose trained agents are evaluated"
+    ),
+    profile: Optional[str] = typer.Option(
+        None, "--profile", "-p", help="Profile of its plan (default: the experiment's)"
+    ),
+    agent: Optional[list[str]] = typer.Option(
+        None, "--agent", "-a", help="Only these agents (repeatable)"
+    ),
+    scenario: Optional[list[str]] = typer.Option(
+        None, "--scenario", help="Only these scenarios (repeatable)"
+    ),
     cv_safe: Optional[list[str]] = typer.Option(
-        None, "--cv-safe", help="Values of the c_v_safe threshold axis (e.g. 0.1,0.2,inf; inf: "
-        "no criterion), replacing the experiment's"),
+        None,
+        "--cv-safe",
+        help="Values of the c_v_safe threshold axis (e.g. 0.1,0.2,inf; inf: "
+        "no criterion), replacing the experiment's",
+    ),
     threshold: Optional[list[str]] = typer.Option(
-        None, "--threshold", help="Values of any threshold axis, AXIS=VALUES "
-        "(e.g. zeta_threshold=0.5,0.9)"),
-    episodes: Optional[int] = typer.Option(None, "--episodes", "-n",
-                                           help="Episodes per run (default: the profile's)"),
-    workers: Optional[int] = typer.Option(None, "--workers", "-w",
-                                          help="Worker processes (default: one per core; "
-                                          "0 = run in this process)"),
-    eval_batch: Optional[int] = typer.Option(None, "--eval-batch",
-                                             help="Environments per evaluation batch"),
+        None,
+        "--threshold",
+        help="Values of any threshold axis, AXIS=VALUES (e.g. zeta_threshold=0.5,0.9)",
+    ),
+    episodes: Optional[int] = typer.Option(
+        None, "--episodes", "-n", help="Episodes per run (default: the profile's)"
+    ),
+    workers: Optional[int] = typer.Option(
+        None,
+        "--workers",
+        "-w",
+        help="Worker processes (default: one per core; 0 = run in this process)",
+    ),
+    eval_batch: Optional[int] = typer.Option(
+        None, "--eval-batch", help="Environments per evaluation batch"
+    ),
     retry_failed: bool = typer.Option(False, "--retry-failed", help="Rerun failed evaluations"),
     lease_timeout: float = typer.Option(
-        120.0, "--lease-timeout", min=1.0, envvar="TRAM_LEASE_TIMEOUT",
-        help="Seconds without a heartbeat after which another process's job is taken over"),
+        120.0,
+        "--lease-timeout",
+        min=1.0,
+        envvar="TRAM_LEASE_TIMEOUT",
+        help="Seconds without a heartbeat after which another process's job is taken over",
+    ),
     fmt: Fmt = typer.Option(Fmt.terminal, "--format", "-f", help="Output format"),
     output: Optional[Path] = typer.Option(None, "--output", "-o", help="Write to this file"),
-    wide: bool = typer.Option(False, "--wide", help="Also the means of continuous per-episode "
-                              "values (the default fits 80 columns)"),
+    wide: bool = typer.Option(
+        False,
+        "--wide",
+        help="Also the means of continuous per-episode values (the default fits 80 columns)",
+    ),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
-    experiments: Path = typer.Option(Path("experiments.toml"), "--experiments", "-e",
-                                     help=EXP_HELP),
+    experiments: Path = typer.Option(
+        Path("experiments.toml"), "--experiments", "-e", help=EXP_HELP
+    ),
 ) -> None:
     """Evaluate an experiment's trained agents out of distribution, e.g. `tram eval --ood-speed
     20` (Paper C Fig. 7): outcome rates and fallback use per agent, speed and threshold, each
@@ -574,44 +746,64 @@ def eval_cmd(
     try:
         overrides: dict[str, tuple[float, ...]] = {}
         if ood_speed:
-            overrides["ood_speed"] = tuple(v for t in ood_speed
-                                           for v in P.parse_values(t, "--ood-speed"))
+            overrides["ood_speed"] = tuple(
+                v for t in ood_speed for v in P.parse_values(t, "--ood-speed")
+            )
         for text in override or ():
             name, values = P.parse_assignment(text, "--override")
             overrides[name] = overrides.get(name, ()) + values
         thresholds: dict[str, tuple[float, ...]] = {}
         if cv_safe:
-            thresholds["c_v_safe"] = tuple(v for t in cv_safe
-                                           for v in P.parse_values(t, "--cv-safe", inf=True))
+            thresholds["c_v_safe"] = tuple(
+                v for t in cv_safe for v in P.parse_values(t, "--cv-safe", inf=True)
+            )
         for text in threshold or ():
             name, values = P.parse_assignment(text, "--threshold", inf=True)
             thresholds[name] = thresholds.get(name, ()) + values
         file = load_experiments(experiments)  # everything is checked before the database
-        request = P.EvalRequest(experiment=experiment, profile=profile,
-                              overrides={k: tuple(dict.fromkeys(v)) for k, v in overrides.items()},
-                              agents=tuple(agent or ()), scenarios=tuple(scenario or ()),
-                              thresholds={k: tuple(dict.fromkeys(v))
-                                          for k, v in thresholds.items()},
-                              episodes=episodes)
+        request = P.EvalRequest(
+            experiment=experiment,
+            profile=profile,
+            overrides={k: tuple(dict.fromkeys(v)) for k, v in overrides.items()},
+            agents=tuple(agent or ()),
+            scenarios=tuple(scenario or ()),
+            thresholds={k: tuple(dict.fromkeys(v)) for k, v in thresholds.items()},
+            episodes=episodes,
+        )
         ev = P.plan_eval(file, request)
         store = _open_store(db, create=False)
         missing = ev.missing_trainings(store.statuses(ev.trainings))
         if missing:
             names = sorted({j.agent for j in missing})
             cmd = f"tram sweep {ev.experiment}" + (f" --profile {ev.profile}" if profile else "")
-            raise TramError(f"no trained agent {', '.join(map(repr, names))} of experiment "
-                            f"'{ev.experiment}' (profile {ev.profile}) in {store.url}: "
-                            f"{len(missing)} of {len(ev.trainings)} training runs not done",
-                            f"run `{cmd}` first")
+            raise TramError(
+                f"no trained agent {', '.join(map(repr, names))} of experiment "
+                f"'{ev.experiment}' (profile {ev.profile}) in {store.url}: "
+                f"{len(missing)} of {len(ev.trainings)} training runs not done",
+                f"run `{cmd}` first",
+            )
     except TramError as exc:
         _fail(exc)
     jobs = ev.jobs
     sha = hashlib.sha256(experiments.read_bytes()).hexdigest()
-    store.add_sweep(ev.experiment, ev.profile, sha, code_version()[0], [j.row() for j in jobs],
-                    deps=[d for j in jobs for d in j.dep_rows()])
+    store.add_sweep(
+        ev.experiment,
+        ev.profile,
+        sha,
+        code_version()[0],
+        [j.row() for j in jobs],
+        deps=[d for j in jobs for d in j.dep_rows()],
+    )
     n_workers = _cpu_count() if workers is None else max(workers, 0)
-    summary = _run_with_progress(store, jobs, n_workers, eval_batch or ev.eval_batch,
-                                 retry_failed, lease_timeout, out=err_console)
+    summary = _run_with_progress(
+        store,
+        jobs,
+        n_workers,
+        eval_batch or ev.eval_batch,
+        retry_failed,
+        lease_timeout,
+        out=err_console,
+    )
     _print_summary(summary, store.url, out=err_console)  # stdout holds the table alone
     if summary.interrupted:
         raise typer.Exit(130)
@@ -621,28 +813,41 @@ def eval_cmd(
     if fmt is Fmt.terminal and output is None:
         console.print(E.to_rich(table, wide=wide))
         return
-    render = {Fmt.terminal: lambda t: _terminal_text(E.to_rich(t, wide=wide), wide),
-              Fmt.md: E.to_markdown,
-              Fmt.latex: E.to_latex, Fmt.csv: E.to_csv}[fmt]
+    render = {
+        Fmt.terminal: lambda t: _terminal_text(E.to_rich(t, wide=wide), wide),
+        Fmt.md: E.to_markdown,
+        Fmt.latex: E.to_latex,
+        Fmt.csv: E.to_csv,
+    }[fmt]
     _write_or_print(render(table), output)
 
 
-def _filter_runs(q, *, agent=None, scenario=None, status=None, kind=None, key=None,
-                 experiment=None):
+def _filter_runs(
+    q, *, agent=None, scenario=None, status=None, kind=None, key=None, experiment=None
+):
     """Narrow a select over runs by the filters `tram runs` and `tram forget` share."""
     from sqlalchemy import select
 
     from tram.store.models import Run, Sweep, SweepRun
 
-    for col, val in ((Run.agent, agent), (Run.scenario, scenario), (Run.status, status),
-                     (Run.kind, kind)):
+    for col, val in (
+        (Run.agent, agent),
+        (Run.scenario, scenario),
+        (Run.status, status),
+        (Run.kind, kind),
+    ):
         if val is not None:
             q = q.where(col == val)
     if key:
         q = q.where(Run.key.like(f"{key}%"))
     if experiment:
-        q = q.where(Run.key.in_(select(SweepRun.run_key).join(Sweep, Sweep.id == SweepRun.sweep_id)
-                                .where(Sweep.name == experiment)))
+        q = q.where(
+            Run.key.in_(
+                select(SweepRun.run_key)
+                .join(Sweep, Sweep.id == SweepRun.sweep_id)
+                .where(Sweep.name == experiment)
+            )
+        )
     return q
 
 
@@ -654,8 +859,11 @@ def runs(
     kind: Optional[str] = typer.Option(None, help="train or eval"),
     experiment: Optional[str] = typer.Option(None, help="Filter by the sweep that planned it"),
     limit: int = typer.Option(50, help="Show at most this many runs"),
-    wide: bool = typer.Option(False, "--wide", help="Every column (longer keys, thresholds "
-                              "as JSON, episodes, wall time, end time)"),
+    wide: bool = typer.Option(
+        False,
+        "--wide",
+        help="Every column (longer keys, thresholds as JSON, episodes, wall time, end time)",
+    ),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
 ) -> None:
     """List runs in the database (newest first)."""
@@ -667,8 +875,14 @@ def runs(
         store = _open_store(db, create=False)
     except TramError as exc:
         _fail(exc)
-    q = _filter_runs(select(Run), agent=agent, scenario=scenario,
-                     status=status.value if status else None, kind=kind, experiment=experiment)
+    q = _filter_runs(
+        select(Run),
+        agent=agent,
+        scenario=scenario,
+        status=status.value if status else None,
+        kind=kind,
+        experiment=experiment,
+    )
     q = q.order_by(Run.ended_at.desc().nulls_last(), Run.key).limit(limit)
     with store.session() as s:
         found = list(s.scalars(q))
@@ -685,18 +899,26 @@ def _runs_table(found, url: str, wide: bool) -> Table:
     show_thr = wide or any(r.thresholds for r in found)
     cols += ["thresholds"] * show_thr + (["episodes", "wall s", "ended"] if wide else [])
     for c in cols:
-        t.add_column(c, no_wrap=c in ("key", "agent", "scenario", "ended"),
-                     justify="right" if c in ("seed", "episodes", "wall s") else "left")
+        t.add_column(
+            c,
+            no_wrap=c in ("key", "agent", "scenario", "ended"),
+            justify="right" if c in ("seed", "episodes", "wall s") else "left",
+        )
     for r in found:
         thr = r.thresholds or {}
-        cells = [r.key[:12 if wide else 8], r.kind, r.status, r.agent, r.scenario, str(r.seed)]
+        cells = [r.key[: 12 if wide else 8], r.kind, r.status, r.agent, r.scenario, str(r.seed)]
         if show_thr:
-            cells.append(json.dumps(thr) if wide and thr else
-                         ", ".join(f"{k.removesuffix('_threshold')}={v:g}" for k, v in thr.items()))
+            cells.append(
+                json.dumps(thr)
+                if wide and thr
+                else ", ".join(f"{k.removesuffix('_threshold')}={v:g}" for k, v in thr.items())
+            )
         if wide:
-            cells += [str((r.summary or {}).get("episodes", "")),
-                      f"{r.wall_time_s:.1f}" if r.wall_time_s else "",
-                      r.ended_at.strftime("%Y-%m-%d %H:%M") if r.ended_at else ""]
+            cells += [
+                str((r.summary or {}).get("episodes", "")),
+                f"{r.wall_time_s:.1f}" if r.wall_time_s else "",
+                r.ended_at.strftime("%Y-%m-%d %H:%M") if r.ended_at else "",
+            ]
         t.add_row(*cells)
     return t
 
@@ -708,8 +930,9 @@ def forget(
     kind: Optional[str] = typer.Option(None, help="train or eval"),
     status: Optional[Status] = typer.Option(None, help="Only runs of this status"),
     key: Optional[str] = typer.Option(None, help="Only the run with this key prefix"),
-    experiment: Optional[str] = typer.Option(None, help="Only runs planned by this experiment's "
-                                             "sweeps"),
+    experiment: Optional[str] = typer.Option(
+        None, help="Only runs planned by this experiment's sweeps"
+    ),
     yes: bool = typer.Option(False, "--yes", help="Delete; without it, only say what would go"),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
 ) -> None:
@@ -721,14 +944,22 @@ def forget(
 
     try:
         if not any((agent, scenario, kind, status, key, experiment)):
-            raise TramError("forget needs at least one filter",
-                            "pass --agent, --scenario, --kind, --status, --key or --experiment")
+            raise TramError(
+                "forget needs at least one filter",
+                "pass --agent, --scenario, --kind, --status, --key or --experiment",
+            )
         store = _open_store(db, create=False)
     except TramError as exc:
         _fail(exc)
-    q = _filter_runs(select(Run.key), agent=agent, scenario=scenario,
-                     status=status.value if status else None, kind=kind, key=key,
-                     experiment=experiment)
+    q = _filter_runs(
+        select(Run.key),
+        agent=agent,
+        scenario=scenario,
+        status=status.value if status else None,
+        kind=kind,
+        key=key,
+        experiment=experiment,
+    )
     with store.session() as s:
         keys = list(s.scalars(q))
     if not yes:
@@ -737,13 +968,17 @@ def forget(
     files = store.forget(keys)
     for f in files:
         Path(f).unlink(missing_ok=True)
-    console.print(f"forgot {len(keys)} runs and {len(files)} checkpoint files; the next sweep "
-                  "that plans them runs them again")
+    console.print(
+        f"forgot {len(keys)} runs and {len(files)} checkpoint files; the next sweep "
+        "that plans them runs them again"
+    )
 
 
 @app.command()
-def show(run: str = typer.Argument(..., help="Run key or a unique prefix of it"),
-         db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> None:
+def show(
+    run: str = typer.Argument(..., help="Run key or a unique prefix of it"),
+    db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
+) -> None:
     """Show one run: its config, provenance, outcomes and checkpoint."""
     from sqlalchemy import func, select
 
@@ -754,31 +989,54 @@ def show(run: str = typer.Argument(..., help="Run key or a unique prefix of it")
         with store.session() as s:
             found = s.scalars(select(Run).where(Run.key.like(f"{run}%")).limit(2)).all()
             if len(found) != 1:
-                raise TramError(f"{'no run' if not found else 'more than one run'} matches "
-                                f"{run!r}", "pass a longer key prefix; list keys with `tram runs`")
+                raise TramError(
+                    f"{'no run' if not found else 'more than one run'} matches {run!r}",
+                    "pass a longer key prefix; list keys with `tram runs`",
+                )
             r = found[0]
-            outcomes = dict(s.execute(select(Episode.outcome, func.count())
-                                      .where(Episode.run_key == r.key)
-                                      .group_by(Episode.outcome)).all())
+            outcomes = dict(
+                s.execute(
+                    select(Episode.outcome, func.count())
+                    .where(Episode.run_key == r.key)
+                    .group_by(Episode.outcome)
+                ).all()
+            )
             n_metrics = s.scalar(select(func.count()).where(Metric.run_key == r.key))
             cks = s.scalars(select(Checkpoint).where(Checkpoint.run_key == r.key)).all()
     except TramError as exc:
         _fail(exc)
     console.print(f"[bold]run {r.key}[/] ({r.kind}, {r.status})")
-    for k in ("agent", "agent_kind", "scenario", "seed", "thresholds", "depends_on",
-              "code_version", "code_dirty", "host", "attempts", "started_at", "ended_at",
-              "wall_time_s"):
+    for k in (
+        "agent",
+        "agent_kind",
+        "scenario",
+        "seed",
+        "thresholds",
+        "depends_on",
+        "code_version",
+        "code_dirty",
+        "host",
+        "attempts",
+        "started_at",
+        "ended_at",
+        "wall_time_s",
+    ):
         console.print(f"  {k}: {getattr(r, k)}", highlight=False)
     console.print(f"  packages: {json.dumps(r.packages)}", highlight=False)
     if outcomes:
         n = sum(outcomes.values())
-        console.print("  outcomes: " + ", ".join(f"{o} {c} ({100 * c / n:.1f} %)"
-                                                 for o, c in sorted(outcomes.items())))
+        console.print(
+            "  outcomes: "
+            + ", ".join(f"{o} {c} ({100 * c / n:.1f} %)" for o, c in sorted(outcomes.items()))
+        )
     if n_metrics:
         console.print(f"  metrics: {n_metrics} points")
     for ck in cks:
-        console.print(f"  checkpoint: {store.artifact_path(ck.path)} sha256 {ck.sha256[:16]} "
-                      f"({ck.bytes} bytes)", highlight=False)
+        console.print(
+            f"  checkpoint: {store.artifact_path(ck.path)} sha256 {ck.sha256[:16]} "
+            f"({ck.bytes} bytes)",
+            highlight=False,
+        )
     if r.summary:
         console.print(f"  summary: {json.dumps(r.summary)}", highlight=False)
     console.print("  config:")
@@ -808,12 +1066,15 @@ def db_upgrade(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> 
     finally:
         engine.dispose()
     if before == after:
-        console.print(f"{url}: schema version {schema.schema_version_of(after)}, up to date",
-                      highlight=False)
+        console.print(
+            f"{url}: schema version {schema.schema_version_of(after)}, up to date", highlight=False
+        )
     else:
         was = "new" if before is None else f"version {schema.schema_version_of(before)}"
-        console.print(f"{url}: upgraded from {was} to schema version "
-                      f"{schema.schema_version_of(after)}", highlight=False)
+        console.print(
+            f"{url}: upgraded from {was} to schema version {schema.schema_version_of(after)}",
+            highlight=False,
+        )
 
 
 @db_app.command("current")
@@ -833,8 +1094,7 @@ def db_current(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> 
         engine.dispose()
     head = schema.schema_version_of(schema.head_revision())
     have = "none (empty)" if rev is None else schema.schema_version_of(rev)
-    console.print(f"{url}: schema version {have}; this tram writes version {head}",
-                  highlight=False)
+    console.print(f"{url}: schema version {have}; this tram writes version {head}", highlight=False)
 
 
 if __name__ == "__main__":  # pragma: no cover

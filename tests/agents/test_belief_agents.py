@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from tram.agents.belief_agents import QMDPAgent, QMDPIEAgent, load_qpf_dqn
-from tram.agents.registry import agent_kinds
 from tram.agents.dqn import DQNAgent, DQNConfig, build_network
+from tram.agents.registry import agent_kinds
 from tram.belief.params import FilterParams
 from tram.belief.particle_filter import BeliefState
 from tram.runner.rollout import evaluate
@@ -20,8 +20,16 @@ from tram.sim.vector_env import IntersectionVecEnv
 OBSERVED = ObservationLayout.for_mode("observed", 4)
 ORACLE = ObservationLayout.for_mode("oracle", 4)
 KINDS = {k: agent_kinds()[k] for k in ("qpf", "qid", "qmdp", "qmdp_ie")}
-SMALL = dict(num_envs=4, learning_starts=32, batch_size=8, replay_size=300, eval_every=10**9, eval_episodes=4,
-             eval_batch=4, eps_decay_steps=100)
+SMALL = dict(
+    num_envs=4,
+    learning_starts=32,
+    batch_size=8,
+    replay_size=300,
+    eval_every=10**9,
+    eval_episodes=4,
+    eval_batch=4,
+    eps_decay_steps=100,
+)
 
 
 def random_oracle(seed=0) -> DQNAgent:
@@ -58,7 +66,9 @@ def test_qmdp_on_a_concentrated_belief_is_the_oracle_q():
     oracle = random_oracle()
     agent = QMDPAgent(oracle, OBSERVED)
     q = agent.q_from_belief(EGO, None, belief())
-    np.testing.assert_allclose(q, oracle.q_values(oracle_obs((12.0, 30.0), (4.0, 5.0), (True, False))), rtol=1e-5)
+    np.testing.assert_allclose(
+        q, oracle.q_values(oracle_obs((12.0, 30.0), (4.0, 5.0), (True, False))), rtol=1e-5
+    )
 
 
 def test_qmdp_is_the_weighted_mean_over_particles():
@@ -80,8 +90,9 @@ def test_qmdp_ie_threshold(threshold, expect_yield):
     agent = QMDPIEAgent(oracle, OBSERVED, zeta_threshold=threshold)
     cars = np.array([[[12.0, 4.0], [30.0, 5.0], [-1, -1], [-1, -1]]])
     q = agent.q_from_belief(EGO, cars, s)
-    np.testing.assert_allclose(q, oracle.q_values(oracle_obs((12.0, 30.0), (4.0, 5.0), (expect_yield, False))),
-                               rtol=1e-5)
+    np.testing.assert_allclose(
+        q, oracle.q_values(oracle_obs((12.0, 30.0), (4.0, 5.0), (expect_yield, False))), rtol=1e-5
+    )
     other = oracle.q_values(oracle_obs((12.0, 30.0), (4.0, 5.0), (not expect_yield, False)))
     assert not np.allclose(q, other)  # the test can tell the two estimates apart
 
@@ -99,7 +110,9 @@ def test_kinds_resolve_and_flags():
         KINDS["qid"].resolve({}, {"bogus_train": 1})
     with pytest.raises(ValueError):
         KINDS["qmdp"].resolve({}, {"batch_size": 3})
-    assert KINDS["qmdp"].resolve({}, {}) == KINDS["qmdp"].resolve(KINDS["qmdp"].resolve({}, {})[0], {})
+    assert KINDS["qmdp"].resolve({}, {}) == KINDS["qmdp"].resolve(
+        KINDS["qmdp"].resolve({}, {})[0], {}
+    )
 
 
 def test_qmdp_kinds_build_from_an_oracle_checkpoint(tmp_path):
@@ -123,7 +136,9 @@ def test_qmdp_kinds_build_from_an_oracle_checkpoint(tmp_path):
 def test_qid_qpf_train_save_load(kind, tmp_path):
     params, train = KINDS[kind].resolve({"n_particles": 12, "resample_threshold": 9}, SMALL)
     path = tmp_path / f"{kind}.pt"
-    out = KINDS[kind].train(params, train, env=PAPER_D, env_params={}, seed=0, total_env_steps=120, checkpoint_path=path)
+    out = KINDS[kind].train(
+        params, train, env=PAPER_D, env_params={}, seed=0, total_env_steps=120, checkpoint_path=path
+    )
     assert path.exists() and out.env_steps >= 120 and out.grad_steps > 0
     agent = KINDS[kind].build(params, OBSERVED, path, {})
     if kind == "qpf":
@@ -146,11 +161,15 @@ def test_qpf_depth_mean_equals_per_particle_mean():
     x = torch.randn(2, 4 + 3 * 16)
     w = torch.full((2, 3), 1 / 3)
     q = net(torch.cat([x, w], 1))
-    per = torch.stack([flat(torch.cat([x[:, :4], x[:, 4 + 16 * m : 4 + 16 * (m + 1)]], 1)) for m in range(3)], 1)
+    per = torch.stack(
+        [flat(torch.cat([x[:, :4], x[:, 4 + 16 * m : 4 + 16 * (m + 1)]], 1)) for m in range(3)], 1
+    )
     torch.testing.assert_close(q, per.mean(1))
 
 
-@pytest.mark.parametrize("kind, backend", [("qmdp_ie", "auto"), ("qmdp_ie", "numpy"), ("qmdp", "auto")])
+@pytest.mark.parametrize(
+    "kind, backend", [("qmdp_ie", "auto"), ("qmdp_ie", "numpy"), ("qmdp", "auto")]
+)
 def test_belief_agent_episodes_do_not_depend_on_batch_size(kind, backend):
     """The filter's noise is keyed by (seed, episode, step, car, particle), so an episode gives the
     same belief, actions and outcome whatever the batch size or slot that ran it."""
@@ -158,15 +177,24 @@ def test_belief_agent_episodes_do_not_depend_on_batch_size(kind, backend):
     fp = FilterParams(n_particles=20, resample_threshold=15, backend=backend)
     runs = {}
     for batch in (1, 7, 32):
-        agent = (QMDPIEAgent(oracle, OBSERVED, 0.5, fp, seed=4) if kind == "qmdp_ie"
-                 else QMDPAgent(oracle, OBSERVED, fp, seed=4))
-        runs[batch] = evaluate(agent, lambda n: IntersectionVecEnv(None, n, seed=11), 40, batch_size=batch)
+        agent = (
+            QMDPIEAgent(oracle, OBSERVED, 0.5, fp, seed=4)
+            if kind == "qmdp_ie"
+            else QMDPAgent(oracle, OBSERVED, fp, seed=4)
+        )
+        runs[batch] = evaluate(
+            agent, lambda n: IntersectionVecEnv(None, n, seed=11), 40, batch_size=batch
+        )
     ref = runs[1]
-    assert len(set(ref.outcome.tolist())) > 1 and len(set(ref.steps.tolist())) > 1  # the agent is not trivial
+    assert (
+        len(set(ref.outcome.tolist())) > 1 and len(set(ref.steps.tolist())) > 1
+    )  # the agent is not trivial
     for batch in (7, 32):
         r = runs[batch]
         np.testing.assert_array_equal(r.index, ref.index)
         np.testing.assert_array_equal(r.outcome, ref.outcome, err_msg=f"batch {batch}")
         np.testing.assert_array_equal(r.steps, ref.steps, err_msg=f"batch {batch}")
-        np.testing.assert_array_equal(r.episode_return, ref.episode_return, err_msg=f"batch {batch}")
+        np.testing.assert_array_equal(
+            r.episode_return, ref.episode_return, err_msg=f"batch {batch}"
+        )
         np.testing.assert_array_equal(r.time, ref.time, err_msg=f"batch {batch}")

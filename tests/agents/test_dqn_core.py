@@ -38,9 +38,16 @@ class TableQ(nn.Module):
 
 # --- config ---------------------------------------------------------------------------------
 
+
 def test_config_defaults_follow_table_2():
     c = DQNConfig()
-    assert (c.batch_size, c.learning_rate, c.gamma, c.replay_size, c.target_update) == (128, 1e-4, 0.95, 20_000, 1_000)
+    assert (c.batch_size, c.learning_rate, c.gamma, c.replay_size, c.target_update) == (
+        128,
+        1e-4,
+        0.95,
+        20_000,
+        1_000,
+    )
     assert c.double and not c.dueling and not c.q_masking and c.dropout == 0.0
 
 
@@ -55,7 +62,12 @@ def test_config_from_dict_rejects_unknown_keys_naming_them():
 
 def test_linear_schedule():
     s = LinearSchedule(1.0, 0.1, 100)
-    assert s(0) == 1.0 and s(50) == pytest.approx(0.55) and s(100) == pytest.approx(0.1) and s(10**6) == pytest.approx(0.1)
+    assert (
+        s(0) == 1.0
+        and s(50) == pytest.approx(0.55)
+        and s(100) == pytest.approx(0.1)
+        and s(10**6) == pytest.approx(0.1)
+    )
 
 
 # --- targets (eq. D.22 vs D.6) ------------------------------------------------------------------
@@ -68,8 +80,16 @@ def _targets(double, terminated=(0, 0, 0), mask=None):
     next_obs = torch.tensor([[0.0], [1.0], [2.0]])
     reward = torch.tensor([1.0, -1.0, 0.5])
     m = None if mask is None else torch.tensor(mask)
-    return td_targets(TableQ(ONLINE), TableQ(TARGET), next_obs, reward, torch.tensor(terminated, dtype=torch.float32),
-                      gamma=0.5, double=double, next_mask=m).tolist()
+    return td_targets(
+        TableQ(ONLINE),
+        TableQ(TARGET),
+        next_obs,
+        reward,
+        torch.tensor(terminated, dtype=torch.float32),
+        gamma=0.5,
+        double=double,
+        next_mask=m,
+    ).tolist()
 
 
 def test_double_q_target_uses_online_argmax_and_target_value():
@@ -101,8 +121,13 @@ def test_learner_update_matches_hand_computed_double_target():
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(8, 6)).astype(np.float32)
     nxt = rng.normal(size=(8, 6)).astype(np.float32)
-    batch = ReplayBatch(obs, rng.integers(0, 2, 8), rng.normal(size=8).astype(np.float32), nxt,
-                        (rng.random(8) < 0.5).astype(np.float32))
+    batch = ReplayBatch(
+        obs,
+        rng.integers(0, 2, 8),
+        rng.normal(size=8).astype(np.float32),
+        nxt,
+        (rng.random(8) < 0.5).astype(np.float32),
+    )
     with torch.no_grad():
         q_on_next = net(torch.from_numpy(nxt)).numpy()
         q_tg_next = learner.target(torch.from_numpy(nxt)).numpy()
@@ -118,8 +143,13 @@ def test_target_network_hard_update_every_n_grad_steps():
     init = [p.clone() for p in learner.target.parameters()]
     rng = np.random.default_rng(1)
     buf = ReplayBuffer(64, 6)
-    buf.add_batch(rng.normal(size=(64, 6)).astype(np.float32), rng.integers(0, 2, 64), rng.normal(size=64),
-                  rng.normal(size=(64, 6)).astype(np.float32), np.zeros(64))
+    buf.add_batch(
+        rng.normal(size=(64, 6)).astype(np.float32),
+        rng.integers(0, 2, 64),
+        rng.normal(size=64),
+        rng.normal(size=(64, 6)).astype(np.float32),
+        np.zeros(64),
+    )
 
     def same(a, b):
         return all(torch.equal(x, y) for x, y in zip(a, b))
@@ -144,7 +174,9 @@ def test_learner_fits_a_fixed_regression(huber):
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(64, 6)).astype(np.float32)
     act = rng.integers(0, 2, 64)
-    batch = ReplayBatch(obs, act, (obs[:, 0] * (2 * act - 1)).astype(np.float32), obs, np.ones(64, np.float32))
+    batch = ReplayBatch(
+        obs, act, (obs[:, 0] * (2 * act - 1)).astype(np.float32), obs, np.ones(64, np.float32)
+    )
     first = learner.update(batch)
     for _ in range(300):
         last = learner.update(batch)
@@ -152,6 +184,7 @@ def test_learner_fits_a_fixed_regression(huber):
 
 
 # --- Q-masking in acting ----------------------------------------------------------------------
+
 
 def test_q_masking_never_picks_masked_action():
     cfg = DQNConfig(q_masking=True)
@@ -178,6 +211,7 @@ def test_q_masking_never_picks_masked_action():
 
 # --- replay -----------------------------------------------------------------------------------
 
+
 def _rows(start, n, dim=3):
     return np.arange(start, start + n, dtype=np.float32)[:, None].repeat(dim, 1)
 
@@ -186,8 +220,14 @@ def test_replay_wraps_and_overwrites_oldest():
     buf = ReplayBuffer(5, 3, n_actions=2)
     buf.add_batch(_rows(0, 3), np.arange(3), np.arange(3), _rows(100, 3), np.array([0, 1, 0]))
     assert len(buf) == 3 and buf.pos == 3
-    buf.add_batch(_rows(3, 4), np.arange(3, 7), np.arange(3, 7), _rows(103, 4), np.zeros(4),
-                  next_mask=np.array([[True, False]] * 4))
+    buf.add_batch(
+        _rows(3, 4),
+        np.arange(3, 7),
+        np.arange(3, 7),
+        _rows(103, 4),
+        np.zeros(4),
+        next_mask=np.array([[True, False]] * 4),
+    )
     assert len(buf) == 5 and buf.pos == 2 and buf.added == 7
     # slots 0, 1 overwritten by transitions 5, 6; slots 2..4 hold 2, 3, 4
     assert buf.action.tolist() == [5, 6, 2, 3, 4]
@@ -201,7 +241,9 @@ def test_replay_wraps_and_overwrites_oldest():
 
 def test_replay_samples_only_stored_rows_consistently():
     buf = ReplayBuffer(100, 3)
-    buf.add_batch(_rows(0, 10), np.arange(10), np.arange(10) * 2.0, _rows(50, 10), np.arange(10) % 2)
+    buf.add_batch(
+        _rows(0, 10), np.arange(10), np.arange(10) * 2.0, _rows(50, 10), np.arange(10) % 2
+    )
     b = buf.sample(4000, np.random.default_rng(0))
     assert b.obs.shape == (4000, 3) and b.next_mask is None
     i = b.action
@@ -219,6 +261,7 @@ def test_replay_samples_only_stored_rows_consistently():
 
 
 # --- network ----------------------------------------------------------------------------------
+
 
 def test_shared_car_encoder_is_permutation_equivariant():
     torch.manual_seed(0)
@@ -291,7 +334,10 @@ def test_input_scaler_keeps_absent_slots_at_minus_one():
 
 # --- agent / checkpoint -----------------------------------------------------------------------
 
-@pytest.mark.parametrize("options", [{}, {"dueling": True, "dropout": 0.2, "car_reduce": "max", "empty_cars": "mask"}])
+
+@pytest.mark.parametrize(
+    "options", [{}, {"dueling": True, "dropout": 0.2, "car_reduce": "max", "empty_cars": "mask"}]
+)
 def test_checkpoint_round_trip_gives_identical_q_values(tmp_path, options):
     cfg = DQNConfig(**options)
     torch.manual_seed(3)

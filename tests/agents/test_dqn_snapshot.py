@@ -34,10 +34,14 @@ def test_replay_state_round_trip_keeps_the_filled_part_and_cursor(members):
     buf = ReplayBuffer(8, 3, n_actions=2, members=members)
     n = 5
     obs = np.arange(np.prod(lead, dtype=int) * n * 3, dtype=np.float32).reshape(*lead, n, 3)
-    buf.add_batch(obs,
-                  np.ones((*lead, n), np.int64), np.full((*lead, n), 0.5, np.float32),
-                  np.zeros((*lead, n, 3), np.float32), np.zeros((*lead, n), np.float32),
-                  np.zeros((*lead, n, 2), bool))
+    buf.add_batch(
+        obs,
+        np.ones((*lead, n), np.int64),
+        np.full((*lead, n), 0.5, np.float32),
+        np.zeros((*lead, n, 3), np.float32),
+        np.zeros((*lead, n), np.float32),
+        np.zeros((*lead, n, 2), bool),
+    )
     state = buf.state_dict()
     assert (state["pos"], state["size"], state["added"]) == (5, 5, 5)
     assert state["obs"].shape == (*lead, 5, 3)  # only the filled slots
@@ -55,8 +59,9 @@ def test_replay_sample_draws_every_stored_slot_and_refuses_empty():
     with pytest.raises(ValueError, match="^cannot sample from an empty replay buffer$"):
         buf.sample(3, np.random.default_rng(0))
     k = np.arange(2 * 3, dtype=np.float32).reshape(2, 3, 1)
-    buf.add_batch(k, np.zeros((2, 3), np.int64), np.zeros((2, 3), np.float32), k,
-                  np.zeros((2, 3), np.float32))
+    buf.add_batch(
+        k, np.zeros((2, 3), np.int64), np.zeros((2, 3), np.float32), k, np.zeros((2, 3), np.float32)
+    )
     for rng in (np.random.default_rng(1), [np.random.default_rng(2), np.random.default_rng(3)]):
         batch = buf.sample(200, rng)
         assert batch.obs.shape == (2, 200, 1)
@@ -65,14 +70,28 @@ def test_replay_sample_draws_every_stored_slot_and_refuses_empty():
 
 
 def _cfg():
-    return TOY.__class__(**{**TOY.to_dict(), "eval_every": 400, "eval_episodes": 40,
-                            "eval_batch": 40, "learning_starts": 128})
+    return TOY.__class__(
+        **{
+            **TOY.to_dict(),
+            "eval_every": 400,
+            "eval_episodes": 40,
+            "eval_batch": 40,
+            "learning_starts": 128,
+        }
+    )
 
 
 def test_interrupted_training_resumes_to_the_same_result(tmp_path):
     cfg, total = _cfg(), 1_600
-    whole = train(cfg, TOY_KIND, {}, seed=3, observation="observed", total_env_steps=total,
-                  checkpoint_path=tmp_path / "whole.pt")
+    whole = train(
+        cfg,
+        TOY_KIND,
+        {},
+        seed=3,
+        observation="observed",
+        total_env_steps=total,
+        checkpoint_path=tmp_path / "whole.pt",
+    )
     snap = Snapshot(tmp_path / "snap.pt", every=480)
 
     class Stop(Exception):
@@ -83,17 +102,35 @@ def test_interrupted_training_resumes_to_the_same_result(tmp_path):
             raise Stop
 
     with pytest.raises(Stop):
-        train(cfg, TOY_KIND, {}, seed=3, observation="observed", total_env_steps=total,
-              checkpoint_path=tmp_path / "cut.pt", snapshot=snap, on_progress=stop_after_snapshot)
+        train(
+            cfg,
+            TOY_KIND,
+            {},
+            seed=3,
+            observation="observed",
+            total_env_steps=total,
+            checkpoint_path=tmp_path / "cut.pt",
+            snapshot=snap,
+            on_progress=stop_after_snapshot,
+        )
     saved = torch.load(snap.path, weights_only=False)
     assert saved["env_steps"] == 480 and saved["identity"]["seeds"] == [3]
-    resumed = train(cfg, TOY_KIND, {}, seed=3, observation="observed", total_env_steps=total,
-                    checkpoint_path=tmp_path / "cut.pt", snapshot=snap)
+    resumed = train(
+        cfg,
+        TOY_KIND,
+        {},
+        seed=3,
+        observation="observed",
+        total_env_steps=total,
+        checkpoint_path=tmp_path / "cut.pt",
+        snapshot=snap,
+    )
     assert resumed.resumed_from == 480 and whole.resumed_from == 0
     assert resumed.env_steps == whole.env_steps == total
     assert resumed.grad_steps == whole.grad_steps  # the same schedule of gradient steps
     assert abs(resumed.episodes - whole.episodes) <= cfg.num_envs  # counts kept, not restarted
     # the learning curve up to the snapshot is the saved one, the rest is new
-    assert [m for m in resumed.metrics if m[0] <= 480 and m[1] != "wall_time_s"] == \
-        [m for m in whole.metrics if m[0] <= 480 and m[1] != "wall_time_s"]
+    assert [m for m in resumed.metrics if m[0] <= 480 and m[1] != "wall_time_s"] == [
+        m for m in whole.metrics if m[0] <= 480 and m[1] != "wall_time_s"
+    ]
     assert [m[:2] for m in whole.metrics] == [m[:2] for m in resumed.metrics]

@@ -35,8 +35,14 @@ GAMMA = 0.5
 
 def _batch(mask=None) -> ReplayBatch:
     col = lambda x: np.array(x, np.float32)[:, None]
-    return ReplayBatch(obs=col(S), action=np.array(A, np.int64), reward=np.array(R, np.float32),
-                       next_obs=col(S1), terminated=np.array(DONE, np.float32), next_mask=mask)
+    return ReplayBatch(
+        obs=col(S),
+        action=np.array(A, np.int64),
+        reward=np.array(R, np.float32),
+        next_obs=col(S1),
+        terminated=np.array(DONE, np.float32),
+        next_mask=mask,
+    )
 
 
 def _learner(**cfg) -> DQNLearner:
@@ -109,8 +115,9 @@ def test_target_is_a_hard_copy_every_target_update_steps():
     np.testing.assert_array_equal(learner.target.table.detach().numpy(), TARGET)
     learner.update(_batch())
     assert learner.grad_steps == 2
-    np.testing.assert_array_equal(learner.target.table.detach().numpy(),
-                                  learner.online.table.detach().numpy())
+    np.testing.assert_array_equal(
+        learner.target.table.detach().numpy(), learner.online.table.detach().numpy()
+    )
     assert not np.array_equal(learner.target.table.detach().numpy(), TARGET)
     assert not learner.target.table.requires_grad
 

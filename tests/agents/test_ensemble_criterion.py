@@ -31,14 +31,13 @@ def test_cv_is_population_sd_over_abs_mean():
 
 
 def test_argmax_of_mean_among_confident_available_actions_else_a_safe():
-    means = [[0.9, 0.8, 0.1],   # best mean too uncertain -> second best
-             [0.9, 0.8, 0.1],   # best confident action masked -> the only other confident
-             [0.9, 0.8, 0.1],   # every confident action masked -> a_safe
-             [0.9, 0.8, 0.1]]   # nothing confident -> a_safe
-    spreads = [[0.45, 0.08, 0.001],
-               [0.01, 0.08, 0.001],
-               [0.45, 0.01, 0.001],
-               [0.45, 0.4, 0.5]]
+    means = [
+        [0.9, 0.8, 0.1],  # best mean too uncertain -> second best
+        [0.9, 0.8, 0.1],  # best confident action masked -> the only other confident
+        [0.9, 0.8, 0.1],  # every confident action masked -> a_safe
+        [0.9, 0.8, 0.1],
+    ]  # nothing confident -> a_safe
+    spreads = [[0.45, 0.08, 0.001], [0.01, 0.08, 0.001], [0.45, 0.01, 0.001], [0.45, 0.4, 0.5]]
     mask = np.array([[1, 1, 1], [0, 1, 1], [1, 0, 0], [1, 1, 1]], bool)
     d = confident_actions(ensemble(means, spreads), mask, 0.2, A_SAFE)
     np.testing.assert_array_equal(d.action, [1, 1, A_SAFE, A_SAFE])
@@ -82,11 +81,13 @@ def test_agent_reports_fallback_and_cv_per_episode(monkeypatch):
     net = torch.nn.Linear(1, 1)  # replaced: member_q is fed hand-built Q below
     net.ego_dim, net.car_features, net.n_cars, net.n_actions = 1, 1, 0, 3
     agent = RPFAgent(net, dqn, rpf, c_v_safe=0.2)
-    qs = iter([
-        ensemble([[0.9, 0.5, 0.5], [0.9, 0.5, 0.5]], [[0.09, 0, 0], [0.45, 0.4, 0.4]]),
-        ensemble([[0.9, 0.5, 0.5], [0.9, 0.5, 0.5]], [[0.27, 0.15, 0], [0.09, 0, 0]]),
-        ensemble([[0.9, 0.5, 0.5], [0.9, 0.5, 0.5]], [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]),
-    ])
+    qs = iter(
+        [
+            ensemble([[0.9, 0.5, 0.5], [0.9, 0.5, 0.5]], [[0.09, 0, 0], [0.45, 0.4, 0.4]]),
+            ensemble([[0.9, 0.5, 0.5], [0.9, 0.5, 0.5]], [[0.27, 0.15, 0], [0.09, 0, 0]]),
+            ensemble([[0.9, 0.5, 0.5], [0.9, 0.5, 0.5]], [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]),
+        ]
+    )
     monkeypatch.setattr(agent, "member_q", lambda obs: next(qs))
     obs = np.zeros((2, 1), np.float32)
     agent.reset(np.ones(2, bool), obs, {})

@@ -13,9 +13,18 @@ from tram.agents.ensemble.config import LoopConfig, split
 from tram.agents.ensemble.train import train_rpf
 from tram.runner.envs import env_kinds
 
-TRAIN = {"members": 3, "num_envs": 8, "learning_starts": 160, "batch_size": 16,
-         "replay_size": 2_000, "target_update": 50, "grad_steps_per_env_step": 0.25,
-         "eval_every": 400, "eval_episodes": 12, "eval_batch": 12}
+TRAIN = {
+    "members": 3,
+    "num_envs": 8,
+    "learning_starts": 160,
+    "batch_size": 16,
+    "replay_size": 2_000,
+    "target_update": 50,
+    "grad_steps_per_env_step": 0.25,
+    "eval_every": 400,
+    "eval_episodes": 12,
+    "eval_batch": 12,
+}
 # tau_max of 1.5 s (6 decisions): most episodes time out, so truncations are frequent
 PARAMS = {"time_limit": 1.5}
 
@@ -24,10 +33,19 @@ def _run(tmp_path, steps=800, loop=None, **train):
     kind = env_kinds()["paperC"]
     dqn, rpf, _ = split({**TRAIN, **train})
     seen = []
-    result = train_rpf(dqn, rpf, kind, kind.resolve(PARAMS), seed=3, total_env_steps=steps,
-                       checkpoint_path=tmp_path / "rpf.pt", loop=loop,
-                       on_step=lambda st: seen.append({k: v for k, v in st.items()
-                                                       if k != "replay"} | {"rep": st["replay"]}))
+    result = train_rpf(
+        dqn,
+        rpf,
+        kind,
+        kind.resolve(PARAMS),
+        seed=3,
+        total_env_steps=steps,
+        checkpoint_path=tmp_path / "rpf.pt",
+        loop=loop,
+        on_step=lambda st: seen.append(
+            {k: v for k, v in st.items() if k != "replay"} | {"rep": st["replay"]}
+        ),
+    )
     return result, seen
 
 
@@ -60,7 +78,8 @@ def test_timed_out_last_transition_is_not_stored(tmp_path):
     rep = seen[-1]["rep"]
     assert rep.store.added == total - truncated
     assert {n: v for s, n, v in result.metrics if s == result.env_steps}[
-        "stored_transitions"] == total - truncated
+        "stored_transitions"
+    ] == total - truncated
     # the switch stores them as truncations (terminated = 0: they bootstrap)
     _, seen2 = _run(tmp_path, steps=160, loop=LoopConfig(drop_truncated=False))
     assert seen2[-1]["rep"].store.added == sum(len(st["actions"]) for st in seen2)
@@ -103,8 +122,11 @@ def test_checkpoint_acts_as_the_trained_ensemble_with_its_fixed_prior(tmp_path):
     result, _ = _run(tmp_path, steps=400)
     trained = result.agent
     loaded = RPFAgent.load(result.checkpoint_path, c_v_safe=0.2)
-    obs = np.random.default_rng(0).uniform(-1, 1, (5, trained.network.trainable.ego_dim
-                                                   + 4 * 6)).astype(np.float32)
+    obs = (
+        np.random.default_rng(0)
+        .uniform(-1, 1, (5, trained.network.trainable.ego_dim + 4 * 6))
+        .astype(np.float32)
+    )
     np.testing.assert_allclose(loaded.member_q(obs), trained.member_q(obs), rtol=0, atol=1e-6)
     assert loaded.fallback_action == 6  # Paper C's a_safe index, from the env
     ckpt = torch.load(result.checkpoint_path, weights_only=True)
@@ -118,8 +140,16 @@ def test_checkpoint_acts_as_the_trained_ensemble_with_its_fixed_prior(tmp_path):
         torch.testing.assert_close(prior0[name], w)
         torch.testing.assert_close(ckpt["state_dict"][f"prior.{name}"], w)
     names = {n for _, n, _ in result.metrics}
-    assert {"goal_rate", "mean_return", "cv_mean", "cv_p01", "cv_p10", "cv_p90", "cv_p99",
-            "loss"} <= names
+    assert {
+        "goal_rate",
+        "mean_return",
+        "cv_mean",
+        "cv_p01",
+        "cv_p10",
+        "cv_p90",
+        "cv_p99",
+        "loss",
+    } <= names
 
 
 def test_unknown_train_key_is_refused():

@@ -28,17 +28,25 @@ def _batches(seed: int, steps: int, batch: int, scale: float, dtype) -> list[Rep
     out = []
     for _ in range(steps):
         obs = rng.normal(size=(batch, dim))
-        out.append(ReplayBatch(
-            obs=obs.astype(dtype), action=rng.integers(0, ACTIONS, batch),
-            reward=(scale * rng.normal(size=batch)).astype(dtype),
-            next_obs=rng.normal(size=(batch, dim)).astype(dtype),
-            terminated=(rng.random(batch) < 0.2).astype(dtype)))
+        out.append(
+            ReplayBatch(
+                obs=obs.astype(dtype),
+                action=rng.integers(0, ACTIONS, batch),
+                reward=(scale * rng.normal(size=batch)).astype(dtype),
+                next_obs=rng.normal(size=(batch, dim)).astype(dtype),
+                terminated=(rng.random(batch) < 0.2).astype(dtype),
+            )
+        )
     return out
 
 
 def _stack(batches: list[ReplayBatch]) -> ReplayBatch:
-    return ReplayBatch(*(np.stack([getattr(b, f) for b in batches]) for f in
-                         ("obs", "action", "reward", "next_obs", "terminated")))
+    return ReplayBatch(
+        *(
+            np.stack([getattr(b, f) for b in batches])
+            for f in ("obs", "action", "reward", "next_obs", "terminated")
+        )
+    )
 
 
 def _run_both(cfg: DQNConfig, steps: int, dtype, scales):
@@ -63,16 +71,24 @@ def _assert_members_equal(singles, group, group_losses, atol):
             got = member(getattr(group, which), k).state_dict()
             want = getattr(single, which).state_dict()
             for name in want:
-                torch.testing.assert_close(got[name], want[name], rtol=0, atol=atol,
-                                           msg=f"{which} {name} k={k}")
+                torch.testing.assert_close(
+                    got[name], want[name], rtol=0, atol=atol, msg=f"{which} {name} k={k}"
+                )
         np.testing.assert_allclose(group_losses[:, k], losses, rtol=1e-6, atol=atol)
 
 
 @pytest.mark.parametrize("variant", ["mse, clipped", "dueling, huber, clipped", "max target, mse"])
 def test_member_k_of_a_group_equals_the_single_learner_with_seed_k(variant):
-    cfg = DQNConfig(batch_size=16, learning_rate=3e-3, target_update=50, max_grad_norm=1.0,
-                    dueling="dueling" in variant, huber="huber" in variant, huber_delta=1.0,
-                    double="max target" not in variant)
+    cfg = DQNConfig(
+        batch_size=16,
+        learning_rate=3e-3,
+        target_update=50,
+        max_grad_norm=1.0,
+        dueling="dueling" in variant,
+        huber="huber" in variant,
+        huber_delta=1.0,
+        double="max target" not in variant,
+    )
     # members 1 and 3 get large rewards: their gradient norms exceed max_grad_norm and are
     # clipped, the others' are not; a global clip over the group would scale them all.
     singles, group, losses = _run_both(cfg, 300, np.float64, scales=(0.1, 30.0, 0.1, 30.0, 1.0))

@@ -29,6 +29,7 @@ def _add(buf, start, n, rng, admit=None, dim=D):
 
 # --- bootstrap masks ---------------------------------------------------------------------------
 
+
 def test_masks_admit_each_experience_with_p_add_independently_per_member():
     K, N, p = 10, 20_000, 0.5
     buf = BootstrapReplay(N, D, K, p)
@@ -91,8 +92,9 @@ def test_a_member_never_learns_from_a_masked_out_experience():
     reward = np.where(np.arange(200) % 2 == 0, 1.0, -1.0).astype(np.float32)
     admit = np.stack([reward > 0, reward < 0, np.ones(200, bool)], axis=1)
     obs = np.full((200, D), 0.3, np.float32)
-    buf.add_batch(obs, np.zeros(200, np.int64), reward, obs, np.ones(200, np.float32), None,
-                  admit=admit)
+    buf.add_batch(
+        obs, np.zeros(200, np.int64), reward, obs, np.ones(200, np.float32), None, admit=admit
+    )
     rng = np.random.default_rng(5)
     for _ in range(400):
         learner.update(buf.sample(32, rng))
@@ -102,6 +104,7 @@ def test_a_member_never_learns_from_a_masked_out_experience():
 
 
 # --- randomized prior (C.4) ----------------------------------------------------------------------
+
 
 def _ensemble(beta, seed=0, K=4):
     rpf = RPFConfig(members=K, prior_scale=beta)
@@ -134,8 +137,14 @@ def test_the_prior_is_fixed_not_trained_and_not_optimised():
     buf = BootstrapReplay(256, D, 4, 0.5)
     rng = np.random.default_rng(7)
     obs = rng.normal(size=(256, D)).astype(np.float32)
-    buf.add_batch(obs, rng.integers(0, 2, 256), rng.normal(size=256).astype(np.float32),
-                  rng.normal(size=(256, D)).astype(np.float32), np.zeros(256, np.float32), rng)
+    buf.add_batch(
+        obs,
+        rng.integers(0, 2, 256),
+        rng.normal(size=256).astype(np.float32),
+        rng.normal(size=(256, D)).astype(np.float32),
+        np.zeros(256, np.float32),
+        rng,
+    )
     net.train()
     assert not net.prior.training
     for _ in range(12):
@@ -147,6 +156,7 @@ def test_the_prior_is_fixed_not_trained_and_not_optimised():
 
 
 # --- acting (Algorithm 2 lines 7-9) --------------------------------------------------------------
+
 
 def test_thompson_acting_follows_the_member_drawn_for_the_episode():
     rng = np.random.default_rng(8)

@@ -58,7 +58,7 @@ def test_belief_env_shapes_and_autoreset(mode):
                 present = z[..., 0] != -1
                 np.testing.assert_allclose(z[..., 3][present], 0.5, atol=1e-6)
         if mode == "qpf":
-            w = obs[:, -fp.n_particles:]
+            w = obs[:, -fp.n_particles :]
             np.testing.assert_allclose(w.sum(1), 1.0, atol=1e-5)
     assert seen_done
 

@@ -22,33 +22,44 @@ EGO_FAR = np.array([[60.0, 50.0, 5.0, 0.0]])
 EC = {"yield_release": "ego_cleared"}  # a simulator rule the filter models
 
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"n_particles": 1}, r"n_particles must be >= 2"),
-    ({"resample_threshold": 101.0}, r"resample_threshold must be in \[0, n_particles\]"),
-    ({"resample_threshold": -1.0}, r"resample_threshold must be in \[0, n_particles\]"),
-    ({"xi": 1.5}, r"xi must be in \[0, 1\]"),
-    ({"xi": -0.1}, r"xi must be in \[0, 1\]"),
-    ({"sigma_a": -0.1}, r"sigma_a must be >= 0 and sigma_p, sigma_v > 0"),
-    ({"sigma_p": 0.0}, r"sigma_a must be >= 0 and sigma_p, sigma_v > 0"),
-    ({"sigma_v": 0.0}, r"sigma_a must be >= 0 and sigma_p, sigma_v > 0"),
-    ({"dt_physics": 0.3}, r"dt_decision must be a positive integer multiple"),
-    ({"car_params": "x"}, r"car_params must be one of \('sampled', 'nominal'\), got 'x'"),
-    ({"yield_release": "x"}, r"yield_release must be one of \('ego_cleared', 'never'\), got 'x'"),
-    ({"backend": "gpu"}, r"backend must be one of \('auto', 'numpy', 'numba'\), got 'gpu'"),
-    ({"v_desired_min": 0.0}, r"need 0 < v_desired_min <= v_desired_max"),
-    ({"v_desired_min": 8.0}, r"need 0 < v_desired_min <= v_desired_max"),
-    ({"alpha_b_min": 0.0}, r"need 0 < alpha_b_min <= alpha_b_max"),
-    ({"alpha_b_min": 5.0}, r"need 0 < alpha_b_min <= alpha_b_max"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"n_particles": 1}, r"n_particles must be >= 2"),
+        ({"resample_threshold": 101.0}, r"resample_threshold must be in \[0, n_particles\]"),
+        ({"resample_threshold": -1.0}, r"resample_threshold must be in \[0, n_particles\]"),
+        ({"xi": 1.5}, r"xi must be in \[0, 1\]"),
+        ({"xi": -0.1}, r"xi must be in \[0, 1\]"),
+        ({"sigma_a": -0.1}, r"sigma_a must be >= 0 and sigma_p, sigma_v > 0"),
+        ({"sigma_p": 0.0}, r"sigma_a must be >= 0 and sigma_p, sigma_v > 0"),
+        ({"sigma_v": 0.0}, r"sigma_a must be >= 0 and sigma_p, sigma_v > 0"),
+        ({"dt_physics": 0.3}, r"dt_decision must be a positive integer multiple"),
+        ({"car_params": "x"}, r"car_params must be one of \('sampled', 'nominal'\), got 'x'"),
+        (
+            {"yield_release": "x"},
+            r"yield_release must be one of \('ego_cleared', 'never'\), got 'x'",
+        ),
+        ({"backend": "gpu"}, r"backend must be one of \('auto', 'numpy', 'numba'\), got 'gpu'"),
+        ({"v_desired_min": 0.0}, r"need 0 < v_desired_min <= v_desired_max"),
+        ({"v_desired_min": 8.0}, r"need 0 < v_desired_min <= v_desired_max"),
+        ({"alpha_b_min": 0.0}, r"need 0 < alpha_b_min <= alpha_b_max"),
+        ({"alpha_b_min": 5.0}, r"need 0 < alpha_b_min <= alpha_b_max"),
+    ],
+)
 def test_invalid_filter_params_are_refused(overrides, message):
     with pytest.raises(ValueError, match=f"^{message}"):
         FilterParams(**overrides)
 
 
 def test_boundary_filter_params_are_accepted():
-    for kw in ({"n_particles": 2, "resample_threshold": 2.0}, {"resample_threshold": 0.0},
-               {"xi": 0.0}, {"xi": 1.0}, {"sigma_a": 0.0},
-               {"v_desired_min": 7.0, "alpha_b_min": 4.0}):
+    for kw in (
+        {"n_particles": 2, "resample_threshold": 2.0},
+        {"resample_threshold": 0.0},
+        {"xi": 0.0},
+        {"xi": 1.0},
+        {"sigma_a": 0.0},
+        {"v_desired_min": 7.0, "alpha_b_min": 4.0},
+    ):
         prm = FilterParams(**kw)
         assert all(getattr(prm, k) == v for k, v in kw.items())
     assert FilterParams().v_desired_nominal == 4.5 and FilterParams().alpha_b_nominal == 2.25
@@ -106,10 +117,14 @@ def test_intention_scorer_bins_and_sums_by_hand():
     assert rows[6, "intention_logloss"] == pytest.approx(-math.log(0.7))
     assert rows[6, "intention_accuracy"] == 1.0
     summary = sc.summary()
-    assert summary == pytest.approx({
-        "intention_brier": (0.04 + 0.09 + 0.36) / 3, "intention_count": 3.0,
-        "intention_logloss": -(math.log(0.8) + math.log(0.7) + math.log(0.4)) / 3,
-        "intention_accuracy": 2 / 3})
+    assert summary == pytest.approx(
+        {
+            "intention_brier": (0.04 + 0.09 + 0.36) / 3,
+            "intention_count": 3.0,
+            "intention_logloss": -(math.log(0.8) + math.log(0.7) + math.log(0.4)) / 3,
+            "intention_accuracy": 2 / 3,
+        }
+    )
     assert IntentionScorer().dt == 2.0 and IntentionScorer().max_age == 64
     sc.reset()
     assert sc.summary()["intention_count"] == 0.0
@@ -128,16 +143,26 @@ def test_reconstruct_ids_matches_predicted_means_within_the_gate():
     ids = reconstruct_ids(pf, cars, np.array([[True, False, True]]), dt=2.0, gate=0.5)
     assert ids[0].tolist() == [_FRESH_ID, -1, _FRESH_ID + 1]  # gate too tight: fresh ids
     # a track is used once: two cars next to track 11 -> the second gets a fresh id
-    ids = reconstruct_ids(pf, np.array([[[40.2, 0.0], [39.9, 0.0], [-1, -1]]]),
-                          np.array([[True, True, False]]), dt=2.0, gate=1.5)
+    ids = reconstruct_ids(
+        pf,
+        np.array([[[40.2, 0.0], [39.9, 0.0], [-1, -1]]]),
+        np.array([[True, True, False]]),
+        dt=2.0,
+        gate=1.5,
+    )
     assert ids[0].tolist() == [11, _FRESH_ID, -1]
 
 
 def test_final_belief_keeps_absent_slots_absent():
     # one car, two observation slots: slot 1 is absent (-1, -1) in every observation, and the
     # final belief (ids reconstructed by position) must leave it absent too
-    env = BeliefVecEnv({**EC, "n_cars": 1, "n_obs_cars": 2, "time_limit": 2.0}, num_envs=2, seed=3,
-                       mode="qid", filter_params={"n_particles": 8, "resample_threshold": 6.0})
+    env = BeliefVecEnv(
+        {**EC, "n_cars": 1, "n_obs_cars": 2, "time_limit": 2.0},
+        num_envs=2,
+        seed=3,
+        mode="qid",
+        filter_params={"n_particles": 8, "resample_threshold": 6.0},
+    )
     assert env.filter.seed == 3 and BeliefVecEnv({**EC, "n_cars": 1}).filter.seed == 0
     env.reset()
     _, _, _, trunc, info = env.step(np.ones(2, np.int64))  # 2 s limit: every episode ends
@@ -148,14 +173,19 @@ def test_final_belief_keeps_absent_slots_absent():
 
 
 def test_qpf_scaler_scales_each_particle_and_keeps_weights():
-    env = BeliefVecEnv({**EC, "n_cars": 1, "n_obs_cars": 1, "p_lim": 40.0}, num_envs=1, mode="qpf",
-                       filter_params={"n_particles": 2, "resample_threshold": 1.5})
+    env = BeliefVecEnv(
+        {**EC, "n_cars": 1, "n_obs_cars": 1, "p_lim": 40.0},
+        num_envs=1,
+        mode="qpf",
+        filter_params={"n_particles": 2, "resample_threshold": 1.5},
+    )
     sc = env.make_scaler(None, normalize=True)
     assert sc.inner.car_scale == (40.0, 7.0, 1.0, 1.0) and sc.n_particles == 2
     raw = env.make_scaler(None, normalize=False)
     assert raw.inner.ego_scale == (1.0,) * 4 and raw.inner.car_scale == (1.0,) * 4
-    obs = np.array([93.5, 40.0, 2.5, 5.0, 20.0, 3.5, 0.0, 1.0, -1.0, -1.0, -1.0, -1.0, 0.75, 0.25],
-                   np.float32)
+    obs = np.array(
+        [93.5, 40.0, 2.5, 5.0, 20.0, 3.5, 0.0, 1.0, -1.0, -1.0, -1.0, -1.0, 0.75, 0.25], np.float32
+    )
     x = sc(obs)  # one belief without a batch axis
     expect = [1.0, 0.5, 0.5, 0.5, 0.5, 0.5, 0.0, 1.0, -1, -1, -1, -1, 0.75, 0.25]
     np.testing.assert_allclose(x, expect, rtol=1e-6)
@@ -202,15 +232,22 @@ def test_yield_release_never_keeps_yielders_yielding_after_ego_cleared(backend):
     # a standing yielding particle at 20 m: released (ego cleared) it drives off, else it stays
     out = {}
     for release in ("never", "ego_cleared"):
-        prm = FilterParams(n_particles=2, xi=0.0, sigma_a=0.0, resample_threshold=0.0,
-                           yield_release=release, backend=backend)
+        prm = FilterParams(
+            n_particles=2,
+            xi=0.0,
+            sigma_a=0.0,
+            resample_threshold=0.0,
+            yield_release=release,
+            backend=backend,
+        )
         pf = ParticleFilter(prm, 1, 1)
         s = pf.state
         s.ids[0, 0], s.p[0, :, 0], s.v[0], s.yld[0] = 5, 20.0, 0.0, True
         s.inv_vdes[0], s.k_ab[0], s.ego_cleared[0] = 0.2, 0.3, True
         cleared = np.array([[0.0, -10.0, 5.0, 0.0]])  # ego p_int -10 < -7.5
-        out[release] = pf.update(np.array([[[20.0, 0.0]]]), np.array([[5]]), np.array([[True]]),
-                                 cleared).v[0, :, 0]
+        out[release] = pf.update(
+            np.array([[[20.0, 0.0]]]), np.array([[5]]), np.array([[True]]), cleared
+        ).v[0, :, 0]
     np.testing.assert_array_equal(out["never"], 0.0)
     assert (out["ego_cleared"] > 0.5).all()
 

@@ -29,8 +29,13 @@ def backend(request):
 
 
 def _filter(backend: str = "auto", **overrides) -> ParticleFilter:
-    prm = FilterParams(n_particles=4, xi=0.0, sigma_a=0.0, backend=backend,
-                       **{"resample_threshold": 0.0, **overrides})
+    prm = FilterParams(
+        n_particles=4,
+        xi=0.0,
+        sigma_a=0.0,
+        backend=backend,
+        **{"resample_threshold": 0.0, **overrides},
+    )
     pf = ParticleFilter(prm, num_envs=1, n_cars=1, seed=5)
     s = pf.state
     s.ids[0, 0] = CAR_ID

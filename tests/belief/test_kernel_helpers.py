@@ -13,7 +13,9 @@ kn = pytest.importorskip("tram.belief.kernel_numba")
 def test_upper_half_is_the_stable_argsort_split(M, levels):
     rng = np.random.default_rng(M)
     for _ in range(20):
-        u = rng.random(M) if levels is None else rng.integers(0, levels, M) / levels  # ties when levels
+        u = (
+            rng.random(M) if levels is None else rng.integers(0, levels, M) / levels
+        )  # ties when levels
         order = np.argsort(u, kind="stable")
         expect = np.empty(M, bool)
         expect[order] = np.arange(M) >= M // 2
@@ -24,7 +26,9 @@ def test_upper_half_is_the_stable_argsort_split(M, levels):
 
 
 def test_exp_many_is_exp_to_rounding():
-    x = -np.concatenate([np.random.default_rng(0).exponential(40.0, 20_000), [0.0, 5e-324, 1e-12, 707.9]])
+    x = -np.concatenate(
+        [np.random.default_rng(0).exponential(40.0, 20_000), [0.0, 5e-324, 1e-12, 707.9]]
+    )
     out = np.empty_like(x)
     kn._exp_many(x, out, np.empty(x.size, np.int64))
     # 2 ulp when compiled on its own; when the fastmath update kernel compiled it first (a fresh

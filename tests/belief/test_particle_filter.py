@@ -6,7 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tram.belief import FilterParams, ParticleFilter, associate, draw_noise, intention_marginal, update_numpy
+from tram.belief import (
+    FilterParams,
+    ParticleFilter,
+    associate,
+    draw_noise,
+    intention_marginal,
+    update_numpy,
+)
 from tram.belief.particle_filter import BeliefState, predict, systematic_indices
 from tram.belief.reference import update_reference
 from tram.sim import rng as crng
@@ -28,9 +35,17 @@ def true_track(yld: bool, steps: int, p0=30.0, v0=5.0, vdes=5.0, ab=2.0, prm=Fil
     p, v = np.array([[[p0]]]), np.array([[[v0]]])
     out = [(p0, v0)]
     for _ in range(steps):
-        p, v = predict(p, v, np.array([[[yld]]]), np.array([[[1.0 / vdes]]]),
-                       np.array([[[1.0 / (2 * np.sqrt(prm.a_max * ab))]]]), np.array([[True]]),
-                       np.array([False]), np.zeros((1, 1, 1)), prm)
+        p, v = predict(
+            p,
+            v,
+            np.array([[[yld]]]),
+            np.array([[[1.0 / vdes]]]),
+            np.array([[[1.0 / (2 * np.sqrt(prm.a_max * ab))]]]),
+            np.array([[True]]),
+            np.array([False]),
+            np.zeros((1, 1, 1)),
+            prm,
+        )
         out.append((float(p[0, 0, 0]), float(v[0, 0, 0])))
     return out
 
@@ -41,8 +56,17 @@ def run_scripted(track, backend, seed, prm=None):
     pf = ParticleFilter(prm, 1, 2, seed=seed)
     out = []
     for p, v in track:
-        cars = np.array([[[p + prm.sigma_p * rng.standard_normal(), v + prm.sigma_v * rng.standard_normal()],
-                          [-1.0, -1.0]]])
+        cars = np.array(
+            [
+                [
+                    [
+                        p + prm.sigma_p * rng.standard_normal(),
+                        v + prm.sigma_v * rng.standard_normal(),
+                    ],
+                    [-1.0, -1.0],
+                ]
+            ]
+        )
         pf.update(cars, np.array([[7, -1]]), np.array([[True, False]]), EGO_FAR)
         out.append(pf.marginal()[0, 0])
     return np.array(out)
@@ -89,16 +113,34 @@ def test_resampling_only_below_threshold():
     s.v[:] = 5.0
     s.k_ab[:] = 0.3
     s.inv_vdes[:] = 0.2
-    noise = draw_noise(KEYS[:2], np.zeros(2, np.int64), s.present, np.zeros((2, 1), bool), prm.n_particles)
+    noise = draw_noise(
+        KEYS[:2], np.zeros(2, np.int64), s.present, np.zeros((2, 1), bool), prm.n_particles
+    )
     noise.accel[:] = 0.0
     noise.flip_u[:] = 1.0
     # env 0 sees the middle of the cloud with a huge sigma (flat weights), env 1 a sharp point
     p_hat = np.array([[20.0], [20.0]])
-    wide = update_numpy(s, p_hat, np.array([[5.0], [5.0]]), np.array([[1], [1]]), np.ones((2, 1), bool),
-                        np.zeros(2, bool), noise, prm.replace(sigma_p=1e6, sigma_v=1e6))
+    wide = update_numpy(
+        s,
+        p_hat,
+        np.array([[5.0], [5.0]]),
+        np.array([[1], [1]]),
+        np.ones((2, 1), bool),
+        np.zeros(2, bool),
+        noise,
+        prm.replace(sigma_p=1e6, sigma_v=1e6),
+    )
     assert not wide.resampled.any() and (wide.ess > 99.9).all()
-    sharp = update_numpy(s, p_hat, np.array([[5.0], [5.0]]), np.array([[1], [1]]), np.ones((2, 1), bool),
-                         np.zeros(2, bool), noise, prm)
+    sharp = update_numpy(
+        s,
+        p_hat,
+        np.array([[5.0], [5.0]]),
+        np.array([[1], [1]]),
+        np.ones((2, 1), bool),
+        np.zeros(2, bool),
+        noise,
+        prm,
+    )
     assert sharp.resampled.all() and np.allclose(np.exp(sharp.logw), 1 / prm.n_particles)
 
 
@@ -117,7 +159,16 @@ def test_masked_cars_never_influence_weights(backend):
     for garbage in (-1.0, 123.0):
         pf = ParticleFilter(prm, 1, 4, seed=1)
         for t in range(4):
-            cars = np.array([[[30.0 - 8 * t, 5.0], [40.0 - 9 * t, 4.5], [garbage, garbage], [garbage, 2 * garbage]]])
+            cars = np.array(
+                [
+                    [
+                        [30.0 - 8 * t, 5.0],
+                        [40.0 - 9 * t, 4.5],
+                        [garbage, garbage],
+                        [garbage, 2 * garbage],
+                    ]
+                ]
+            )
             mask = np.array([[True, True, False, False]])  # slot 2 has an id but is masked out
             pf.update(cars, ids, mask, ego)
         runs.append(pf.state)
@@ -132,21 +183,36 @@ def test_new_cars_start_at_exactly_half_yield(backend):
     prm = FilterParams(backend=backend)
     pf = ParticleFilter(prm, 1, 3, seed=2)
     ego = EGO_FAR
-    pf.update(np.array([[[20.0, 5.0], [30.0, 5.0], [-1, -1]]]), np.array([[1, 2, -1]]),
-              np.array([[True, True, False]]), ego)
+    pf.update(
+        np.array([[[20.0, 5.0], [30.0, 5.0], [-1, -1]]]),
+        np.array([[1, 2, -1]]),
+        np.array([[True, True, False]]),
+        ego,
+    )
     np.testing.assert_allclose(pf.marginal()[0, :2], 0.5, atol=1e-12)
     # independent between cars that appear together (not the same half of the particles)
     assert (pf.state.yld[0, :, 0] != pf.state.yld[0, :, 1]).any()
     for t in range(1, 4):  # the first two cars become informative
-        pf.update(np.array([[[20.0 - 2 * t, 5.0 - t], [30.0 - 10 * t, 5.0], [-1, -1]]]), np.array([[1, 2, -1]]),
-                  np.array([[True, True, False]]), ego)
+        pf.update(
+            np.array([[[20.0 - 2 * t, 5.0 - t], [30.0 - 10 * t, 5.0], [-1, -1]]]),
+            np.array([[1, 2, -1]]),
+            np.array([[True, True, False]]),
+            ego,
+        )
     assert abs(pf.marginal()[0, 0] - 0.5) > 0.2
-    pf.update(np.array([[[14.0, 2.0], [0.0, 5.0], [50.0, 4.0]]]), np.array([[1, 2, 8]]),
-              np.array([[True, True, True]]), ego)
+    pf.update(
+        np.array([[[14.0, 2.0], [0.0, 5.0], [50.0, 4.0]]]),
+        np.array([[1, 2, 8]]),
+        np.array([[True, True, True]]),
+        ego,
+    )
     assert pf.state.ids[0, 2] == 8 and pf.state.age[0, 2] == 0 and pf.state.age[0, 0] == 4
     assert pf.marginal()[0, 2] == pytest.approx(0.5, abs=1e-12)
     p = pf.state.p[0, :, 2]
-    assert abs(p.mean() - 50.0) < 4 * prm.sigma_p / np.sqrt(prm.n_particles) + 1e-9 and 1.0 < p.std() < 3.0
+    assert (
+        abs(p.mean() - 50.0) < 4 * prm.sigma_p / np.sqrt(prm.n_particles) + 1e-9
+        and 1.0 < p.std() < 3.0
+    )
 
 
 def test_association_follows_ids_across_slots():
@@ -163,7 +229,14 @@ def _env_steps(E, steps, seed):
     out = []
     for _ in range(steps):
         ego, cars = split_observation(obs, env.layout)
-        out.append((ego.astype(np.float64), cars.astype(np.float64), info["car_id"].copy(), info["car_mask"].copy()))
+        out.append(
+            (
+                ego.astype(np.float64),
+                cars.astype(np.float64),
+                info["car_id"].copy(),
+                info["car_mask"].copy(),
+            )
+        )
         obs, _, term, trunc, info = env.step(rng.integers(0, 2, E))
     return out
 
@@ -206,7 +279,9 @@ def test_numba_matches_numpy_at_scale():
         np.testing.assert_allclose(a.logw, b.logw, atol=1e-8)
         np.testing.assert_array_equal(a.yld, b.yld)
         s = a
-    np.testing.assert_allclose(intention_marginal(a)[a.present], intention_marginal(b)[b.present], atol=1e-9)
+    np.testing.assert_allclose(
+        intention_marginal(a)[a.present], intention_marginal(b)[b.present], atol=1e-9
+    )
 
 
 def test_filter_params_validation_and_env_copy():
@@ -249,8 +324,12 @@ def test_noise_is_the_counter_rng_at_documented_coordinates():
         k, a = int(keys[e]), int(steps[e])
         for m in (0, M - 1):
             b = m * 4 + n
-            np.testing.assert_allclose(nz.init[r, m, :2], crng.normal_pair_icdf_scalar(k, crng.T_PF_INIT_PV, a, b),
-                                       rtol=1e-15, atol=1e-15)
+            np.testing.assert_allclose(
+                nz.init[r, m, :2],
+                crng.normal_pair_icdf_scalar(k, crng.T_PF_INIT_PV, a, b),
+                rtol=1e-15,
+                atol=1e-15,
+            )
             assert nz.init[r, m, 2] == crng.uniform_scalar(k, crng.T_PF_INIT_VDES, a, b)
             assert nz.init[r, m, 3] == crng.uniform_scalar(k, crng.T_PF_INIT_AB, a, b)
             assert nz.init[r, m, 4] == crng.uniform_scalar(k, crng.T_PF_INIT_ORDER, a, b)
@@ -260,7 +339,11 @@ def test_noise_statistics():
     keys, steps, _, _ = _noise_case(400)
     nz = draw_noise(keys, steps, np.ones((400, 4), bool), np.ones((400, 4), bool), 100)
     z = nz.accel.astype(np.float64).ravel()
-    assert abs(z.mean()) < 0.01 and abs(z.std() - 1.0) < 0.01 and abs((np.abs(z) > 1.96).mean() - 0.05) < 0.003
+    assert (
+        abs(z.mean()) < 0.01
+        and abs(z.std() - 1.0) < 0.01
+        and abs((np.abs(z) > 1.96).mean() - 0.05) < 0.003
+    )
     u = nz.flip_u.ravel()
     assert abs(u.mean() - 0.5) < 0.005 and abs((u < 0.05).mean() - 0.05) < 0.002
     assert abs(nz.init[..., :2].std() - 1.0) < 0.01 and abs(nz.init[..., 2:].mean() - 0.5) < 0.005
@@ -271,9 +354,13 @@ def test_noise_statistics():
 def test_normal_icdf_is_as241():
     import statistics
 
-    u = np.concatenate([np.random.default_rng(0).random(3000) * (1 - 2**-32) + 2**-33, [2**-33, 1 - 2**-33]])
+    u = np.concatenate(
+        [np.random.default_rng(0).random(3000) * (1 - 2**-32) + 2**-33, [2**-33, 1 - 2**-33]]
+    )
     nd = statistics.NormalDist()
-    np.testing.assert_allclose(crng.normal_icdf(u), [nd.inv_cdf(x) for x in u], rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(
+        crng.normal_icdf(u), [nd.inv_cdf(x) for x in u], rtol=1e-13, atol=1e-13
+    )
     assert [crng.normal_icdf_scalar(x) for x in u[:300]] == crng.normal_icdf(u[:300]).tolist()
 
 
@@ -283,7 +370,10 @@ def test_numba_noise_matches_numpy():
 
     for E in (1, 37):
         keys, steps, present, new = _noise_case(E, seed=E)
-        a, b = draw_noise(keys, steps, present, new, 50), draw_noise_numba(keys, steps, present, new, 50)
+        a, b = (
+            draw_noise(keys, steps, present, new, 50),
+            draw_noise_numba(keys, steps, present, new, 50),
+        )
         np.testing.assert_array_equal(a.flip_u, b.flip_u)
         np.testing.assert_array_equal(a.resample_u, b.resample_u)
         np.testing.assert_allclose(a.accel, b.accel, rtol=1e-6, atol=1e-6)
@@ -312,12 +402,16 @@ def test_filter_does_not_depend_on_batch_composition(backend):
     for rows in (np.array([4]), np.array([5, 2, 0])):
         part = run(rows).state
         for k, x in part.as_dict().items():
-            np.testing.assert_array_equal(x, full.state.as_dict()[k][rows], err_msg=f"{k} rows {rows}")
+            np.testing.assert_array_equal(
+                x, full.state.as_dict()[k][rows], err_msg=f"{k} rows {rows}"
+            )
     # the episode index, not the slot, picks the stream; a new episode restarts at step 0
     other = ParticleFilter(prm, 1, 4, seed=5)
     other.reset(episode=np.array([7]))
     ego, cars, ids, mask = seq[0]
-    assert not np.array_equal(other.update(cars[:1], ids[:1], mask[:1], ego[:1]).p, run(np.array([0])).state.p)
+    assert not np.array_equal(
+        other.update(cars[:1], ids[:1], mask[:1], ego[:1]).p, run(np.array([0])).state.p
+    )
     # take() continues the streams of its slots
     sub = full.take(np.array([1, 3]))
     ego, cars, ids, mask = seq[-1]
@@ -328,10 +422,16 @@ def test_filter_does_not_depend_on_batch_composition(backend):
 
 
 def test_filter_episode_bookkeeping():
-    pf = ParticleFilter(FilterParams(backend="numpy", n_particles=20, resample_threshold=15), 3, 2, seed=1)
+    pf = ParticleFilter(
+        FilterParams(backend="numpy", n_particles=20, resample_threshold=15), 3, 2, seed=1
+    )
     assert pf.episode.tolist() == [0, 1, 2]
     cars = np.array([[[30.0, 5.0], [-1.0, -1.0]]] * 3)
-    ids, mask, ego = np.array([[1, -1]] * 3), np.array([[True, False]] * 3), np.repeat(EGO_FAR, 3, axis=0)
+    ids, mask, ego = (
+        np.array([[1, -1]] * 3),
+        np.array([[True, False]] * 3),
+        np.repeat(EGO_FAR, 3, axis=0),
+    )
     pf.update(cars, ids, mask, ego)
     pf.update(cars, ids, mask, ego, episode=np.array([0, 9, 2]))  # slot 1 moved to episode 9
     assert pf.steps.tolist() == [2, 1, 2] and pf.episode.tolist() == [0, 9, 2]
@@ -339,6 +439,10 @@ def test_filter_episode_bookkeeping():
     pf.reset(np.array([True, False, True]))  # no indices: fresh ones in slot order
     assert pf.episode.tolist() == [10, 9, 11] and pf.steps.tolist() == [0, 1, 0]
     pf.reset(np.array([False, True, False]), episode=np.array([-5, 4, -5]))
-    assert pf.episode.tolist() == [10, 4, 11] and pf.steps.tolist() == [0, 0, 0] and not pf.state.present[1].any()
+    assert (
+        pf.episode.tolist() == [10, 4, 11]
+        and pf.steps.tolist() == [0, 0, 0]
+        and not pf.state.present[1].any()
+    )
     pf.seed = 2
     assert (pf.keys == crng.episode_key(2, np.array([10, 4, 11]))).all()

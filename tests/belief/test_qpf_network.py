@@ -16,8 +16,9 @@ EGO, FEATS, CARS, M = 5, 4, 4, 7
 VARIANTS = {
     "paper D (flatten, fill)": DQNConfig(),
     "mask, max pool, dueling": DQNConfig(empty_cars="mask", car_reduce="max", dueling=True),
-    "mean pool, deeper": DQNConfig(car_reduce="mean", ego_hidden=(8, 6), car_hidden=(12, 10),
-                                   joint_hidden=(16, 9)),
+    "mean pool, deeper": DQNConfig(
+        car_reduce="mean", ego_hidden=(8, 6), car_hidden=(12, 10), joint_hidden=(16, 9)
+    ),
 }
 
 
@@ -97,9 +98,16 @@ def test_learner_runs_the_next_state_pass_apart_and_learns_the_same():
     """QPF's network asks the learner for a separate Q(s') pass (no backward through s'); the
     update is the one of the concatenated [s; s'] pass."""
     rng = np.random.default_rng(8)
-    batches = [ReplayBatch(obs=_obs(rng, (16,), True).numpy(), action=rng.integers(0, 3, 16),
-                           reward=rng.normal(size=16), next_obs=_obs(rng, (16,), True).numpy(),
-                           terminated=(rng.random(16) < 0.2).astype(np.float64)) for _ in range(4)]
+    batches = [
+        ReplayBatch(
+            obs=_obs(rng, (16,), True).numpy(),
+            action=rng.integers(0, 3, 16),
+            reward=rng.normal(size=16),
+            next_obs=_obs(rng, (16,), True).numpy(),
+            terminated=(rng.random(16) < 0.2).astype(np.float64),
+        )
+        for _ in range(4)
+    ]
     cfg = DQNConfig(target_update=2, learning_rate=1e-2)
     split, joint = DQNLearner(cfg, _net(cfg, 9)), DQNLearner(cfg, _net(cfg, 9))
     assert split._concat is False and ParticleSetNet.concat_double_forward is False

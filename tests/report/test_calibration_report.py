@@ -63,15 +63,29 @@ def _record(db_url, exp):
     for j in jobs:
         outs = OUTCOMES.get((j.agent, j.scenario), [C, G])  # others: not compared
         n = len(outs)
-        s.record_result(j.key, {"wall_time_s": 1.0, "episodes": {
-            "seed": j.seed, "index": list(range(n)), "outcome": outs, "return": [0.0] * n,
-            "steps": [1] * n, "time": [12.0] * n, "success": [o in (G, S) for o in outs]}}, PROV)
+        s.record_result(
+            j.key,
+            {
+                "wall_time_s": 1.0,
+                "episodes": {
+                    "seed": j.seed,
+                    "index": list(range(n)),
+                    "outcome": outs,
+                    "return": [0.0] * n,
+                    "steps": [1] * n,
+                    "time": [12.0] * n,
+                    "success": [o in (G, S) for o in outs],
+                },
+            },
+            PROV,
+        )
     s.close()
 
 
 def test_total_variation_by_hand():
-    assert total_variation({"goal": 85.0, "safe_stop": 15.0}, TARGETS[0].shares) == \
-        pytest.approx(0.5 * (0.5 + 0.55 + 1.05))
+    assert total_variation({"goal": 85.0, "safe_stop": 15.0}, TARGETS[0].shares) == pytest.approx(
+        0.5 * (0.5 + 0.55 + 1.05)
+    )
     assert total_variation({"goal": 100.0}, {"goal": 100.0}) == 0.0
     assert total_variation({"collision": 100.0}, {"goal": 100.0}) == 100.0
 
@@ -80,8 +94,10 @@ def test_calibration_report_ranks_candidates_by_distance(db_url, tmp_path):
     exp = write_experiments(tmp_path, CAL_TOML)
     _record(db_url, exp)
     out = tmp_path / "cal.png"
-    r = CliRunner().invoke(app, ["report", "--figure", "Dcal", "--db", db_url, "-e", str(exp),
-                                 "-o", str(out), "-f", "csv"])
+    r = CliRunner().invoke(
+        app,
+        ["report", "--figure", "Dcal", "--db", db_url, "-e", str(exp), "-o", str(out), "-f", "csv"],
+    )
     assert r.exit_code == 0, r.output
     rows = {row["candidate"]: row for row in csv.DictReader(out.with_suffix(".csv").open())}
     assert "candidate,episodes,seeds,distance_pp" in r.output  # the same numbers on stdout
@@ -100,17 +116,36 @@ def test_calibration_report_ranks_candidates_by_distance(db_url, tmp_path):
     assert rows["a/true"]["targets"] == "3" and rows["a/true"]["rules"] == "a"
     assert out.exists() and (tmp_path / "cal-detail.csv").exists()
     # the same report by its number in Paper D
-    r = CliRunner().invoke(app, ["report", "--paper", "D", "--figure", "cal", "--db", db_url,
-                                 "-e", str(exp), "-o", str(tmp_path / "again.png"), "-f", "csv"])
+    r = CliRunner().invoke(
+        app,
+        [
+            "report",
+            "--paper",
+            "D",
+            "--figure",
+            "cal",
+            "--db",
+            db_url,
+            "-e",
+            str(exp),
+            "-o",
+            str(tmp_path / "again.png"),
+            "-f",
+            "csv",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert (tmp_path / "again.csv").read_text() == out.with_suffix(".csv").read_text()
     detail = list(csv.DictReader((tmp_path / "cal-detail.csv").open()))
     assert {(d["candidate"], d["agent"], d["n_cars"]) for d in detail} >= {
-        ("a", "time-gap", "1"), ("b", "oracle-dqn", "4")}
+        ("a", "time-gap", "1"),
+        ("b", "oracle-dqn", "4"),
+    }
 
 
 def test_calibration_report_needs_calibration_scenarios(db_url, tmp_path):
     exp = write_experiments(tmp_path, CAL_TOML.replace("calibrate-paperD]", "other]"))
-    r = CliRunner().invoke(app, ["report", "--figure", "Dcal", "--db", db_url, "-e", str(exp),
-                                 "-x", "other"])
+    r = CliRunner().invoke(
+        app, ["report", "--figure", "Dcal", "--db", db_url, "-e", str(exp), "-x", "other"]
+    )
     assert r.exit_code != 0

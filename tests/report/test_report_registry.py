@@ -31,8 +31,9 @@ def test_two_configs_of_the_same_agent_name_are_never_pooled(db_url, tmp_path):
     exp = write_experiments(tmp_path, GAP_TOML)
     old = record_plan(db_url, exp, "paperD", {"oracle": ["goal"] * 4})
     # The same agent name with another param: new keys, swept again.
-    exp.write_text(GAP_TOML.replace('kind = "time_gap"', 'kind = "time_gap"\n'
-                                    'params = { margin = 3.0 }'))
+    exp.write_text(
+        GAP_TOML.replace('kind = "time_gap"', 'kind = "time_gap"\nparams = { margin = 3.0 }')
+    )
     new = record_plan(db_url, exp, "paperD", {"oracle": ["collision"] * 4})
     assert {j.key for j in old}.isdisjoint(j.key for j in new)
     (row,) = report_csv(db_url, exp)
@@ -46,7 +47,9 @@ def test_two_configs_of_the_same_agent_name_are_never_pooled(db_url, tmp_path):
 
 
 def test_experiment_and_profile_select_the_plan(db_url, tmp_path):
-    text = GAP_TOML + """
+    text = (
+        GAP_TOML
+        + """
 [profiles.big]
 eval_episodes = 6
 [experiments.other]
@@ -55,6 +58,7 @@ scenarios = ["paperD-4cars"]
 seeds = [1]
 profile = "quick"
 """
+    )
     exp = write_experiments(tmp_path, text)
     mine = record_plan(db_url, exp, "paperD", {"oracle": ["goal"] * 4})
     other = record_plan(db_url, exp, "other", {"oracle": ["deadlock"] * 4})
@@ -90,8 +94,13 @@ def test_table_3_is_paper_d_table_3_by_every_name(db_url, tmp_path):
 
 def test_terminal_report_names_unknown_outcomes_and_shows_episode_values(db_url, tmp_path):
     exp = write_experiments(tmp_path, PLAN_TOML)
-    record_plan(db_url, exp, "paperD", {"oracle": ["goal", "goal", "teleported", "collision"]},
-                values={"oracle": {"fallback_used": [1.0, 0.0, 0.0, 0.0]}})
+    record_plan(
+        db_url,
+        exp,
+        "paperD",
+        {"oracle": ["goal", "goal", "teleported", "collision"]},
+        values={"oracle": {"fallback_used": [1.0, 0.0, 0.0, 0.0]}},
+    )
     r = run(app, ["report", "--table", "3", "--db", db_url, "-e", str(exp)])
     assert r.exit_code == 0, r.output
     assert "unknown outcome 'teleported': 1 episodes" in r.output
@@ -107,16 +116,24 @@ def test_a_paper_registers_a_figure_without_touching_the_cli(db_url, tmp_path, m
         seen.update(experiment=ctx.experiment, keys=ctx.eval_keys("paperD-4cars"))
         path = tmp_path / "c4.png"
         path.write_bytes(b"\x89PNG")
-        frame = pd.DataFrame({"speed": [10.0, 20.0], "seeds": [1, 1], "episodes": [1, 1],
-                              "collision_pct": [0.0, 5.0], "success_time_s": [9.0, 8.0]})
+        frame = pd.DataFrame(
+            {
+                "speed": [10.0, 20.0],
+                "seeds": [1, 1],
+                "episodes": [1, 1],
+                "collision_pct": [0.0, 5.0],
+                "success_time_s": [9.0, 8.0],
+            }
+        )
         return registry.FigureReport(path, frame, "speed")
 
     registry.reports()  # the built-in providers first
-    spec = registry.ReportSpec("C", "4", "figure", "Paper C Fig. 4: test figure", "paperD",
-                               build)
+    spec = registry.ReportSpec("C", "4", "figure", "Paper C Fig. 4: test figure", "paperD", build)
     monkeypatch.setitem(registry.REPORTS, "figure:C4", spec)
-    r = run(app, ["report", "--paper", "C", "--figure", "4", "--db", db_url, "-e", str(exp),
-                  "-f", "csv"])
+    r = run(
+        app,
+        ["report", "--paper", "C", "--figure", "4", "--db", db_url, "-e", str(exp), "-f", "csv"],
+    )
     assert r.exit_code == 0, r.output
     assert seen == {"experiment": "paperD", "keys": {j.key for j in jobs}}
     assert "speed,seeds,episodes,collision_pct" in r.output

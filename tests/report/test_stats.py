@@ -5,14 +5,17 @@ import pytest
 from tram.report.stats import seed_spread, wilson_interval
 
 
-@pytest.mark.parametrize("k, n, lo, hi", [
-    # Reference values computed by hand from Wilson (1927) with z = 1.959964.
-    (0, 10, 0.0, 0.27753),
-    (5, 10, 0.23659, 0.76341),
-    (10, 10, 0.72247, 1.0),
-    (21, 2000, 0.006878, 0.015999),
-    (1690, 2000, 0.82848, 0.86020),
-])
+@pytest.mark.parametrize(
+    "k, n, lo, hi",
+    [
+        # Reference values computed by hand from Wilson (1927) with z = 1.959964.
+        (0, 10, 0.0, 0.27753),
+        (5, 10, 0.23659, 0.76341),
+        (10, 10, 0.72247, 1.0),
+        (21, 2000, 0.006878, 0.015999),
+        (1690, 2000, 0.82848, 0.86020),
+    ],
+)
 def test_wilson_reference_values(k, n, lo, hi):
     a, b = wilson_interval(k, n)
     assert a == pytest.approx(lo, abs=2e-5)

@@ -45,46 +45,105 @@ def record_plan(db_url, exp, experiment, outcomes_by_agent, values=None, profile
     file = load_experiments(exp)
     jobs = [j for j in plan(file, experiment, profile) if j.kind == "eval"]
     s = open_store(db_url)
-    s.add_sweep(experiment, profile or file.experiment(experiment).profile, "sha", "c0ffee",
-                [j.row() for j in jobs])
+    s.add_sweep(
+        experiment,
+        profile or file.experiment(experiment).profile,
+        "sha",
+        "c0ffee",
+        [j.row() for j in jobs],
+    )
     for j in jobs:
         outs = outcomes_by_agent[j.agent]
         n = len(outs)
-        eps = {"seed": j.seed, "index": list(range(n)), "outcome": outs, "return": [0.0] * n,
-               "steps": [1] * n, "time": [10.0] * n,
-               "success": [o in ("goal", "safe_stop") for o in outs]}
+        eps = {
+            "seed": j.seed,
+            "index": list(range(n)),
+            "outcome": outs,
+            "return": [0.0] * n,
+            "steps": [1] * n,
+            "time": [10.0] * n,
+            "success": [o in ("goal", "safe_stop") for o in outs],
+        }
         if values and j.agent in values:
             eps["values"] = values[j.agent]
         s.record_result(j.key, {"wall_time_s": 1.0, "episodes": eps}, PROV)
     return jobs
 
 
-def add_eval(store, key, agent, seed, outcomes, times, depends_on=None, profile="quick",
-             env="paperD", success=("goal", "safe_stop"), values=None):
-    row = {"key": key, "kind": "eval", "experiment": "e", "agent": agent,
-           "agent_kind": "dqn", "scenario": "paperD-4cars", "seed": seed,
-           "thresholds": {}, "config": {"k": key, "env": {"kind": env}},
-           "depends_on": depends_on}
+def add_eval(
+    store,
+    key,
+    agent,
+    seed,
+    outcomes,
+    times,
+    depends_on=None,
+    profile="quick",
+    env="paperD",
+    success=("goal", "safe_stop"),
+    values=None,
+):
+    row = {
+        "key": key,
+        "kind": "eval",
+        "experiment": "e",
+        "agent": agent,
+        "agent_kind": "dqn",
+        "scenario": "paperD-4cars",
+        "seed": seed,
+        "thresholds": {},
+        "config": {"k": key, "env": {"kind": env}},
+        "depends_on": depends_on,
+    }
     store.add_sweep("e", profile, "sha", "c0ffee", [row])
     n = len(outcomes)
-    store.record_result(key, {"wall_time_s": 1.0, "episodes": {
-        "seed": seed, "index": list(range(n)), "outcome": outcomes, "return": [0.0] * n,
-        "steps": [1] * n, "time": times, "success": [o in success for o in outcomes],
-        **({"values": values} if values else {})}}, PROV)
+    store.record_result(
+        key,
+        {
+            "wall_time_s": 1.0,
+            "episodes": {
+                "seed": seed,
+                "index": list(range(n)),
+                "outcome": outcomes,
+                "return": [0.0] * n,
+                "steps": [1] * n,
+                "time": times,
+                "success": [o in success for o in outcomes],
+                **({"values": values} if values else {}),
+            },
+        },
+        PROV,
+    )
 
 
 @pytest.fixture
 def store(db_url):
     s = open_store(db_url)
-    train = {"key": "t" * 64, "kind": "train", "experiment": "e", "agent": "oracle",
-             "agent_kind": "dqn", "scenario": "paperD-4cars", "seed": 0, "thresholds": {},
-             "config": {}, "depends_on": None}
+    train = {
+        "key": "t" * 64,
+        "kind": "train",
+        "experiment": "e",
+        "agent": "oracle",
+        "agent_kind": "dqn",
+        "scenario": "paperD-4cars",
+        "seed": 0,
+        "thresholds": {},
+        "config": {},
+        "depends_on": None,
+    }
     s.add_sweep("e", "quick", "sha", "c0ffee", [train])
     s.record_result("t" * 64, {"wall_time_s": 7200.0}, PROV)
     # seed 0: 8 goals (t=10), 2 collisions; seed 1: 6 goals (t=20), 2 safe stops (t=30), 2 deadlocks
     add_eval(s, "a" * 64, "oracle", 0, ["goal"] * 8 + ["collision"] * 2, [10.0] * 10, "t" * 64)
-    add_eval(s, "b" * 64, "oracle", 1, ["goal"] * 6 + ["safe_stop"] * 2 + ["deadlock"] * 2,
-             [20.0] * 6 + [30.0] * 2 + [5.0] * 2, "t" * 64)
+    add_eval(
+        s,
+        "b" * 64,
+        "oracle",
+        1,
+        ["goal"] * 6 + ["safe_stop"] * 2 + ["deadlock"] * 2,
+        [20.0] * 6 + [30.0] * 2 + [5.0] * 2,
+        "t" * 64,
+    )
     return s
 
 
@@ -125,8 +184,9 @@ def test_cli_report(db_url, tmp_path):
     # A report is built from an experiment's plan: the runs are recorded under planned keys.
     exp = write_experiments(tmp_path, PLAN_TOML)
     record_plan(db_url, exp, "paperD", {"oracle": ["goal"] * 3 + ["collision"]})
-    r = CliRunner().invoke(app, ["report", "--table", "3", "--db", db_url, "--format", "csv",
-                                 "-e", str(exp)])
+    r = CliRunner().invoke(
+        app, ["report", "--table", "3", "--db", db_url, "--format", "csv", "-e", str(exp)]
+    )
     assert r.exit_code == 0, r.output
     assert "ours,oracle" in r.output
     r = CliRunner().invoke(app, ["report", "--table", "9", "--db", db_url])
@@ -138,15 +198,34 @@ def test_cli_report(db_url, tmp_path):
 def test_paper_row_only_at_paper_threshold_and_no_training_time_for_reused_weights(db_url):
     s = open_store(db_url)
     for key, zeta in (("c" * 64, 0.5), ("d" * 64, 0.9)):
-        row = {"key": key, "kind": "eval", "experiment": "e", "agent": "qmdp-ie",
-               "agent_kind": "qmdp_ie", "scenario": "paperD-4cars", "seed": 0,
-               "thresholds": {"zeta_threshold": zeta},
-               "config": {"k": key, "env": {"kind": "paperD"}}, "depends_on": None}
+        row = {
+            "key": key,
+            "kind": "eval",
+            "experiment": "e",
+            "agent": "qmdp-ie",
+            "agent_kind": "qmdp_ie",
+            "scenario": "paperD-4cars",
+            "seed": 0,
+            "thresholds": {"zeta_threshold": zeta},
+            "config": {"k": key, "env": {"kind": "paperD"}},
+            "depends_on": None,
+        }
         s.add_sweep("e", "quick", "sha", "c0ffee", [row])
-        s.record_result(key, {"episodes": {"seed": 0, "index": [0, 1], "outcome": ["goal"] * 2,
-                                           "return": [0, 0], "steps": [1, 1], "time": [9, 9],
-                                           "success": [True, True]}},
-                        PROV)
+        s.record_result(
+            key,
+            {
+                "episodes": {
+                    "seed": 0,
+                    "index": [0, 1],
+                    "outcome": ["goal"] * 2,
+                    "return": [0, 0],
+                    "steps": [1, 1],
+                    "time": [9, 9],
+                    "success": [True, True],
+                }
+            },
+            PROV,
+        )
     rows = build_outcome_table(s, TABLE_3, paper_labels={"qmdp-ie": "QMDP-IE"}).rows
     by_zeta = {r.thresholds["zeta_threshold"]: r for r in rows}
     assert by_zeta[0.5].paper is None
@@ -170,8 +249,12 @@ def paper_x(monkeypatch):
     """Another paper's env kind with outcomes of its own (as Papers A-C, E will have)."""
     from tram.runner import envs
 
-    spec = envs.OutcomeSpec(codes={1: "win", 2: "loss", 3: "late"}, success=("win",),
-                            terminal=("win", "loss"), order=("loss", "win", "late"))
+    spec = envs.OutcomeSpec(
+        codes={1: "win", 2: "loss", 3: "late"},
+        success=("win",),
+        terminal=("win", "loss"),
+        order=("loss", "win", "late"),
+    )
     kind = dataclasses.replace(envs.env_kinds()["paperD"], name="paperX", outcomes=spec)
     monkeypatch.setitem(envs.ENV_KINDS, "paperX", kind)
     return kind
@@ -179,8 +262,16 @@ def paper_x(monkeypatch):
 
 def test_columns_are_the_env_kinds_outcome_labels(db_url, paper_x):
     s = open_store(db_url)
-    add_eval(s, "f" * 64, "x-agent", 0, ["win", "win", "loss", "goal"], [4.0, 6.0, 9.0, 1.0],
-             env="paperX", success=("win",))
+    add_eval(
+        s,
+        "f" * 64,
+        "x-agent",
+        0,
+        ["win", "win", "loss", "goal"],
+        [4.0, 6.0, 9.0, 1.0],
+        env="paperX",
+        success=("win",),
+    )
     table = build_outcome_table(s, TABLE_3)
     assert table.outcomes == ("loss", "win", "late")  # the spec's order
     (row,) = table.rows
@@ -203,10 +294,24 @@ def test_runs_of_two_env_kinds_in_one_table_are_refused(db_url, paper_x):
 
 def test_extra_episode_values_mean_and_share_with_wilson_intervals(db_url):
     s = open_store(db_url)
-    add_eval(s, "h" * 64, "ens", 0, ["goal"] * 4, [10.0] * 4,
-             values={"fallback_used": [1.0, 0.0, 0.0, 1.0], "c_v": [0.1, 0.2, 0.3, 0.4]})
-    add_eval(s, "i" * 64, "ens", 1, ["goal"] * 4, [10.0] * 4,
-             values={"fallback_used": [1.0, 1.0, 1.0, 0.0], "c_v": [0.5, float("nan"), 0.7, 0.9]})
+    add_eval(
+        s,
+        "h" * 64,
+        "ens",
+        0,
+        ["goal"] * 4,
+        [10.0] * 4,
+        values={"fallback_used": [1.0, 0.0, 0.0, 1.0], "c_v": [0.1, 0.2, 0.3, 0.4]},
+    )
+    add_eval(
+        s,
+        "i" * 64,
+        "ens",
+        1,
+        ["goal"] * 4,
+        [10.0] * 4,
+        values={"fallback_used": [1.0, 1.0, 1.0, 0.0], "c_v": [0.5, float("nan"), 0.7, 0.9]},
+    )
     (row,) = build_outcome_table(s, TABLE_3).rows
     fb, cv = row.values["fallback_used"], row.values["c_v"]
     assert fb.n == 8 and fb.mean == pytest.approx(0.625)

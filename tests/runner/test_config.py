@@ -44,19 +44,30 @@ def test_minimal_file_loads(tmp_path):
     assert f.scenarios["s"].params == {"n_cars": 2}
 
 
-@pytest.mark.parametrize("edit, expect", [
-    (("[agents.a]", "[agents.a]\ncolour = 1"), ["agents.a.colour", "valid keys"]),
-    (("eval_episodes = 4", "eval_episodes = \"four\""), ["profiles.smoke.eval_episodes", "integer"]),
-    (('agents = ["a"]', 'agents = ["nobody"]'), ["experiments.e.agents", "nobody", "valid: a"]),
-    (('scenarios = ["s"]', 'scenarios = ["nowhere"]'), ["nowhere", "valid: s"]),
-    (('kind = "always_yield"', 'kind = "teleport"'), ["agents.a.kind", "teleport", "always_yield"]),
-    (("n_cars = 2", "n_cars = 2, warp = 3"), ["scenarios.s.params", "warp"]),
-    (('profile = "smoke"', 'profile = "huge"'), ["huge", "valid: smoke"]),
-    (("seeds = [0]", "seeds = [-1]"), ["experiments.e.seeds"]),
-    (("[profiles.smoke]", "[profile.smoke]"), ["top-level", "profile"]),
-    (("seeds = [0]", "seeds = [0]\nthresholds = { zeta_threshold = [0.5] }"),
-     ["thresholds.zeta_threshold", "none of the experiment's agents"]),
-])
+@pytest.mark.parametrize(
+    "edit, expect",
+    [
+        (("[agents.a]", "[agents.a]\ncolour = 1"), ["agents.a.colour", "valid keys"]),
+        (
+            ("eval_episodes = 4", 'eval_episodes = "four"'),
+            ["profiles.smoke.eval_episodes", "integer"],
+        ),
+        (('agents = ["a"]', 'agents = ["nobody"]'), ["experiments.e.agents", "nobody", "valid: a"]),
+        (('scenarios = ["s"]', 'scenarios = ["nowhere"]'), ["nowhere", "valid: s"]),
+        (
+            ('kind = "always_yield"', 'kind = "teleport"'),
+            ["agents.a.kind", "teleport", "always_yield"],
+        ),
+        (("n_cars = 2", "n_cars = 2, warp = 3"), ["scenarios.s.params", "warp"]),
+        (('profile = "smoke"', 'profile = "huge"'), ["huge", "valid: smoke"]),
+        (("seeds = [0]", "seeds = [-1]"), ["experiments.e.seeds"]),
+        (("[profiles.smoke]", "[profile.smoke]"), ["top-level", "profile"]),
+        (
+            ("seeds = [0]", "seeds = [0]\nthresholds = { zeta_threshold = [0.5] }"),
+            ["thresholds.zeta_threshold", "none of the experiment's agents"],
+        ),
+    ],
+)
 def test_bad_input_names_the_problem(tmp_path, edit, expect):
     old, new = edit
     assert old in BASE
@@ -83,7 +94,9 @@ def test_missing_file(tmp_path):
 
 # --- pairings: agent kinds declare the env kinds they support; weights_from where it belongs ---
 
-WEIGHTS = BASE + """
+WEIGHTS = (
+    BASE
+    + """
 [agents.o]
 kind = "dqn"
 params = { observation = "oracle" }
@@ -91,17 +104,27 @@ params = { observation = "oracle" }
 kind = "qmdp"
 weights_from = "o"
 """
+)
 
 
-@pytest.mark.parametrize("edit, expect", [
-    (('kind = "always_yield"', 'kind = "always_yield"\nweights_from = "o"'),
-     ["agents.a.weights_from", "'always_yield' takes no weights", "qmdp"]),
-    (('weights_from = "o"', ''), ["agent 'q' of kind 'qmdp' needs", "weights_from"]),
-    (('weights_from = "o"', 'weights_from = "a"'),
-     ["agents.q.weights_from", "'always_yield', which trains no weights"]),
-    (('observation = "oracle"', 'observation = "lidar"'),
-     ["agent 'o' observes 'lidar'", "'paperD'", "valid: observed, oracle"]),
-])
+@pytest.mark.parametrize(
+    "edit, expect",
+    [
+        (
+            ('kind = "always_yield"', 'kind = "always_yield"\nweights_from = "o"'),
+            ["agents.a.weights_from", "'always_yield' takes no weights", "qmdp"],
+        ),
+        (('weights_from = "o"', ""), ["agent 'q' of kind 'qmdp' needs", "weights_from"]),
+        (
+            ('weights_from = "o"', 'weights_from = "a"'),
+            ["agents.q.weights_from", "'always_yield', which trains no weights"],
+        ),
+        (
+            ('observation = "oracle"', 'observation = "lidar"'),
+            ["agent 'o' observes 'lidar'", "'paperD'", "valid: observed, oracle"],
+        ),
+    ],
+)
 def test_bad_pairings_fail_at_load(tmp_path, edit, expect):
     old, new = edit
     text = WEIGHTS.replace(old, new, 1).replace('agents = ["a"]', 'agents = ["a", "o", "q"]')

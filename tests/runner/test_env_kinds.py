@@ -33,9 +33,14 @@ class CountdownEnv:
         length = 1 + self.idx % 3
         done = self.t >= length
         outcome = np.where(done, np.where(self.idx % 2 == 0, 1, 2), 0).astype(np.int8)
-        info = {"outcome": outcome, "episode_index": self.idx.copy(),
-                "episode_return": self.t.astype(float), "episode_steps": self.t.copy(),
-                "episode_time": 0.5 * self.t, "episode_values": {"length": length.astype(float)}}
+        info = {
+            "outcome": outcome,
+            "episode_index": self.idx.copy(),
+            "episode_return": self.t.astype(float),
+            "episode_steps": self.t.copy(),
+            "episode_time": 0.5 * self.t,
+            "episode_values": {"length": length.astype(float)},
+        }
         n = int(done.sum())
         self.idx[done] = self.next + np.arange(n)
         self.next += n
@@ -81,23 +86,41 @@ def toy_kinds(monkeypatch):
         made.append((dict(params), observation))
         return CountdownEnv(n, seed)
 
-    env = EnvKind(name="toyx", description="countdown", resolve=dict, make_vec=make_vec,
-                  layout=lambda params, obs: None, outcomes=SPEC,
-                  observations={"plain": "nothing"}, episode_values=("length",),
-                  eval_overrides={"speed": EvalOverride("a speed", 1.0, 5.0,
-                                                        apply=lambda p, v: {**p, "speed": v})})
-    agent = agents.AgentKind(name="toy_agent", description="", trainable=False,
-                             resolve=lambda p, t: (p, {}),
-                             build=lambda *a, **kw: ToyAgent(),
-                             observation=lambda p: "plain", env_kinds=("toyx",),
-                             episode_values=("agent_seen",))
+    env = EnvKind(
+        name="toyx",
+        description="countdown",
+        resolve=dict,
+        make_vec=make_vec,
+        layout=lambda params, obs: None,
+        outcomes=SPEC,
+        observations={"plain": "nothing"},
+        episode_values=("length",),
+        eval_overrides={
+            "speed": EvalOverride("a speed", 1.0, 5.0, apply=lambda p, v: {**p, "speed": v})
+        },
+    )
+    agent = agents.AgentKind(
+        name="toy_agent",
+        description="",
+        trainable=False,
+        resolve=lambda p, t: (p, {}),
+        build=lambda *a, **kw: ToyAgent(),
+        observation=lambda p: "plain",
+        env_kinds=("toyx",),
+        episode_values=("agent_seen",),
+    )
     monkeypatch.setitem(envs.ENV_KINDS, "toyx", env)
     monkeypatch.setitem(agents.AGENT_KINDS, "toy_agent", agent)
     return made, agent
 
 
-CONFIG = {"agent": {"kind": "toy_agent", "params": {}}, "env": {"kind": "toyx", "params": {}},
-          "episode_seed": 3, "episodes": 6, "thresholds": {}}
+CONFIG = {
+    "agent": {"kind": "toy_agent", "params": {}},
+    "env": {"kind": "toyx", "params": {}},
+    "episode_seed": 3,
+    "episodes": 6,
+    "thresholds": {},
+}
 
 
 def test_eval_result_carries_labels_success_and_values(toy_kinds):
@@ -105,15 +128,18 @@ def test_eval_result_carries_labels_success_and_values(toy_kinds):
     eps = run_eval(CONFIG, None, eval_batch=4)["episodes"]
     assert eps["outcome"] == ["done", "fail"] * 3
     assert eps["success"] == [True, False] * 3
-    assert eps["values"] == {"agent_seen": [0.0, 10.0, 20.0, 30.0, 40.0, 50.0],
-                             "length": [1.0, 2.0, 3.0, 1.0, 2.0, 3.0]}
+    assert eps["values"] == {
+        "agent_seen": [0.0, 10.0, 20.0, 30.0, 40.0, 50.0],
+        "length": [1.0, 2.0, 3.0, 1.0, 2.0, 3.0],
+    }
     assert made == [({}, "plain")]
 
 
 def test_undeclared_episode_values_fail_the_job(toy_kinds, monkeypatch):
     _, agent = toy_kinds
-    monkeypatch.setitem(agents.AGENT_KINDS, "toy_agent",
-                        dataclasses.replace(agent, episode_values=()))
+    monkeypatch.setitem(
+        agents.AGENT_KINDS, "toy_agent", dataclasses.replace(agent, episode_values=())
+    )
     with pytest.raises(ValueError, match=r"\['agent_seen'\] are declared by neither"):
         run_eval(CONFIG, None, eval_batch=4)
 
@@ -138,8 +164,9 @@ def test_paper_d_ood_speed_fixes_every_surrounding_cars_desired_speed():
     params = kind.resolve({"n_cars": 2})
     ood = kind.apply_overrides(params, {"ood_speed": 15.0})
     assert ood["v_desired_min"] == ood["v_desired_max"] == 15.0
-    assert {k: v for k, v in ood.items() if not k.startswith("v_desired")} == \
-        {k: v for k, v in params.items() if not k.startswith("v_desired")}
+    assert {k: v for k, v in ood.items() if not k.startswith("v_desired")} == {
+        k: v for k, v in params.items() if not k.startswith("v_desired")
+    }
     env = kind.make_vec(ood, 2, 0, "observed")
     assert env.params.v_desired_min == env.params.v_desired_max == 15.0
     env.close()

@@ -71,8 +71,9 @@ def test_parse_values_single_list_and_inclusive_ranges():
     assert parse_values("10,15,10:12") == (10.0, 15.0, 11.0, 12.0)  # in order, each once
 
 
-@pytest.mark.parametrize("text", ["fast", "nan", "inf", "20:10", "10:20:0", "10:20:-1",
-                                  "1:2:3:4", "0:1000:1", ""])
+@pytest.mark.parametrize(
+    "text", ["fast", "nan", "inf", "20:10", "10:20:0", "10:20:-1", "1:2:3:4", "0:1000:1", ""]
+)
 def test_parse_values_rejects_bad_input(text):
     with pytest.raises(TramError) as exc:
         parse_values(text, "--ood-speed")
@@ -93,49 +94,82 @@ def test_thresholds_may_be_inf_speeds_may_not():
 @pytest.fixture
 def fake_threshold_kind(monkeypatch):
     """A scripted kind with a threshold axis, standing in for c_v_safe / zeta_threshold."""
-    kind = dataclasses.replace(registry.AGENT_KINDS["always_yield"], name="fake_thr",
-                               thresholds=("zeta_threshold",))
+    kind = dataclasses.replace(
+        registry.AGENT_KINDS["always_yield"], name="fake_thr", thresholds=("zeta_threshold",)
+    )
     monkeypatch.setitem(registry.AGENT_KINDS, "fake_thr", kind)
 
 
 def test_plan_adds_the_override_to_each_eval_of_the_experiment(tmp_path, fake_threshold_kind):
     text = TOML + '[agents.thr]\nkind = "fake_thr"\n'
-    text = text.replace('agents = ["go", "dqn"]', 'agents = ["go", "dqn", "thr"]\n'
-                        'thresholds = { zeta_threshold = [0.5, 0.9] }')
+    text = text.replace(
+        'agents = ["go", "dqn"]',
+        'agents = ["go", "dqn", "thr"]\nthresholds = { zeta_threshold = [0.5, 0.9] }',
+    )
     file = load_experiments(write(tmp_path, text))
     sweep = plan(file, "paperD")
     ev = plan_eval(file, EvalRequest("paperD", overrides={"ood_speed": (10.0, 20.0)}))
     sweep_evals = [j for j in sweep if j.kind == "eval"]
     assert len(ev.jobs) == 2 * len(sweep_evals)  # (go, dqn, thr x 2) x 2 seeds x 2 speeds
     assert {json.dumps(j.config["eval_overrides"]) for j in ev.jobs} == {
-        '{"ood_speed": 10.0}', '{"ood_speed": 20.0}'}
+        '{"ood_speed": 10.0}',
+        '{"ood_speed": 20.0}',
+    }
     assert not {j.key for j in ev.jobs} & {j.key for j in sweep}  # new keys: new results
     # The same trainings as the sweep's, and the jobs load exactly those checkpoints.
     assert set(ev.trainings) == {j.key for j in sweep if j.kind == "train"}
     assert {j.depends_on for j in ev.jobs if j.agent == "dqn"} == set(ev.trainings)
     # Stripped of the override, each job is one of the sweep's evaluations.
-    stripped = {json.dumps({k: v for k, v in j.config.items() if k != "eval_overrides"},
-                           sort_keys=True) for j in ev.jobs}
+    stripped = {
+        json.dumps({k: v for k, v in j.config.items() if k != "eval_overrides"}, sort_keys=True)
+        for j in ev.jobs
+    }
     assert stripped == {json.dumps(j.config, sort_keys=True) for j in sweep_evals}
     # Thresholds replace the experiment's axis; agents without the axis are evaluated once.
-    ev = plan_eval(file, EvalRequest("paperD", overrides={"ood_speed": (20.0,)},
-                                     thresholds={"zeta_threshold": (0.7,)}, episodes=3,
-                                     agents=("thr", "go")))
+    ev = plan_eval(
+        file,
+        EvalRequest(
+            "paperD",
+            overrides={"ood_speed": (20.0,)},
+            thresholds={"zeta_threshold": (0.7,)},
+            episodes=3,
+            agents=("thr", "go"),
+        ),
+    )
     assert sorted((j.agent, json.dumps(j.thresholds)) for j in ev.jobs) == [
-        ("go", "{}"), ("go", "{}"), ("thr", '{"zeta_threshold": 0.7}'),
-        ("thr", '{"zeta_threshold": 0.7}')]
+        ("go", "{}"),
+        ("go", "{}"),
+        ("thr", '{"zeta_threshold": 0.7}'),
+        ("thr", '{"zeta_threshold": 0.7}'),
+    ]
     assert {j.config["episodes"] for j in ev.jobs} == {3} and ev.trainings == {}
 
 
-def test_threshold_values_replace_the_axis_and_inf_is_stored(tmp_path, db_url,
-                                                              fake_threshold_kind):
-    text = TOML + ('[agents.thr]\nkind = "fake_thr"\n[experiments.t]\nagents = ["thr", "go"]\n'
-                   'scenarios = ["s"]\nseeds = [0]\nprofile = "tiny"\n'
-                   'thresholds = { zeta_threshold = [0.5] }\n')
+def test_threshold_values_replace_the_axis_and_inf_is_stored(tmp_path, db_url, fake_threshold_kind):
+    text = TOML + (
+        '[agents.thr]\nkind = "fake_thr"\n[experiments.t]\nagents = ["thr", "go"]\n'
+        'scenarios = ["s"]\nseeds = [0]\nprofile = "tiny"\n'
+        "thresholds = { zeta_threshold = [0.5] }\n"
+    )
     exp = write(tmp_path, text)
     assert tram("db", "upgrade", "--db", db_url).exit_code == 0
-    args = ("eval", "--ood-speed", "20", "--threshold", "zeta_threshold=0.7,inf", "-x", "t",
-            "-e", exp, "--db", db_url, "--workers", "0", "-f", "csv")
+    args = (
+        "eval",
+        "--ood-speed",
+        "20",
+        "--threshold",
+        "zeta_threshold=0.7,inf",
+        "-x",
+        "t",
+        "-e",
+        exp,
+        "--db",
+        db_url,
+        "--workers",
+        "0",
+        "-f",
+        "csv",
+    )
     r = tram(*args)
     assert r.exit_code == 0, r.output
     assert "3 jobs: 0 already done, 3 ran" in r.stderr  # go once, thr at 0.7 and inf
@@ -145,14 +179,17 @@ def test_threshold_values_replace_the_axis_and_inf_is_stored(tmp_path, db_url,
     assert "3 already done, 0 ran" in again.stderr and again.stdout == r.stdout
 
 
-@pytest.mark.parametrize("request_kw, message", [
-    ({"agents": ("nobody",)}, "unknown agent 'nobody'"),
-    ({"scenarios": ("elsewhere",)}, "unknown scenario 'elsewhere'"),
-    ({"overrides": {"ood_speed": (25.0,)}}, "outside the accepted range [1, 20]"),
-    ({"overrides": {"gravity": (9.8,)}}, "accepts no evaluation override 'gravity'"),
-    ({"thresholds": {"c_v_safe": (0.2,)}}, "threshold axis 'c_v_safe' is accepted by none"),
-    ({"episodes": 0}, "--episodes must be positive"),
-])
+@pytest.mark.parametrize(
+    "request_kw, message",
+    [
+        ({"agents": ("nobody",)}, "unknown agent 'nobody'"),
+        ({"scenarios": ("elsewhere",)}, "unknown scenario 'elsewhere'"),
+        ({"overrides": {"ood_speed": (25.0,)}}, "outside the accepted range [1, 20]"),
+        ({"overrides": {"gravity": (9.8,)}}, "accepts no evaluation override 'gravity'"),
+        ({"thresholds": {"c_v_safe": (0.2,)}}, "threshold axis 'c_v_safe' is accepted by none"),
+        ({"episodes": 0}, "--episodes must be positive"),
+    ],
+)
 def test_plan_refuses_bad_requests(tmp_path, request_kw, message):
     file = load_experiments(write(tmp_path))
     with pytest.raises(TramError) as exc:
@@ -169,14 +206,14 @@ def _settled(path: Path) -> bool:
 
 
 def test_eval_end_to_end_idempotent_and_refusals_leave_the_database_intact(
-        sql, tmp_path, db_url, monkeypatch):
+    sql, tmp_path, db_url, monkeypatch
+):
     exp = write(tmp_path)
     path = Path(db_url.removeprefix("sqlite:///"))
     common = ("-x", "paperD", "-e", exp, "--db", db_url, "--workers", "0")
     gc.disable()  # as in test_sweep: only tram may close the accepted commands' connections
     try:
-        assert tram("sweep", "scripted", "-e", exp, "--db", db_url, "--workers", "0"
-                    ).exit_code == 0
+        assert tram("sweep", "scripted", "-e", exp, "--db", db_url, "--workers", "0").exit_code == 0
         assert _settled(path)
         before = path.read_bytes()
         r = tram("eval", "--ood-speed", "20", *common)  # the DQN is not trained yet
@@ -185,8 +222,7 @@ def test_eval_end_to_end_idempotent_and_refusals_leave_the_database_intact(
         gc.collect()
         assert _settled(path) and path.read_bytes() == before
 
-        assert tram("sweep", "paperD", "-e", exp, "--db", db_url, "--workers", "0"
-                    ).exit_code == 0
+        assert tram("sweep", "paperD", "-e", exp, "--db", db_url, "--workers", "0").exit_code == 0
         ran = {}  # env params of each evaluation, seen where the env is made
         kind = envs.ENV_KINDS["paperD"]
 
@@ -195,8 +231,7 @@ def test_eval_end_to_end_idempotent_and_refusals_leave_the_database_intact(
             ran[(params["v_desired_min"], params["v_desired_max"])] += 1
             return kind.make_vec(params, n, seed, observation)
 
-        monkeypatch.setitem(envs.ENV_KINDS, "paperD", dataclasses.replace(kind,
-                                                                          make_vec=make_vec))
+        monkeypatch.setitem(envs.ENV_KINDS, "paperD", dataclasses.replace(kind, make_vec=make_vec))
         r = tram("eval", "--ood-speed", "1.5,20", *common)
         assert r.exit_code == 0, r.output
         assert "8 jobs: 0 already done, 8 ran" in r.stderr
@@ -209,11 +244,18 @@ def test_eval_end_to_end_idempotent_and_refusals_leave_the_database_intact(
         # The override changes what happens: always-take-way at 1.5 m/s vs 20 m/s.
         outcomes = {}
         for speed in (1.5, 20.0):
-            (key,) = [k for (k, c) in sql(db_url, "select key, config from runs where "
-                                          "agent = 'go' and seed = 0 and kind = 'eval'")
-                      if json.loads(c).get("eval_overrides") == {"ood_speed": speed}]
-            outcomes[speed] = sql(db_url, f"select outcome from episodes where run_key = "
-                                  f"'{key}' order by \"index\"")
+            (key,) = [
+                k
+                for (k, c) in sql(
+                    db_url,
+                    "select key, config from runs where "
+                    "agent = 'go' and seed = 0 and kind = 'eval'",
+                )
+                if json.loads(c).get("eval_overrides") == {"ood_speed": speed}
+            ]
+            outcomes[speed] = sql(
+                db_url, f"select outcome from episodes where run_key = '{key}' order by \"index\""
+            )
         assert len(outcomes[1.5]) == 16 and outcomes[1.5] != outcomes[20.0]
 
         # Second identical call: nothing recomputed, the same table.
@@ -240,8 +282,7 @@ def test_eval_end_to_end_idempotent_and_refusals_leave_the_database_intact(
             r = tram("eval", *args, *common)
             assert r.exit_code == 2, (args, r.output)
             assert message in r.output and len(r.output.strip().splitlines()) == 1
-        monkeypatch.setitem(envs.ENV_KINDS, "paperD", dataclasses.replace(kind,
-                                                                          eval_overrides={}))
+        monkeypatch.setitem(envs.ENV_KINDS, "paperD", dataclasses.replace(kind, eval_overrides={}))
         r = tram("eval", "--ood-speed", "20", *common)
         assert r.exit_code == 2 and "accepts no evaluation override 'ood_speed'" in r.output
         gc.collect()
@@ -264,13 +305,19 @@ class _QuarterFallback(AlwaysYield):
 
 def test_share_of_episodes_with_a_declared_value_above_zero(tmp_path, db_url, monkeypatch):
     base = registry.AGENT_KINDS["always_yield"]
-    kind = dataclasses.replace(base, name="fake_fallback",
-                               episode_values=("fallback_steps", "spread"),
-                               build=lambda params, layout, *a, **k: _QuarterFallback(layout))
+    kind = dataclasses.replace(
+        base,
+        name="fake_fallback",
+        episode_values=("fallback_steps", "spread"),
+        build=lambda params, layout, *a, **k: _QuarterFallback(layout),
+    )
     monkeypatch.setitem(registry.AGENT_KINDS, "fake_fallback", kind)
-    exp = write(tmp_path, TOML + '[agents.fb]\nkind = "fake_fallback"\n'
-                '[experiments.fb]\nagents = ["fb"]\nscenarios = ["s"]\nseeds = [0, 1]\n'
-                'profile = "tiny"\n')
+    exp = write(
+        tmp_path,
+        TOML + '[agents.fb]\nkind = "fake_fallback"\n'
+        '[experiments.fb]\nagents = ["fb"]\nscenarios = ["s"]\nseeds = [0, 1]\n'
+        'profile = "tiny"\n',
+    )
     common = ("-x", "fb", "-e", exp, "--db", db_url, "--workers", "0")
     assert tram("db", "upgrade", "--db", db_url).exit_code == 0
     r = tram("eval", "--ood-speed", "10", *common, "-f", "csv")
@@ -337,9 +384,13 @@ def test_paper_c_fallback_share_and_speed_range(tmp_path, db_url, monkeypatch):
     from tram.sim.paper_c.params import PaperCParams
 
     fallback = PaperCParams().fallback_action
-    kind = dataclasses.replace(registry.AGENT_KINDS["always_yield"], name="fake_paper_c",
-                               env_kinds=("paperC",), observation=lambda p: "observed",
-                               build=lambda *a, **k: _FallbackOnOdd(fallback))
+    kind = dataclasses.replace(
+        registry.AGENT_KINDS["always_yield"],
+        name="fake_paper_c",
+        env_kinds=("paperC",),
+        observation=lambda p: "observed",
+        build=lambda *a, **k: _FallbackOnOdd(fallback),
+    )
     monkeypatch.setitem(registry.AGENT_KINDS, "fake_paper_c", kind)
     exp = write(tmp_path, PAPER_C)
     assert tram("db", "upgrade", "--db", db_url).exit_code == 0
@@ -354,5 +405,6 @@ def test_paper_c_fallback_share_and_speed_range(tmp_path, db_url, monkeypatch):
     for rec in recs:  # the env counts a_safe decisions: half the episodes use it
         assert float(rec["fallback_steps_positive_pct"]) == pytest.approx(50.0)
         assert float(rec["fallback_steps_mean"]) > 0
-        assert sum(float(rec[f"{o}_pct"]) for o in ("goal", "collision", "timeout")) == \
-            pytest.approx(100.0)
+        assert sum(
+            float(rec[f"{o}_pct"]) for o in ("goal", "collision", "timeout")
+        ) == pytest.approx(100.0)

@@ -18,11 +18,14 @@ def _doc(**profiles) -> dict:
     return {
         "profiles": profiles,
         "scenarios": {"s": {"env": "paperD", "params": {"n_cars": 2}}},
-        "agents": {"d": {"kind": "dqn", "train": {"batch_size": 32}},
-                   "e": {"kind": "dqn", "params": {"observation": "oracle"}},
-                   "y": {"kind": "always_yield"}},
-        "experiments": {"x": {"agents": ["d", "e", "y"], "scenarios": ["s"], "seeds": [0, 1],
-                              "profile": "a"}},
+        "agents": {
+            "d": {"kind": "dqn", "train": {"batch_size": 32}},
+            "e": {"kind": "dqn", "params": {"observation": "oracle"}},
+            "y": {"kind": "always_yield"},
+        },
+        "experiments": {
+            "x": {"agents": ["d", "e", "y"], "scenarios": ["s"], "seeds": [0, 1], "profile": "a"}
+        },
     }
 
 
@@ -34,12 +37,15 @@ def _jobs(tmp_path, profile: str, **profiles):
     return train, evals
 
 
-@pytest.mark.parametrize("changed", [
-    {"train_env_steps": 2000},
-    {"train": {"dqn": {"eval_every": 500}}},
-    {"train": {"dqn": {"learning_rate": 3e-4}}},
-    {"agent_train": {"d": {"grad_steps_per_env_step": 0.5}}},
-])
+@pytest.mark.parametrize(
+    "changed",
+    [
+        {"train_env_steps": 2000},
+        {"train": {"dqn": {"eval_every": 500}}},
+        {"train": {"dqn": {"learning_rate": 3e-4}}},
+        {"agent_train": {"d": {"grad_steps_per_env_step": 0.5}}},
+    ],
+)
 def test_a_different_training_budget_gives_different_train_keys(tmp_path, changed):
     train_a, _ = _jobs(tmp_path, "a", a=BASE, b={**BASE, **changed})
     train_b, evals_b = _jobs(tmp_path, "b", a=BASE, b={**BASE, **changed})
@@ -56,8 +62,12 @@ def test_a_different_training_budget_gives_different_train_keys(tmp_path, change
 
 
 def test_train_config_carries_the_budget_it_runs_with(tmp_path):
-    prof = {**BASE, "train_env_steps": 1234, "train": {"dqn": {"eval_every": 77}},
-            "agent_train": {"d": {"gamma": 0.9}}}
+    prof = {
+        **BASE,
+        "train_env_steps": 1234,
+        "train": {"dqn": {"eval_every": 77}},
+        "agent_train": {"d": {"gamma": 0.9}},
+    }
     train, _ = _jobs(tmp_path, "a", a=prof)
     job = train["d", 1]
     assert job.config["job"] == "train" and job.config["seed"] == 1
@@ -69,12 +79,15 @@ def test_train_config_carries_the_budget_it_runs_with(tmp_path):
     assert job.key == config_key(job.config)
 
 
-@pytest.mark.parametrize("changed, train_same", [
-    ({"eval_episodes": 9}, True),
-    ({"eval_batch": 3}, True),  # results do not depend on the batch size (per-episode seeding)
-    ({"description": "other words"}, True),
-    ({"train_env_steps": 999}, False),
-])
+@pytest.mark.parametrize(
+    "changed, train_same",
+    [
+        ({"eval_episodes": 9}, True),
+        ({"eval_batch": 3}, True),  # results do not depend on the batch size (per-episode seeding)
+        ({"description": "other words"}, True),
+        ({"train_env_steps": 999}, False),
+    ],
+)
 def test_eval_keys_follow_eval_budgets_and_their_checkpoint(tmp_path, changed, train_same):
     train_a, evals_a = _jobs(tmp_path, "a", a=BASE, b={**BASE, **changed})
     train_b, evals_b = _jobs(tmp_path, "b", a=BASE, b={**BASE, **changed})

@@ -12,12 +12,30 @@ from typer.testing import CliRunner
 from tram.cli import app
 from tram.store import LeaseLost, open_store
 
-ROW = {"key": "k" * 64, "kind": "eval", "experiment": "e", "agent": "a",
-       "agent_kind": "always_yield", "scenario": "s", "seed": 0, "thresholds": {},
-       "config": {"x": 1}, "depends_on": None}
+ROW = {
+    "key": "k" * 64,
+    "kind": "eval",
+    "experiment": "e",
+    "agent": "a",
+    "agent_kind": "always_yield",
+    "scenario": "s",
+    "seed": 0,
+    "thresholds": {},
+    "config": {"x": 1},
+    "depends_on": None,
+}
 PROV = {"code_version": "abc", "code_dirty": False, "packages": {}, "host": "h"}
-RESULT = {"wall_time_s": 1.0, "episodes": {"seed": 0, "index": [0], "outcome": ["goal"],
-                                           "return": [1.0], "steps": [3], "time": [9.0]}}
+RESULT = {
+    "wall_time_s": 1.0,
+    "episodes": {
+        "seed": 0,
+        "index": [0],
+        "outcome": ["goal"],
+        "return": [1.0],
+        "steps": [3],
+        "time": [9.0],
+    },
+}
 
 TOML = """
 [profiles.tiny]
@@ -66,6 +84,7 @@ def tram(*args):
 
 # --- the store's claim and lease rules --------------------------------------------------
 
+
 def test_a_job_is_claimed_once(db_url):
     store = open_store(db_url)
     store.add_sweep("e", "p", "sha", "abc", [ROW])
@@ -109,15 +128,31 @@ def test_a_live_coordinator_on_this_host_keeps_its_lease(db_url):
 
 # --- sweeps ------------------------------------------------------------------------------
 
+
 def test_two_sweeps_at_once_run_every_job_exactly_once(tmp_path, sql):
     """Two `tram sweep` processes started together on one new database."""
     seeds = list(range(6))
     exp = write(tmp_path, episodes=600, seeds=str(seeds))
     db_url = f"sqlite:///{tmp_path / 'results' / 'tram.db'}"
-    cmd = [sys.executable, "-m", "tram.cli", "sweep", "e", "-e", str(exp), "--db", db_url,
-           "--workers", "1"]
-    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                              cwd=tmp_path) for _ in range(2)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "tram.cli",
+        "sweep",
+        "e",
+        "-e",
+        str(exp),
+        "--db",
+        db_url,
+        "--workers",
+        "1",
+    ]
+    procs = [
+        subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path
+        )
+        for _ in range(2)
+    ]
     outs = [p.communicate(timeout=300)[0] for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs
     n_jobs = 3 * len(seeds)
@@ -125,8 +160,9 @@ def test_two_sweeps_at_once_run_every_job_exactly_once(tmp_path, sql):
     assert sql(db_url, "select max(attempts), min(attempts) from runs") == [(1, 1)]
     assert sql(db_url, "select count(*) from episodes")[0][0] == n_jobs * 600
     ran = [int(o.split(" ran")[0].rsplit(", ", 1)[1]) for o in outs]
-    assert sum(ran) <= n_jobs and all("done by another sweep" in o or r == n_jobs
-                                      for o, r in zip(outs, ran))
+    assert sum(ran) <= n_jobs and all(
+        "done by another sweep" in o or r == n_jobs for o, r in zip(outs, ran)
+    )
 
 
 def test_a_nan_metric_is_stored_and_the_rerun_goes_on(tmp_path, sql, db_url):
@@ -135,10 +171,16 @@ def test_a_nan_metric_is_stored_and_the_rerun_goes_on(tmp_path, sql, db_url):
     r = tram("sweep", "nan", "-e", exp, "--db", db_url, "--workers", "0")
     assert r.exit_code == 0, r.output
     assert sql(db_url, "select status, count(*) from runs group by status") == [("done", 2)]
-    assert sql(db_url, "select count(*) from metrics where name = 'success_time' "
-                       "and value is null")[0][0] >= 1
-    assert sql(db_url, "select count(*) from metrics where name = 'goal_rate' "
-                       "and value = 0")[0][0] >= 1
+    assert (
+        sql(db_url, "select count(*) from metrics where name = 'success_time' and value is null")[
+            0
+        ][0]
+        >= 1
+    )
+    assert (
+        sql(db_url, "select count(*) from metrics where name = 'goal_rate' and value = 0")[0][0]
+        >= 1
+    )
     r = tram("sweep", "nan", "-e", exp, "--db", db_url, "--workers", "0")
     assert r.exit_code == 0 and "2 already done, 0 ran" in r.output
 
@@ -158,9 +200,12 @@ def test_a_failure_while_recording_fails_that_job_only(tmp_path, sql, db_url, mo
     exp = write(tmp_path)
     r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
     assert r.exit_code == 1
-    assert dict(sql(db_url, "select status, count(*) from runs group by status")) == \
-        {"done": 4, "failed": 2}
+    assert dict(sql(db_url, "select status, count(*) from runs group by status")) == {
+        "done": 4,
+        "failed": 2,
+    }
     errors = [e for (e,) in sql(db_url, "select error from runs where status = 'failed'")]
-    assert all("recording the result failed" in e and "Traceback" in e and "refused" in e
-               for e in errors)
+    assert all(
+        "recording the result failed" in e and "Traceback" in e and "refused" in e for e in errors
+    )
     assert sql(db_url, "select count(*) from episodes")[0][0] == 4 * 8

@@ -20,30 +20,42 @@ def test_config_key_is_canonical_and_stable():
 def test_key_golden_value():
     import hashlib
 
-    assert config_key({"z": 1, "a": [1.5, "x"]}) == hashlib.sha256(
-        b'{"a":[1.5,"x"],"z":1}').hexdigest()
+    assert (
+        config_key({"z": 1, "a": [1.5, "x"]})
+        == hashlib.sha256(b'{"a":[1.5,"x"],"z":1}').hexdigest()
+    )
 
 
 @pytest.fixture
 def fake_trainable(monkeypatch):
     """A trainable kind with a threshold axis, as dqn + QMDP-IE will be."""
     base = registry.AGENT_KINDS["always_yield"]
-    kind = dataclasses.replace(base, name="fake_trained", trainable=True,
-                               thresholds=("zeta_threshold",))
+    kind = dataclasses.replace(
+        base, name="fake_trained", trainable=True, thresholds=("zeta_threshold",)
+    )
     monkeypatch.setitem(registry.AGENT_KINDS, "fake_trained", kind)
     return kind
 
 
 DOC = {
-    "profiles": {"smoke": {"eval_episodes": 5, "train_env_steps": 10},
-                 "big": {"eval_episodes": 50, "train_env_steps": 10}},
-    "scenarios": {"s": {"env": "paperD", "params": {"n_cars": 2}},
-                  "o": {"env": "paperD", "params": {"n_cars": 2, "overtake": True},
-                        "trained_on": "s"}},
+    "profiles": {
+        "smoke": {"eval_episodes": 5, "train_env_steps": 10},
+        "big": {"eval_episodes": 50, "train_env_steps": 10},
+    },
+    "scenarios": {
+        "s": {"env": "paperD", "params": {"n_cars": 2}},
+        "o": {"env": "paperD", "params": {"n_cars": 2, "overtake": True}, "trained_on": "s"},
+    },
     "agents": {"y": {"kind": "always_yield"}, "t": {"kind": "fake_trained"}},
-    "experiments": {"e": {"agents": ["y", "t"], "scenarios": ["s", "o"], "seeds": [0, 1, 2],
-                          "profile": "smoke",
-                          "thresholds": {"zeta_threshold": [0.5, 0.8, 0.9]}}},
+    "experiments": {
+        "e": {
+            "agents": ["y", "t"],
+            "scenarios": ["s", "o"],
+            "seeds": [0, 1, 2],
+            "profile": "smoke",
+            "thresholds": {"zeta_threshold": [0.5, 0.8, 0.9]},
+        }
+    },
 }
 
 
@@ -72,14 +84,19 @@ def test_profile_changes_eval_keys_not_semantics(tmp_path, fake_trainable):
     big = {j.key for j in plan(f, "e", "big") if j.kind == "eval"}
     assert not small & big
     # Same training budget in both profiles: the training runs are shared.
-    assert {j.key for j in plan(f, "e", "smoke") if j.kind == "train"} == \
-        {j.key for j in plan(f, "e", "big") if j.kind == "train"}
+    assert {j.key for j in plan(f, "e", "smoke") if j.kind == "train"} == {
+        j.key for j in plan(f, "e", "big") if j.kind == "train"
+    }
 
 
 def test_default_params_are_resolved_into_the_key(tmp_path):
-    doc = {**DOC, "agents": {"y": {"kind": "always_yield"}},
-           "experiments": {"e": {"agents": ["y"], "scenarios": ["s"], "seeds": [0],
-                                 "profile": "smoke"}}}
+    doc = {
+        **DOC,
+        "agents": {"y": {"kind": "always_yield"}},
+        "experiments": {
+            "e": {"agents": ["y"], "scenarios": ["s"], "seeds": [0], "profile": "smoke"}
+        },
+    }
     f = parse_experiments(doc, tmp_path / "x.toml")
     (job,) = plan(f, "e")
     assert job.config["env"]["params"]["n_cars"] == 2
@@ -87,9 +104,11 @@ def test_default_params_are_resolved_into_the_key(tmp_path):
 
 
 def test_profile_agent_train_overrides_one_agent(tmp_path, fake_trainable):
-    doc = {**DOC, "agents": {**DOC["agents"], "u": {"kind": "fake_trained"}},
-           "profiles": {"smoke": {**DOC["profiles"]["smoke"],
-                                  "agent_train": {"t": {"seed_note": 1}}}}}
+    doc = {
+        **DOC,
+        "agents": {**DOC["agents"], "u": {"kind": "fake_trained"}},
+        "profiles": {"smoke": {**DOC["profiles"]["smoke"], "agent_train": {"t": {"seed_note": 1}}}},
+    }
     doc["experiments"] = {"e": {**DOC["experiments"]["e"], "agents": ["t", "u"]}}
     # fake_trained resolves like a scripted agent, which rejects any train table: the
     # override must reach agent t only.
@@ -101,31 +120,42 @@ def test_profile_agent_train_overrides_one_agent(tmp_path, fake_trainable):
 def test_profile_agent_train_unknown_agent(tmp_path):
     from tram.errors import ConfigError
 
-    doc = {**DOC, "agents": {"y": {"kind": "always_yield"}},
-           "profiles": {"smoke": {"agent_train": {"ghost": {"x": 1}}}},
-           "experiments": {}}
+    doc = {
+        **DOC,
+        "agents": {"y": {"kind": "always_yield"}},
+        "profiles": {"smoke": {"agent_train": {"ghost": {"x": 1}}}},
+        "experiments": {},
+    }
     with pytest.raises(ConfigError, match="agent_train.ghost.*unknown agent"):
         parse_experiments(doc, tmp_path / "x.toml")
 
 
 def test_profile_train_overrides_reach_only_their_family(tmp_path, monkeypatch):
     """A new trainable kind of another family is never handed DQN keys (issue 7, item 6)."""
+
     def strict_resolve(params, train):
         if set(train) - {"horizon"}:
             raise ValueError(f"unknown train keys {sorted(set(train) - {'horizon'})}")
         return params, {"horizon": 10, **train}
 
     base = registry.AGENT_KINDS["always_yield"]
-    toy = dataclasses.replace(base, name="toy", trainable=True, resolve=strict_resolve,
-                              train_family="toy")
+    toy = dataclasses.replace(
+        base, name="toy", trainable=True, resolve=strict_resolve, train_family="toy"
+    )
     monkeypatch.setitem(registry.AGENT_KINDS, "toy", toy)
-    doc = {"profiles": {"p": {"train": {"dqn": {"eval_every": 77}, "toy": {"horizon": 3}}}},
-           "scenarios": {"s": {"env": "paperD"}},
-           "agents": {"d": {"kind": "dqn"}, "t": {"kind": "toy"}},
-           "experiments": {"e": {"agents": ["d", "t"], "scenarios": ["s"], "seeds": [0],
-                                 "profile": "p"}}}
-    jobs = {j.agent: j for j in plan(parse_experiments(doc, tmp_path / "x.toml"), "e")
-            if j.kind == "train"}
+    doc = {
+        "profiles": {"p": {"train": {"dqn": {"eval_every": 77}, "toy": {"horizon": 3}}}},
+        "scenarios": {"s": {"env": "paperD"}},
+        "agents": {"d": {"kind": "dqn"}, "t": {"kind": "toy"}},
+        "experiments": {
+            "e": {"agents": ["d", "t"], "scenarios": ["s"], "seeds": [0], "profile": "p"}
+        },
+    }
+    jobs = {
+        j.agent: j
+        for j in plan(parse_experiments(doc, tmp_path / "x.toml"), "e")
+        if j.kind == "train"
+    }
     assert jobs["t"].config["agent"]["train"] == {"horizon": 3}
     assert jobs["d"].config["agent"]["train"]["eval_every"] == 77
 
@@ -133,7 +163,11 @@ def test_profile_train_overrides_reach_only_their_family(tmp_path, monkeypatch):
 def test_profile_train_must_name_a_family(tmp_path):
     from tram.errors import ConfigError
 
-    doc = {"profiles": {"p": {"train": {"eval_every": 77}}}, "scenarios": {}, "agents": {},
-           "experiments": {}}
+    doc = {
+        "profiles": {"p": {"train": {"eval_every": 77}}},
+        "scenarios": {},
+        "agents": {},
+        "experiments": {},
+    }
     with pytest.raises(ConfigError, match=r"profiles.p.train.eval_every.*families: dqn"):
         parse_experiments(doc, tmp_path / "x.toml")

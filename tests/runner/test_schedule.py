@@ -8,22 +8,46 @@ PROV = {"code_version": "c", "code_dirty": False, "packages": {}, "host": "h"}
 
 
 def job(key, kind="eval", agent_kind="always_yield", deps=(), **config):
-    return Job(key=key * 64 if len(key) == 1 else key, kind=kind, experiment="e", agent=key,
-               agent_kind=agent_kind, scenario="s", seed=0, config=config, deps=deps)
+    return Job(
+        key=key * 64 if len(key) == 1 else key,
+        kind=kind,
+        experiment="e",
+        agent=key,
+        agent_kind=agent_kind,
+        scenario="s",
+        seed=0,
+        config=config,
+        deps=deps,
+    )
 
 
 def test_costs_come_from_recorded_runs_per_unit_and_exact_budget(db_url):
     store = open_store(db_url)
     rows = []
     for key, kind, agent_kind, cfg, wall in (
-            ("a", "train", "qpf", {"total_env_steps": 1000}, 100.0),
-            ("b", "train", "dqn", {"total_env_steps": 1000}, 10.0),
-            ("c", "train", "dqn", {"total_env_steps": 4000}, 20.0),
-            ("d", "eval", "qmdp", {"episodes": 100}, 50.0)):
-        rows.append((key * 64, wall, {"key": key * 64, "kind": kind, "experiment": "e",
-                                      "agent": key, "agent_kind": agent_kind, "scenario": "s",
-                                      "seed": 0, "thresholds": {}, "config": cfg,
-                                      "depends_on": None}))
+        ("a", "train", "qpf", {"total_env_steps": 1000}, 100.0),
+        ("b", "train", "dqn", {"total_env_steps": 1000}, 10.0),
+        ("c", "train", "dqn", {"total_env_steps": 4000}, 20.0),
+        ("d", "eval", "qmdp", {"episodes": 100}, 50.0),
+    ):
+        rows.append(
+            (
+                key * 64,
+                wall,
+                {
+                    "key": key * 64,
+                    "kind": kind,
+                    "experiment": "e",
+                    "agent": key,
+                    "agent_kind": agent_kind,
+                    "scenario": "s",
+                    "seed": 0,
+                    "thresholds": {},
+                    "config": cfg,
+                    "depends_on": None,
+                },
+            )
+        )
     store.add_sweep("e", "p", "sha", "c", [r for _, _, r in rows])
     for key, wall, _ in rows:
         store.record_result(key, {"wall_time_s": wall}, PROV)
@@ -31,16 +55,21 @@ def test_costs_come_from_recorded_runs_per_unit_and_exact_budget(db_url):
     # same agent kind and budget: that run's wall time
     assert m.seconds(job("x", "train", "dqn", total_env_steps=1000)) == 10.0
     # same kind, another budget: the median per-step rate (10/1000 and 20/4000) times the steps
-    assert m.seconds(job("x", "train", "dqn", total_env_steps=2000)) == \
-        2000 * (0.01 + 0.005) / 2
+    assert m.seconds(job("x", "train", "dqn", total_env_steps=2000)) == 2000 * (0.01 + 0.005) / 2
     assert m.seconds(job("x", "eval", "qmdp", episodes=10)) == 5.0
     # never recorded: the per-job-kind default
     assert m.seconds(job("x", "eval", "qid", episodes=100)) == 1.0
 
 
 def test_longest_first_and_trainings_that_unlock_long_evaluations_go_first():
-    model = CostModel(rate={("qpf", "train"): 0.1, ("dqn", "train"): 0.01,
-                            ("qmdp", "eval"): 1.0, ("always_yield", "eval"): 0.001})
+    model = CostModel(
+        rate={
+            ("qpf", "train"): 0.1,
+            ("dqn", "train"): 0.01,
+            ("qmdp", "eval"): 1.0,
+            ("always_yield", "eval"): 0.001,
+        }
+    )
     short_train = job("t", "train", "dqn", total_env_steps=100)  # 1 s
     long_eval = job("l", "eval", "qmdp", deps=(("weights", "t" * 64),), episodes=50)  # 50 s
     long_train = job("q", "train", "qpf", total_env_steps=200)  # 20 s
@@ -52,8 +81,10 @@ def test_longest_first_and_trainings_that_unlock_long_evaluations_go_first():
 
 def test_remaining_time_spreads_work_over_slots_and_counts_running_jobs():
     model = CostModel(rate={("dqn", "train"): 1.0})
-    pending = [job("a", "train", "dqn", total_env_steps=10),
-               job("b", "train", "dqn", total_env_steps=30)]
+    pending = [
+        job("a", "train", "dqn", total_env_steps=10),
+        job("b", "train", "dqn", total_env_steps=30),
+    ]
     running = [(job("c", "train", "dqn", total_env_steps=100), 0.0)]
     # 40 s pending + 100 - 20 = 80 s left of the running one, over 2 slots; never less than 80
     assert remaining_seconds(pending, running, model, slots=2, now=20.0) == 80.0

@@ -14,12 +14,14 @@ from tram.runner.plan import plan
 from tram.store import open_store
 
 DOC = {
-    "profiles": {"p": {"eval_episodes": 4, "eval_batch": 4, "train_env_steps": 10,
-                       "seed_group": 3}},
+    "profiles": {
+        "p": {"eval_episodes": 4, "eval_batch": 4, "train_env_steps": 10, "seed_group": 3}
+    },
     "scenarios": {"s": {"env": "paperD", "params": {"n_cars": 1}}},
     "agents": {"t": {"kind": "grouped_toy"}},
-    "experiments": {"e": {"agents": ["t"], "scenarios": ["s"], "seeds": [0, 1, 2, 3],
-                          "profile": "p"}},
+    "experiments": {
+        "e": {"agents": ["t"], "scenarios": ["s"], "seeds": [0, 1, 2, 3], "profile": "p"}
+    },
 }
 
 
@@ -36,17 +38,28 @@ def calls(monkeypatch):
         outs = []
         for seed, path in zip(seeds, checkpoint_paths, strict=True):
             Path(path).write_bytes(f"weights of seed {seed}".encode())
-            outs.append(TrainOutput(checkpoint=Path(path), env_steps=total_env_steps,
-                                    metrics=[(total_env_steps, "seed", float(seed))]))
+            outs.append(
+                TrainOutput(
+                    checkpoint=Path(path),
+                    env_steps=total_env_steps,
+                    metrics=[(total_env_steps, "seed", float(seed))],
+                )
+            )
         return outs
 
     def single(params, train, *, seed, checkpoint_path, total_env_steps, **kw):
-        return one(params, train, seeds=[seed], checkpoint_paths=[checkpoint_path],
-                   total_env_steps=total_env_steps)[0]
+        return one(
+            params,
+            train,
+            seeds=[seed],
+            checkpoint_paths=[checkpoint_path],
+            total_env_steps=total_env_steps,
+        )[0]
 
     base = registry.AGENT_KINDS["always_yield"]
-    kind = dataclasses.replace(base, name="grouped_toy", trainable=True, train=single,
-                               train_group=one, train_family="toy")
+    kind = dataclasses.replace(
+        base, name="grouped_toy", trainable=True, train=single, train_group=one, train_family="toy"
+    )
     monkeypatch.setitem(registry.AGENT_KINDS, "grouped_toy", kind)
     return seen, flags
 
@@ -59,8 +72,9 @@ def test_a_group_trains_seeds_together_and_each_stays_its_own_run(tmp_path, db_u
     seen, _ = calls
     jobs = jobs_of(tmp_path)
     store = open_store(db_url)
-    store.add_sweep("e", "p", "sha", "c", [j.row() for j in jobs],
-                    deps=[d for j in jobs for d in j.dep_rows()])
+    store.add_sweep(
+        "e", "p", "sha", "c", [j.row() for j in jobs], deps=[d for j in jobs for d in j.dep_rows()]
+    )
     summary = run_jobs(store, jobs, workers=0, eval_batch=4, group_size=3)
     assert summary.ok and summary.ran == 8
     assert sorted(map(sorted, seen)) == [[0, 1, 2], [3]]  # group of 3, then the one left
@@ -68,8 +82,7 @@ def test_a_group_trains_seeds_together_and_each_stays_its_own_run(tmp_path, db_u
     # each run has its own checkpoint file and metrics
     for key, seed in sql(db_url, "select key, seed from runs where kind = 'train'"):
         assert store.checkpoint_file(key).read_bytes() == f"weights of seed {seed}".encode()
-        assert sql(db_url, f"select value from metrics where run_key = '{key}'") == \
-            [(float(seed),)]
+        assert sql(db_url, f"select value from metrics where run_key = '{key}'") == [(float(seed),)]
     # grouping is not part of any key: the same plan without groups is already done
     assert run_jobs(store, jobs, workers=0, eval_batch=4, group_size=1).already_done == 8
 
@@ -83,12 +96,12 @@ def test_a_failed_group_fails_each_member_with_the_traceback(tmp_path, db_url, s
     summary = run_jobs(store, jobs, workers=0, eval_batch=4, group_size=3)
     assert len(summary.failed) == 3
     errors = sql(db_url, "select error from runs where status = 'failed'")
-    assert len(errors) == 3 and all("group exploded" in e and "Traceback" in e
-                                    for (e,) in errors)
+    assert len(errors) == 3 and all("group exploded" in e and "Traceback" in e for (e,) in errors)
 
 
-def test_an_interrupted_group_puts_every_member_back_to_pending(tmp_path, db_url, sql, calls,
-                                                                monkeypatch):
+def test_an_interrupted_group_puts_every_member_back_to_pending(
+    tmp_path, db_url, sql, calls, monkeypatch
+):
     from tram.runner import jobs as job_exec
 
     def interrupted(*a, **k):
@@ -100,8 +113,9 @@ def test_an_interrupted_group_puts_every_member_back_to_pending(tmp_path, db_url
     store.add_sweep("e", "p", "sha", "c", [j.row() for j in jobs])
     summary = run_jobs(store, jobs, workers=0, eval_batch=4, group_size=3)
     assert summary.interrupted
-    assert sql(db_url, "select status, count(*), max(lease_owner) from runs group by status") \
-        == [("pending", 3, None)]
+    assert sql(db_url, "select status, count(*), max(lease_owner) from runs group by status") == [
+        ("pending", 3, None)
+    ]
 
 
 def test_a_sweep_trains_dqn_seeds_in_one_group(tmp_path, db_url, sql):
@@ -132,9 +146,12 @@ profile = "tiny"
 """)
     r = CliRunner().invoke(app, ["sweep", "e", "-e", str(exp), "--db", db_url, "--workers", "0"])
     assert r.exit_code == 0, r.output
-    assert sql(db_url, "select kind, status, count(*) from runs group by kind, status") == \
-        [("eval", "done", 3), ("train", "done", 3)]
+    assert sql(db_url, "select kind, status, count(*) from runs group by kind, status") == [
+        ("eval", "done", 3),
+        ("train", "done", 3),
+    ]
     assert sql(db_url, "select count(distinct sha256) from checkpoints") == [(3,)]
-    summaries = [json.loads(s) for (s,) in sql(db_url, "select summary from runs "
-                                                       "where kind = 'train'")]
+    summaries = [
+        json.loads(s) for (s,) in sql(db_url, "select summary from runs where kind = 'train'")
+    ]
     assert [(s["seed_group"], s["env_steps"]) for s in summaries] == [(3, 256)] * 3

@@ -117,8 +117,10 @@ def test_failing_job_is_recorded_and_sweep_goes_on(sql, tmp_path, db_url, monkey
     r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
     assert r.exit_code == 1
     assert "injected failure" in r.output
-    assert dict(sql(db_url, "select status, count(*) from runs group by status")) == \
-        {"done": 4, "failed": 2}
+    assert dict(sql(db_url, "select status, count(*) from runs group by status")) == {
+        "done": 4,
+        "failed": 2,
+    }
     (err,) = sql(db_url, "select error from runs where status = 'failed' limit 1")
     assert "Traceback" in err[0] and "injected failure" in err[0]
     # Not retried unless asked.
@@ -135,10 +137,20 @@ def test_resume_after_sigkill(sql, tmp_path, db_url):
     n_seeds, episodes = 12, 3000
     exp = write(tmp_path, episodes=episodes, seeds=str(list(range(n_seeds))))
     n_jobs = 3 * n_seeds
-    cmd = [sys.executable, "-m", "tram.cli", "sweep", "e", "-e", str(exp), "--db", db_url,
-           "--workers", "2"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            cwd=tmp_path)
+    cmd = [
+        sys.executable,
+        "-m",
+        "tram.cli",
+        "sweep",
+        "e",
+        "-e",
+        str(exp),
+        "--db",
+        db_url,
+        "--workers",
+        "2",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
     deadline = time.time() + 120
     while time.time() < deadline and proc.poll() is None:
         time.sleep(0.02)
@@ -158,8 +170,14 @@ def test_resume_after_sigkill(sql, tmp_path, db_url):
     after = dict(sql(db_url, "select key, ended_at from runs"))
     assert all(after[k] == v for k, v in before.items()), "a finished job was recomputed"
     assert sql(db_url, "select count(*) from episodes")[0][0] == n_jobs * episodes
-    assert sql(db_url, "select count(*) from (select run_key, \"index\" from episodes "
-                       "group by run_key, \"index\" having count(*) > 1)")[0][0] == 0
+    assert (
+        sql(
+            db_url,
+            'select count(*) from (select run_key, "index" from episodes '
+            'group by run_key, "index" having count(*) > 1)',
+        )[0][0]
+        == 0
+    )
 
 
 def test_forget_makes_the_next_sweep_redo_those_runs(sql, tmp_path, db_url):
@@ -191,23 +209,39 @@ def test_a_worker_that_dies_fails_its_job_and_the_sweep_goes_on(sql, tmp_path, d
         "    if config['agent']['name'] == 'gap':\n"
         "        os._exit(9)\n"
         "    return _real(config, *a, **k)\n"
-        "jobs.run_eval = _run_eval\n")
+        "jobs.run_eval = _run_eval\n"
+    )
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
-    cmd = [sys.executable, "-m", "tram.cli", "sweep", "e", "-e", str(exp), "--db", db_url,
-           "--workers", "2"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "tram.cli",
+        "sweep",
+        "e",
+        "-e",
+        str(exp),
+        "--db",
+        db_url,
+        "--workers",
+        "2",
+    ]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300, env=env)
     assert r.returncode == 1, r.stdout + r.stderr
     # Exactly the jobs whose worker died failed; every other job ran in the same sweep.
     statuses = dict(sql(db_url, "select status, count(*) from runs group by status"))
     assert statuses == {"done": 4, "failed": 2}
-    assert sql(db_url, "select count(*) from runs where agent = 'gap' and status = 'failed'") \
-        == [(2,)]
-    assert all("worker process died" in e for (e,) in
-               sql(db_url, "select error from runs where status = 'failed'"))
+    assert sql(db_url, "select count(*) from runs where agent = 'gap' and status = 'failed'") == [
+        (2,)
+    ]
+    assert all(
+        "worker process died" in e
+        for (e,) in sql(db_url, "select error from runs where status = 'failed'")
+    )
     # Jobs that shared the broken pool went back to pending and ran: re-running finishes all.
     (tmp_path / "sitecustomize.py").unlink()
-    r = subprocess.run(cmd + ["--retry-failed"], capture_output=True, text=True, cwd=tmp_path,
-                       timeout=300, env=env)
+    r = subprocess.run(
+        cmd + ["--retry-failed"], capture_output=True, text=True, cwd=tmp_path, timeout=300, env=env
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     assert sql(db_url, "select status, count(*) from runs group by status") == [("done", 6)]
 

@@ -37,14 +37,16 @@ def test_train_then_eval_then_figures(sql, tmp_path, db_url):
     assert r.exit_code == 0, r.output
     rows = dict(sql(db_url, "select kind, count(*) from runs where status = 'done' group by kind"))
     assert rows == {"train": 2, "eval": 2}
-    (path, sha), = sql(db_url, "select path, sha256 from checkpoints limit 1")
+    ((path, sha),) = sql(db_url, "select path, sha256 from checkpoints limit 1")
     # Stored relative to the artifact root beside the database (results/checkpoints).
     root = Path(db_url.removeprefix("sqlite:///")).parent / "checkpoints"
     assert not Path(path).is_absolute() and (root / path).exists() and len(sha) == 64
     names = {n for (n,) in sql(db_url, "select distinct name from metrics")}
     assert {"goal_rate", "collision_rate", "mean_return"} <= names
     # Evaluations consumed the checkpoints of their own training runs.
-    deps = sql(db_url, "select e.depends_on, t.kind from runs e join runs t on t.key = e.depends_on")
+    deps = sql(
+        db_url, "select e.depends_on, t.kind from runs e join runs t on t.key = e.depends_on"
+    )
     assert len(deps) == 2 and all(kind == "train" for _, kind in deps)
 
     train_key = sql(db_url, "select key from runs where kind = 'train' limit 1")[0][0]
@@ -54,8 +56,24 @@ def test_train_then_eval_then_figures(sql, tmp_path, db_url):
     assert out.stat().st_size > 1000 and out.read_bytes()[:4] == b"\x89PNG"
 
     fig = tmp_path / "fig5.png"
-    r = run(app, ["report", "--figure", "5", "--agent", "dqn", "--db", db_url, "-o", str(fig),
-                  "-f", "csv", "-e", str(exp)])
+    r = run(
+        app,
+        [
+            "report",
+            "--figure",
+            "5",
+            "--agent",
+            "dqn",
+            "--db",
+            db_url,
+            "-o",
+            str(fig),
+            "-f",
+            "csv",
+            "-e",
+            str(exp),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert fig.read_bytes()[:4] == b"\x89PNG"
     lines = fig.with_suffix(".csv").read_text().splitlines()
@@ -64,8 +82,9 @@ def test_train_then_eval_then_figures(sql, tmp_path, db_url):
 
 def test_missing_checkpoint_fails_the_eval_job_with_a_clear_error(sql, tmp_path, db_url):
     exp = tmp_path / "experiments.toml"
-    exp.write_text(TOML.replace('scenarios = ["paperD-1car", "paperD-2cars"]',
-                                'scenarios = ["paperD-1car"]'))
+    exp.write_text(
+        TOML.replace('scenarios = ["paperD-1car", "paperD-2cars"]', 'scenarios = ["paperD-1car"]')
+    )
     run = CliRunner().invoke
     r = run(app, ["sweep", "density", "-e", str(exp), "--db", db_url, "--workers", "0"])
     assert r.exit_code == 0, r.output
@@ -109,27 +128,67 @@ def test_threshold_axis_reuses_one_checkpoint_and_draws_figures_6_and_8(sql, tmp
     r = run(app, ["sweep", "fig8", "-e", str(exp), "--db", db_url, "--workers", "0"])
     assert r.exit_code == 0, r.output
     # One training (the Oracle's), three evaluations that all use its checkpoint.
-    assert dict(sql(db_url, "select kind, count(*) from runs group by kind")) == \
-        {"train": 1, "eval": 3}
+    assert dict(sql(db_url, "select kind, count(*) from runs group by kind")) == {
+        "train": 1,
+        "eval": 3,
+    }
     assert sql(db_url, "select count(distinct depends_on) from runs where kind = 'eval'") == [(1,)]
     # The belief agent's filter quality is stored with its evaluation.
-    assert sql(db_url, "select count(*) from metrics m join runs r on r.key = m.run_key "
-                       "where r.kind = 'eval' and m.name = 'intention_brier'")[0][0] > 0
+    assert (
+        sql(
+            db_url,
+            "select count(*) from metrics m join runs r on r.key = m.run_key "
+            "where r.kind = 'eval' and m.name = 'intention_brier'",
+        )[0][0]
+        > 0
+    )
     fig8 = tmp_path / "fig8.png"
-    r = run(app, ["report", "--figure", "8", "--db", db_url, "-o", str(fig8), "-e", str(exp),
-                  "--experiment", "fig8"])
+    r = run(
+        app,
+        [
+            "report",
+            "--figure",
+            "8",
+            "--db",
+            db_url,
+            "-o",
+            str(fig8),
+            "-e",
+            str(exp),
+            "--experiment",
+            "fig8",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert fig8.read_bytes()[:4] == b"\x89PNG"
     assert len(fig8.with_suffix(".csv").read_text().splitlines()) == 4
-    r = run(app, ["report", "--belief", "--db", db_url, "-f", "csv", "-e", str(exp),
-                  "--experiment", "fig8"])
+    r = run(
+        app,
+        ["report", "--belief", "--db", db_url, "-f", "csv", "-e", str(exp), "--experiment", "fig8"],
+    )
     assert r.exit_code == 0, r.output
     header, *rows = r.output.strip().splitlines()
     assert header.startswith("agent,age_s,runs,car_steps") and "brier" in header
     assert rows and all(row.startswith("qmdp-ie,") for row in rows)
     fig6 = tmp_path / "fig6.png"
-    r = run(app, ["report", "--figure", "6", "--agent", "qmdp-ie", "--db", db_url, "-o", str(fig6),
-                  "-e", str(exp), "--experiment", "fig8"])
+    r = run(
+        app,
+        [
+            "report",
+            "--figure",
+            "6",
+            "--agent",
+            "qmdp-ie",
+            "--db",
+            db_url,
+            "-o",
+            str(fig6),
+            "-e",
+            str(exp),
+            "--experiment",
+            "fig8",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert fig6.read_bytes()[:4] == b"\x89PNG"
 
@@ -141,19 +200,30 @@ def test_checkpoints_are_found_from_another_directory_and_after_a_move(sql, tmp_
     import sys
 
     exp = tmp_path / "experiments.toml"
-    exp.write_text(TOML.replace('scenarios = ["paperD-1car", "paperD-2cars"]',
-                                'scenarios = ["paperD-1car"]'))
+    exp.write_text(
+        TOML.replace('scenarios = ["paperD-1car", "paperD-2cars"]', 'scenarios = ["paperD-1car"]')
+    )
     (tmp_path / "a").mkdir()
-    cmd = [sys.executable, "-m", "tram.cli", "sweep", "density", "-e", str(exp), "--db",
-           "sqlite:///results/tram.db", "--workers", "0"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "tram.cli",
+        "sweep",
+        "density",
+        "-e",
+        str(exp),
+        "--db",
+        "sqlite:///results/tram.db",
+        "--workers",
+        "0",
+    ]
     r = subprocess.run(cmd, cwd=tmp_path / "a", capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     # Move the whole results folder elsewhere; a new evaluation job must load the checkpoint.
     shutil.move(tmp_path / "a" / "results", tmp_path / "moved")
     exp.write_text(exp.read_text().replace("eval_episodes = 12", "eval_episodes = 10", 1))
     db = f"sqlite:///{tmp_path / 'moved' / 'tram.db'}"
-    r = CliRunner().invoke(app, ["sweep", "density", "-e", str(exp), "--db", db,
-                                 "--workers", "0"])
+    r = CliRunner().invoke(app, ["sweep", "density", "-e", str(exp), "--db", db, "--workers", "0"])
     assert r.exit_code == 0, r.output
     assert "1 already done, 1 ran" in r.output
     assert sql(db, "select count(*) from runs where kind = 'eval' and status = 'done'") == [(2,)]

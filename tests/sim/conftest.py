@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from tram.sim import IntersectionParams
 from tram.sim.state import SimState
 
 
-def _make_state(prm: IntersectionParams, ego_p: float, ego_v: float, cars, stop_count: int = 0) -> SimState:
+def _make_state(
+    prm: IntersectionParams, ego_p: float, ego_v: float, cars, stop_count: int = 0
+) -> SimState:
     """One environment; cars = list of dicts with p, v and optional yld, vdes, ab, overtaker."""
     s = SimState.empty(1, prm.n_cars)
     s.ego_p[0], s.ego_v[0], s.stop_count[0] = ego_p, ego_v, stop_count
@@ -74,5 +75,3 @@ def _decision_step(backend: str):
     from tram.sim.dynamics import decision_step
 
     return decision_step
-
-

@@ -50,7 +50,12 @@ class ToyState:
 class ToySim:
     def __init__(self, params, num_envs, seed, observation, backend):
         self.params, self.num_envs, self.seed, self.layout, self.backend = (
-            params, num_envs, seed, None, backend)
+            params,
+            num_envs,
+            seed,
+            None,
+            backend,
+        )
         z = lambda: np.zeros(num_envs, dtype=np.int64)
         self.state = ToyState(z(), z(), z(), np.zeros(num_envs), z(), z())
 
@@ -86,8 +91,9 @@ class ToyVecEnv(BatchVecEnv):
     def observe(self, idx=None):
         s = self.sim.state
         rows = np.arange(self.num_envs) if idx is None else idx
-        obs = np.stack([s.ep_index[rows] + 1000 * self.sim.seed, s.steps[rows], s.last[rows]],
-                       axis=1).astype(np.float32)
+        obs = np.stack(
+            [s.ep_index[rows] + 1000 * self.sim.seed, s.steps[rows], s.last[rows]], axis=1
+        ).astype(np.float32)
         return obs, {"seen": s.steps[rows] * 10}
 
 

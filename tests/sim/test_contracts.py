@@ -10,9 +10,11 @@ import pytest
 
 import tram.sim
 from tram.sim import (
+    IntersectionEnv,
     IntersectionParams,
     IntersectionSim,
     IntersectionVecEnv,
+    Outcome,
     ReferenceVecEnv,
     registration,
 )
@@ -25,9 +27,13 @@ def test_default_backend_calls_the_kernels_and_numpy_does_not(monkeypatch):
     calls = []
     for name in ("decision_step_numba", "reset_slots_numba", "observe_numba"):
         fn = getattr(kn, name)
-        monkeypatch.setattr(kn, name, lambda *a, _f=fn, _n=name, **k: calls.append(_n) or _f(*a, **k))
-    for backend, expect in (("auto", {"decision_step_numba", "reset_slots_numba", "observe_numba"}),
-                            ("numpy", set())):
+        monkeypatch.setattr(
+            kn, name, lambda *a, _f=fn, _n=name, **k: calls.append(_n) or _f(*a, **k)
+        )
+    for backend, expect in (
+        ("auto", {"decision_step_numba", "reset_slots_numba", "observe_numba"}),
+        ("numpy", set()),
+    ):
         calls.clear()
         sim = IntersectionSim(P, 2, backend=backend)
         sim.reset_slots([0, 1], [0, 1])
@@ -65,8 +71,11 @@ def test_register_adds_every_id_with_its_entry_points(monkeypatch):
         registration.register()
         for e in registration.ENV_IDS:
             spec = gym.registry[e.id]
-            assert (spec.id, spec.entry_point, spec.vector_entry_point) == \
-                (e.id, e.entry_point, e.vector_entry_point)
+            assert (spec.id, spec.entry_point, spec.vector_entry_point) == (
+                e.id,
+                e.entry_point,
+                e.vector_entry_point,
+            )
             assert spec.kwargs == e.kwargs and spec.kwargs is not e.kwargs  # a copy
         assert gym.registry[registration.OVERTAKE_ID].kwargs == {"params": {"overtake": True}}
         registration.register()  # idempotent
@@ -116,14 +125,38 @@ def test_vector_env_counter_continues_from_episode_start():
     assert info["episode_index"].tolist() == [106, 107, 108]
 
 
-def test_vector_env_refuses_steps_before_reset_and_bad_actions():
-    env = IntersectionVecEnv(P, 2)
-    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_vector_env_refuses_steps_before_reset_and_bad_actions(backend):
+    env = IntersectionVecEnv(P, 2, backend=backend)
+    with pytest.raises(RuntimeError, match=r"^call reset\(\) before step\(\)$"):
         env.step([0, 0])
     env.reset(seed=0)
-    with pytest.raises(ValueError, match=r"actions must be 0 \(take way\) or 1 \(yield\)"):
+    with pytest.raises(ValueError, match=r"^actions must be 0 \(take way\) or 1 \(yield\)$"):
         env.step([0, 2])
     a = env.step(np.array([[1], [0]]))  # any shape with E entries
-    b = IntersectionVecEnv(P, 2)
+    b = IntersectionVecEnv(P, 2, backend=backend)
     b.reset(seed=0)
     np.testing.assert_array_equal(a[0], b.step(np.array([1, 0]))[0])
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+def test_reset_info_and_timeout_on_both_backends(backend):
+    prm = IntersectionParams(n_cars=2, time_limit=4.0)
+    env = IntersectionVecEnv(prm, 2, seed=1, backend=backend)
+    _, info = env.reset()
+    for key in ("episode_time", "episode_return", "episode_steps"):
+        assert (info[key] == 0).all() and info[key].shape == (2,), key
+    assert not info["_final_obs"].any() and info["new_episode"].all()
+    env.step(np.ones(2, np.int64))
+    _, rew, term, trunc, info = env.step(np.ones(2, np.int64))  # always yield: 4 s limit
+    assert trunc.all() and not term.any() and (info["outcome"] == Outcome.TIMEOUT).all()
+    np.testing.assert_allclose(info["episode_time"], 4.0)
+    np.testing.assert_allclose(rew, prm.r_step)
+
+
+def test_single_env_refuses_a_step_after_the_end():
+    env = IntersectionEnv(IntersectionParams(n_cars=1, time_limit=2.0))
+    env.reset(seed=0)
+    env.step(1)
+    with pytest.raises(RuntimeError, match=r"^episode finished: call reset\(\)$"):
+        env.step(1)

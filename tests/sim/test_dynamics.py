@@ -7,7 +7,6 @@ from tram.sim import IntersectionParams, Outcome
 from tram.sim.dynamics import car_accelerations, collisions
 from tram.sim.idm import idm
 
-
 P = IntersectionParams()
 
 
@@ -16,11 +15,23 @@ def test_swept_collision_between_substep_endpoints():
     # that they were inside at the same time; and a car arriving after ego left is no hit
     prm = IntersectionParams(dt_decision=4.0, dt_physics=4.0)
     e0, e1 = np.array([2.5]), np.array([-17.5])
-    hit = collisions(e0, e1, np.array([[3.5, 14.0, 20.0]]), np.array([[-16.5, -6.0, 0.0]]),
-                     np.array([[True, False, False]]), prm)
+    hit = collisions(
+        e0,
+        e1,
+        np.array([[3.5, 14.0, 20.0]]),
+        np.array([[-16.5, -6.0, 0.0]]),
+        np.array([[True, False, False]]),
+        prm,
+    )
     assert hit[0]
-    miss = collisions(e0, e1, np.array([[3.5, 14.0, 20.0]]), np.array([[-16.5, -6.0, 0.0]]),
-                      np.array([[False, True, True]]), prm)
+    miss = collisions(
+        e0,
+        e1,
+        np.array([[3.5, 14.0, 20.0]]),
+        np.array([[-16.5, -6.0, 0.0]]),
+        np.array([[False, True, True]]),
+        prm,
+    )
     assert not miss[0]
 
 
@@ -51,12 +62,16 @@ def test_yield_action_avoids_the_same_car(step_fn, make_state):
 
 def test_goal(step_fn, make_state):
     step = step_fn
-    s = make_state(P, ego_p=-(P.lane_width + P.goal_distance) + 5.0, ego_v=5.0, cars=[dict(p=40.0, v=2.0)])
+    s = make_state(
+        P, ego_p=-(P.lane_width + P.goal_distance) + 5.0, ego_v=5.0, cars=[dict(p=40.0, v=2.0)]
+    )
     s, out, rew, _ = step(s, np.array([0]), P)
     assert out[0] == Outcome.GOAL and rew[0] == P.r_goal
 
 
-@pytest.mark.parametrize("car_yields, expected", [(True, Outcome.DEADLOCK), (False, Outcome.SAFE_STOP)])
+@pytest.mark.parametrize(
+    "car_yields, expected", [(True, Outcome.DEADLOCK), (False, Outcome.SAFE_STOP)]
+)
 def test_stop_outcome_deadlock_or_safe_stop(step_fn, make_state, car_yields, expected):
     # ego stands at its line for almost T_stop; a yielding car stands at its own line -> deadlock,
     # a take-way car keeps driving -> safe stop
@@ -107,7 +122,9 @@ def test_overtake_flag_changes_conflict_car_dynamics(make_state):
 def test_respawn_after_passing(step_fn, make_state):
     step = step_fn
     prm = IntersectionParams(n_cars=2)
-    s = make_state(prm, ego_p=60.0, ego_v=0.0, cars=[dict(p=-6.0, v=6.0, vdes=6.0), dict(p=30.0, v=2.0)])
+    s = make_state(
+        prm, ego_p=60.0, ego_v=0.0, cars=[dict(p=-6.0, v=6.0, vdes=6.0), dict(p=30.0, v=2.0)]
+    )
     s.pend_delay[0, 0] = 0.5
     s.pend_v[0, 0] = 3.0
     s, out, _, spawned = step(s, np.array([1]), prm)

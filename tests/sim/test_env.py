@@ -7,9 +7,18 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from tram.agents.scripted import AlwaysTakeWay, AlwaysYield, TimeGapRule
-from tram.sim import (INTERSECTION_ID, OVERTAKE_ID, IntersectionEnv, IntersectionParams, IntersectionVecEnv,
-                      ObservationLayout, Outcome, ReferenceVecEnv, split_observation)
+from tram.agents.scripted import AlwaysYield, TimeGapRule
+from tram.sim import (
+    INTERSECTION_ID,
+    OVERTAKE_ID,
+    IntersectionEnv,
+    IntersectionParams,
+    IntersectionVecEnv,
+    ObservationLayout,
+    Outcome,
+    ReferenceVecEnv,
+    split_observation,
+)
 
 P = IntersectionParams()
 
@@ -24,8 +33,12 @@ def run(env, policy, n_steps, seed=None):
         for i in np.nonzero(done)[0]:
             ep = int(info["episode_index"][i])
             assert ep not in finished, "an episode finished twice"
-            finished[ep] = (int(info["outcome"][i]), float(info["episode_time"][i]),
-                            round(float(info["episode_return"][i]), 9), int(info["episode_steps"][i]))
+            finished[ep] = (
+                int(info["outcome"][i]),
+                float(info["episode_time"][i]),
+                round(float(info["episode_return"][i]), 9),
+                int(info["episode_steps"][i]),
+            )
     return finished, info
 
 
@@ -67,7 +80,6 @@ def test_seed_determinism_and_batch_size_independence():
 
 
 def test_single_env_episode_equals_vector_episode():
-    agent = AlwaysTakeWay(ObservationLayout.for_mode("observed"))
     v = IntersectionVecEnv(P, 3, seed=5)
     obs_v, _ = v.reset()
     env = IntersectionEnv(P, seed=5)
@@ -80,16 +92,28 @@ def test_single_env_episode_equals_vector_episode():
 #: The rule options of issue 9 (tram/sim/params.py), beside the defaults, in the equivalence tests.
 RULE_OPTIONS = [
     {"yield_release": "stand_time", "yield_release_time": 2.0, "deadlock_rule": "all_standing"},
-    {"yield_release": "ego_stopped_or_far", "deadlock_rule": "near_yielder", "respawn_gap": "d0",
-     "respawn_queue": "any"},
-    {"respawn_position": "uniform", "respawn_gap": "none", "respawn_queue": "any",
-     "respawn_delay_max": 1.0, "b_max": 1e9, "ego_start_min": 0.0, "ego_start_max": 1e3},
+    {
+        "yield_release": "ego_stopped_or_far",
+        "deadlock_rule": "near_yielder",
+        "respawn_gap": "d0",
+        "respawn_queue": "any",
+    },
+    {
+        "respawn_position": "uniform",
+        "respawn_gap": "none",
+        "respawn_queue": "any",
+        "respawn_delay_max": 1.0,
+        "b_max": 1e9,
+        "ego_start_min": 0.0,
+        "ego_start_max": 1e3,
+    },
 ]
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-@pytest.mark.parametrize("overrides", [{}, {"overtake": True}, {"n_cars": 2, "respawn_delay_max": 0.5},
-                                       *RULE_OPTIONS])
+@pytest.mark.parametrize(
+    "overrides", [{}, {"overtake": True}, {"n_cars": 2, "respawn_delay_max": 0.5}, *RULE_OPTIONS]
+)
 def test_vectorised_equals_reference(seed, overrides, all_backends):
     prm = IntersectionParams(**overrides)
     E = 6
@@ -113,9 +137,13 @@ def test_vectorised_equals_reference(seed, overrides, all_backends):
             np.testing.assert_allclose(info["episode_time"], r_info["episode_time"])
             np.testing.assert_allclose(rew, r_rew)
             np.testing.assert_allclose(obs, r_obs, rtol=1e-6, atol=1e-5)
-            np.testing.assert_allclose(info["oracle_obs"], r_info["oracle_obs"], rtol=1e-6, atol=1e-5)
+            np.testing.assert_allclose(
+                info["oracle_obs"], r_info["oracle_obs"], rtol=1e-6, atol=1e-5
+            )
             for i in np.nonzero(info["outcome"])[0]:
-                np.testing.assert_allclose(info["final_obs"][i], r_info["final_obs"][i], rtol=1e-6, atol=1e-5)
+                np.testing.assert_allclose(
+                    info["final_obs"][i], r_info["final_obs"][i], rtol=1e-6, atol=1e-5
+                )
     assert n_done > 10
     if len(envs) == 2:  # numba and numpy agree bit for bit
         np.testing.assert_array_equal(envs[0].sim.state.p, envs[1].sim.state.p)
@@ -182,9 +210,17 @@ def test_observation_layout_and_info_keys(backend):
         obs, rew, term, trunc, info = env.step(np.zeros(E, int))
     assert obs.shape == (E, 4 + 2 * N) and obs.dtype == np.float32
     assert info["oracle_obs"].shape == (E, 4 + 4 * N)
-    expect = {"outcome": (np.int8, (E,)), "episode_index": (np.int64, (E,)), "episode_time": (np.float64, (E,)),
-              "episode_return": (np.float64, (E,)), "episode_steps": (np.int64, (E,)), "car_mask": (bool, (E, N)),
-              "car_id": (np.int64, (E, N)), "intention": (np.int8, (E, N)), "final_obs": (np.float32, obs.shape)}
+    expect = {
+        "outcome": (np.int8, (E,)),
+        "episode_index": (np.int64, (E,)),
+        "episode_time": (np.float64, (E,)),
+        "episode_return": (np.float64, (E,)),
+        "episode_steps": (np.int64, (E,)),
+        "car_mask": (bool, (E, N)),
+        "car_id": (np.int64, (E, N)),
+        "intention": (np.int8, (E, N)),
+        "final_obs": (np.float32, obs.shape),
+    }
     for k, (dt, shape) in expect.items():
         assert info[k].dtype == dt and info[k].shape == shape, k
     layout = env.layout
@@ -192,7 +228,9 @@ def test_observation_layout_and_info_keys(backend):
     assert ego.shape == (E, 4) and cars.shape == (E, N, 2)
     mask = info["car_mask"]
     assert np.all(cars[~mask] == -1.0) and np.all(info["car_id"][~mask] == -1)
-    assert np.all(info["intention"][~mask] == -1) and np.all(np.isin(info["intention"][mask], [0, 1]))
+    assert np.all(info["intention"][~mask] == -1) and np.all(
+        np.isin(info["intention"][mask], [0, 1])
+    )
     for i in range(E):  # nearest (observed) first, present slots first
         p = cars[i, mask[i], 0]
         assert np.all(np.diff(p) >= 0)
@@ -200,7 +238,14 @@ def test_observation_layout_and_info_keys(backend):
     _, ocars = split_observation(info["oracle_obs"], ObservationLayout.for_mode("oracle"))
     assert np.array_equal(ocars[..., 3][mask] == 1.0, info["intention"][mask] == 1)
     np.testing.assert_allclose(ego[:, 0] - ego[:, 1], P.lane_width + P.goal_distance, rtol=1e-5)
-    assert layout.feature_names[:6] == ("p_goal", "p_int", "v_ego", "t_stop", "car0_p_hat", "car0_v_hat")
+    assert layout.feature_names[:6] == (
+        "p_goal",
+        "p_int",
+        "v_ego",
+        "t_stop",
+        "car0_p_hat",
+        "car0_v_hat",
+    )
 
 
 def test_oracle_observation_mode():
@@ -237,7 +282,9 @@ def test_gymnasium_registration():
     over = gym.make_vec(OVERTAKE_ID, num_envs=2, vectorization_mode="vector_entry_point")
     assert over.unwrapped.params.overtake
     assert gym.make(OVERTAKE_ID).unwrapped.params.overtake
-    dens = gym.make_vec(INTERSECTION_ID, num_envs=2, vectorization_mode="vector_entry_point", params={"n_cars": 1})
+    dens = gym.make_vec(
+        INTERSECTION_ID, num_envs=2, vectorization_mode="vector_entry_point", params={"n_cars": 1}
+    )
     assert dens.unwrapped.params.n_cars == 1
 
 
@@ -257,8 +304,9 @@ def test_final_obs_semantics():
 
 
 @pytest.mark.parametrize("observation", ["observed", "oracle", "true"])
-@pytest.mark.parametrize("overrides", [{}, {"overtake": True}, {"n_cars": 2, "respawn_delay_max": 0.5},
-                                       *RULE_OPTIONS])
+@pytest.mark.parametrize(
+    "overrides", [{}, {"overtake": True}, {"n_cars": 2, "respawn_delay_max": 0.5}, *RULE_OPTIONS]
+)
 def test_numba_observations_bit_identical_to_numpy(observation, overrides, all_backends):
     """The numba observation kernel (noise, slot sort, -1 filling, oracle features) and the
     numpy path agree bit for bit, on every step, for the returned obs and every info array."""
@@ -266,9 +314,21 @@ def test_numba_observations_bit_identical_to_numpy(observation, overrides, all_b
         pytest.skip("numba not installed")
     prm = IntersectionParams(**overrides)
     E = 64
-    envs = [IntersectionVecEnv(prm, E, seed=9, observation=observation, backend=b) for b in ("numpy", "numba")]
-    keys = ("oracle_obs", "car_mask", "car_id", "intention", "final_obs", "final_oracle_obs", "outcome",
-            "episode_index", "next_episode_index")
+    envs = [
+        IntersectionVecEnv(prm, E, seed=9, observation=observation, backend=b)
+        for b in ("numpy", "numba")
+    ]
+    keys = (
+        "oracle_obs",
+        "car_mask",
+        "car_id",
+        "intention",
+        "final_obs",
+        "final_oracle_obs",
+        "outcome",
+        "episode_index",
+        "next_episode_index",
+    )
     (o0, i0), (o1, i1) = (e.reset() for e in envs)
     np.testing.assert_array_equal(o0, o1)
     for k in keys:
@@ -315,7 +375,9 @@ def test_numba_noise_matches_numpy_noise():
 
     h = rng.bits(s.ep_key[:, None], rng.T_NOISE, s.steps[:, None], np.arange(s.p.shape[1])[None, :])
     np.testing.assert_array_equal(u1, ((h >> np.uint64(32)).astype(np.float64) + 1.0) * 2.0**-32)
-    np.testing.assert_array_equal(th, 2.0 * np.pi * ((h & np.uint64(0xFFFFFFFF)).astype(np.float64) * 2.0**-32))
+    np.testing.assert_array_equal(
+        th, 2.0 * np.pi * ((h & np.uint64(0xFFFFFFFF)).astype(np.float64) * 2.0**-32)
+    )
     p_hat, v_hat = noisy_cars(s, P)
     obs, _, mask, *_ = env.sim.observe()
     order = np.argsort(np.where(s.alive, p_hat, np.inf), axis=1, kind="stable")

@@ -44,7 +44,9 @@ def test_delta_three_matches_the_reference(seed, all_backends):
             _, rew, _, _, info = e.step(act)
             np.testing.assert_array_equal(info["outcome"], r_info["outcome"])
             np.testing.assert_allclose(rew, r_rew)
-            np.testing.assert_allclose(info["oracle_obs"], r_info["oracle_obs"], rtol=1e-6, atol=1e-5)
+            np.testing.assert_allclose(
+                info["oracle_obs"], r_info["oracle_obs"], rtol=1e-6, atol=1e-5
+            )
     # and delta = 3 is not delta = 4: the same episodes end elsewhere
     other = IntersectionVecEnv(prm.replace(delta=4.0), E, seed=seed)
     other.reset()

@@ -148,15 +148,23 @@ def test_car_at_the_end_of_its_road_moves_back_keeping_its_speed():
     s, _, _ = run(s, 1, 1)
     assert s.gen[0, 0] == 1 and s.stop[0, 0]
     # a car already near the entry: the moved car goes in behind it (bumper gap d0)
-    s = make_state(60.0, 0.0, cars=[{"p": end + 0.1, "v": 10.0, "vdes": 10.0},
-                                    {"p": entry + 1.0, "v": 10.0, "vdes": 10.0}])
+    s = make_state(
+        60.0,
+        0.0,
+        cars=[
+            {"p": end + 0.1, "v": 10.0, "vdes": 10.0},
+            {"p": entry + 1.0, "v": 10.0, "vdes": 10.0},
+        ],
+    )
     s, _, _ = run(s, 1, 1)
     assert s.p[0, 0] - s.p[0, 1] == pytest.approx(P.car_length + P.d0, abs=0.3)
 
 
 def test_stopping_car_stops_at_the_intersection_and_others_drive_through():
-    cars = [{"p": 40.0, "v": 10.0, "vdes": 10.0, "stop": True},
-            {"p": 40.0, "v": 10.0, "vdes": 10.0, "lane": 1}]
+    cars = [
+        {"p": 40.0, "v": 10.0, "vdes": 10.0, "stop": True},
+        {"p": 40.0, "v": 10.0, "vdes": 10.0, "lane": 1},
+    ]
     s, _, _ = run(make_state(60.0, 0.0, cars=cars, bidir=True), 1, 60)  # 15 s
     assert s.v[0, 0] < 0.05 and 0.0 < s.p[0, 0] < P.d0 + 0.5 and s.gen[0, 0] == 0
     assert s.gen[0, 1] >= 1  # the other car went through and was moved back
@@ -166,8 +174,11 @@ def test_stopping_car_stops_at_the_intersection_and_others_drive_through():
 
 
 def test_cars_queue_behind_a_stopped_car_in_their_lane_only():
-    cars = [{"p": 2.0, "v": 0.0, "stop": True}, {"p": 30.0, "v": 10.0, "vdes": 10.0},
-            {"p": 30.0, "v": 10.0, "vdes": 10.0, "lane": 1}]
+    cars = [
+        {"p": 2.0, "v": 0.0, "stop": True},
+        {"p": 30.0, "v": 10.0, "vdes": 10.0},
+        {"p": 30.0, "v": 10.0, "vdes": 10.0, "lane": 1},
+    ]
     s, _, _ = run(make_state(60.0, 0.0, cars=cars, bidir=True), 1, 40)
     assert s.v[0, 1] < 0.1 and s.p[0, 1] > s.p[0, 0] + P.car_length  # queued, no overlap
     assert s.gen[0, 2] >= 1

@@ -41,9 +41,14 @@ def rollout(env, policy, n_steps, seed=None):
         for i in np.flatnonzero(done):
             ep = int(info["episode_index"][i])
             assert ep not in finished
-            finished[ep] = (int(info["outcome"][i]), float(info["episode_time"][i]),
-                            float(info["episode_return"][i]), int(info["episode_steps"][i]),
-                            int(info["episode_values"]["fallback_steps"][i]), float(acc[i]))
+            finished[ep] = (
+                int(info["outcome"][i]),
+                float(info["episode_time"][i]),
+                float(info["episode_return"][i]),
+                int(info["episode_steps"][i]),
+                int(info["episode_values"]["fallback_steps"][i]),
+                float(acc[i]),
+            )
         acc[done] = 0.0
     return finished, obs, info
 
@@ -106,7 +111,7 @@ def test_take_way_reaches_goal_or_collides_and_give_way_times_out():
     fin, _, _ = rollout(PaperCVecEnv(P, E, seed=2), lambda o, i: np.zeros(E, int), 40)
     outs = {o for o, *_ in fin.values()}
     assert outs == {PaperCOutcome.GOAL, PaperCOutcome.COLLISION}
-    for out, t, ret, steps, _, _ in fin.values():
+    for out, t, ret, _steps, _, _ in fin.values():
         assert 0 < t < P.time_limit
         assert ret == pytest.approx(1.0 if out == PaperCOutcome.GOAL else -1.0, abs=0.05)
     env = PaperCVecEnv(P, 8, seed=2)
@@ -124,8 +129,11 @@ def test_jerk_rewards_of_an_episode_sum_within_minus_one_and_zero():
     E = 48
     fin, _, _ = rollout(PaperCVecEnv(P, E, seed=4), random_learner(E, 1), 200)
     assert len(fin) > 60
-    terminal = {PaperCOutcome.GOAL: P.r_goal, PaperCOutcome.COLLISION: P.r_collision,
-                PaperCOutcome.TIMEOUT: 0.0}
+    terminal = {
+        PaperCOutcome.GOAL: P.r_goal,
+        PaperCOutcome.COLLISION: P.r_collision,
+        PaperCOutcome.TIMEOUT: 0.0,
+    }
     for out, _, ret, _, fb, acc in fin.values():
         assert acc == pytest.approx(ret, abs=1e-12) and fb == 0
         jerk = ret - terminal[out]
@@ -162,8 +170,10 @@ def obs_rule(obs, info):
 
 
 def test_episodes_do_not_depend_on_batch_size_or_slot():
-    runs = [rollout(PaperCVecEnv(P, E, seed=9), obs_rule, steps)[0] for E, steps in
-            ((1, 300), (3, 150), (8, 80))]
+    runs = [
+        rollout(PaperCVecEnv(P, E, seed=9), obs_rule, steps)[0]
+        for E, steps in ((1, 300), (3, 150), (8, 80))
+    ]
     common = set(runs[0]) & set(runs[1]) & set(runs[2])
     assert len(common) >= 5
     for ep in common:
@@ -172,11 +182,14 @@ def test_episodes_do_not_depend_on_batch_size_or_slot():
     assert any(other.get(ep) != runs[2][ep] for ep in runs[2])
 
 
-@pytest.mark.parametrize("overrides, observation", [
-    ({}, "observed"),
-    ({"slot_order": "distance", "give_way_zone": "first"}, "observed"),
-    ({"substep_pattern": [6], "redraw_stop_on_respawn": False, "ood_speed": 14.0}, "raw"),
-])
+@pytest.mark.parametrize(
+    "overrides, observation",
+    [
+        ({}, "observed"),
+        ({"slot_order": "distance", "give_way_zone": "first"}, "observed"),
+        ({"substep_pattern": [6], "redraw_stop_on_respawn": False, "ood_speed": 14.0}, "raw"),
+    ],
+)
 def test_vector_env_equals_per_env_reference(overrides, observation, backend):
     prm = P.replace(**overrides)
     E = 6

@@ -30,8 +30,9 @@ FORMS = {
 
 
 def fresh(code: str) -> str:
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       timeout=120, check=False)
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
+    )
     assert r.returncode == 0, r.stderr
     return r.stdout
 
@@ -45,9 +46,11 @@ def test_every_id_makes_in_a_fresh_interpreter(form):
 
 
 def test_import_tram_registers_without_torch_or_simulators():
-    out = fresh("import sys, json, tram, gymnasium as gym\n"
-                "print(json.dumps([sorted(m for m in sys.modules if m.startswith(('tram', 'torch'))),"
-                " sorted(k for k in gym.registry if k.startswith('tram/'))]))")
+    out = fresh(
+        "import sys, json, tram, gymnasium as gym\n"
+        "print(json.dumps([sorted(m for m in sys.modules if m.startswith(('tram', 'torch'))),"
+        " sorted(k for k in gym.registry if k.startswith('tram/'))]))"
+    )
     modules, registered = json.loads(out)
     assert "torch" not in modules
     assert modules == ["tram", "tram.sim", "tram.sim.registration"]

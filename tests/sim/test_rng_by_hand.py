@@ -26,8 +26,9 @@ def test_normal_quantile_is_the_normal_inverse_cdf(u):
 
 def test_normal_quantile_vector_mixes_branches_in_place():
     u = np.array(U)
-    np.testing.assert_allclose(rng.normal_icdf(u), [NormalDist().inv_cdf(x) for x in U],
-                               rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        rng.normal_icdf(u), [NormalDist().inv_cdf(x) for x in U], rtol=1e-12, atol=1e-15
+    )
     assert rng.normal_icdf([0.5]).tolist() == [0.0]  # lists are accepted
 
 

@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-from tram.sim import IntersectionParams, Outcome
-from tram.sim import rng
+from tram.sim import IntersectionParams, Outcome, rng
 
 
 def test_counter_rng_vector_matches_scalar_bits():
@@ -11,9 +10,13 @@ def test_counter_rng_vector_matches_scalar_bits():
         k = rng.episode_key_scalar(7, e)
         assert int(keys[e]) == k
         for a, b in [(0, 0), (3, 1), (2**20, 12345)]:
-            assert int(rng.bits(keys[e:e + 1], rng.T_V0, a, b)[0]) == rng.bits_scalar(k, rng.T_V0, a, b)
-            assert rng.uniform(keys[e:e + 1], rng.T_V0, a, b)[0] == rng.uniform_scalar(k, rng.T_V0, a, b)
-            z = rng.normal_pair(keys[e:e + 1], rng.T_NOISE, a, b)
+            assert int(rng.bits(keys[e : e + 1], rng.T_V0, a, b)[0]) == rng.bits_scalar(
+                k, rng.T_V0, a, b
+            )
+            assert rng.uniform(keys[e : e + 1], rng.T_V0, a, b)[0] == rng.uniform_scalar(
+                k, rng.T_V0, a, b
+            )
+            z = rng.normal_pair(keys[e : e + 1], rng.T_NOISE, a, b)
             zs = rng.normal_pair_scalar(k, rng.T_NOISE, a, b)
             np.testing.assert_allclose([z[0][0], z[1][0]], zs, rtol=1e-12, atol=1e-14)
 
@@ -36,9 +39,28 @@ def test_params_defaults_follow_table2():
     p = IntersectionParams()
     assert (p.dt_decision, p.p_lim, p.T_gap, p.T_stop) == (2.0, 50.0, 1.5, 10.0)
     assert (p.v0_min, p.v0_max, p.v_desired_min, p.v_desired_max) == (2.0, 7.0, 2.0, 7.0)
-    assert (p.ego_v0, p.ego_v_desired, p.sigma_p, p.sigma_v, p.n_obs_cars) == (5.0, 5.0, 2.0, 1.0, 4)
-    assert (p.a_max, p.alpha_b_min, p.alpha_b_max, p.delta, p.d0, p.car_length) == (0.73, 0.5, 4.0, 4.0, 2.0, 4.0)
-    assert (p.r_goal, p.r_collision, p.r_safe_stop, p.r_deadlock, p.r_step) == (8.0, -10.0, 0.4, -0.6, -0.01)
+    assert (p.ego_v0, p.ego_v_desired, p.sigma_p, p.sigma_v, p.n_obs_cars) == (
+        5.0,
+        5.0,
+        2.0,
+        1.0,
+        4,
+    )
+    assert (p.a_max, p.alpha_b_min, p.alpha_b_max, p.delta, p.d0, p.car_length) == (
+        0.73,
+        0.5,
+        4.0,
+        4.0,
+        2.0,
+        4.0,
+    )
+    assert (p.r_goal, p.r_collision, p.r_safe_stop, p.r_deadlock, p.r_step) == (
+        8.0,
+        -10.0,
+        0.4,
+        -0.6,
+        -0.01,
+    )
     assert p.n_substeps == 8 and p.stop_substeps == 40
 
 
@@ -59,4 +81,7 @@ def test_params_from_dict_roundtrip_and_rejects_unknown():
 
 def test_outcome_codes():
     assert [int(o) for o in Outcome] == [0, 1, 2, 3, 4, 5]
-    assert Outcome.SAFE_STOP.label == "safe_stop" and Outcome.from_label("deadlock") is Outcome.DEADLOCK
+    assert (
+        Outcome.SAFE_STOP.label == "safe_stop"
+        and Outcome.from_label("deadlock") is Outcome.DEADLOCK
+    )

@@ -16,8 +16,9 @@ from tram.sim import IntersectionParams, IntersectionSim, Outcome
 ONE = IntersectionParams(n_cars=2, dt_decision=0.25, dt_physics=0.25)
 
 
-def _sim(prm: IntersectionParams, ego_p: float, ego_v: float, cars: list[dict],
-         backend: str = "auto") -> IntersectionSim:
+def _sim(
+    prm: IntersectionParams, ego_p: float, ego_v: float, cars: list[dict], backend: str = "auto"
+) -> IntersectionSim:
     """A simulator of one environment holding a hand-built state."""
     sim = IntersectionSim(prm, 1, seed=3, backend=backend)
     sim.reset_slots(np.array([0]), np.array([0]))  # episode key and pending draws

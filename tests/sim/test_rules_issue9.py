@@ -21,8 +21,9 @@ def _prm(**kw) -> IntersectionParams:
     return IntersectionParams(**{**ONE, **kw})
 
 
-def _sim(prm: IntersectionParams, ego_p: float, ego_v: float, cars: list[dict],
-         stop_count: int = 0) -> IntersectionSim:
+def _sim(
+    prm: IntersectionParams, ego_p: float, ego_v: float, cars: list[dict], stop_count: int = 0
+) -> IntersectionSim:
     """A default-backend simulator of one environment holding a hand-built state."""
     sim = IntersectionSim(prm, 1, seed=3)
     sim.reset_slots(np.array([0]), np.array([0]))  # episode key and pending draws
@@ -79,11 +80,14 @@ def test_ego_cleared_rule_keeps_the_yielder_standing_while_ego_waits():
     assert intention[0, 0] == 1
 
 
-@pytest.mark.parametrize("ego_p, ego_v, released", [
-    (20.0, 3.0, False),  # ego near (20 <= 30 m) and driving: the yielder waits
-    (40.0, 3.0, True),  # ego farther than d = 30 m
-    (20.0, 0.0, True),  # ego stands still
-])
+@pytest.mark.parametrize(
+    "ego_p, ego_v, released",
+    [
+        (20.0, 3.0, False),  # ego near (20 <= 30 m) and driving: the yielder waits
+        (40.0, 3.0, True),  # ego farther than d = 30 m
+        (20.0, 0.0, True),  # ego stands still
+    ],
+)
 def test_ego_stopped_or_far_release(ego_p, ego_v, released):
     prm = _prm(yield_release="ego_stopped_or_far", yield_release_distance=30.0)
     sim = _sim(prm, ego_p=ego_p, ego_v=ego_v, cars=[_standing_yielder()])
@@ -106,26 +110,40 @@ MOVING = {"p": 30.0, "v": 5.0, "vdes": 5.0}  # a take-way car on free road at it
 QUEUED = {"p": 8.0, "v": 0.0, "vdes": 5.0}  # take way, standing 2 m (= d0) behind a car at 2 m
 
 
-@pytest.mark.parametrize("cars, expected", [
-    # a yielder waits at its line while another car drives: not "all at standstill"
-    ([_standing_yielder(2.0), MOVING],
-     {"any_yielder": "D", "near_yielder": "D", "all_standing": "S"}),
-    # a standing yielder far from its line (30 m) is alone in the lane
-    ([_standing_yielder(30.0)], {"any_yielder": "D", "near_yielder": "S", "all_standing": "D"}),
-    # a yielder at its line and a car queued behind it: every car stands and waits
-    ([_standing_yielder(2.0), QUEUED],
-     {"any_yielder": "D", "near_yielder": "D", "all_standing": "D"}),
-    # the traffic moves: a safe stop under every rule
-    ([MOVING], {"any_yielder": "S", "near_yielder": "S", "all_standing": "S"}),
-    # a released yielder does not wait for ego
-    ([_standing_yielder(2.0, released=True), QUEUED],
-     {"any_yielder": "S", "near_yielder": "S", "all_standing": "S"}),
-])
+@pytest.mark.parametrize(
+    "cars, expected",
+    [
+        # a yielder waits at its line while another car drives: not "all at standstill"
+        (
+            [_standing_yielder(2.0), MOVING],
+            {"any_yielder": "D", "near_yielder": "D", "all_standing": "S"},
+        ),
+        # a standing yielder far from its line (30 m) is alone in the lane
+        ([_standing_yielder(30.0)], {"any_yielder": "D", "near_yielder": "S", "all_standing": "D"}),
+        # a yielder at its line and a car queued behind it: every car stands and waits
+        (
+            [_standing_yielder(2.0), QUEUED],
+            {"any_yielder": "D", "near_yielder": "D", "all_standing": "D"},
+        ),
+        # the traffic moves: a safe stop under every rule
+        ([MOVING], {"any_yielder": "S", "near_yielder": "S", "all_standing": "S"}),
+        # a released yielder does not wait for ego
+        (
+            [_standing_yielder(2.0, released=True), QUEUED],
+            {"any_yielder": "S", "near_yielder": "S", "all_standing": "S"},
+        ),
+    ],
+)
 @pytest.mark.parametrize("rule", ["any_yielder", "near_yielder", "all_standing"])
 def test_deadlock_rule_classifies_hand_built_stops(cars, expected, rule):
     # ego has stood T_stop - one substep; this substep completes T_stop (secs. 3.1, 4.2)
-    prm = _prm(n_cars=2, deadlock_rule=rule, deadlock_distance=5.0, yield_release="stand_time",
-               yield_release_time=30.0)
+    prm = _prm(
+        n_cars=2,
+        deadlock_rule=rule,
+        deadlock_distance=5.0,
+        yield_release="stand_time",
+        yield_release_time=30.0,
+    )
     sim = _sim(prm, ego_p=3.0, ego_v=0.0, cars=cars, stop_count=prm.stop_substeps - 1)
     out, rew = sim.step(np.array([1]))
     want = Outcome.DEADLOCK if expected[rule] == "D" else Outcome.SAFE_STOP
@@ -139,13 +157,16 @@ def _ready_slot(sim: IntersectionSim, j: int, v0: float, x: float = 0.0) -> None
     s.alive[0, j], s.timer[0, j], s.pend_v[0, j], s.pend_p[0, j] = False, 0.0, v0, x
 
 
-@pytest.mark.parametrize("gap, last, spawns", [
-    ("safe", 41.5, False),  # 50 - (41.5 + 4) = 4.5 < 2 + 2 * 1.5 = 5
-    ("d0", 41.5, True),  # 4.5 >= d0 = 2
-    ("d0", 44.5, False),  # 1.5 < 2
-    ("none", 44.5, True),  # 1.5 >= 0
-    ("none", 46.5, False),  # -0.5: the cars would overlap
-])
+@pytest.mark.parametrize(
+    "gap, last, spawns",
+    [
+        ("safe", 41.5, False),  # 50 - (41.5 + 4) = 4.5 < 2 + 2 * 1.5 = 5
+        ("d0", 41.5, True),  # 4.5 >= d0 = 2
+        ("d0", 44.5, False),  # 1.5 < 2
+        ("none", 44.5, True),  # 1.5 >= 0
+        ("none", 46.5, False),  # -0.5: the cars would overlap
+    ],
+)
 def test_respawn_gap(gap, last, spawns):
     sim = _sim(_prm(respawn_gap=gap), ego_p=60.0, ego_v=0.0, cars=[_standing_yielder(last)])
     _ready_slot(sim, 1, v0=2.0)
@@ -159,8 +180,9 @@ def test_respawn_gap(gap, last, spawns):
 def test_respawn_queue(queue, spawned):
     # last car at 40: gap 50 - 44 = 6. Slot 1 (v0 = 7) needs 2 + 10.5 = 12.5: no room;
     # slot 2 (v0 = 2) needs 5: room. "first" waits for slot 1, "any" lets slot 2 in.
-    sim = _sim(_prm(n_cars=3, respawn_queue=queue), ego_p=60.0, ego_v=0.0,
-               cars=[_standing_yielder(40.0)])
+    sim = _sim(
+        _prm(n_cars=3, respawn_queue=queue), ego_p=60.0, ego_v=0.0, cars=[_standing_yielder(40.0)]
+    )
     _ready_slot(sim, 1, v0=7.0)
     _ready_slot(sim, 2, v0=2.0)
     sim.step(np.array([1]))
@@ -173,8 +195,9 @@ def test_respawn_at_a_new_initial_position(behind, spawns):
     # 10 m (gap 25 - 14 = 11 >= 2 + 3 * 1.5); a car behind at 45 m keeps 45 - 29 = 16 >= 2 + 0;
     # one at 30 m would be 1 m behind the new car's rear: no room.
     prm = _prm(n_cars=3, respawn_position="uniform")
-    sim = _sim(prm, ego_p=60.0, ego_v=0.0,
-               cars=[_standing_yielder(10.0), _standing_yielder(behind)])
+    sim = _sim(
+        prm, ego_p=60.0, ego_v=0.0, cars=[_standing_yielder(10.0), _standing_yielder(behind)]
+    )
     _ready_slot(sim, 2, v0=3.0, x=25.0)
     sim.step(np.array([1]))
     s = sim.state
@@ -182,8 +205,12 @@ def test_respawn_at_a_new_initial_position(behind, spawns):
     if spawns:
         assert s.p[0, 2] == 25.0 and s.v[0, 2] == 3.0
     # at p_lim (today's rule) the same slot enters at 50 m only if the last car is far enough
-    sim = _sim(_prm(n_cars=3), ego_p=60.0, ego_v=0.0,
-               cars=[_standing_yielder(10.0), _standing_yielder(behind)])
+    sim = _sim(
+        _prm(n_cars=3),
+        ego_p=60.0,
+        ego_v=0.0,
+        cars=[_standing_yielder(10.0), _standing_yielder(behind)],
+    )
     _ready_slot(sim, 2, v0=3.0, x=25.0)
     sim.step(np.array([1]))
     assert bool(sim.state.alive[0, 2]) is (behind <= 50.0 - 4.0 - 6.5)
@@ -238,8 +265,13 @@ def test_p_yield_is_the_share_of_yielding_cars(p_yield):
 # --- observation "true" ---------------------------------------------------------------------------
 def test_true_observation_is_the_oracle_state_without_intentions(backend):
     E, N = 32, 4
-    env = IntersectionVecEnv(IntersectionParams(yield_release="stand_time"), E, seed=2,
-                             observation="true", backend=backend)
+    env = IntersectionVecEnv(
+        IntersectionParams(yield_release="stand_time"),
+        E,
+        seed=2,
+        observation="true",
+        backend=backend,
+    )
     obs, info = env.reset()
     for _ in range(6):
         assert obs.shape == (E, 4 + 2 * N)
@@ -255,15 +287,47 @@ def test_true_observation_is_the_oracle_state_without_intentions(backend):
 # --- resolved configs keep the run keys of the rules before issue 9 ----------------------------
 #: The resolved params of `paperD-4cars` before issue 9 (commit 31125a4): what run keys hash.
 BEFORE_ISSUE_9 = {
-    'dt_decision': 2.0, 'dt_physics': 0.25, 'time_limit': 60.0, 'n_cars': 4, 'n_obs_cars': 4,
-    'p_lim': 50.0, 'p_spawn_min': 10.0, 'v0_min': 2.0, 'v0_max': 7.0, 'v_desired_min': 2.0,
-    'v_desired_max': 7.0, 'alpha_b_min': 0.5, 'alpha_b_max': 4.0, 'p_yield': 0.5,
-    'respawn_delay_min': 0.0, 'respawn_delay_max': 4.0, 'yield_release': 'ego_cleared',
-    'overtake': False, 'a_max': 0.73, 'delta': 4.0, 'd0': 2.0, 'T_gap': 1.5, 'car_length': 4.0,
-    'b_max': 9.0, 'gap_eps': 0.1, 'ego_v0': 5.0, 'ego_v_desired': 5.0, 'ego_alpha_b': 2.0,
-    'ego_start_min': 10.0, 'ego_start_max': 80.0, 'lane_width': 3.5, 'goal_distance': 10.0,
-    'T_stop': 10.0, 'v_stop': 0.1, 'sigma_p': 2.0, 'sigma_v': 1.0, 'r_goal': 8.0,
-    'r_collision': -10.0, 'r_safe_stop': 0.4, 'r_deadlock': -0.6, 'r_step': -0.01,
+    "dt_decision": 2.0,
+    "dt_physics": 0.25,
+    "time_limit": 60.0,
+    "n_cars": 4,
+    "n_obs_cars": 4,
+    "p_lim": 50.0,
+    "p_spawn_min": 10.0,
+    "v0_min": 2.0,
+    "v0_max": 7.0,
+    "v_desired_min": 2.0,
+    "v_desired_max": 7.0,
+    "alpha_b_min": 0.5,
+    "alpha_b_max": 4.0,
+    "p_yield": 0.5,
+    "respawn_delay_min": 0.0,
+    "respawn_delay_max": 4.0,
+    "yield_release": "ego_cleared",
+    "overtake": False,
+    "a_max": 0.73,
+    "delta": 4.0,
+    "d0": 2.0,
+    "T_gap": 1.5,
+    "car_length": 4.0,
+    "b_max": 9.0,
+    "gap_eps": 0.1,
+    "ego_v0": 5.0,
+    "ego_v_desired": 5.0,
+    "ego_alpha_b": 2.0,
+    "ego_start_min": 10.0,
+    "ego_start_max": 80.0,
+    "lane_width": 3.5,
+    "goal_distance": 10.0,
+    "T_stop": 10.0,
+    "v_stop": 0.1,
+    "sigma_p": 2.0,
+    "sigma_v": 1.0,
+    "r_goal": 8.0,
+    "r_collision": -10.0,
+    "r_safe_stop": 0.4,
+    "r_deadlock": -0.6,
+    "r_step": -0.01,
 }
 
 

@@ -57,7 +57,9 @@ def test_single_env_passes_its_backend_on():
 @pytest.mark.parametrize("lead", [(), (3,), (2, 3)])
 def test_split_observation_keeps_any_leading_axes(lead):
     layout = ObservationLayout.for_mode("observed", 3)
-    obs = np.arange(np.prod(lead, dtype=int) * layout.dim, dtype=np.float32).reshape(*lead, layout.dim)
+    obs = np.arange(np.prod(lead, dtype=int) * layout.dim, dtype=np.float32).reshape(
+        *lead, layout.dim
+    )
     ego, cars = split_observation(obs, layout)
     assert ego.shape == (*lead, 4) and cars.shape == (*lead, 3, 2)
     flat = obs.reshape(-1, layout.dim)

@@ -14,17 +14,35 @@ from tram.store import open_store
 
 KEY = "a" * 64
 OTHER = "b" * 64
-ROW = {"kind": "eval", "experiment": "e", "agent": "a", "agent_kind": "always_yield",
-       "scenario": "s", "seed": 0, "thresholds": {}, "config": {"x": 1}, "depends_on": None}
+ROW = {
+    "kind": "eval",
+    "experiment": "e",
+    "agent": "a",
+    "agent_kind": "always_yield",
+    "scenario": "s",
+    "seed": 0,
+    "thresholds": {},
+    "config": {"x": 1},
+    "depends_on": None,
+}
 PROV = {"code_version": "abc", "code_dirty": False, "packages": {"numpy": "2"}, "host": "h"}
 
 
 def _result(n: int = 3) -> dict:
-    return {"wall_time_s": 1.5, "summary": {"episodes": n},
-            "episodes": {"seed": 7, "index": list(range(n)), "outcome": ["goal"] * n,
-                         "return": [1.0] * n, "steps": [5] * n, "time": [10.0] * n},
-            "metrics": [(0, "goal_rate", 0.5), (10, "goal_rate", 0.75)],
-            "checkpoints": [{"path": "checkpoints/x.pt", "sha256": "f" * 64, "bytes": 12}]}
+    return {
+        "wall_time_s": 1.5,
+        "summary": {"episodes": n},
+        "episodes": {
+            "seed": 7,
+            "index": list(range(n)),
+            "outcome": ["goal"] * n,
+            "return": [1.0] * n,
+            "steps": [5] * n,
+            "time": [10.0] * n,
+        },
+        "metrics": [(0, "goal_rate", 0.5), (10, "goal_rate", 0.75)],
+        "checkpoints": [{"path": "checkpoints/x.pt", "sha256": "f" * 64, "bytes": 12}],
+    }
 
 
 def _start(store, key: str) -> None:
@@ -33,13 +51,18 @@ def _start(store, key: str) -> None:
 
 
 def _counts(sql, url: str, key: str) -> dict[str, int]:
-    return {t: sql(url, f"select count(*) from {t} where run_key = '{key}'")[0][0]
-            for t in ("episodes", "metrics", "checkpoints")}
+    return {
+        t: sql(url, f"select count(*) from {t} where run_key = '{key}'")[0][0]
+        for t in ("episodes", "metrics", "checkpoints")
+    }
 
 
 def _run_row(sql, url: str, key: str):
-    return sql(url, "select status, attempts, ended_at, error, summary, wall_time_s, code_version "
-                    f"from runs where key = '{key}'")[0]
+    return sql(
+        url,
+        "select status, attempts, ended_at, error, summary, wall_time_s, code_version "
+        f"from runs where key = '{key}'",
+    )[0]
 
 
 class Boom(RuntimeError):
@@ -61,12 +84,15 @@ def _fail_on(engine, prefix: str):
 
     event.listen(engine, "before_cursor_execute", before)
     event.listen(engine, "commit", commit)
-    return seen, lambda: (event.remove(engine, "before_cursor_execute", before),
-                          event.remove(engine, "commit", commit))
+    return seen, lambda: (
+        event.remove(engine, "before_cursor_execute", before),
+        event.remove(engine, "commit", commit),
+    )
 
 
-@pytest.mark.parametrize("where", ["INSERT INTO METRICS", "INSERT INTO CHECKPOINTS", "UPDATE RUNS",
-                                   "COMMIT"])
+@pytest.mark.parametrize(
+    "where", ["INSERT INTO METRICS", "INSERT INTO CHECKPOINTS", "UPDATE RUNS", "COMMIT"]
+)
 def test_failure_after_the_episode_inserts_leaves_nothing_of_the_job(db_url, sql, where):
     store = open_store(db_url)
     store.add_sweep("e", "smoke", "sha", "abc", [{**ROW, "key": KEY}, {**ROW, "key": OTHER}])

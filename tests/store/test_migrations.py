@@ -33,26 +33,40 @@ def rows(path: Path, sql: str) -> list:
 
 def test_version_1_database_is_upgraded_with_every_row_intact(tmp_path):
     path = v1_copy(tmp_path)
-    runs_before = rows(path, "select key, status, agent, seed, config, summary from runs "
-                             "order by key")
-    episodes_before = rows(path, "select run_key, \"index\", outcome, episode_return, time_s "
-                                 "from episodes order by run_key, \"index\"")
+    runs_before = rows(
+        path, "select key, status, agent, seed, config, summary from runs order by key"
+    )
+    episodes_before = rows(
+        path,
+        'select run_key, "index", outcome, episode_return, time_s '
+        'from episodes order by run_key, "index"',
+    )
     metrics_before = rows(path, "select run_key, step, name, value from metrics order by id")
-    (ck_key, ck_sha), = rows(path, "select run_key, sha256 from checkpoints")
+    ((ck_key, ck_sha),) = rows(path, "select run_key, sha256 from checkpoints")
     assert rows(path, "select value from meta where key = 'schema_version'") == [("1",)]
 
     store = open_store(f"sqlite:///{path}")  # opening migrates forward
-    assert rows(path, "select key, status, agent, seed, config, summary from runs "
-                      "order by key") == runs_before
-    assert rows(path, "select run_key, \"index\", outcome, episode_return, time_s from episodes "
-                      "order by run_key, \"index\"") == episodes_before
-    assert rows(path, "select run_key, step, name, value from metrics order by id") == \
-        metrics_before
+    assert (
+        rows(path, "select key, status, agent, seed, config, summary from runs order by key")
+        == runs_before
+    )
+    assert (
+        rows(
+            path,
+            'select run_key, "index", outcome, episode_return, time_s from episodes '
+            'order by run_key, "index"',
+        )
+        == episodes_before
+    )
+    assert (
+        rows(path, "select run_key, step, name, value from metrics order by id") == metrics_before
+    )
     with store.session() as s:
         assert s.get(Meta, "schema_version").value == SCHEMA_VERSION
         # The evaluations' dependency on the trained run moved into the link table.
-        deps = s.execute(select(RunDependency.run_key, RunDependency.dep_key,
-                                RunDependency.role)).all()
+        deps = s.execute(
+            select(RunDependency.run_key, RunDependency.dep_key, RunDependency.role)
+        ).all()
         assert len(deps) == 2 and {d[1] for d in deps} == {ck_key}
         assert {d[2] for d in deps} == {"weights"}
         assert s.scalar(select(func.count()).select_from(Episode)) == len(episodes_before)
@@ -71,12 +85,24 @@ def test_version_1_database_is_upgraded_with_every_row_intact(tmp_path):
 
 
 def test_upgraded_database_takes_new_runs(tmp_path):
-    from tram.cli import app
     from typer.testing import CliRunner
 
+    from tram.cli import app
+
     path = v1_copy(tmp_path)
-    r = CliRunner().invoke(app, ["sweep", "e", "-e", str(V1 / "experiments.toml"), "--db",
-                                 f"sqlite:///{path}", "--workers", "0"])
+    r = CliRunner().invoke(
+        app,
+        [
+            "sweep",
+            "e",
+            "-e",
+            str(V1 / "experiments.toml"),
+            "--db",
+            f"sqlite:///{path}",
+            "--workers",
+            "0",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "4 already done, 0 ran" in r.output  # same keys: nothing recomputed
 
@@ -88,8 +114,9 @@ def test_tram_db_upgrade_command(tmp_path):
     out = subprocess.run(cmd + ["current", "--db", url], capture_output=True, text=True)
     assert out.returncode == 0 and "schema version 1;" in out.stdout
     out = subprocess.run(cmd + ["upgrade", "--db", url], capture_output=True, text=True)
-    assert out.returncode == 0 and f"from version 1 to schema version {SCHEMA_VERSION}" in \
-        out.stdout
+    assert (
+        out.returncode == 0 and f"from version 1 to schema version {SCHEMA_VERSION}" in out.stdout
+    )
     out = subprocess.run(cmd + ["upgrade", "--db", url], capture_output=True, text=True)
     assert out.returncode == 0 and "up to date" in out.stdout
 
@@ -120,11 +147,17 @@ def test_new_database_records_artifact_root_and_head(tmp_path):
 def test_many_processes_create_one_new_database_at_once(tmp_path):
     """Schema creation is serialised: no 'table meta already exists' (issue 11, item 5)."""
     url = f"sqlite:///{tmp_path / 'new.db'}"
-    code = ("import sys; from tram.store import open_store; "
-            f"open_store({url!r}).close(); print('ok')")
-    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for _ in range(6)]
+    code = (
+        f"import sys; from tram.store import open_store; open_store({url!r}).close(); print('ok')"
+    )
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        for _ in range(6)
+    ]
     outs = [p.communicate(timeout=120) for p in procs]
     assert all(p.returncode == 0 for p in procs), [o[1][-400:] for o in outs]
-    assert rows(tmp_path / "new.db", "select value from meta where key = 'schema_version'") == \
-        [(SCHEMA_VERSION,)]
+    assert rows(tmp_path / "new.db", "select value from meta where key = 'schema_version'") == [
+        (SCHEMA_VERSION,)
+    ]

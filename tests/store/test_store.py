@@ -9,16 +9,35 @@ from tram.errors import StoreError
 from tram.store import SCHEMA_VERSION, open_store
 from tram.store.models import Episode, Meta, Run
 
-ROW = {"key": "k" * 64, "kind": "eval", "experiment": "e", "agent": "a", "agent_kind": "always_yield",
-       "scenario": "s", "seed": 0, "thresholds": {}, "config": {"x": 1}, "depends_on": None}
+ROW = {
+    "key": "k" * 64,
+    "kind": "eval",
+    "experiment": "e",
+    "agent": "a",
+    "agent_kind": "always_yield",
+    "scenario": "s",
+    "seed": 0,
+    "thresholds": {},
+    "config": {"x": 1},
+    "depends_on": None,
+}
 PROV = {"code_version": "abc", "code_dirty": False, "packages": {"numpy": "2"}, "host": "h"}
 
 
 def result(n=3):
-    return {"wall_time_s": 1.0, "summary": {"episodes": n},
-            "episodes": {"seed": 7, "index": list(range(n)), "outcome": ["goal"] * n,
-                         "return": [1.0] * n, "steps": [5] * n, "time": [10.0] * n},
-            "metrics": [(0, "goal_rate", 0.5)]}
+    return {
+        "wall_time_s": 1.0,
+        "summary": {"episodes": n},
+        "episodes": {
+            "seed": 7,
+            "index": list(range(n)),
+            "outcome": ["goal"] * n,
+            "return": [1.0] * n,
+            "steps": [5] * n,
+            "time": [10.0] * n,
+        },
+        "metrics": [(0, "goal_rate", 0.5)],
+    }
 
 
 def test_new_database_gets_schema_version(db_url):

@@ -38,8 +38,15 @@ DEFAULT_ZETA_THRESHOLD = 0.8  # Table 2
 
 #: FilterParams fields a belief agent's params may set; the physical constants come from the
 #: scenario (FilterParams.from_env), so they are not agent params.
-FILTER_KEYS = ("n_particles", "resample_threshold", "sigma_a", "xi", "carry_weights", "resample_on_new_car",
-               "car_params")
+FILTER_KEYS = (
+    "n_particles",
+    "resample_threshold",
+    "sigma_a",
+    "xi",
+    "carry_weights",
+    "resample_on_new_car",
+    "car_params",
+)
 
 
 class BeliefAgent:
@@ -48,8 +55,14 @@ class BeliefAgent:
 
     observation = "observed"
 
-    def __init__(self, name: str, layout: ObservationLayout, filter_params: FilterParams | None = None,
-                 seed: int = 0, score: bool = True):
+    def __init__(
+        self,
+        name: str,
+        layout: ObservationLayout,
+        filter_params: FilterParams | None = None,
+        seed: int = 0,
+        score: bool = True,
+    ):
         self.name = name
         self.layout = layout
         self.filter_params = filter_params or FilterParams()
@@ -59,7 +72,9 @@ class BeliefAgent:
 
     def _ensure(self, num_envs: int) -> ParticleFilter:
         if self.filter is None or self.filter.num_envs != num_envs:
-            self.filter = ParticleFilter(self.filter_params, num_envs, self.layout.n_cars, seed=self.seed)
+            self.filter = ParticleFilter(
+                self.filter_params, num_envs, self.layout.n_cars, seed=self.seed
+            )
         return self.filter
 
     def reset(self, new_episode: np.ndarray, obs: np.ndarray, info: dict[str, Any]) -> None:
@@ -82,7 +97,9 @@ class BeliefAgent:
             self.scorer.add(pf.marginal(), info["intention"], pf.state.age, pf.state.present)
         return ego, cars
 
-    def q_from_belief(self, ego: np.ndarray, cars: np.ndarray, state: BeliefState) -> np.ndarray:  # pragma: no cover
+    def q_from_belief(
+        self, ego: np.ndarray, cars: np.ndarray, state: BeliefState
+    ) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
@@ -99,8 +116,14 @@ class QMDPAgent(BeliefAgent):
     """QMDP (D.5, D.20): the Oracle DQN on every particle's state, Q averaged with the particle
     weights (= the 1/M mean of D.20 after resampling)."""
 
-    def __init__(self, oracle: DQNAgent, layout: ObservationLayout, filter_params: FilterParams | None = None,
-                 seed: int = 0, score: bool = True):
+    def __init__(
+        self,
+        oracle: DQNAgent,
+        layout: ObservationLayout,
+        filter_params: FilterParams | None = None,
+        seed: int = 0,
+        score: bool = True,
+    ):
         super().__init__("qmdp", layout, filter_params, seed, score)
         self.oracle = oracle
 
@@ -114,8 +137,15 @@ class QMDPAgent(BeliefAgent):
 class QMDPIEAgent(BeliefAgent):
     """QMDP-IE (D.21): the Oracle DQN on [o, one-hot intention], yield iff P(yield) > threshold."""
 
-    def __init__(self, oracle: DQNAgent, layout: ObservationLayout, zeta_threshold: float = DEFAULT_ZETA_THRESHOLD,
-                 filter_params: FilterParams | None = None, seed: int = 0, score: bool = True):
+    def __init__(
+        self,
+        oracle: DQNAgent,
+        layout: ObservationLayout,
+        zeta_threshold: float = DEFAULT_ZETA_THRESHOLD,
+        filter_params: FilterParams | None = None,
+        seed: int = 0,
+        score: bool = True,
+    ):
         super().__init__(f"qmdp_ie(zeta={zeta_threshold:g})", layout, filter_params, seed, score)
         if not 0.0 <= zeta_threshold <= 1.0:
             raise ValueError(f"zeta_threshold must be in [0, 1], got {zeta_threshold}")
@@ -125,14 +155,22 @@ class QMDPIEAgent(BeliefAgent):
     def q_from_belief(self, ego, cars, state: BeliefState) -> np.ndarray:
         from tram.belief.particle_filter import intention_marginal
 
-        return self.oracle.q_values(estimate_observation(ego, cars, intention_marginal(state), self.zeta_threshold))
+        return self.oracle.q_values(
+            estimate_observation(ego, cars, intention_marginal(state), self.zeta_threshold)
+        )
 
 
 class QIDAgent(BeliefAgent):
     """QID (D.19): a DQN trained on [o, intention marginal] with the filter in the loop."""
 
-    def __init__(self, dqn: DQNAgent, layout: ObservationLayout, filter_params: FilterParams | None = None,
-                 seed: int = 0, score: bool = True):
+    def __init__(
+        self,
+        dqn: DQNAgent,
+        layout: ObservationLayout,
+        filter_params: FilterParams | None = None,
+        seed: int = 0,
+        score: bool = True,
+    ):
         super().__init__("qid", layout, filter_params, seed, score)
         self.dqn = dqn
 
@@ -145,8 +183,14 @@ class QIDAgent(BeliefAgent):
 class QPFAgent(BeliefAgent):
     """QPF (Fig. 3): a DQN over the whole particle set (depth Z = M) with a depth-mean layer."""
 
-    def __init__(self, dqn: DQNAgent, layout: ObservationLayout, filter_params: FilterParams | None = None,
-                 seed: int = 0, score: bool = True):
+    def __init__(
+        self,
+        dqn: DQNAgent,
+        layout: ObservationLayout,
+        filter_params: FilterParams | None = None,
+        seed: int = 0,
+        score: bool = True,
+    ):
         super().__init__("qpf", layout, filter_params, seed, score)
         self.dqn = dqn
 
@@ -162,12 +206,20 @@ def load_qpf_dqn(path: str | Path, device: str = "cpu") -> DQNAgent:
     is a ParticleSetNet and whose scaler is a ParticleScaler."""
     ckpt = torch.load(Path(path), map_location=device, weights_only=True)
     if ckpt.get("format") != CHECKPOINT_FORMAT or ckpt.get("scaler", {}).get("kind") != "particles":
-        raise ValueError(f"{path}: not a QPF ({CHECKPOINT_FORMAT} with a particle scaler) checkpoint")
+        raise ValueError(
+            f"{path}: not a QPF ({CHECKPOINT_FORMAT} with a particle scaler) checkpoint"
+        )
     config = DQNConfig.from_dict({**ckpt["config"], "device": device})
     lay = ckpt["layout"]
     scaler = ParticleScaler.from_dict(ckpt["scaler"])
-    net = build_particle_network(config, lay["ego_dim"], lay["car_features"], lay["n_cars"], lay["n_actions"],
-                                 scaler.n_particles)
+    net = build_particle_network(
+        config,
+        lay["ego_dim"],
+        lay["car_features"],
+        lay["n_cars"],
+        lay["n_actions"],
+        scaler.n_particles,
+    )
     net.load_state_dict(ckpt["state_dict"])
     net.eval()
     return DQNAgent(net.to(device), config, ckpt["observation"], ckpt["name"], scaler=scaler)
@@ -182,7 +234,9 @@ def _filter_params(params: dict, env_params: Any = None) -> FilterParams:
 
 def _resolver(trainable: bool):
     defaults = {k: FilterParams().to_dict()[k] for k in FILTER_KEYS}
-    defaults["seed"] = 0  # seed of the filter's counter-based noise (with the episode index) in evaluation
+    defaults["seed"] = (
+        0  # seed of the filter's counter-based noise (with the episode index) in evaluation
+    )
 
     def resolve(params: dict, train: dict) -> tuple[dict, dict]:
         params, train = dict(params or {}), dict(train or {})
@@ -193,7 +247,9 @@ def _resolver(trainable: bool):
         FilterParams.from_dict({k: merged[k] for k in FILTER_KEYS})  # validates values
         if not trainable:
             if train:
-                raise ValueError("qmdp / qmdp_ie evaluate the Oracle DQN's weights and take no 'train' table")
+                raise ValueError(
+                    "qmdp / qmdp_ie evaluate the Oracle DQN's weights and take no 'train' table"
+                )
             return merged, {}
         return merged, DQNConfig.from_dict(train).to_dict()
 
@@ -218,8 +274,16 @@ def _load_oracle(checkpoint) -> DQNAgent:
 
 
 def _build(kind: str):
-    def build(params: dict, layout, checkpoint=None, thresholds=None, *, env=None,
-              env_params=None, episode_seed=None):
+    def build(
+        params: dict,
+        layout,
+        checkpoint=None,
+        thresholds=None,
+        *,
+        env=None,
+        env_params=None,
+        episode_seed=None,
+    ):
         fp = _filter_params(params, env_params)
         lay = _layout_of(layout, env, env_params)
         seed = int(params.get("seed", 0))
@@ -241,8 +305,18 @@ def _build(kind: str):
     return build
 
 
-def train_belief_dqn(kind: str, params: dict, train: dict, *, env, env_params: dict, seed: int,
-                     total_env_steps: int, checkpoint_path: Path, on_progress=None):
+def train_belief_dqn(
+    kind: str,
+    params: dict,
+    train: dict,
+    *,
+    env,
+    env_params: dict,
+    seed: int,
+    total_env_steps: int,
+    checkpoint_path: Path,
+    on_progress=None,
+):
     """Train QID or QPF: the DQN trainer on `BeliefVecEnv` (the filter in the loop, Alg. 5 l. 13)
     over the scenario's resolved params; `env` (the Paper D env kind) gives the outcomes."""
     from tram.agents.dqn.train import train as train_dqn
@@ -255,12 +329,25 @@ def train_belief_dqn(kind: str, params: dict, train: dict, *, env, env_params: d
     def factory(num_envs: int, env_seed: int, observation: str):
         return BeliefVecEnv(env_params, num_envs, env_seed, mode=mode, filter_params=fp)
 
-    result = train_dqn(DQNConfig.from_dict(train), env, env_params, seed=seed, observation="observed",
-                       total_env_steps=total_env_steps, checkpoint_path=checkpoint_path,
-                       on_progress=on_progress, env_factory=factory)
-    return TrainOutput(checkpoint=Path(checkpoint_path), metrics=list(result.metrics),
-                       wall_time_s=result.wall_time_s, env_steps=result.env_steps, grad_steps=result.grad_steps,
-                       summary={"stage_seconds": dict(result.timing), "episodes": result.episodes})
+    result = train_dqn(
+        DQNConfig.from_dict(train),
+        env,
+        env_params,
+        seed=seed,
+        observation="observed",
+        total_env_steps=total_env_steps,
+        checkpoint_path=checkpoint_path,
+        on_progress=on_progress,
+        env_factory=factory,
+    )
+    return TrainOutput(
+        checkpoint=Path(checkpoint_path),
+        metrics=list(result.metrics),
+        wall_time_s=result.wall_time_s,
+        env_steps=result.env_steps,
+        grad_steps=result.grad_steps,
+        summary={"stage_seconds": dict(result.timing), "episodes": result.episodes},
+    )
 
 
 def _train(kind: str):
@@ -268,4 +355,3 @@ def _train(kind: str):
         return train_belief_dqn(kind, params, train, **kw)
 
     return train
-

@@ -67,9 +67,13 @@ def _kwargs_resolver(cls_path: str) -> Callable[[dict, dict], tuple[dict, dict]]
     def resolve(params: dict, train: dict) -> tuple[dict, dict]:
         cls = _import(cls_path)
         sig = inspect.signature(cls.__init__)
-        accepted = {n: p.default for n, p in sig.parameters.items()
-                    if n not in ("self", "layout") and p.default is not p.empty
-                    and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        accepted = {
+            n: p.default
+            for n, p in sig.parameters.items()
+            if n not in ("self", "layout")
+            and p.default is not p.empty
+            and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+        }
         for key in params:
             if key not in accepted:
                 raise ValueError(f"unknown param '{key}' (valid: {', '.join(accepted) or 'none'})")
@@ -86,8 +90,16 @@ def _import(path: str):
 
 
 def _scripted_build(cls_path: str):
-    def build(params: dict, layout, checkpoint=None, thresholds=None, *, env=None,
-              env_params=None, episode_seed=None):
+    def build(
+        params: dict,
+        layout,
+        checkpoint=None,
+        thresholds=None,
+        *,
+        env=None,
+        env_params=None,
+        episode_seed=None,
+    ):
         return _import(cls_path)(layout=layout, **params)
 
     return build
@@ -95,9 +107,15 @@ def _scripted_build(cls_path: str):
 
 def _scripted(name: str, cls_path: str, description: str) -> AgentKind:
     # The scripted rules read Paper D's observation features and actions (take way / yield).
-    return AgentKind(name=name, description=description, trainable=False,
-                     resolve=_kwargs_resolver(cls_path), build=_scripted_build(cls_path),
-                     observation=lambda params: "observed", env_kinds=("paperD",))
+    return AgentKind(
+        name=name,
+        description=description,
+        trainable=False,
+        resolve=_kwargs_resolver(cls_path),
+        build=_scripted_build(cls_path),
+        observation=lambda params: "observed",
+        env_kinds=("paperD",),
+    )
 
 
 # --- deep Q-learning -------------------------------------------------------------------
@@ -110,14 +128,24 @@ def _dqn_resolve(params: dict, train: dict) -> tuple[dict, dict]:
     # Which variants exist is the env kind's to say: checked per scenario when the file loads.
     observation = params.pop("observation", "observed")
     if not isinstance(observation, str):
-        raise TypeError(f"param 'observation' must be a string (an observation variant of the "
-                         f"scenario's env kind), got {observation!r}")
+        raise TypeError(
+            f"param 'observation' must be a string (an observation variant of the "
+            f"scenario's env kind), got {observation!r}"
+        )
     merged = DQNConfig.from_dict({**params, **train}).to_dict()
     return {"observation": observation, **{k: merged[k] for k in merged if k in params}}, merged
 
 
-def _dqn_build(params: dict, layout, checkpoint=None, thresholds=None, *, env=None,
-               env_params=None, episode_seed=None):
+def _dqn_build(
+    params: dict,
+    layout,
+    checkpoint=None,
+    thresholds=None,
+    *,
+    env=None,
+    env_params=None,
+    episode_seed=None,
+):
     from tram.agents.dqn.agent import DQNAgent
 
     if checkpoint is None:
@@ -131,40 +159,80 @@ def _snapshot(path: Path | None, every: int):
     return Snapshot(Path(path), int(every)) if path is not None and every > 0 else None
 
 
-def _dqn_train(params: dict, train: dict, *, env, env_params: dict, seed: int,
-               total_env_steps: int, checkpoint_path: Path, on_progress=None,
-               snapshot_path: Path | None = None, snapshot_every: int = 0) -> TrainOutput:
+def _dqn_train(
+    params: dict,
+    train: dict,
+    *,
+    env,
+    env_params: dict,
+    seed: int,
+    total_env_steps: int,
+    checkpoint_path: Path,
+    on_progress=None,
+    snapshot_path: Path | None = None,
+    snapshot_every: int = 0,
+) -> TrainOutput:
     from tram.agents.dqn.config import DQNConfig
     from tram.agents.dqn.train import train as train_dqn
 
-    result = train_dqn(DQNConfig.from_dict(train), env, env_params,
-                       seed=seed, observation=params["observation"],
-                       total_env_steps=total_env_steps, checkpoint_path=checkpoint_path,
-                       on_progress=on_progress, snapshot=_snapshot(snapshot_path, snapshot_every))
+    result = train_dqn(
+        DQNConfig.from_dict(train),
+        env,
+        env_params,
+        seed=seed,
+        observation=params["observation"],
+        total_env_steps=total_env_steps,
+        checkpoint_path=checkpoint_path,
+        on_progress=on_progress,
+        snapshot=_snapshot(snapshot_path, snapshot_every),
+    )
     return _train_output(result)
 
 
-def _dqn_train_group(params: dict, train: dict, *, env, env_params: dict, seeds: list[int],
-                     total_env_steps: int, checkpoint_paths: list[Path], on_progress=None,
-                     snapshot_path: Path | None = None,
-                     snapshot_every: int = 0) -> list[TrainOutput]:
+def _dqn_train_group(
+    params: dict,
+    train: dict,
+    *,
+    env,
+    env_params: dict,
+    seeds: list[int],
+    total_env_steps: int,
+    checkpoint_paths: list[Path],
+    on_progress=None,
+    snapshot_path: Path | None = None,
+    snapshot_every: int = 0,
+) -> list[TrainOutput]:
     """Seeds of one agent in one execution over a member axis (tram.agents.grouped)."""
     from tram.agents.dqn.config import DQNConfig
     from tram.agents.dqn.train import train_group
 
-    results = train_group(DQNConfig.from_dict(train), env, env_params, seeds=seeds,
-                          observation=params["observation"], total_env_steps=total_env_steps,
-                          checkpoint_paths=checkpoint_paths, on_progress=on_progress,
-                          snapshot=_snapshot(snapshot_path, snapshot_every))
+    results = train_group(
+        DQNConfig.from_dict(train),
+        env,
+        env_params,
+        seeds=seeds,
+        observation=params["observation"],
+        total_env_steps=total_env_steps,
+        checkpoint_paths=checkpoint_paths,
+        on_progress=on_progress,
+        snapshot=_snapshot(snapshot_path, snapshot_every),
+    )
     return [_train_output(r) for r in results]
 
 
 def _train_output(result) -> TrainOutput:
-    return TrainOutput(checkpoint=Path(result.checkpoint_path), metrics=list(result.metrics),
-                       wall_time_s=result.wall_time_s, env_steps=result.env_steps,
-                       grad_steps=result.grad_steps,
-                       summary={"stage_seconds": dict(result.timing), "episodes": result.episodes,
-                                "resumed_from": result.resumed_from})
+    return TrainOutput(
+        checkpoint=Path(result.checkpoint_path),
+        metrics=list(result.metrics),
+        wall_time_s=result.wall_time_s,
+        env_steps=result.env_steps,
+        grad_steps=result.grad_steps,
+        summary={
+            "stage_seconds": dict(result.timing),
+            "episodes": result.episodes,
+            "resumed_from": result.resumed_from,
+        },
+    )
 
 
 # --- Ensemble RPF (Paper C §2.2-2.3) -------------------------------------------------------
@@ -192,8 +260,13 @@ def _belief():
     return belief
 
 
-def _belief_kind(name: str, description: str, trainable: bool, thresholds: tuple = (),
-                 uses_weights_from: bool = False) -> AgentKind:
+def _belief_kind(
+    name: str,
+    description: str,
+    trainable: bool,
+    thresholds: tuple = (),
+    uses_weights_from: bool = False,
+) -> AgentKind:
     def resolve(params: dict, train: dict) -> tuple[dict, dict]:
         return _belief()._resolver(trainable)(params, train)
 
@@ -204,43 +277,87 @@ def _belief_kind(name: str, description: str, trainable: bool, thresholds: tuple
         return _belief()._train(name)(*args, **kwargs)
 
     # The particle filter tracks Paper D's intersection cars (IDM with two intentions).
-    return AgentKind(name=name, description=description, trainable=trainable, resolve=resolve,
-                     build=build, observation=lambda params: "observed", env_kinds=("paperD",),
-                     thresholds=thresholds, train=train_fn if trainable else None,
-                     uses_weights_from=uses_weights_from,
-                     train_family="dqn" if trainable else None)
+    return AgentKind(
+        name=name,
+        description=description,
+        trainable=trainable,
+        resolve=resolve,
+        build=build,
+        observation=lambda params: "observed",
+        env_kinds=("paperD",),
+        thresholds=thresholds,
+        train=train_fn if trainable else None,
+        uses_weights_from=uses_weights_from,
+        train_family="dqn" if trainable else None,
+    )
 
 
 AGENT_KINDS: dict[str, AgentKind] = {
     k.name: k
     for k in (
-        _scripted("always_take_way", "tram.agents.scripted.AlwaysTakeWay",
-                  "always choose take way (a = a_free, eq. D.10)"),
-        _scripted("always_yield", "tram.agents.scripted.AlwaysYield",
-                  "always choose yield (stop at the intersection, eq. D.9)"),
-        _scripted("time_gap", "tram.agents.scripted.TimeGapRule",
-                  "take way only if no observed car's arrival window overlaps ego's"),
-        AgentKind(name="dqn", description="double DQN (Paper D Alg. 5, Fig. 2 network)",
-                  trainable=True, resolve=_dqn_resolve, build=_dqn_build,
-                  observation=lambda params: params.get("observation", "observed"),
-                  env_kinds=("paperD", "paperC"), train=_dqn_train,
-                  train_group=_dqn_train_group, train_family="dqn", resumable=True),
-        AgentKind(name="rpf", description="Ensemble RPF with the confidence criterion "
-                  "(Paper C Alg. 2, eq. C.6; Table 2)", trainable=True,
-                  resolve=_rpf("resolve"), build=_rpf("build"),
-                  observation=lambda params: params.get("observation", "observed"),
-                  env_kinds=("paperC",), thresholds=("c_v_safe", "cv_mean_floor"),
-                  train=_rpf("train"), episode_values=("fallback_used", "cv_mean", "cv_max"),
-                  train_family="rpf"),
-        _belief_kind("qpf", "QPF: DQN over the whole particle set, mean layer (Paper D Fig. 3)",
-                     trainable=True),
-        _belief_kind("qid", "QID: DQN on the observation plus the intention marginal (D.19)",
-                     trainable=True),
-        _belief_kind("qmdp", "QMDP: Oracle DQN weights on every particle, Q averaged (D.20)",
-                     trainable=False, uses_weights_from=True),
-        _belief_kind("qmdp_ie", "QMDP-IE: Oracle DQN weights on the thresholded intention "
-                     "estimate (D.21)", trainable=False, thresholds=("zeta_threshold",),
-                     uses_weights_from=True),
+        _scripted(
+            "always_take_way",
+            "tram.agents.scripted.AlwaysTakeWay",
+            "always choose take way (a = a_free, eq. D.10)",
+        ),
+        _scripted(
+            "always_yield",
+            "tram.agents.scripted.AlwaysYield",
+            "always choose yield (stop at the intersection, eq. D.9)",
+        ),
+        _scripted(
+            "time_gap",
+            "tram.agents.scripted.TimeGapRule",
+            "take way only if no observed car's arrival window overlaps ego's",
+        ),
+        AgentKind(
+            name="dqn",
+            description="double DQN (Paper D Alg. 5, Fig. 2 network)",
+            trainable=True,
+            resolve=_dqn_resolve,
+            build=_dqn_build,
+            observation=lambda params: params.get("observation", "observed"),
+            env_kinds=("paperD", "paperC"),
+            train=_dqn_train,
+            train_group=_dqn_train_group,
+            train_family="dqn",
+            resumable=True,
+        ),
+        AgentKind(
+            name="rpf",
+            description="Ensemble RPF with the confidence criterion "
+            "(Paper C Alg. 2, eq. C.6; Table 2)",
+            trainable=True,
+            resolve=_rpf("resolve"),
+            build=_rpf("build"),
+            observation=lambda params: params.get("observation", "observed"),
+            env_kinds=("paperC",),
+            thresholds=("c_v_safe", "cv_mean_floor"),
+            train=_rpf("train"),
+            episode_values=("fallback_used", "cv_mean", "cv_max"),
+            train_family="rpf",
+        ),
+        _belief_kind(
+            "qpf",
+            "QPF: DQN over the whole particle set, mean layer (Paper D Fig. 3)",
+            trainable=True,
+        ),
+        _belief_kind(
+            "qid", "QID: DQN on the observation plus the intention marginal (D.19)", trainable=True
+        ),
+        _belief_kind(
+            "qmdp",
+            "QMDP: Oracle DQN weights on every particle, Q averaged (D.20)",
+            trainable=False,
+            uses_weights_from=True,
+        ),
+        _belief_kind(
+            "qmdp_ie",
+            "QMDP-IE: Oracle DQN weights on the thresholded intention estimate (D.21)",
+            trainable=False,
+            thresholds=("zeta_threshold",),
+            uses_weights_from=True,
+        ),
     )
 }
 

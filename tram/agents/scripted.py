@@ -62,8 +62,15 @@ class TimeGapRule(_Scripted):
 
     name = "time_gap_rule"
 
-    def __init__(self, layout: ObservationLayout, margin: float = 1.5, lane_width: float = 3.5,
-                 car_length: float = 4.0, ego_v_min: float = 1.0, car_v_min: float = 0.1) -> None:
+    def __init__(
+        self,
+        layout: ObservationLayout,
+        margin: float = 1.5,
+        lane_width: float = 3.5,
+        car_length: float = 4.0,
+        ego_v_min: float = 1.0,
+        car_v_min: float = 0.1,
+    ) -> None:
         if layout.car_names[:2] != ("p_hat", "v_hat") and layout.car_names[:2] != ("p", "v"):
             raise ValueError("TimeGapRule needs car features (p, v) first")
         self.layout = layout

@@ -15,6 +15,14 @@ from .particle_filter import (
 )
 
 __all__ = [
-    "BeliefState", "FilterParams", "ParticleFilter", "StepNoise", "associate", "draw_noise", "episode_of",
-    "intention_marginal", "particle_states", "update_numpy",
+    "BeliefState",
+    "FilterParams",
+    "ParticleFilter",
+    "StepNoise",
+    "associate",
+    "draw_noise",
+    "episode_of",
+    "intention_marginal",
+    "particle_states",
+    "update_numpy",
 ]

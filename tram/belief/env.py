@@ -17,7 +17,8 @@ from it (a terminal one's Q(b') is multiplied by 0).
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -37,7 +38,9 @@ MODES = ("qid", "qpf")
 _FRESH_ID = 1 << 62  # ids for cars the final-belief association could not match
 
 
-def reconstruct_ids(pf: ParticleFilter, cars: np.ndarray, mask: np.ndarray, dt: float, gate: float) -> np.ndarray:
+def reconstruct_ids(
+    pf: ParticleFilter, cars: np.ndarray, mask: np.ndarray, dt: float, gate: float
+) -> np.ndarray:
     """Car ids for observations without them: each present slot takes the id of the nearest
     unused track by predicted mean position (p - v dt) within `gate` metres, else a fresh id."""
     s = pf.state
@@ -64,8 +67,15 @@ class BeliefVecEnv(gym.vector.VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, params: Any = None, num_envs: int = 1, seed: int = 0, mode: str = "qid",
-                 filter_params: FilterParams | Mapping[str, Any] | None = None, **env_kw: Any) -> None:
+    def __init__(
+        self,
+        params: Any = None,
+        num_envs: int = 1,
+        seed: int = 0,
+        mode: str = "qid",
+        filter_params: FilterParams | Mapping[str, Any] | None = None,
+        **env_kw: Any,
+    ) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         self.env = IntersectionVecEnv(params, num_envs, seed, observation="observed", **env_kw)
@@ -85,7 +95,9 @@ class BeliefVecEnv(gym.vector.VectorEnv):
             self.layout = qid_layout(N)
         else:
             self.layout = ParticleLayout(self.obs_layout.ego_dim, N, 4, filter_params.n_particles)
-        self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(self.layout.dim,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(
+            -OBS_BOUND, OBS_BOUND, shape=(self.layout.dim,), dtype=np.float32
+        )
         self.single_action_space = spaces.Discrete(2)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -95,7 +107,9 @@ class BeliefVecEnv(gym.vector.VectorEnv):
         if self.mode != "qpf":
             return None
         L = self.layout
-        return build_particle_network(config, L.ego_dim, L.car_features, L.n_cars, n_actions, L.n_particles)
+        return build_particle_network(
+            config, L.ego_dim, L.car_features, L.n_cars, n_actions, L.n_particles
+        )
 
     def make_scaler(self, env_params, normalize: bool):
         if self.mode != "qpf":

@@ -25,7 +25,12 @@ _JIT = {"cache": True, "error_model": "numpy", "fastmath": True}
 _JIT_RNG = {"cache": True, "error_model": "numpy"}
 
 _U30, _U27, _U31, _U32, _U11, _U56 = (np.uint64(x) for x in (30, 27, 31, 32, 11, 56))
-_UM1, _UM2, _UGOLD, _ULOW = np.uint64(rng.M1), np.uint64(rng.M2), np.uint64(rng.GOLDEN), np.uint64(0xFFFFFFFF)
+_UM1, _UM2, _UGOLD, _ULOW = (
+    np.uint64(rng.M1),
+    np.uint64(rng.M2),
+    np.uint64(rng.GOLDEN),
+    np.uint64(0xFFFFFFFF),
+)
 _TWO_M53, _TWO_M32 = 2.0**-53, 2.0**-32
 
 
@@ -53,12 +58,20 @@ def _icdf(u):
     q = u - 0.5
     if abs(q) <= 0.425:
         r = 0.180625 - q * q
-        num = (((((((_A[0] * r + _A[1]) * r + _A[2]) * r + _A[3]) * r + _A[4]) * r + _A[5]) * r + _A[6]) * r + _A[7])
-        den = (((((((_B[0] * r + _B[1]) * r + _B[2]) * r + _B[3]) * r + _B[4]) * r + _B[5]) * r + _B[6]) * r + _B[7])
+        num = (
+            (((((_A[0] * r + _A[1]) * r + _A[2]) * r + _A[3]) * r + _A[4]) * r + _A[5]) * r + _A[6]
+        ) * r + _A[7]
+        den = (
+            (((((_B[0] * r + _B[1]) * r + _B[2]) * r + _B[3]) * r + _B[4]) * r + _B[5]) * r + _B[6]
+        ) * r + _B[7]
         return q * num / den
     r = math.sqrt(-math.log(u if q <= 0.0 else 1.0 - u)) - 1.6
-    num = (((((((_C[0] * r + _C[1]) * r + _C[2]) * r + _C[3]) * r + _C[4]) * r + _C[5]) * r + _C[6]) * r + _C[7])
-    den = (((((((_D[0] * r + _D[1]) * r + _D[2]) * r + _D[3]) * r + _D[4]) * r + _D[5]) * r + _D[6]) * r + _D[7])
+    num = (
+        (((((_C[0] * r + _C[1]) * r + _C[2]) * r + _C[3]) * r + _C[4]) * r + _C[5]) * r + _C[6]
+    ) * r + _C[7]
+    den = (
+        (((((_D[0] * r + _D[1]) * r + _D[2]) * r + _D[3]) * r + _D[4]) * r + _D[5]) * r + _D[6]
+    ) * r + _D[7]
     x = num / den
     return -x if q < 0.0 else x
 
@@ -73,8 +86,12 @@ def _icdf_many(u, z, tail):
     for i in range(n):
         q = u[i] - 0.5
         r = 0.180625 - q * q
-        num = (((((((_A[0] * r + _A[1]) * r + _A[2]) * r + _A[3]) * r + _A[4]) * r + _A[5]) * r + _A[6]) * r + _A[7])
-        den = (((((((_B[0] * r + _B[1]) * r + _B[2]) * r + _B[3]) * r + _B[4]) * r + _B[5]) * r + _B[6]) * r + _B[7])
+        num = (
+            (((((_A[0] * r + _A[1]) * r + _A[2]) * r + _A[3]) * r + _A[4]) * r + _A[5]) * r + _A[6]
+        ) * r + _A[7]
+        den = (
+            (((((_B[0] * r + _B[1]) * r + _B[2]) * r + _B[3]) * r + _B[4]) * r + _B[5]) * r + _B[6]
+        ) * r + _B[7]
         z[i] = q * num / den
     k = 0
     for i in range(n):
@@ -85,12 +102,29 @@ def _icdf_many(u, z, tail):
 
 
 @numba.njit(**_JIT_RNG)
-def _draw_kernel(keys, steps, present, new, flip_u, accel, resample_u, init, t_flip, t_accel, t_res, t_pv, t_vd,
-                 t_ab, t_ord):
+def _draw_kernel(
+    keys,
+    steps,
+    present,
+    new,
+    flip_u,
+    accel,
+    resample_u,
+    init,
+    t_flip,
+    t_accel,
+    t_res,
+    t_pv,
+    t_vd,
+    t_ab,
+    t_ord,
+):
     E, M, N = flip_u.shape
     H = (N + 1) // 2
     L = M * H
-    uf = np.empty(2 * L)  # flip uniforms, then the accel uniforms and normals, index 2 (m H + j) + half
+    uf = np.empty(
+        2 * L
+    )  # flip uniforms, then the accel uniforms and normals, index 2 (m H + j) + half
     ua = np.empty(2 * L)
     za = np.empty(2 * L)
     tail = np.empty(2 * L, np.int64)
@@ -135,8 +169,9 @@ def _draw_kernel(keys, steps, present, new, flip_u, accel, resample_u, init, t_f
             k_new += 1
 
 
-def draw_noise_numba(keys: np.ndarray, steps: np.ndarray, present: np.ndarray, new: np.ndarray,
-                     n_particles: int) -> StepNoise:
+def draw_noise_numba(
+    keys: np.ndarray, steps: np.ndarray, present: np.ndarray, new: np.ndarray, n_particles: int
+) -> StepNoise:
     """`particle_filter.draw_noise` compiled: the same numbers (bit for bit, except that the
     log of the normals' tail branch may round differently from numpy's)."""
     present = np.ascontiguousarray(present, bool)
@@ -144,17 +179,56 @@ def draw_noise_numba(keys: np.ndarray, steps: np.ndarray, present: np.ndarray, n
     E, N = present.shape
     M = int(n_particles)
     assert noise_pairs(N) == (N + 1) // 2
-    noise = StepNoise(flip_u=np.empty((E, M, N), np.float32), accel=np.empty((E, M, N), np.float32),
-                      resample_u=np.empty(E), init=np.empty((int(new.sum()), M, 5)))
-    _draw_kernel(np.ascontiguousarray(keys, np.uint64), np.ascontiguousarray(steps, np.int64), present, new,
-                 noise.flip_u, noise.accel, noise.resample_u, noise.init, rng.T_PF_FLIP, rng.T_PF_ACCEL,
-                 rng.T_PF_RESAMPLE, rng.T_PF_INIT_PV, rng.T_PF_INIT_VDES, rng.T_PF_INIT_AB, rng.T_PF_INIT_ORDER)
+    noise = StepNoise(
+        flip_u=np.empty((E, M, N), np.float32),
+        accel=np.empty((E, M, N), np.float32),
+        resample_u=np.empty(E),
+        init=np.empty((int(new.sum()), M, 5)),
+    )
+    _draw_kernel(
+        np.ascontiguousarray(keys, np.uint64),
+        np.ascontiguousarray(steps, np.int64),
+        present,
+        new,
+        noise.flip_u,
+        noise.accel,
+        noise.resample_u,
+        noise.init,
+        rng.T_PF_FLIP,
+        rng.T_PF_ACCEL,
+        rng.T_PF_RESAMPLE,
+        rng.T_PF_INIT_PV,
+        rng.T_PF_INIT_VDES,
+        rng.T_PF_INIT_AB,
+        rng.T_PF_INIT_ORDER,
+    )
     return noise
 
 
 @numba.njit(**_JIT)
-def _predict_env(P, V, Y, INV, K, NZ, present, released, n_sub, dt, a_max, delta, d0, T_gap, L, b_max, eps,
-                 best, blv, has, A):
+def _predict_env(
+    P,
+    V,
+    Y,
+    INV,
+    K,
+    NZ,
+    present,
+    released,
+    n_sub,
+    dt,
+    a_max,
+    delta,
+    d0,
+    T_gap,
+    L,
+    b_max,
+    eps,
+    best,
+    blv,
+    has,
+    A,
+):
     """Alg. 4 lines 9-10 for one environment, in place on car-major (N, M) buffers.
 
     Written with comparisons and selects only (numba's min/max builtins are not vectorised):
@@ -220,7 +294,9 @@ def _predict_env(P, V, Y, INV, K, NZ, present, released, n_sub, dt, a_max, delta
 
 
 _LOG2E, _LN2_HI, _LN2_LO = 1.4426950408889634, 0.6931471803691238, 1.9082149292705877e-10
-_EXP_C = tuple(1.0 / math.factorial(i) for i in range(14))  # Taylor to r^13: < 1e-17 on |r| <= ln2/2
+_EXP_C = tuple(
+    1.0 / math.factorial(i) for i in range(14)
+)  # Taylor to r^13: < 1e-17 on |r| <= ln2/2
 
 
 @numba.njit(**_JIT_RNG)
@@ -290,15 +366,54 @@ def _upper_half(u, scratch, out):
 
 
 @numba.njit(**_JIT)
-def _update_kernel(ids, age, p_in, v_in, y_in, inv_in, k_in, logw_in, ego_cleared_in,
-                   p_hat, v_hat, car_id, car_mask,
-                   flip_u, accel, resample_u, init,
-                   ids_o, age_o, p_o, v_o, y_o, inv_o, k_o, logw_o, ess_o, res_o,
-                   fp, n_sub, carry, resample_new, sampled, release):
+def _update_kernel(
+    ids,
+    age,
+    p_in,
+    v_in,
+    y_in,
+    inv_in,
+    k_in,
+    logw_in,
+    ego_cleared_in,
+    p_hat,
+    v_hat,
+    car_id,
+    car_mask,
+    flip_u,
+    accel,
+    resample_u,
+    init,
+    ids_o,
+    age_o,
+    p_o,
+    v_o,
+    y_o,
+    inv_o,
+    k_o,
+    logw_o,
+    ess_o,
+    res_o,
+    fp,
+    n_sub,
+    carry,
+    resample_new,
+    sampled,
+    release,
+):
     # fp: xi, sigma_a, sigma_p, sigma_v, dt, a_max, delta, d0, T_gap, L, b_max, eps, M_thr,
     #     vd_min, vd_max, ab_min, ab_max, vd_nom, ab_nom
     xi, sigma_a, sigma_p, sigma_v, dt = fp[0], fp[1], fp[2], fp[3], fp[4]
-    a_max, delta, d0, T_gap, L, b_max, eps, m_thr = fp[5], fp[6], fp[7], fp[8], fp[9], fp[10], fp[11], fp[12]
+    a_max, delta, d0, T_gap, L, b_max, eps, m_thr = (
+        fp[5],
+        fp[6],
+        fp[7],
+        fp[8],
+        fp[9],
+        fp[10],
+        fp[11],
+        fp[12],
+    )
     E, M, N = p_in.shape
     P = np.empty((N, M))
     V = np.empty((N, M))
@@ -342,12 +457,35 @@ def _update_kernel(ids, age, p_in, v_in, y_in, inv_in, k_in, logw_in, ego_cleare
             for n in range(N):
                 P[n, m] = p_in[e, m, n]
                 V[n, m] = v_in[e, m, n]
-                Y[n, m] = y_in[e, m, n] ^ (present[n] & (np.float64(flip_u[e, m, n]) < xi))  # no jump
+                Y[n, m] = y_in[e, m, n] ^ (
+                    present[n] & (np.float64(flip_u[e, m, n]) < xi)
+                )  # no jump
                 INV[n, m] = inv_in[e, m, n]
                 K[n, m] = k_in[e, m, n]
                 NZ[n, m] = sigma_a * np.float64(accel[e, m, n])
-        _predict_env(P, V, Y, INV, K, NZ, present, release and ego_cleared_in[e], n_sub, dt, a_max, delta,
-                     d0, T_gap, L, b_max, eps, best, blv, has, A)
+        _predict_env(
+            P,
+            V,
+            Y,
+            INV,
+            K,
+            NZ,
+            present,
+            release and ego_cleared_in[e],
+            n_sub,
+            dt,
+            a_max,
+            delta,
+            d0,
+            T_gap,
+            L,
+            b_max,
+            eps,
+            best,
+            blv,
+            has,
+            A,
+        )
         # --- weight (line 12-15), normalise, ESS (16-18) ---
         for m in range(M):
             lw[m] = logw_in[e, m] if carry else 0.0
@@ -436,32 +574,87 @@ def _update_kernel(ids, age, p_in, v_in, y_in, inv_in, k_in, logw_in, ego_cleare
 
 
 def _fp(prm: FilterParams) -> np.ndarray:
-    return np.array([prm.xi, prm.sigma_a, prm.sigma_p, prm.sigma_v, prm.dt_physics, prm.a_max, prm.delta,
-                     prm.d0, prm.T_gap, prm.car_length, prm.b_max, prm.gap_eps, prm.resample_threshold,
-                     prm.v_desired_min, prm.v_desired_max, prm.alpha_b_min, prm.alpha_b_max,
-                     prm.v_desired_nominal, prm.alpha_b_nominal], np.float64)
+    return np.array(
+        [
+            prm.xi,
+            prm.sigma_a,
+            prm.sigma_p,
+            prm.sigma_v,
+            prm.dt_physics,
+            prm.a_max,
+            prm.delta,
+            prm.d0,
+            prm.T_gap,
+            prm.car_length,
+            prm.b_max,
+            prm.gap_eps,
+            prm.resample_threshold,
+            prm.v_desired_min,
+            prm.v_desired_max,
+            prm.alpha_b_min,
+            prm.alpha_b_max,
+            prm.v_desired_nominal,
+            prm.alpha_b_nominal,
+        ],
+        np.float64,
+    )
 
 
-def update_numba(s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared, noise: StepNoise,
-                 prm: FilterParams) -> BeliefState:
+def update_numba(
+    s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared, noise: StepNoise, prm: FilterParams
+) -> BeliefState:
     """One Algorithm-4 update of every environment (numba path, IDM delta = 4 only). Returns a new state."""
     if prm.delta != 4.0:
         raise ValueError("the numba kernel implements delta = 4 (Table 2); use backend='numpy'")
     E, M, N = s.p.shape
     o = BeliefState(
-        ids=np.empty((E, N), np.int64), age=np.empty((E, N), np.int64),
-        p=np.empty((E, M, N)), v=np.empty((E, M, N)), yld=np.empty((E, M, N), bool),
-        inv_vdes=np.empty((E, M, N)), k_ab=np.empty((E, M, N)), logw=np.empty((E, M)), ess=np.empty(E),
-        resampled=np.empty(E, bool), ego_cleared=np.asarray(ego_cleared, bool).copy(),
+        ids=np.empty((E, N), np.int64),
+        age=np.empty((E, N), np.int64),
+        p=np.empty((E, M, N)),
+        v=np.empty((E, M, N)),
+        yld=np.empty((E, M, N), bool),
+        inv_vdes=np.empty((E, M, N)),
+        k_ab=np.empty((E, M, N)),
+        logw=np.empty((E, M)),
+        ess=np.empty(E),
+        resampled=np.empty(E, bool),
+        ego_cleared=np.asarray(ego_cleared, bool).copy(),
     )
     f64 = lambda a: np.ascontiguousarray(a, np.float64)
     c = np.ascontiguousarray
     _update_kernel(
-        c(s.ids), c(s.age), c(s.p), c(s.v), c(s.yld), c(s.inv_vdes), c(s.k_ab), c(s.logw), c(s.ego_cleared),
-        f64(p_hat), f64(v_hat), c(car_id, np.int64), c(car_mask, bool),
-        c(noise.flip_u), c(noise.accel), f64(noise.resample_u), f64(noise.init).reshape(-1, M, 5),
-        o.ids, o.age, o.p, o.v, o.yld, o.inv_vdes, o.k_ab, o.logw, o.ess, o.resampled,
-        _fp(prm), prm.n_substeps, prm.carry_weights, prm.resample_on_new_car, prm.car_params == "sampled",
+        c(s.ids),
+        c(s.age),
+        c(s.p),
+        c(s.v),
+        c(s.yld),
+        c(s.inv_vdes),
+        c(s.k_ab),
+        c(s.logw),
+        c(s.ego_cleared),
+        f64(p_hat),
+        f64(v_hat),
+        c(car_id, np.int64),
+        c(car_mask, bool),
+        c(noise.flip_u),
+        c(noise.accel),
+        f64(noise.resample_u),
+        f64(noise.init).reshape(-1, M, 5),
+        o.ids,
+        o.age,
+        o.p,
+        o.v,
+        o.yld,
+        o.inv_vdes,
+        o.k_ab,
+        o.logw,
+        o.ess,
+        o.resampled,
+        _fp(prm),
+        prm.n_substeps,
+        prm.carry_weights,
+        prm.resample_on_new_car,
+        prm.car_params == "sampled",
         prm.yield_release == "ego_cleared",
     )
     return o

@@ -42,7 +42,13 @@ class IntentionScorer:
         self.logloss = np.zeros(k)
         self.correct = np.zeros(k)
 
-    def add(self, p_yield: np.ndarray, truth: np.ndarray, age: np.ndarray, present: np.ndarray | None = None) -> None:
+    def add(
+        self,
+        p_yield: np.ndarray,
+        truth: np.ndarray,
+        age: np.ndarray,
+        present: np.ndarray | None = None,
+    ) -> None:
         """Score one decision step of a batch: p_yield, truth, age (E, N)."""
         b, ll = score_intentions(p_yield, truth, present)
         ok = np.isfinite(b)
@@ -53,7 +59,9 @@ class IntentionScorer:
         self.n += np.bincount(a, minlength=self.n.size)
         self.brier += np.bincount(a, b[ok], minlength=self.n.size)
         self.logloss += np.bincount(a, ll[ok], minlength=self.n.size)
-        self.correct += np.bincount(a, ((np.asarray(p_yield)[ok] > 0.5) == y).astype(np.float64), minlength=self.n.size)
+        self.correct += np.bincount(
+            a, ((np.asarray(p_yield)[ok] > 0.5) == y).astype(np.float64), minlength=self.n.size
+        )
 
     def rows(self) -> list[tuple[int, str, float]]:
         """(seconds since first observation, name, value) for every non-empty bin:
@@ -63,20 +71,30 @@ class IntentionScorer:
         for a in np.nonzero(self.n)[0]:
             t = int(round(a * self.dt))
             n = float(self.n[a])
-            out += [(t, "intention_brier", float(self.brier[a] / n)),
-                    (t, "intention_logloss", float(self.logloss[a] / n)),
-                    (t, "intention_accuracy", float(self.correct[a] / n)),
-                    (t, "intention_count", n)]
+            out += [
+                (t, "intention_brier", float(self.brier[a] / n)),
+                (t, "intention_logloss", float(self.logloss[a] / n)),
+                (t, "intention_accuracy", float(self.correct[a] / n)),
+                (t, "intention_count", n),
+            ]
         return out
 
     def summary(self) -> dict[str, float]:
         """Means over every scored car-step."""
         n = float(self.n.sum())
         if n == 0:
-            return {"intention_brier": float("nan"), "intention_logloss": float("nan"),
-                    "intention_accuracy": float("nan"), "intention_count": 0.0}
-        return {"intention_brier": float(self.brier.sum() / n), "intention_logloss": float(self.logloss.sum() / n),
-                "intention_accuracy": float(self.correct.sum() / n), "intention_count": n}
+            return {
+                "intention_brier": float("nan"),
+                "intention_logloss": float("nan"),
+                "intention_accuracy": float("nan"),
+                "intention_count": 0.0,
+            }
+        return {
+            "intention_brier": float(self.brier.sum() / n),
+            "intention_logloss": float(self.logloss.sum() / n),
+            "intention_accuracy": float(self.correct.sum() / n),
+            "intention_count": n,
+        }
 
     def reset(self) -> None:
         for a in (self.n, self.brier, self.logloss, self.correct):

@@ -87,7 +87,15 @@ class ParticleSetNet(CarSetNet):
     #: step is arithmetic-bound, and a pass over [s; s'] would back-propagate through s' for nothing
     concat_double_forward = False
 
-    def __init__(self, ego_dim: int, car_features: int, n_cars: int, n_actions: int, n_particles: int, **kw: Any):
+    def __init__(
+        self,
+        ego_dim: int,
+        car_features: int,
+        n_cars: int,
+        n_actions: int,
+        n_particles: int,
+        **kw: Any,
+    ):
         super().__init__(ego_dim, car_features, n_cars, n_actions, **kw)
         self.n_particles = int(n_particles)
 
@@ -103,7 +111,9 @@ class ParticleSetNet(CarSetNet):
 
     def _mlp(self, mlp, x: torch.Tensor, start: int = 0) -> torch.Tensor:
         for i, layer in enumerate(mlp.layers[start:], start):
-            x = (_input_relu if i == 0 and mlp is self.car.body else _dense_relu)(x, layer.weight, layer.bias)
+            x = (_input_relu if i == 0 and mlp is self.car.body else _dense_relu)(
+                x, layer.weight, layer.bias
+            )
             if mlp.dropout > 0:
                 x = F.dropout(x, mlp.dropout, self.training)
         return x
@@ -123,23 +133,41 @@ class ParticleSetNet(CarSetNet):
         z = self._mlp(self.joint, z, start=1)
         z_mean = (w.unsqueeze(-2) @ z).squeeze(-2)  # sum_m w_m h_m, (.., J): the depth mean
         # the head is affine: head(sum_m w_m h_m) + (sum_m w_m - 1) head(0) = sum_m w_m head(h_m)
-        return self.head(z_mean) + (w.sum(-1, keepdim=True) - 1.0) * self.head(torch.zeros_like(z_mean))
+        return self.head(z_mean) + (w.sum(-1, keepdim=True) - 1.0) * self.head(
+            torch.zeros_like(z_mean)
+        )
 
 
 def per_particle_q(net: ParticleSetNet, obs: torch.Tensor) -> torch.Tensor:
     """sum_m w_m Q(ego, cars_m) with the Fig. 2 network run once per particle (the definition;
     a loop over M, for tests and the bench)."""
     ego, cars, w = net.split_particles(obs)
-    q = torch.stack([CarSetNet.forward_split(net, ego, cars[..., m, :, :]) for m in range(net.n_particles)], -2)
+    q = torch.stack(
+        [CarSetNet.forward_split(net, ego, cars[..., m, :, :]) for m in range(net.n_particles)], -2
+    )
     return (w.unsqueeze(-1) * q).sum(-2)
 
 
-def build_particle_network(config: DQNConfig, ego_dim: int, car_features: int, n_cars: int, n_actions: int,
-                           n_particles: int) -> ParticleSetNet:
+def build_particle_network(
+    config: DQNConfig,
+    ego_dim: int,
+    car_features: int,
+    n_cars: int,
+    n_actions: int,
+    n_particles: int,
+) -> ParticleSetNet:
     return ParticleSetNet(
-        ego_dim, car_features, n_cars, n_actions, n_particles,
-        ego_hidden=config.ego_hidden, car_hidden=config.car_hidden, joint_hidden=config.joint_hidden,
-        car_reduce=config.car_reduce, empty_cars=config.empty_cars, dueling=config.dueling,
+        ego_dim,
+        car_features,
+        n_cars,
+        n_actions,
+        n_particles,
+        ego_hidden=config.ego_hidden,
+        car_hidden=config.car_hidden,
+        joint_hidden=config.joint_hidden,
+        car_reduce=config.car_reduce,
+        empty_cars=config.empty_cars,
+        dueling=config.dueling,
         dropout=config.dropout,
     )
 

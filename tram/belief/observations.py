@@ -46,7 +46,9 @@ class ParticleLayout:
 
     @property
     def particle_layout(self) -> ObservationLayout:
-        return ObservationLayout(self.ego_dim, self.n_cars, self.car_features, self.ego_names, self.car_names)
+        return ObservationLayout(
+            self.ego_dim, self.n_cars, self.car_features, self.ego_names, self.car_names
+        )
 
 
 def intention_features(p_yield: np.ndarray, threshold: float | None = None) -> np.ndarray:
@@ -59,8 +61,9 @@ def intention_features(p_yield: np.ndarray, threshold: float | None = None) -> n
     return np.where(absent[..., None], ABSENT, z)
 
 
-def estimate_observation(ego: np.ndarray, cars: np.ndarray, p_yield: np.ndarray,
-                         threshold: float | None = None) -> np.ndarray:
+def estimate_observation(
+    ego: np.ndarray, cars: np.ndarray, p_yield: np.ndarray, threshold: float | None = None
+) -> np.ndarray:
     """QID (threshold None) or QMDP-IE input (E, 4 + 4N) float32 from the ego features (E, 4),
     the observed cars (E, N, 2) = [p_hat, v_hat] and P(yield) (E, N) of the same slots."""
     E, N = p_yield.shape
@@ -84,4 +87,6 @@ def qpf_observation(ego: np.ndarray, s: BeliefState) -> np.ndarray:
     """QPF input (E, ParticleLayout.dim) float32: ego, sorted particle states, weights."""
     x = particle_states(s, sort=True)
     E = x.shape[0]
-    return np.concatenate([np.asarray(ego, np.float64), x.reshape(E, -1), np.exp(s.logw)], axis=1).astype(np.float32)
+    return np.concatenate(
+        [np.asarray(ego, np.float64), x.reshape(E, -1), np.exp(s.logw)], axis=1
+    ).astype(np.float32)

@@ -10,8 +10,9 @@ docs/assumptions.md, section "Belief (Paper D particle filter)".
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 from tram.sim.params import physics_substeps
 
@@ -25,9 +26,23 @@ BACKENDS = ("auto", "numpy", "numba")
 
 #: IntersectionParams fields the filter copies in `from_env` (same name in both dataclasses).
 ENV_FIELDS = (
-    "dt_decision", "dt_physics", "sigma_p", "sigma_v", "a_max", "delta", "d0", "T_gap",
-    "car_length", "b_max", "gap_eps", "lane_width", "v_desired_min", "v_desired_max",
-    "alpha_b_min", "alpha_b_max", "yield_release",
+    "dt_decision",
+    "dt_physics",
+    "sigma_p",
+    "sigma_v",
+    "a_max",
+    "delta",
+    "d0",
+    "T_gap",
+    "car_length",
+    "b_max",
+    "gap_eps",
+    "lane_width",
+    "v_desired_min",
+    "v_desired_max",
+    "alpha_b_min",
+    "alpha_b_max",
+    "yield_release",
 )
 
 
@@ -37,13 +52,25 @@ class FilterParams:
 
     # --- particle filter (Table 2, section 3.2) -----------------------------------------
     n_particles: int = 100  # M, number of joint particles (Table 2)
-    resample_threshold: float = 75.0  # M_threshold: resample when ESS < this (Table 2, Alg. 4 l. 19)
-    sigma_a: float = 0.1  # m/s^2, std of the acceleration noise N(0, sigma_a^2) (Table 2, Alg. 4 l. 9)
+    resample_threshold: float = (
+        75.0  # M_threshold: resample when ESS < this (Table 2, Alg. 4 l. 19)
+    )
+    sigma_a: float = (
+        0.1  # m/s^2, std of the acceleration noise N(0, sigma_a^2) (Table 2, Alg. 4 l. 9)
+    )
     xi: float = 0.05  # intention switch probability per decision step (Table 2, Alg. 4 l. 7)
-    carry_weights: bool = True  # w <- w * likelihood between resamplings (choice; Alg. 4 l. 14 literal: False)
-    resample_on_new_car: bool = True  # resample before a new car joins so Alg. 3's w = 1/M holds (choice)
-    car_params: str = "sampled"  # per-particle v_desired, alpha_b: "sampled" from Table 2 ranges | "nominal"
-    yield_release: str = "ego_cleared"  # yield particles drive on once ego cleared the zone (sim default)
+    carry_weights: bool = (
+        True  # w <- w * likelihood between resamplings (choice; Alg. 4 l. 14 literal: False)
+    )
+    resample_on_new_car: bool = (
+        True  # resample before a new car joins so Alg. 3's w = 1/M holds (choice)
+    )
+    car_params: str = (
+        "sampled"  # per-particle v_desired, alpha_b: "sampled" from Table 2 ranges | "nominal"
+    )
+    yield_release: str = (
+        "ego_cleared"  # yield particles drive on once ego cleared the zone (sim default)
+    )
     backend: str = "auto"  # "numba" kernel when importable, else "numpy"
 
     # --- sensor model (eqs. D.13-D.14, Table 2) -------------------------------------------
@@ -79,7 +106,9 @@ class FilterParams:
         if self.car_params not in CAR_PARAMS:
             raise ValueError(f"car_params must be one of {CAR_PARAMS}, got {self.car_params!r}")
         if self.yield_release not in YIELD_RELEASE:
-            raise ValueError(f"yield_release must be one of {YIELD_RELEASE}, got {self.yield_release!r}")
+            raise ValueError(
+                f"yield_release must be one of {YIELD_RELEASE}, got {self.yield_release!r}"
+            )
         if self.backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.v_desired_min <= 0 or self.v_desired_min > self.v_desired_max:
@@ -115,27 +144,33 @@ class FilterParams:
         return [f.name for f in dataclasses.fields(cls)]
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any] | None = None) -> "FilterParams":
+    def from_dict(cls, d: Mapping[str, Any] | None = None) -> FilterParams:
         """Build from a mapping of overrides; unknown keys raise ValueError naming the key."""
         d = dict(d or {})
         valid = cls.field_names()
         for key in d:
             if key not in valid:
-                raise ValueError(f"unknown FilterParams key {key!r}; valid keys: {', '.join(valid)}")
+                raise ValueError(
+                    f"unknown FilterParams key {key!r}; valid keys: {', '.join(valid)}"
+                )
         return cls(**d)
 
     @classmethod
-    def from_env(cls, env_params: Any = None, **overrides: Any) -> "FilterParams":
+    def from_env(cls, env_params: Any = None, **overrides: Any) -> FilterParams:
         """Filter parameters whose physical constants are the scenario's (`IntersectionParams`
         or a dict), with `overrides` on top."""
         base: dict[str, Any] = {}
         if env_params is not None:
-            get = env_params.get if isinstance(env_params, Mapping) else lambda k, d=None: getattr(env_params, k, d)
+            get = (
+                env_params.get
+                if isinstance(env_params, Mapping)
+                else lambda k, d=None: getattr(env_params, k, d)
+            )
             for name in ENV_FIELDS:
                 value = get(name, None)
                 if value is not None:
                     base[name] = ENV_RELEASE.get(value, value) if name == "yield_release" else value
         return cls.from_dict({**base, **overrides})
 
-    def replace(self, **changes: Any) -> "FilterParams":
+    def replace(self, **changes: Any) -> FilterParams:
         return self.from_dict({**self.to_dict(), **changes})

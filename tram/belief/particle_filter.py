@@ -57,21 +57,29 @@ class BeliefState:
     v: np.ndarray  # (E, M, N) float64, m/s: particle velocity
     yld: np.ndarray  # (E, M, N) bool, particle intention: True = yield, False = take way
     inv_vdes: np.ndarray  # (E, M, N) float64, s/m: 1 / desired speed assumed by the particle
-    k_ab: np.ndarray  # (E, M, N) float64: 1 / (2 sqrt(a_max alpha_b)) of the particle's alpha_b (D.8)
+    k_ab: (
+        np.ndarray
+    )  # (E, M, N) float64: 1 / (2 sqrt(a_max alpha_b)) of the particle's alpha_b (D.8)
     logw: np.ndarray  # (E, M) float64, normalised log weights of the joint particles
     ess: np.ndarray  # (E,) float64, effective sample size after the last weighting
     resampled: np.ndarray  # (E,) bool, resampled in the last update
     ego_cleared: np.ndarray  # (E,) bool, ego had cleared the conflict zone at the last update
 
     @classmethod
-    def empty(cls, num_envs: int, n_particles: int, n_cars: int) -> "BeliefState":
+    def empty(cls, num_envs: int, n_particles: int, n_cars: int) -> BeliefState:
         E, M, N = num_envs, n_particles, n_cars
         return cls(
-            ids=np.full((E, N), -1, np.int64), age=np.zeros((E, N), np.int64),
-            p=np.zeros((E, M, N)), v=np.zeros((E, M, N)), yld=np.zeros((E, M, N), bool),
-            inv_vdes=np.ones((E, M, N)), k_ab=np.ones((E, M, N)),
-            logw=np.full((E, M), -np.log(M)), ess=np.full(E, float(M)),
-            resampled=np.zeros(E, bool), ego_cleared=np.zeros(E, bool),
+            ids=np.full((E, N), -1, np.int64),
+            age=np.zeros((E, N), np.int64),
+            p=np.zeros((E, M, N)),
+            v=np.zeros((E, M, N)),
+            yld=np.zeros((E, M, N), bool),
+            inv_vdes=np.ones((E, M, N)),
+            k_ab=np.ones((E, M, N)),
+            logw=np.full((E, M), -np.log(M)),
+            ess=np.full(E, float(M)),
+            resampled=np.zeros(E, bool),
+            ego_cleared=np.zeros(E, bool),
         )
 
     @property
@@ -86,10 +94,10 @@ class BeliefState:
     def as_dict(self) -> dict[str, np.ndarray]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
-    def copy(self) -> "BeliefState":
+    def copy(self) -> BeliefState:
         return BeliefState(**{k: a.copy() for k, a in self.as_dict().items()})
 
-    def take(self, idx: np.ndarray) -> "BeliefState":
+    def take(self, idx: np.ndarray) -> BeliefState:
         """The sub-batch of environments `idx` (copies)."""
         return BeliefState(**{k: a[idx] for k, a in self.as_dict().items()})
 
@@ -140,8 +148,9 @@ def noise_pairs(n_cars: int) -> int:
     return (n_cars + 1) // 2
 
 
-def draw_noise(keys: np.ndarray, steps: np.ndarray, present: np.ndarray, new: np.ndarray,
-               n_particles: int) -> StepNoise:
+def draw_noise(
+    keys: np.ndarray, steps: np.ndarray, present: np.ndarray, new: np.ndarray, n_particles: int
+) -> StepNoise:
     """The random numbers of one update from the counter RNG (tram/sim/rng.py), numpy.
 
     keys (E,) uint64: each slot's stream key (`rng.episode_key(filter seed, episode index)`);
@@ -156,8 +165,9 @@ def draw_noise(keys: np.ndarray, steps: np.ndarray, present: np.ndarray, new: np
         init (car n)      T_PF_INIT_PV (z_p, z_v pair), _VDES, _AB, _ORDER, b = m N + n
 
     with H = ceil(N / 2); normals by inversion (`rng.normal_pair_icdf`, AS241). flip_u and
-    accel are 0 where no car is tracked (never read there). The numba twin (kernel_numba.draw_noise_numba) gives the same uniforms bit for bit and the
-    same normals to rounding.
+    accel are 0 where no car is tracked (never read there). The numba twin
+    (kernel_numba.draw_noise_numba) gives the same uniforms bit for bit and the same normals
+    to rounding.
     """
     keys = np.asarray(keys, np.uint64)
     steps = np.asarray(steps, np.int64)
@@ -174,7 +184,7 @@ def draw_noise(keys: np.ndarray, steps: np.ndarray, present: np.ndarray, new: np
     init = np.empty((e.size, M, 5))
     if e.size:
         k, a = keys[e][:, None], steps[e][:, None]
-        b = (np.arange(M, dtype=np.uint64)[None, :] * np.uint64(N) + n.astype(np.uint64)[:, None])
+        b = np.arange(M, dtype=np.uint64)[None, :] * np.uint64(N) + n.astype(np.uint64)[:, None]
         init[:, :, 0], init[:, :, 1] = rng.normal_pair_icdf(k, rng.T_PF_INIT_PV, a, b)
         init[:, :, 2] = rng.uniform(k, rng.T_PF_INIT_VDES, a, b)
         init[:, :, 3] = rng.uniform(k, rng.T_PF_INIT_AB, a, b)
@@ -190,12 +200,16 @@ def draw_noise(keys: np.ndarray, steps: np.ndarray, present: np.ndarray, new: np
 # --- the steps of Algorithm 4 (numpy, batched) ----------------------------------------------
 
 
-def switch_intentions(yld: np.ndarray, present: np.ndarray, flip_u: np.ndarray, prm: FilterParams) -> np.ndarray:
+def switch_intentions(
+    yld: np.ndarray, present: np.ndarray, flip_u: np.ndarray, prm: FilterParams
+) -> np.ndarray:
     """Alg. 4 lines 7-8: each present particle-car flips its intention with probability xi."""
     return yld ^ (present[:, None, :] & (flip_u < np.float64(prm.xi)))
 
 
-def particle_accelerations(p, v, yld, inv_vdes, k_ab, present, ego_cleared, prm: FilterParams) -> np.ndarray:
+def particle_accelerations(
+    p, v, yld, inv_vdes, k_ab, present, ego_cleared, prm: FilterParams
+) -> np.ndarray:
     """Prediction-model acceleration of every particle-car, (E, M, N) (Alg. 4 line 9).
 
     Take way: D.10 + the D.9 term of the car ahead in the same particle (= D.8). Yield: D.9
@@ -206,15 +220,23 @@ def particle_accelerations(p, v, yld, inv_vdes, k_ab, present, ego_cleared, prm:
     """
     E, M, N = p.shape
     L, eps = prm.car_length, prm.gap_eps
-    pf, alive = p.reshape(E * M, N), np.broadcast_to(present[:, None, :], (E, M, N)).reshape(E * M, N)
+    pf, alive = (
+        p.reshape(E * M, N),
+        np.broadcast_to(present[:, None, :], (E, M, N)).reshape(E * M, N),
+    )
     lead, has_lead = leaders(pf, alive, alive)
     lead, has_lead = lead.reshape(E, M, N), has_lead.reshape(E, M, N)
     lp = np.take_along_axis(p, lead, axis=2)
     lv = np.take_along_axis(v, lead, axis=2)
     k = k_ab
     a_free = idm_free_pre(v, inv_vdes, prm.a_max, prm.delta)
-    a_lead = np.where(has_lead, idm_interaction_pre(v, v - lv, np.maximum(p - lp - L, eps), prm.a_max, k,
-                                                    prm.d0, prm.T_gap), 0.0)
+    a_lead = np.where(
+        has_lead,
+        idm_interaction_pre(
+            v, v - lv, np.maximum(p - lp - L, eps), prm.a_max, k, prm.d0, prm.T_gap
+        ),
+        0.0,
+    )
     a_stop = idm_interaction_pre(v, v, np.maximum(p, eps), prm.a_max, k, prm.d0, prm.T_gap)
     a_yield = np.where(has_lead, np.minimum(a_stop, a_lead), a_stop)
     yielding = yld
@@ -274,7 +296,9 @@ def systematic_indices(w: np.ndarray, u0: np.ndarray) -> np.ndarray:
     return np.minimum(idx, M - 1)
 
 
-def init_new_cars(s: BeliefState, new: np.ndarray, p_hat, v_hat, car_id, init: np.ndarray, prm: FilterParams) -> None:
+def init_new_cars(
+    s: BeliefState, new: np.ndarray, p_hat, v_hat, car_id, init: np.ndarray, prm: FilterParams
+) -> None:
     """Algorithm 3 for every new car, in place: p ~ N(p_hat, sigma_p^2), v ~ N(v_hat, sigma_v^2)
     (floored at 0), half of the particles take way and half yield; desired speed and alpha_b
     drawn from their Table 2 ranges (or nominal).
@@ -295,15 +319,19 @@ def init_new_cars(s: BeliefState, new: np.ndarray, p_hat, v_hat, car_id, init: n
         vdes = prm.v_desired_min + (prm.v_desired_max - prm.v_desired_min) * init[:, :, 2]
         ab = prm.alpha_b_min + (prm.alpha_b_max - prm.alpha_b_min) * init[:, :, 3]
     else:
-        vdes, ab = np.full(init.shape[:2], prm.v_desired_nominal), np.full(init.shape[:2], prm.alpha_b_nominal)
+        vdes, ab = (
+            np.full(init.shape[:2], prm.v_desired_nominal),
+            np.full(init.shape[:2], prm.alpha_b_nominal),
+        )
     s.inv_vdes[e, :, n] = 1.0 / vdes
     s.k_ab[e, :, n] = 1.0 / (2.0 * np.sqrt(prm.a_max * ab))
     s.ids[e, n] = car_id[e, n]
     s.age[e, n] = 0
 
 
-def update_numpy(s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared, noise: StepNoise,
-                 prm: FilterParams) -> BeliefState:
+def update_numpy(
+    s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared, noise: StepNoise, prm: FilterParams
+) -> BeliefState:
     """One Algorithm-4 update of every environment (numpy path). Returns a new state."""
     M = s.p.shape[1]
     present = s.present
@@ -315,10 +343,17 @@ def update_numpy(s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared, no
     g = lambda a: np.take_along_axis(a, src[:, None, :], axis=2)  # noqa: E731
     k3 = known[:, None, :]
     n = BeliefState(
-        ids=np.where(known, car_id, -1), age=np.where(known, np.take_along_axis(s.age, src, axis=1) + 1, 0),
-        p=np.where(k3, g(p), 0.0), v=np.where(k3, g(v), 0.0), yld=np.where(k3, g(yld), False),
-        inv_vdes=np.where(k3, g(s.inv_vdes), 1.0), k_ab=np.where(k3, g(s.k_ab), 1.0),
-        logw=s.logw, ess=s.ess, resampled=s.resampled, ego_cleared=np.asarray(ego_cleared, bool).copy(),
+        ids=np.where(known, car_id, -1),
+        age=np.where(known, np.take_along_axis(s.age, src, axis=1) + 1, 0),
+        p=np.where(k3, g(p), 0.0),
+        v=np.where(k3, g(v), 0.0),
+        yld=np.where(k3, g(yld), False),
+        inv_vdes=np.where(k3, g(s.inv_vdes), 1.0),
+        k_ab=np.where(k3, g(s.k_ab), 1.0),
+        logw=s.logw,
+        ess=s.ess,
+        resampled=s.resampled,
+        ego_cleared=np.asarray(ego_cleared, bool).copy(),
     )
     # --- weight, normalise, ESS (Alg. 4 lines 12-18) ---
     ll = log_likelihood(n.p, n.v, p_hat, v_hat, known, prm)
@@ -409,7 +444,9 @@ class ParticleFilter:
     in slot order after the last one used, as the simulator numbers its episodes.
     """
 
-    def __init__(self, params: FilterParams | None = None, num_envs: int = 1, n_cars: int = 4, seed: int = 0):
+    def __init__(
+        self, params: FilterParams | None = None, num_envs: int = 1, n_cars: int = 4, seed: int = 0
+    ):
         self.params = params or FilterParams()
         self.num_envs, self.n_cars = int(num_envs), int(n_cars)
         self.n_particles = self.params.n_particles
@@ -454,8 +491,14 @@ class ParticleFilter:
         self._set_episodes(mask, np.asarray(episode, np.int64).reshape(self.num_envs))
         self.steps[mask] = 0
 
-    def update(self, cars: np.ndarray, car_id: np.ndarray, car_mask: np.ndarray, ego: np.ndarray,
-               episode: np.ndarray | None = None) -> BeliefState:
+    def update(
+        self,
+        cars: np.ndarray,
+        car_id: np.ndarray,
+        car_mask: np.ndarray,
+        ego: np.ndarray,
+        episode: np.ndarray | None = None,
+    ) -> BeliefState:
         cars = np.asarray(cars, np.float64)
         car_id = np.asarray(car_id, np.int64)
         car_mask = np.asarray(car_mask, bool)
@@ -465,8 +508,16 @@ class ParticleFilter:
         ego_cleared = np.asarray(ego, np.float64)[:, 1] <= self.params.zone_exit
         _, _, new = associate(self.state.ids, car_id, car_mask)
         noise = self._draw(self.keys, self.steps, self.state.present, new, self.n_particles)
-        self.state = self._update(self.state, cars[..., 0], cars[..., 1], car_id, car_mask, ego_cleared,
-                                  noise, self.params)
+        self.state = self._update(
+            self.state,
+            cars[..., 0],
+            cars[..., 1],
+            car_id,
+            car_mask,
+            ego_cleared,
+            noise,
+            self.params,
+        )
         self.steps += 1
         return self.state
 
@@ -478,7 +529,7 @@ class ParticleFilter:
         ego, cars = split_observation(np.asarray(obs), layout)
         return self.update(cars[..., :2], info["car_id"], info["car_mask"], ego, episode_of(info))
 
-    def take(self, idx: np.ndarray) -> "ParticleFilter":
+    def take(self, idx: np.ndarray) -> ParticleFilter:
         """A filter over the environments `idx` (copied state; the slots' episodes and steps, so
         it continues their random streams)."""
         idx = np.asarray(idx)

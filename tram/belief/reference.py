@@ -35,7 +35,9 @@ def _accel(i, p, v, yld, inv_vdes, k_ab, present, ego_cleared, prm: FilterParams
     a_free = prm.a_max * (1.0 - (r * r) * (r * r) if prm.delta == 4.0 else 1.0 - r**prm.delta)
     a_lead = 0.0
     if lead >= 0:
-        a_lead = _gap_term(v[i], v[i] - v[lead], max(p[i] - p[lead] - prm.car_length, prm.gap_eps), k_ab[i], prm)
+        a_lead = _gap_term(
+            v[i], v[i] - v[lead], max(p[i] - p[lead] - prm.car_length, prm.gap_eps), k_ab[i], prm
+        )
     a_stop = _gap_term(v[i], v[i], max(p[i], prm.gap_eps), k_ab[i], prm)
     a_yield = min(a_stop, a_lead) if lead >= 0 else a_stop
     yielding = yld[i] and not (prm.yield_release == "ego_cleared" and ego_cleared)
@@ -43,8 +45,9 @@ def _accel(i, p, v, yld, inv_vdes, k_ab, present, ego_cleared, prm: FilterParams
     return max(a, -prm.b_max)
 
 
-def update_reference(s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared, noise: StepNoise,
-                     prm: FilterParams) -> BeliefState:
+def update_reference(
+    s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared, noise: StepNoise, prm: FilterParams
+) -> BeliefState:
     """One Algorithm-4 update, one environment, particle and car at a time."""
     E, M, N = s.p.shape
     out = BeliefState.empty(E, M, N)
@@ -76,8 +79,13 @@ def update_reference(s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared
                 if present[n] and noise.flip_u[e, m, n] < prm.xi:
                     yld[n] = not yld[n]
             for _ in range(prm.n_substeps):  # lines 9-10, simulator substeps
-                acc = [_accel(n, p, v, yld, inv, kab, present, bool(s.ego_cleared[e]), prm)
-                       + prm.sigma_a * float(noise.accel[e, m, n]) if present[n] else 0.0 for n in range(N)]
+                acc = [
+                    _accel(n, p, v, yld, inv, kab, present, bool(s.ego_cleared[e]), prm)
+                    + prm.sigma_a * float(noise.accel[e, m, n])
+                    if present[n]
+                    else 0.0
+                    for n in range(N)
+                ]
                 for n in range(N):
                     if present[n]:
                         v1 = max(v[n] + acc[n] * dt, 0.0)
@@ -87,7 +95,13 @@ def update_reference(s: BeliefState, p_hat, v_hat, car_id, car_mask, ego_cleared
             for n in range(N):  # line 12, known cars in their new slot
                 k = src[n]
                 if k >= 0:
-                    P[m, n], V[m, n], Y[m, n], VD[m, n], AB[m, n] = p[k], v[k], yld[k], inv[k], kab[k]
+                    P[m, n], V[m, n], Y[m, n], VD[m, n], AB[m, n] = (
+                        p[k],
+                        v[k],
+                        yld[k],
+                        inv[k],
+                        kab[k],
+                    )
                     zp = (p[k] - p_hat[e, n]) / prm.sigma_p
                     zv = (v[k] - v_hat[e, n]) / prm.sigma_v
                     ll += -0.5 * (zp * zp + zv * zv)

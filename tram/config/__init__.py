@@ -2,8 +2,8 @@
 
 from tram.config.experiments import (  # noqa: F401
     AgentSpec,
-    ExperimentSpec,
     ExperimentsFile,
+    ExperimentSpec,
     ProfileSpec,
     ScenarioSpec,
     load_experiments,

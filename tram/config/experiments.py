@@ -36,10 +36,22 @@ PROFILE_FIELDS: dict[str, tuple[type, Any]] = {
 }
 
 SCENARIO_FIELDS = {"env": str, "params": dict, "trained_on": str, "description": str}
-AGENT_FIELDS = {"kind": str, "params": dict, "train": dict, "paper_label": str,
-                "description": str, "weights_from": str}
-EXPERIMENT_FIELDS = {"agents": list, "scenarios": list, "seeds": list, "profile": str,
-                     "thresholds": dict, "description": str}
+AGENT_FIELDS = {
+    "kind": str,
+    "params": dict,
+    "train": dict,
+    "paper_label": str,
+    "description": str,
+    "weights_from": str,
+}
+EXPERIMENT_FIELDS = {
+    "agents": list,
+    "scenarios": list,
+    "seeds": list,
+    "profile": str,
+    "thresholds": dict,
+    "description": str,
+}
 TOP_LEVEL = ("profiles", "scenarios", "agents", "experiments")
 
 
@@ -119,8 +131,9 @@ def _type_name(t: type) -> str:
     )
 
 
-def _check_table(path: Path, where: str, table: Any, fields: dict[str, type],
-                 required: tuple[str, ...] = ()) -> None:
+def _check_table(
+    path: Path, where: str, table: Any, fields: dict[str, type], required: tuple[str, ...] = ()
+) -> None:
     if not isinstance(table, dict):
         raise ConfigError(f"{path}: [{where}] must be a table")
     for key, value in table.items():
@@ -140,8 +153,9 @@ def _check_table(path: Path, where: str, table: Any, fields: dict[str, type],
             raise ConfigError(f"{path}: missing key '{where}.{key}'", "add it to the table")
 
 
-def _check_names(path: Path, where: str, names: list[Any], known: dict[str, Any],
-                 what: str) -> None:
+def _check_names(
+    path: Path, where: str, names: list[Any], known: dict[str, Any], what: str
+) -> None:
     for n in names:
         if not isinstance(n, str) or n not in known:
             raise ConfigError(
@@ -158,26 +172,39 @@ def _check_weights(path: Path, a: AgentSpec, agents: dict[str, AgentSpec]) -> No
     users = ", ".join(k for k, v in kinds.items() if v.uses_weights_from) or "none"
     if a.weights_from is None:
         if kinds[a.kind].uses_weights_from:
-            raise ConfigError(f"{path}: agent '{a.name}' of kind '{a.kind}' needs "
-                              f"'agents.{a.name}.weights_from'",
-                              "name the trained agent whose weights it uses")
+            raise ConfigError(
+                f"{path}: agent '{a.name}' of kind '{a.kind}' needs 'agents.{a.name}.weights_from'",
+                "name the trained agent whose weights it uses",
+            )
         return
     if not kinds[a.kind].uses_weights_from:
-        raise ConfigError(f"{path}: 'agents.{a.name}.weights_from' is set, but agent kind "
-                          f"'{a.kind}' takes no weights", f"remove it (kinds that use "
-                          f"another agent's weights: {users})")
+        raise ConfigError(
+            f"{path}: 'agents.{a.name}.weights_from' is set, but agent kind "
+            f"'{a.kind}' takes no weights",
+            f"remove it (kinds that use another agent's weights: {users})",
+        )
     if a.weights_from not in agents:
-        raise ConfigError(f"{path}: 'agents.{a.name}.weights_from' names unknown agent "
-                          f"{a.weights_from!r}", f"valid: {', '.join(sorted(agents))}")
+        raise ConfigError(
+            f"{path}: 'agents.{a.name}.weights_from' names unknown agent {a.weights_from!r}",
+            f"valid: {', '.join(sorted(agents))}",
+        )
     source = agents[a.weights_from]
     if not kinds[source.kind].trainable:
-        raise ConfigError(f"{path}: 'agents.{a.name}.weights_from' names agent "
-                          f"'{source.name}' of kind '{source.kind}', which trains no weights",
-                          "name an agent of a trainable kind")
+        raise ConfigError(
+            f"{path}: 'agents.{a.name}.weights_from' names agent "
+            f"'{source.name}' of kind '{source.kind}', which trains no weights",
+            "name an agent of a trainable kind",
+        )
 
 
-def _check_pairing(path: Path, where: str, agent: AgentSpec, scenario: ScenarioSpec,
-                   agents: dict[str, AgentSpec], observes: dict[str, str]) -> None:
+def _check_pairing(
+    path: Path,
+    where: str,
+    agent: AgentSpec,
+    scenario: ScenarioSpec,
+    agents: dict[str, AgentSpec],
+    observes: dict[str, str],
+) -> None:
     """The agent (and the agent whose weights it uses) supports the scenario's env kind and
     consumes one of its observation variants."""
     from tram.agents.registry import agent_kinds
@@ -188,14 +215,19 @@ def _check_pairing(path: Path, where: str, agent: AgentSpec, scenario: ScenarioS
     for a in chain:
         kind = agent_kinds()[a.kind]
         if scenario.env not in kind.env_kinds:
-            raise ConfigError(f"{path}: '{where}' pairs agent '{a.name}' (kind '{a.kind}') with "
-                              f"scenario '{scenario.name}' of env kind '{scenario.env}', which "
-                              f"kind '{a.kind}' does not support",
-                              f"its env kinds: {', '.join(kind.env_kinds) or 'none'}")
+            raise ConfigError(
+                f"{path}: '{where}' pairs agent '{a.name}' (kind '{a.kind}') with "
+                f"scenario '{scenario.name}' of env kind '{scenario.env}', which "
+                f"kind '{a.kind}' does not support",
+                f"its env kinds: {', '.join(kind.env_kinds) or 'none'}",
+            )
         if observes[a.name] not in env.observations:
-            raise ConfigError(f"{path}: agent '{a.name}' observes {observes[a.name]!r}, which env "
-                              f"kind '{scenario.env}' (scenario '{scenario.name}') does not "
-                              "offer", f"valid: {', '.join(env.observations)}")
+            raise ConfigError(
+                f"{path}: agent '{a.name}' observes {observes[a.name]!r}, which env "
+                f"kind '{scenario.env}' (scenario '{scenario.name}') does not "
+                "offer",
+                f"valid: {', '.join(env.observations)}",
+            )
 
 
 def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
@@ -205,12 +237,15 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
 
     for key in data:
         if key not in TOP_LEVEL:
-            raise ConfigError(f"{path}: unknown top-level table '{key}'",
-                              f"valid: {', '.join(TOP_LEVEL)}")
+            raise ConfigError(
+                f"{path}: unknown top-level table '{key}'", f"valid: {', '.join(TOP_LEVEL)}"
+            )
 
     profiles: dict[str, ProfileSpec] = {}
     for name, table in data.get("profiles", {}).items():
-        _check_table(path, f"profiles.{name}", table, {k: t for k, (t, _) in PROFILE_FIELDS.items()})
+        _check_table(
+            path, f"profiles.{name}", table, {k: t for k, (t, _) in PROFILE_FIELDS.items()}
+        )
         for k in ("eval_episodes", "eval_batch", "train_env_steps", "seed_group"):
             if k in table and table[k] <= 0:
                 raise ConfigError(f"{path}: 'profiles.{name}.{k}' must be positive, got {table[k]}")
@@ -220,45 +255,60 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
     for name, table in data.get("scenarios", {}).items():
         _check_table(path, f"scenarios.{name}", table, SCENARIO_FIELDS, required=("env",))
         if table["env"] not in env_kinds():
-            raise ConfigError(f"{path}: 'scenarios.{name}.env' is unknown env {table['env']!r}",
-                              f"valid: {', '.join(env_kinds())}")
+            raise ConfigError(
+                f"{path}: 'scenarios.{name}.env' is unknown env {table['env']!r}",
+                f"valid: {', '.join(env_kinds())}",
+            )
         try:
             validate_scenario_params(table["env"], table.get("params", {}))
         except (ValueError, TypeError) as exc:
             raise ConfigError(f"{path}: 'scenarios.{name}.params': {exc}") from None
-        scenarios[name] = ScenarioSpec(name=name, env=table["env"],
-                                       params=dict(table.get("params", {})),
-                                       trained_on=table.get("trained_on"),
-                                       description=table.get("description", ""))
+        scenarios[name] = ScenarioSpec(
+            name=name,
+            env=table["env"],
+            params=dict(table.get("params", {})),
+            trained_on=table.get("trained_on"),
+            description=table.get("description", ""),
+        )
     for s in scenarios.values():
         if s.trained_on is not None and s.trained_on not in scenarios:
-            raise ConfigError(f"{path}: 'scenarios.{s.name}.trained_on' names unknown scenario "
-                              f"{s.trained_on!r}", f"valid: {', '.join(sorted(scenarios))}")
+            raise ConfigError(
+                f"{path}: 'scenarios.{s.name}.trained_on' names unknown scenario {s.trained_on!r}",
+                f"valid: {', '.join(sorted(scenarios))}",
+            )
         if s.trained_on is not None and scenarios[s.trained_on].env != s.env:
-            raise ConfigError(f"{path}: 'scenarios.{s.name}.trained_on' names scenario "
-                              f"{s.trained_on!r} of env kind "
-                              f"'{scenarios[s.trained_on].env}', not '{s.env}'",
-                              "train on a scenario of the same env kind")
+            raise ConfigError(
+                f"{path}: 'scenarios.{s.name}.trained_on' names scenario "
+                f"{s.trained_on!r} of env kind "
+                f"'{scenarios[s.trained_on].env}', not '{s.env}'",
+                "train on a scenario of the same env kind",
+            )
 
     agents: dict[str, AgentSpec] = {}
     observes: dict[str, str] = {}  # agent name -> the observation variant it consumes
     for name, table in data.get("agents", {}).items():
         _check_table(path, f"agents.{name}", table, AGENT_FIELDS, required=("kind",))
         if table["kind"] not in agent_kinds():
-            raise ConfigError(f"{path}: 'agents.{name}.kind' is unknown agent kind "
-                              f"{table['kind']!r}", f"valid: {', '.join(agent_kinds())}")
+            raise ConfigError(
+                f"{path}: 'agents.{name}.kind' is unknown agent kind {table['kind']!r}",
+                f"valid: {', '.join(agent_kinds())}",
+            )
         try:
-            resolved, _ = validate_agent(table["kind"], table.get("params", {}),
-                                         table.get("train", {}))
+            resolved, _ = validate_agent(
+                table["kind"], table.get("params", {}), table.get("train", {})
+            )
         except (ValueError, TypeError) as exc:
             raise ConfigError(f"{path}: 'agents.{name}': {exc}") from None
         observes[name] = agent_kinds()[table["kind"]].observation(resolved)
-        agents[name] = AgentSpec(name=name, kind=table["kind"],
-                                 params=dict(table.get("params", {})),
-                                 train=dict(table.get("train", {})),
-                                 paper_label=table.get("paper_label"),
-                                 weights_from=table.get("weights_from"),
-                                 description=table.get("description", ""))
+        agents[name] = AgentSpec(
+            name=name,
+            kind=table["kind"],
+            params=dict(table.get("params", {})),
+            train=dict(table.get("train", {})),
+            paper_label=table.get("paper_label"),
+            weights_from=table.get("weights_from"),
+            description=table.get("description", ""),
+        )
     for a in agents.values():
         _check_weights(path, a, agents)
 
@@ -269,64 +319,88 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
         for family, table in prof.train.items():
             where = f"profiles.{prof.name}.train.{family}"
             if family not in families or not isinstance(table, dict):
-                raise ConfigError(f"{path}: '{where}' must be a table of overrides for the "
-                                  f"training family {family!r}",
-                                  f"write train = {{ <family> = {{ key = value }} }}; families: "
-                                  f"{', '.join(sorted(families))}")
+                raise ConfigError(
+                    f"{path}: '{where}' must be a table of overrides for the "
+                    f"training family {family!r}",
+                    f"write train = {{ <family> = {{ key = value }} }}; families: "
+                    f"{', '.join(sorted(families))}",
+                )
         for agent_name, table in prof.agent_train.items():
             where = f"profiles.{prof.name}.agent_train.{agent_name}"
             if agent_name not in agents:
-                raise ConfigError(f"{path}: '{where}' names unknown agent {agent_name!r}",
-                                  f"valid: {', '.join(sorted(agents))}")
+                raise ConfigError(
+                    f"{path}: '{where}' names unknown agent {agent_name!r}",
+                    f"valid: {', '.join(sorted(agents))}",
+                )
             if not isinstance(table, dict):
                 raise ConfigError(f"{path}: '{where}' must be a table")
 
     experiments: dict[str, ExperimentSpec] = {}
     for name, table in data.get("experiments", {}).items():
         where = f"experiments.{name}"
-        _check_table(path, where, table, EXPERIMENT_FIELDS,
-                     required=("agents", "scenarios", "seeds"))
+        _check_table(
+            path, where, table, EXPERIMENT_FIELDS, required=("agents", "scenarios", "seeds")
+        )
         _check_names(path, f"{where}.agents", table["agents"], agents, "agent")
         _check_names(path, f"{where}.scenarios", table["scenarios"], scenarios, "scenario")
         for agent_name in table["agents"]:
             for scen_name in table["scenarios"]:
-                _check_pairing(path, where, agents[agent_name], scenarios[scen_name], agents,
-                               observes)
-        if not table["seeds"] or not all(isinstance(s, int) and not isinstance(s, bool)
-                                         and s >= 0 for s in table["seeds"]):
-            raise ConfigError(f"{path}: '{where}.seeds' must be a non-empty array of "
-                              f"non-negative integers, got {table['seeds']!r}")
+                _check_pairing(
+                    path, where, agents[agent_name], scenarios[scen_name], agents, observes
+                )
+        if not table["seeds"] or not all(
+            isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in table["seeds"]
+        ):
+            raise ConfigError(
+                f"{path}: '{where}.seeds' must be a non-empty array of "
+                f"non-negative integers, got {table['seeds']!r}"
+            )
         profile = table.get("profile", "quick")
         if profile not in profiles:
-            raise ConfigError(f"{path}: '{where}.profile' names unknown profile {profile!r}",
-                              f"valid: {', '.join(sorted(profiles))}")
+            raise ConfigError(
+                f"{path}: '{where}.profile' names unknown profile {profile!r}",
+                f"valid: {', '.join(sorted(profiles))}",
+            )
         thresholds = table.get("thresholds", {})
         for axis, values in thresholds.items():
-            if not isinstance(values, list) or not values or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-                raise ConfigError(f"{path}: '{where}.thresholds.{axis}' must be a non-empty "
-                                  f"array of numbers, got {values!r}")
-            known_axes = {ax for a in table["agents"] for ax in
-                          agent_kinds()[agents[a].kind].thresholds}
+            if (
+                not isinstance(values, list)
+                or not values
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+            ):
+                raise ConfigError(
+                    f"{path}: '{where}.thresholds.{axis}' must be a non-empty "
+                    f"array of numbers, got {values!r}"
+                )
+            known_axes = {
+                ax for a in table["agents"] for ax in agent_kinds()[agents[a].kind].thresholds
+            }
             if axis not in known_axes:
                 raise ConfigError(
                     f"{path}: '{where}.thresholds.{axis}' is accepted by none of the "
                     f"experiment's agents",
-                    f"their threshold axes: {', '.join(sorted(known_axes)) or '(none)'}")
+                    f"their threshold axes: {', '.join(sorted(known_axes)) or '(none)'}",
+                )
         experiments[name] = ExperimentSpec(
-            name=name, agents=list(table["agents"]), scenarios=list(table["scenarios"]),
-            seeds=list(table["seeds"]), profile=profile,
+            name=name,
+            agents=list(table["agents"]),
+            scenarios=list(table["scenarios"]),
+            seeds=list(table["seeds"]),
+            profile=profile,
             thresholds={k: [float(x) for x in v] for k, v in thresholds.items()},
-            description=table.get("description", ""))
-    return ExperimentsFile(path=path, profiles=profiles, scenarios=scenarios, agents=agents,
-                           experiments=experiments)
+            description=table.get("description", ""),
+        )
+    return ExperimentsFile(
+        path=path, profiles=profiles, scenarios=scenarios, agents=agents, experiments=experiments
+    )
 
 
 def load_experiments(path: str | Path) -> ExperimentsFile:
     path = Path(path)
     if not path.exists():
-        raise ConfigError(f"{path}: file not found",
-                          "run from the tram checkout or pass --experiments PATH")
+        raise ConfigError(
+            f"{path}: file not found", "run from the tram checkout or pass --experiments PATH"
+        )
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:

@@ -9,9 +9,10 @@ top to bottom; positions are distances of the front bumper to the near edge of t
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import matplotlib
 
@@ -39,8 +40,9 @@ class Frame:
     cars: list[CarFrame] = field(default_factory=list)
 
 
-def collect_episode(agent: Any, env_params: Any = None, seed: int = 0, episode: int = 0,
-                    max_steps: int = 40) -> tuple[list[Frame], int]:
+def collect_episode(
+    agent: Any, env_params: Any = None, seed: int = 0, episode: int = 0, max_steps: int = 40
+) -> tuple[list[Frame], int]:
     """Roll out episode `episode` of (seed, env_params) with a belief agent on one environment.
     Returns (frames, outcome code)."""
     from tram.sim.vector_env import IntersectionVecEnv
@@ -65,8 +67,14 @@ def collect_episode(agent: Any, env_params: Any = None, seed: int = 0, episode: 
             labels.setdefault(cid, len(labels) + 1)
             j = int(np.nonzero(pf.state.ids[0] == cid)[0][0])  # the filter's slot of this car
             # oracle_obs shares the observation's slot order (tram.sim.observation.observe)
-            fr.cars.append(CarFrame(labels[cid], float(cars_true[n, 0]), float(p_yield[j]),
-                                    bool(np.asarray(info["intention"])[0, n] == 1)))
+            fr.cars.append(
+                CarFrame(
+                    labels[cid],
+                    float(cars_true[n, 0]),
+                    float(p_yield[j]),
+                    bool(np.asarray(info["intention"])[0, n] == 1),
+                )
+            )
         frames.append(fr)
         obs, _, term, trunc, info = env.step(np.array([action]))
         t = float(info["episode_time"][0])
@@ -77,28 +85,54 @@ def collect_episode(agent: Any, env_params: Any = None, seed: int = 0, episode: 
     return frames, outcome
 
 
-def render_episode(frames: Sequence[Frame], path: str | Path, n_panels: int = 6, lane_width: float = 3.5,
-                   car_length: float = 4.0, view: float = 40.0, title: str | None = None) -> Path:
+def render_episode(
+    frames: Sequence[Frame],
+    path: str | Path,
+    n_panels: int = 6,
+    lane_width: float = 3.5,
+    car_length: float = 4.0,
+    view: float = 40.0,
+    title: str | None = None,
+) -> Path:
     """Draw up to `n_panels` evenly spaced frames: intersection on top, intention bars below."""
     if not frames:
         raise ValueError("no frames to render")
-    pick = np.unique(np.linspace(0, len(frames) - 1, min(n_panels, len(frames))).round().astype(int))
-    fig, axes = plt.subplots(2, len(pick), figsize=(2.6 * len(pick), 5.2), squeeze=False,
-                             gridspec_kw={"height_ratios": [3, 1.4]})
+    pick = np.unique(
+        np.linspace(0, len(frames) - 1, min(n_panels, len(frames))).round().astype(int)
+    )
+    fig, axes = plt.subplots(
+        2,
+        len(pick),
+        figsize=(2.6 * len(pick), 5.2),
+        squeeze=False,
+        gridspec_kw={"height_ratios": [3, 1.4]},
+    )
     W = lane_width
     for col, i in enumerate(pick):
         fr = frames[i]
         ax = axes[0, col]
-        ax.add_patch(Rectangle((-view, 0), 2 * view + W, W, color="0.85"))  # ego's lane (horizontal)
-        ax.add_patch(Rectangle((0, -view), W, 2 * view + W, color="0.85"))  # crossing lane (vertical)
+        ax.add_patch(
+            Rectangle((-view, 0), 2 * view + W, W, color="0.85")
+        )  # ego's lane (horizontal)
+        ax.add_patch(
+            Rectangle((0, -view), W, 2 * view + W, color="0.85")
+        )  # crossing lane (vertical)
         # ego: front bumper at x = -ego_p, length car_length, driving +x
-        ax.add_patch(Rectangle((-fr.ego_p - car_length, 0.4), car_length, W - 0.8,
-                               color=ACTION_COLORS.get(fr.action, "k")))
+        ax.add_patch(
+            Rectangle(
+                (-fr.ego_p - car_length, 0.4),
+                car_length,
+                W - 0.8,
+                color=ACTION_COLORS.get(fr.action, "k"),
+            )
+        )
         for c in fr.cars:  # crossing car: front bumper at y = W + p, driving -y
             y = W + c.p
             color = "tab:purple" if c.true_yield else "tab:blue"
             ax.add_patch(Rectangle((0.4, y), W - 0.8, car_length, color=color))
-            ax.text(W + 0.8, y + car_length / 2, str(c.label), fontsize=8, va="center", clip_on=True)
+            ax.text(
+                W + 0.8, y + car_length / 2, str(c.label), fontsize=8, va="center", clip_on=True
+            )
         ax.set_xlim(-view, view / 2)
         ax.set_ylim(-view / 2, view)
         ax.set_aspect("equal")
@@ -117,8 +151,11 @@ def render_episode(frames: Sequence[Frame], path: str | Path, n_panels: int = 6,
         bx.set_xlim(-1, max(3 * len(cars) - 1, 2))
         bx.set_xticks([])
         bx.set_yticks([0, 0.5, 1] if col == 0 else [])
-    fig.suptitle(title or "ego: green = take way, red = yield; cars: blue = truly take way, purple = truly yield",
-                 fontsize=9)
+    fig.suptitle(
+        title
+        or "ego: green = take way, red = yield; cars: blue = truly take way, purple = truly yield",
+        fontsize=9,
+    )
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -24,8 +24,10 @@ from tram.report.stats import seed_spread, wilson_interval
 from tram.report.tables import Rate, TableSpec, _episode_values, build_outcome_table
 from tram.runner.envs import env_kinds
 
-REFERENCE = ("reference: Paper C Fig. 7 (collisions and a_safe use against the surrounding "
-             "vehicles' set speed); the thesis gives it as a plot, without values")
+REFERENCE = (
+    "reference: Paper C Fig. 7 (collisions and a_safe use against the surrounding "
+    "vehicles' set speed); the thesis gives it as a plot, without values"
+)
 
 
 @dataclass
@@ -67,14 +69,24 @@ class EvalTable:
 
     @property
     def title(self) -> str:
-        over = ", ".join(n + (f" ({self.units[n]})" if self.units.get(n) else "")
-                         for n in self.override_names) or "no override"
+        over = (
+            ", ".join(
+                n + (f" ({self.units[n]})" if self.units.get(n) else "")
+                for n in self.override_names
+            )
+            or "no override"
+        )
         return f"Evaluation at {over} — experiment {self.experiment} (profile {self.profile})"
 
     @property
     def notes(self) -> list[str]:
-        return [*(f"unknown outcome {k!r}: {n} episodes (in the totals, in no column)"
-                  for k, n in sorted(self.unknown.items())), REFERENCE]
+        return [
+            *(
+                f"unknown outcome {k!r}: {n} episodes (in the totals, in no column)"
+                for k, n in sorted(self.unknown.items())
+            ),
+            REFERENCE,
+        ]
 
 
 def build_eval_table(store, plan) -> EvalTable:
@@ -90,14 +102,21 @@ def build_eval_table(store, plan) -> EvalTable:
     if len(kinds) == 1:  # one env kind: its labels make the columns
         table.outcomes = env_kinds()[next(iter(kinds))].outcomes.labels
     else:  # several: every label, in first-seen order
-        table.outcomes = tuple(dict.fromkeys(
-            lab for k in sorted(kinds) for lab in env_kinds()[k].outcomes.labels))
+        table.outcomes = tuple(
+            dict.fromkeys(lab for k in sorted(kinds) for lab in env_kinds()[k].outcomes.labels)
+        )
     names: dict[str, None] = {}
     for (scenario, over), keys in groups.items():
         spec = TableSpec("eval", table.title, scenario, paper={}, training_time=False)
-        part = build_outcome_table(store, spec, scenario=scenario, profile=plan.profile,
-                                   run_keys=keys, outcomes=env_kinds()[env_of[scenario]].outcomes,
-                                   experiment=plan.experiment)
+        part = build_outcome_table(
+            store,
+            spec,
+            scenario=scenario,
+            profile=plan.profile,
+            run_keys=keys,
+            outcomes=env_kinds()[env_of[scenario]].outcomes,
+            experiment=plan.experiment,
+        )
         for label, n in part.unknown.items():
             table.unknown[label] = table.unknown.get(label, 0) + n
         values = _episode_values(store, sorted({k for r in part.rows for k in r.run_keys}))
@@ -106,16 +125,31 @@ def build_eval_table(store, plan) -> EvalTable:
             stats = _value_stats(mine)
             names.update(dict.fromkeys(stats))
             nan = Rate(math.nan, math.nan, math.nan, math.nan, r.episodes)
-            table.rows.append(EvalRow(
-                scenario=scenario, agent=r.agent, overrides=json.loads(over),
-                thresholds=r.thresholds, seeds=r.seeds, episodes=r.episodes,
-                rates={o: r.rates.get(o, nan) for o in table.outcomes}, values=stats,
-                run_keys=r.run_keys))
+            table.rows.append(
+                EvalRow(
+                    scenario=scenario,
+                    agent=r.agent,
+                    overrides=json.loads(over),
+                    thresholds=r.thresholds,
+                    seeds=r.seeds,
+                    episodes=r.episodes,
+                    rates={o: r.rates.get(o, nan) for o in table.outcomes},
+                    values=stats,
+                    run_keys=r.run_keys,
+                )
+            )
     table.value_names = tuple(sorted(names))
-    table.share_values = frozenset(v for v in names if all(
-        r.values[v].whole for r in table.rows if v in r.values))
-    table.rows.sort(key=lambda r: (r.scenario, r.agent, sorted(r.thresholds.items()),
-                                   sorted(r.overrides.items())))
+    table.share_values = frozenset(
+        v for v in names if all(r.values[v].whole for r in table.rows if v in r.values)
+    )
+    table.rows.sort(
+        key=lambda r: (
+            r.scenario,
+            r.agent,
+            sorted(r.thresholds.items()),
+            sorted(r.overrides.items()),
+        )
+    )
     return table
 
 
@@ -132,9 +166,12 @@ def _value_stats(frame: pd.DataFrame) -> dict[str, ValueStat]:
         k, n = int((v > 0).sum()), len(v)
         lo, hi = wilson_interval(k, n)
         share_sd = 100 * seed_spread(per_run.apply(lambda x: float((x > 0).mean())).tolist())
-        out[str(name)] = ValueStat(float(v.mean()), seed_spread(per_run.mean().tolist()),
-                                   Rate(100 * k / n, 100 * lo, 100 * hi, share_sd, n),
-                                   whole=bool((v == v.round()).all()))
+        out[str(name)] = ValueStat(
+            float(v.mean()),
+            seed_spread(per_run.mean().tolist()),
+            Rate(100 * k / n, 100 * lo, 100 * hi, share_sd, n),
+            whole=bool((v == v.round()).all()),
+        )
     return out
 
 
@@ -180,8 +217,9 @@ def to_rich(table: EvalTable, wide: bool = False):
         legend += f"; --wide adds the mean of {', '.join(hidden)}"
     t = compact_table(title=table.title, caption="\n".join([legend, *table.notes]))
     t.add_column("Agent")
-    t.add_column("\n".join(n.replace("_", "\n") for n in table.override_names) or "override",
-                 justify="right")
+    t.add_column(
+        "\n".join(n.replace("_", "\n") for n in table.override_names) or "override", justify="right"
+    )
     for o in table.outcomes:
         t.add_column(f"{_head(o)}\n%", justify="right")
     for v in shown:
@@ -189,11 +227,18 @@ def to_rich(table: EvalTable, wide: bool = False):
         t.add_column(f"{v.replace('_', chr(10))}\n{unit}", justify="right")
     for r in table.rows:
         seeds = f"{r.seeds} seed" + "s" * (r.seeds != 1)
-        first = [r.agent, f"[{r.scenario}]" if multi else "", _thr(r, short=True)
-                 if r.thresholds else "", f"n={r.episodes}, {seeds}"]
-        cells = ["\n".join(x for x in first if x), _over(r),
-                 *(_cell(r.rates[o]) for o in table.outcomes),
-                 *(_value_cell(table, r, v) for v in shown)]
+        first = [
+            r.agent,
+            f"[{r.scenario}]" if multi else "",
+            _thr(r, short=True) if r.thresholds else "",
+            f"n={r.episodes}, {seeds}",
+        ]
+        cells = [
+            "\n".join(x for x in first if x),
+            _over(r),
+            *(_cell(r.rates[o]) for o in table.outcomes),
+            *(_value_cell(table, r, v) for v in shown),
+        ]
         t.add_row(*(Text(c) for c in cells))  # Text: brackets are not markup
     return t
 
@@ -208,10 +253,17 @@ def _value_cell(table: EvalTable, r: EvalRow, v: str, sep: str = "\n") -> str:
 
 
 def _columns(table: EvalTable) -> list[str]:
-    return ["Scenario", "Agent", "Thresholds", *table.override_names, "Seeds", "Episodes",
-            *(f"{_head(o)} %" for o in table.outcomes),
-            *(f"{v} >0 %" for v in table.value_names if v in table.share_values),
-            *(f"{v} mean" for v in table.value_names)]
+    return [
+        "Scenario",
+        "Agent",
+        "Thresholds",
+        *table.override_names,
+        "Seeds",
+        "Episodes",
+        *(f"{_head(o)} %" for o in table.outcomes),
+        *(f"{v} >0 %" for v in table.value_names if v in table.share_values),
+        *(f"{v} mean" for v in table.value_names),
+    ]
 
 
 def _cells(table: EvalTable, r: EvalRow) -> list[str]:
@@ -221,18 +273,33 @@ def _cells(table: EvalTable, r: EvalRow) -> list[str]:
         sd = "" if math.isnan(q.seed_sd) else f" ±{q.seed_sd:.1f}"
         return f"{q.value:.2f} [{q.lo:.1f}, {q.hi:.1f}]{sd}"
 
-    return [r.scenario, r.agent, _thr(r), *(f"{r.overrides.get(n, math.nan):g}"
-                                           for n in table.override_names),
-            str(r.seeds), str(r.episodes), *(wide(r.rates[o]) for o in table.outcomes),
-            *(wide(r.values[v].positive) if v in r.values else "—" for v in table.value_names
-              if v in table.share_values),
-            *(f"{r.values[v].mean:.3g}" + ("" if math.isnan(r.values[v].mean_sd)
-                                            else f" ±{r.values[v].mean_sd:.2g}")
-              if v in r.values else "—" for v in table.value_names)]
+    return [
+        r.scenario,
+        r.agent,
+        _thr(r),
+        *(f"{r.overrides.get(n, math.nan):g}" for n in table.override_names),
+        str(r.seeds),
+        str(r.episodes),
+        *(wide(r.rates[o]) for o in table.outcomes),
+        *(
+            wide(r.values[v].positive) if v in r.values else "—"
+            for v in table.value_names
+            if v in table.share_values
+        ),
+        *(
+            f"{r.values[v].mean:.3g}"
+            + ("" if math.isnan(r.values[v].mean_sd) else f" ±{r.values[v].mean_sd:.2g}")
+            if v in r.values
+            else "—"
+            for v in table.value_names
+        ),
+    ]
 
 
-LEGEND = ("rates: % pooled over seeds [Wilson 95 % interval] ±sd over seeds; '>0 %': share of "
-          "episodes where the value is > 0; 'mean': over episodes ±sd over seeds")
+LEGEND = (
+    "rates: % pooled over seeds [Wilson 95 % interval] ±sd over seeds; '>0 %': share of "
+    "episodes where the value is > 0; 'mean': over episodes ±sd over seeds"
+)
 
 
 def to_markdown(table: EvalTable) -> str:
@@ -245,10 +312,16 @@ def to_markdown(table: EvalTable) -> str:
 
 def to_latex(table: EvalTable) -> str:
     cols = _columns(table)
-    lines = [r"\begin{table}", r"\centering", r"\small",
-             r"\caption{" + _tex(f"{table.title}. {LEGEND}. {REFERENCE}.") + "}",
-             r"\begin{tabular}{" + "l" * 3 + "r" * (len(cols) - 3) + "}", r"\toprule",
-             " & ".join(_tex(c) for c in cols) + r" \\", r"\midrule"]
+    lines = [
+        r"\begin{table}",
+        r"\centering",
+        r"\small",
+        r"\caption{" + _tex(f"{table.title}. {LEGEND}. {REFERENCE}.") + "}",
+        r"\begin{tabular}{" + "l" * 3 + "r" * (len(cols) - 3) + "}",
+        r"\toprule",
+        " & ".join(_tex(c) for c in cols) + r" \\",
+        r"\midrule",
+    ]
     lines += [" & ".join(_tex(c) for c in _cells(table, r)) + r" \\" for r in table.rows]
     lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
     return "\n".join(lines) + "\n"
@@ -258,15 +331,27 @@ def to_frame(table: EvalTable) -> pd.DataFrame:
     """Tidy numbers: one line per row, every rate with its interval and sd over seeds."""
     recs = []
     for r in table.rows:
-        rec = {"scenario": r.scenario, "agent": r.agent, "thresholds": _thr(r),
-               **{n: r.overrides.get(n) for n in table.override_names},
-               "seeds": r.seeds, "episodes": r.episodes}
+        rec = {
+            "scenario": r.scenario,
+            "agent": r.agent,
+            "thresholds": _thr(r),
+            **{n: r.overrides.get(n) for n in table.override_names},
+            "seeds": r.seeds,
+            "episodes": r.episodes,
+        }
         named = [(f"{o}", r.rates[o]) for o in table.outcomes]
-        named += [(f"{v}_positive", r.values[v].positive) for v in table.value_names
-                  if v in r.values]
+        named += [
+            (f"{v}_positive", r.values[v].positive) for v in table.value_names if v in r.values
+        ]
         for name, q in named:
-            rec.update({f"{name}_pct": q.value, f"{name}_wilson_lo": q.lo,
-                        f"{name}_wilson_hi": q.hi, f"{name}_seed_sd": q.seed_sd})
+            rec.update(
+                {
+                    f"{name}_pct": q.value,
+                    f"{name}_wilson_lo": q.lo,
+                    f"{name}_wilson_hi": q.hi,
+                    f"{name}_seed_sd": q.seed_sd,
+                }
+            )
         for v in (v for v in table.value_names if v in r.values):
             rec.update({f"{v}_mean": r.values[v].mean, f"{v}_mean_seed_sd": r.values[v].mean_sd})
         rec["run_keys"] = " ".join(k[:12] for k in r.run_keys)

@@ -35,15 +35,23 @@ CV_SAFE = 0.2  # the criterion the figures compare against (Paper C §4.1)
 OOD_SPEED = 20.0  # Fig. 8's set speed
 _POINTS = TableSpec("", "figure points", "", {}, training_time=False)
 
-TABLE_1 = TableSpec("1", "Paper C: in-distribution results with and without the confidence "
-                    "criterion (c_v_safe = inf: without)", SCENARIO, {}, training_time=True)
+TABLE_1 = TableSpec(
+    "1",
+    "Paper C: in-distribution results with and without the confidence "
+    "criterion (c_v_safe = inf: without)",
+    SCENARIO,
+    {},
+    training_time=True,
+)
 
 
 def _scenario(ctx: ReportContext) -> str:
     scenario = ctx.scenario or SCENARIO
     if scenario not in ctx.experiments.scenarios:
-        raise TramError(f"unknown scenario {scenario!r}",
-                        f"valid: {', '.join(sorted(ctx.experiments.scenarios))}")
+        raise TramError(
+            f"unknown scenario {scenario!r}",
+            f"valid: {', '.join(sorted(ctx.experiments.scenarios))}",
+        )
     return scenario
 
 
@@ -60,17 +68,25 @@ def _label(agent: str, thresholds: dict) -> str:
 
 
 def _no_runs(ctx: ReportContext, what: str, number: str, fix: str | None = None) -> TramError:
-    return TramError(f"no {what} in the plan of experiment {ctx.experiment!r} (profile "
-                     f"{ctx.profile}) for figure {number}",
-                     fix or f"run `tram sweep {ctx.experiment}` first, or pass --experiment")
+    return TramError(
+        f"no {what} in the plan of experiment {ctx.experiment!r} (profile "
+        f"{ctx.profile}) for figure {number}",
+        fix or f"run `tram sweep {ctx.experiment}` first, or pass --experiment",
+    )
 
 
 def _table_1(ctx: ReportContext):
     scenario = _scenario(ctx)
-    return build_outcome_table(ctx.store, TABLE_1, scenario=scenario, profile=ctx.profile,
-                               paper_labels=ctx.paper_labels, run_keys=ctx.eval_keys(scenario),
-                               outcomes=ctx.env_kind(scenario).outcomes,
-                               experiment=ctx.experiment)
+    return build_outcome_table(
+        ctx.store,
+        TABLE_1,
+        scenario=scenario,
+        profile=ctx.profile,
+        paper_labels=ctx.paper_labels,
+        run_keys=ctx.eval_keys(scenario),
+        outcomes=ctx.env_kind(scenario).outcomes,
+        experiment=ctx.experiment,
+    )
 
 
 # --- learning curves (Figs. 4-5) ---------------------------------------------------------
@@ -90,9 +106,19 @@ def _fig4(ctx: ReportContext) -> FigureReport:
         raise _no_runs(ctx, "finished training runs with learning curves", "4")
     df = D.over_seeds(raw, LEARNING)
     path = figure_learning(df, _output(ctx, "4"), FIG_4.title)
-    return FigureReport(path, df, "step", shown=("agent", "seeds", "goal_rate_mean",
-                                                  "goal_rate_sd", "mean_return_mean",
-                                                  "mean_return_sd"))
+    return FigureReport(
+        path,
+        df,
+        "step",
+        shown=(
+            "agent",
+            "seeds",
+            "goal_rate_mean",
+            "goal_rate_sd",
+            "mean_return_mean",
+            "mean_return_sd",
+        ),
+    )
 
 
 def _fig5(ctx: ReportContext) -> FigureReport:
@@ -102,12 +128,15 @@ def _fig5(ctx: ReportContext) -> FigureReport:
     jobs = D.train_jobs(ctx, _scenario(ctx), [ctx.agent or RPF])
     raw = D.metrics_frame(ctx.store, jobs, CV_STATS)
     if raw.empty:
-        raise _no_runs(ctx, f"finished training runs of {ctx.agent or RPF!r} with c_v metrics",
-                       "5")
+        raise _no_runs(ctx, f"finished training runs of {ctx.agent or RPF!r} with c_v metrics", "5")
     df = D.over_seeds(raw, CV_STATS)
     path = figure_cv(df, _output(ctx, "5"), FIG_5.title)
-    return FigureReport(path, df, "step", shown=("seeds", "cv_mean_mean", "cv_p01_mean",
-                                                  "cv_p10_mean", "cv_p90_mean", "cv_p99_mean"))
+    return FigureReport(
+        path,
+        df,
+        "step",
+        shown=("seeds", "cv_mean_mean", "cv_p01_mean", "cv_p10_mean", "cv_p90_mean", "cv_p99_mean"),
+    )
 
 
 # --- replayed episodes (Figs. 6 and 8) ------------------------------------------------------
@@ -119,10 +148,16 @@ def _rpf_agent(ctx: ReportContext, weights: str, c_v_safe: float, thresholds: di
 
     ckpt = ctx.store.checkpoint_file(weights)
     if ckpt is None or not Path(ckpt).exists():
-        raise TramError(f"checkpoint of training run {weights[:12]} is missing",
-                        "rerun the sweep after restoring the checkpoints folder")
-    return RPFAgent.load(ckpt, c_v_safe=c_v_safe, trace=True,
-                         cv_mean_floor=thresholds.get("cv_mean_floor", DEFAULT_CV_MEAN_FLOOR))
+        raise TramError(
+            f"checkpoint of training run {weights[:12]} is missing",
+            "rerun the sweep after restoring the checkpoints folder",
+        )
+    return RPFAgent.load(
+        ckpt,
+        c_v_safe=c_v_safe,
+        trace=True,
+        cv_mean_floor=thresholds.get("cv_mean_floor", DEFAULT_CV_MEAN_FLOOR),
+    )
 
 
 def _without_criterion(runs) -> list:
@@ -138,8 +173,10 @@ def _collision(ctx: ReportContext, runs, number: str):
     if hits.empty:
         return None
     if ctx.episode >= len(hits):
-        raise TramError(f"figure {number}: --episode {ctx.episode}, but there are "
-                        f"{len(hits)} collisions", f"pick 0..{len(hits) - 1}")
+        raise TramError(
+            f"figure {number}: --episode {ctx.episode}, but there are {len(hits)} collisions",
+            f"pick 0..{len(hits) - 1}",
+        )
     hit = hits.sort_values(["key", "index"]).iloc[ctx.episode]
     return by_key[hit["key"]], int(hit["index"])
 
@@ -149,36 +186,47 @@ def _fig6(ctx: ReportContext) -> FigureReport:
     from tram.report.paper_c_figures import ACTION_NAMES, figure_trace
 
     scenario, agent = _scenario(ctx), ctx.agent or RPF
-    plan_evals = {j.key for j in ctx.jobs if j.kind == "eval" and j.agent == agent
-                  and j.scenario == scenario}
+    plan_evals = {
+        j.key for j in ctx.jobs if j.kind == "eval" and j.agent == agent and j.scenario == scenario
+    }
     trains = set(D.train_jobs(ctx, scenario, [agent]))
     runs = [r for r in D.eval_runs(ctx.store, scenario, trains) if r.key in plan_evals]
     runs = _without_criterion(runs)
     if not runs:
-        raise _no_runs(ctx, f"evaluations of {agent!r} without the criterion (c_v_safe = inf)",
-                       "6", f"add inf to the c_v_safe thresholds and run `tram sweep "
-                       f"{ctx.experiment}`")
+        raise _no_runs(
+            ctx,
+            f"evaluations of {agent!r} without the criterion (c_v_safe = inf)",
+            "6",
+            f"add inf to the c_v_safe thresholds and run `tram sweep {ctx.experiment}`",
+        )
     found = _collision(ctx, runs, "6")
     if found is None:
-        raise TramError(f"figure 6: {agent!r} without the criterion has no in-distribution "
-                        f"collision in {sum(r.config.get('episodes', 0) for r in runs)} "
-                        "evaluation episodes", "nothing to draw (evaluate more episodes with "
-                        "a larger profile)")
+        raise TramError(
+            f"figure 6: {agent!r} without the criterion has no in-distribution "
+            f"collision in {sum(r.config.get('episodes', 0) for r in runs)} "
+            "evaluation episodes",
+            "nothing to draw (evaluate more episodes with a larger profile)",
+        )
     run, index = found
     env_kind = ctx.env_kind(scenario)
     params, seed = run.config["env"]["params"], run.config["episode_seed"]
-    base = D.replay_episode(_rpf_agent(ctx, run.weights, math.inf, run.thresholds), env_kind,
-                            params, seed, index)
-    crit = D.replay_episode(_rpf_agent(ctx, run.weights, CV_SAFE, run.thresholds), env_kind,
-                            params, seed, index)
+    base = D.replay_episode(
+        _rpf_agent(ctx, run.weights, math.inf, run.thresholds), env_kind, params, seed, index
+    )
+    crit = D.replay_episode(
+        _rpf_agent(ctx, run.weights, CV_SAFE, run.thresholds), env_kind, params, seed, index
+    )
     df = D.trace_frame(base, ACTION_NAMES)
     df.insert(0, "episode", index)
-    title = (f"{FIG_6.title}\n{agent} seed {run.seed}, episode {index}: {base.outcome} without "
-             f"the criterion,\n{crit.outcome} with c_v_safe = {CV_SAFE:g} (t = 0: the episode's "
-             "end)")
+    title = (
+        f"{FIG_6.title}\n{agent} seed {run.seed}, episode {index}: {base.outcome} without "
+        f"the criterion,\n{crit.outcome} with c_v_safe = {CV_SAFE:g} (t = 0: the episode's "
+        "end)"
+    )
     path = figure_trace(df, _output(ctx, "6"), title, CV_SAFE)
-    return FigureReport(path, df, "t_to_end", shown=("action", "fallback", "cv_chosen",
-                                                      "ego_p", "ego_v"))
+    return FigureReport(
+        path, df, "t_to_end", shown=("action", "fallback", "cv_chosen", "ego_p", "ego_v")
+    )
 
 
 def _fig8(ctx: ReportContext) -> FigureReport:
@@ -192,8 +240,11 @@ def _fig8(ctx: ReportContext) -> FigureReport:
     trains = {k: j for k, j in trains.items() if done.get(k) == "done"}
     if not trains:
         raise _no_runs(ctx, f"finished trainings of {agent!r}", "8")
-    runs = [r for r in D.eval_runs(ctx.store, scenario, set(trains))
-            if r.overrides.get("ood_speed") == OOD_SPEED]
+    runs = [
+        r
+        for r in D.eval_runs(ctx.store, scenario, set(trains))
+        if r.overrides.get("ood_speed") == OOD_SPEED
+    ]
     found = _collision(ctx, _without_criterion(runs), "8") if runs else None
     if found is not None:  # a collision without the criterion, as the thesis's example
         run, index = found
@@ -205,10 +256,14 @@ def _fig8(ctx: ReportContext) -> FigureReport:
         weights, thresholds, seed, index = job.key, {}, eval_seed(job.seed), ctx.episode
     train_env = trains[weights].config["env"]["params"]
     params = env_kind.apply_overrides(train_env, {"ood_speed": OOD_SPEED})
-    reps = {"without criterion": D.replay_episode(
-                _rpf_agent(ctx, weights, math.inf, thresholds), env_kind, params, seed, index),
-            f"c_v_safe = {CV_SAFE:g}": D.replay_episode(
-                _rpf_agent(ctx, weights, CV_SAFE, thresholds), env_kind, params, seed, index)}
+    reps = {
+        "without criterion": D.replay_episode(
+            _rpf_agent(ctx, weights, math.inf, thresholds), env_kind, params, seed, index
+        ),
+        f"c_v_safe = {CV_SAFE:g}": D.replay_episode(
+            _rpf_agent(ctx, weights, CV_SAFE, thresholds), env_kind, params, seed, index
+        ),
+    }
     frames = []
     for name, rep in reps.items():
         f = D.trace_frame(rep, ACTION_NAMES)
@@ -216,43 +271,65 @@ def _fig8(ctx: ReportContext) -> FigureReport:
         f.insert(1, "outcome", rep.outcome)
         frames.append(f)
     df = pd.concat(frames, ignore_index=True)
-    title = (f"{FIG_8.title}\n{agent} seed {trains[weights].seed}, episode {index} at "
-             f"{OOD_SPEED:g} m/s")
+    title = (
+        f"{FIG_8.title}\n{agent} seed {trains[weights].seed}, episode {index} at {OOD_SPEED:g} m/s"
+    )
     path = figure_ood_episode(reps, _output(ctx, "8"), title, CV_SAFE)
-    return FigureReport(path, df, "t", shown=("policy", "outcome", "action", "fallback",
-                                               "cv_chosen"))
+    return FigureReport(
+        path, df, "t", shown=("policy", "outcome", "action", "fallback", "cv_chosen")
+    )
 
 
 # --- out of distribution (Fig. 7) -------------------------------------------------------------
 
 
-def ood_frame(ctx: ReportContext, scenario: str, agents: list[str] | None = None
-              ) -> pd.DataFrame:
+def ood_frame(ctx: ReportContext, scenario: str, agents: list[str] | None = None) -> pd.DataFrame:
     """Per set speed, agent and thresholds: outcome shares and a_safe use with Wilson
     intervals, from the OOD evaluations of the plan's trained checkpoints."""
     from tram.report import paper_c_data as D
 
     trains = set(D.train_jobs(ctx, scenario, agents))
-    runs = D.one_per_cell([r for r in D.eval_runs(ctx.store, scenario, trains)
-                           if "ood_speed" in r.overrides])
+    runs = D.one_per_cell(
+        [r for r in D.eval_runs(ctx.store, scenario, trains) if "ood_speed" in r.overrides]
+    )
     recs = []
     for speed in sorted({r.overrides["ood_speed"] for r in runs}):
         keys = [r.key for r in runs if r.overrides["ood_speed"] == speed]
-        table = build_outcome_table(ctx.store, _POINTS, scenario=scenario, profile=ctx.profile,
-                                    run_keys=keys, outcomes=ctx.env_kind(scenario).outcomes)
+        table = build_outcome_table(
+            ctx.store,
+            _POINTS,
+            scenario=scenario,
+            profile=ctx.profile,
+            run_keys=keys,
+            outcomes=ctx.env_kind(scenario).outcomes,
+        )
         for row in table.rows:
-            rec = {"ood_speed": speed, "agent": row.agent, "label": _label(row.agent,
-                                                                           row.thresholds),
-                   "c_v_safe": row.thresholds.get("c_v_safe", math.nan),
-                   "episodes": row.episodes, "seeds": row.seeds}
+            rec = {
+                "ood_speed": speed,
+                "agent": row.agent,
+                "label": _label(row.agent, row.thresholds),
+                "c_v_safe": row.thresholds.get("c_v_safe", math.nan),
+                "episodes": row.episodes,
+                "seeds": row.seeds,
+            }
             for o, r in row.rates.items():
-                rec.update({f"{o}_pct": r.value, f"{o}_lo": r.lo, f"{o}_hi": r.hi,
-                            f"{o}_seed_sd": r.seed_sd})
+                rec.update(
+                    {
+                        f"{o}_pct": r.value,
+                        f"{o}_lo": r.lo,
+                        f"{o}_hi": r.hi,
+                        f"{o}_seed_sd": r.seed_sd,
+                    }
+                )
             fb = row.values.get("fallback_used")
             share = fb.share if fb is not None else None
-            rec.update({"fallback_pct": share.value if share else math.nan,
-                        "fallback_lo": share.lo if share else math.nan,
-                        "fallback_hi": share.hi if share else math.nan})
+            rec.update(
+                {
+                    "fallback_pct": share.value if share else math.nan,
+                    "fallback_lo": share.lo if share else math.nan,
+                    "fallback_hi": share.hi if share else math.nan,
+                }
+            )
             recs.append(rec)
     df = pd.DataFrame.from_records(recs)
     if df.empty:
@@ -260,8 +337,11 @@ def ood_frame(ctx: ReportContext, scenario: str, agents: list[str] | None = None
     # without the criterion first, then by decreasing threshold, agents without one last
     df["_last"] = df["c_v_safe"].isna()
     df["_cv"] = -df["c_v_safe"].fillna(0.0)
-    return (df.sort_values(["_last", "_cv", "agent", "ood_speed"])
-            .drop(columns=["_last", "_cv"]).reset_index(drop=True))
+    return (
+        df.sort_values(["_last", "_cv", "agent", "ood_speed"])
+        .drop(columns=["_last", "_cv"])
+        .reset_index(drop=True)
+    )
 
 
 def _fig7(ctx: ReportContext) -> FigureReport:
@@ -270,29 +350,81 @@ def _fig7(ctx: ReportContext) -> FigureReport:
     scenario = _scenario(ctx)
     df = ood_frame(ctx, scenario, [ctx.agent] if ctx.agent else None)
     if df.empty:
-        raise _no_runs(ctx, "out-of-distribution evaluations", "7",
-                       f"run `tram eval --ood-speed 10:20:2 --experiment {ctx.experiment}` "
-                       "first")
+        raise _no_runs(
+            ctx,
+            "out-of-distribution evaluations",
+            "7",
+            f"run `tram eval --ood-speed 10:20:2 --experiment {ctx.experiment}` first",
+        )
     path = figure_ood(df, _output(ctx, "7"), FIG_7.title)
-    return FigureReport(path, df, "ood_speed", shown=("label", "episodes", "collision_pct",
-                                                       "goal_pct", "timeout_pct",
-                                                       "fallback_pct"))
+    return FigureReport(
+        path,
+        df,
+        "ood_speed",
+        shown=("label", "episodes", "collision_pct", "goal_pct", "timeout_pct", "fallback_pct"),
+    )
 
 
-C1 = register_report(ReportSpec("C", "1", "table", TABLE_1.title, "paperC", _table_1,
-                                scenario=SCENARIO))
-FIG_4 = register_report(ReportSpec(
-    "C", "4", "figure", "Paper C Fig. 4: goal proportion and return over training, RPF vs DQN",
-    "paperC", _fig4, scenario=SCENARIO, options={"--agent": "all"}))
-FIG_5 = register_report(ReportSpec(
-    "C", "5", "figure", "Paper C Fig. 5: c_v of the chosen action over training", "paperC",
-    _fig5, scenario=SCENARIO, options={"--agent": RPF}))
-FIG_6 = register_report(ReportSpec(
-    "C", "6", "figure", "Paper C Fig. 6: c_v before an in-distribution collision", "paperC",
-    _fig6, scenario=SCENARIO, options={"--agent": RPF, "--episode": "0 (which collision)"}))
-FIG_7 = register_report(ReportSpec(
-    "C", "7", "figure", "Paper C Fig. 7: collisions and a_safe use against the set speed",
-    "paperC", _fig7, scenario=SCENARIO, options={"--agent": "all"}))
-FIG_8 = register_report(ReportSpec(
-    "C", "8", "figure", "Paper C Fig. 8: one episode at 20 m/s with and without the criterion",
-    "paperC", _fig8, scenario=SCENARIO, options={"--agent": RPF, "--episode": "0"}))
+C1 = register_report(
+    ReportSpec("C", "1", "table", TABLE_1.title, "paperC", _table_1, scenario=SCENARIO)
+)
+FIG_4 = register_report(
+    ReportSpec(
+        "C",
+        "4",
+        "figure",
+        "Paper C Fig. 4: goal proportion and return over training, RPF vs DQN",
+        "paperC",
+        _fig4,
+        scenario=SCENARIO,
+        options={"--agent": "all"},
+    )
+)
+FIG_5 = register_report(
+    ReportSpec(
+        "C",
+        "5",
+        "figure",
+        "Paper C Fig. 5: c_v of the chosen action over training",
+        "paperC",
+        _fig5,
+        scenario=SCENARIO,
+        options={"--agent": RPF},
+    )
+)
+FIG_6 = register_report(
+    ReportSpec(
+        "C",
+        "6",
+        "figure",
+        "Paper C Fig. 6: c_v before an in-distribution collision",
+        "paperC",
+        _fig6,
+        scenario=SCENARIO,
+        options={"--agent": RPF, "--episode": "0 (which collision)"},
+    )
+)
+FIG_7 = register_report(
+    ReportSpec(
+        "C",
+        "7",
+        "figure",
+        "Paper C Fig. 7: collisions and a_safe use against the set speed",
+        "paperC",
+        _fig7,
+        scenario=SCENARIO,
+        options={"--agent": "all"},
+    )
+)
+FIG_8 = register_report(
+    ReportSpec(
+        "C",
+        "8",
+        "figure",
+        "Paper C Fig. 8: one episode at 20 m/s with and without the criterion",
+        "paperC",
+        _fig8,
+        scenario=SCENARIO,
+        options={"--agent": RPF, "--episode": "0"},
+    )
+)

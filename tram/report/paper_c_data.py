@@ -24,13 +24,16 @@ from tram.store.models import Episode, Metric, Run
 
 def _chunks(items: list, n: int = 500):
     for i in range(0, len(items), n):
-        yield items[i:i + n]
+        yield items[i : i + n]
 
 
 def train_jobs(ctx, scenario: str, agents: list[str] | None = None) -> dict[str, Any]:
     """The plan's training jobs on `scenario` (key -> Job)."""
-    return {j.key: j for j in ctx.jobs if j.kind == "train" and j.scenario == scenario
-            and (agents is None or j.agent in agents)}
+    return {
+        j.key: j
+        for j in ctx.jobs
+        if j.kind == "train" and j.scenario == scenario and (agents is None or j.agent in agents)
+    }
 
 
 def metrics_frame(store, jobs: dict[str, Any], names: tuple[str, ...]) -> pd.DataFrame:
@@ -38,12 +41,15 @@ def metrics_frame(store, jobs: dict[str, Any], names: tuple[str, ...]) -> pd.Dat
     rows = []
     with store.session() as s:
         for chunk in _chunks(sorted(jobs)):
-            done = set(s.scalars(select(Run.key).where(Run.key.in_(chunk),
-                                                       Run.status == "done")))
-            rows += [r for r in s.execute(select(Metric.run_key, Metric.step, Metric.name,
-                                                 Metric.value)
-                                          .where(Metric.run_key.in_(sorted(done)),
-                                                 Metric.name.in_(names))).all()]
+            done = set(s.scalars(select(Run.key).where(Run.key.in_(chunk), Run.status == "done")))
+            rows += [
+                r
+                for r in s.execute(
+                    select(Metric.run_key, Metric.step, Metric.name, Metric.value).where(
+                        Metric.run_key.in_(sorted(done)), Metric.name.in_(names)
+                    )
+                ).all()
+            ]
     df = pd.DataFrame(rows, columns=["key", "step", "name", "value"])
     df["agent"] = df["key"].map(lambda k: jobs[k].agent)
     df["seed"] = df["key"].map(lambda k: jobs[k].seed)
@@ -53,8 +59,9 @@ def metrics_frame(store, jobs: dict[str, Any], names: tuple[str, ...]) -> pd.Dat
 
 def over_seeds(df: pd.DataFrame, names: tuple[str, ...]) -> pd.DataFrame:
     """Per agent and step: mean and sd over seeds of each metric (the sd is NaN for one seed)."""
-    wide = df.pivot_table(index=["agent", "seed", "step"], columns="name", values="value",
-                          aggfunc="mean").reset_index()
+    wide = df.pivot_table(
+        index=["agent", "seed", "step"], columns="name", values="value", aggfunc="mean"
+    ).reset_index()
     out = []
     for (agent, step), g in wide.groupby(["agent", "step"]):
         rec = {"agent": agent, "step": int(step), "seeds": int(g["seed"].nunique())}
@@ -89,11 +96,24 @@ def eval_runs(store, scenario: str, train_keys: set[str]) -> list[EvalRun]:
     out = []
     with store.session() as s:
         for chunk in _chunks(sorted(train_keys)):
-            for r in s.scalars(select(Run).where(Run.kind == "eval", Run.status == "done",
-                                                 Run.scenario == scenario,
-                                                 Run.depends_on.in_(chunk))):
-                out.append(EvalRun(r.key, r.agent, r.seed, dict(r.thresholds or {}),
-                                   dict(r.config or {}), r.depends_on))
+            for r in s.scalars(
+                select(Run).where(
+                    Run.kind == "eval",
+                    Run.status == "done",
+                    Run.scenario == scenario,
+                    Run.depends_on.in_(chunk),
+                )
+            ):
+                out.append(
+                    EvalRun(
+                        r.key,
+                        r.agent,
+                        r.seed,
+                        dict(r.thresholds or {}),
+                        dict(r.config or {}),
+                        r.depends_on,
+                    )
+                )
     return out
 
 
@@ -113,9 +133,11 @@ def episodes_with(store, keys: list[str], outcome: str) -> pd.DataFrame:
     rows = []
     with store.session() as s:
         for chunk in _chunks(sorted(keys)):
-            rows += s.execute(select(Episode.run_key, Episode.seed, Episode.index)
-                              .where(Episode.run_key.in_(chunk), Episode.outcome == outcome)
-                              .order_by(Episode.run_key, Episode.index)).all()
+            rows += s.execute(
+                select(Episode.run_key, Episode.seed, Episode.index)
+                .where(Episode.run_key.in_(chunk), Episode.outcome == outcome)
+                .order_by(Episode.run_key, Episode.index)
+            ).all()
     return pd.DataFrame(rows, columns=["key", "seed", "index"])
 
 
@@ -148,15 +170,24 @@ class Replay:
     car_length: float
 
 
-def replay_episode(agent, env_kind, params: dict[str, Any], seed: int, index: int,
-                   observation: str = "observed", max_steps: int = 400) -> Replay:
+def replay_episode(
+    agent,
+    env_kind,
+    params: dict[str, Any],
+    seed: int,
+    index: int,
+    observation: str = "observed",
+    max_steps: int = 400,
+) -> Replay:
     """Episode `index` of episode seed `seed`, acted by `agent` (an RPFAgent with trace=True),
     on one environment; the scene is read from the simulator's state before every decision."""
     env = env_kind.make_vec(params, 1, seed, observation)
     sim = getattr(env, "sim", None)
     if sim is None or not hasattr(sim.state, "ego_p"):
-        raise TramError(f"env kind {env_kind.name!r} exposes no Paper C scene to draw",
-                        "Paper C's figures replay Paper C episodes")
+        raise TramError(
+            f"env kind {env_kind.name!r} exposes no Paper C scene to draw",
+            "Paper C's figures replay Paper C episodes",
+        )
     obs, info = env.reset(seed=seed, options={"episode_start": int(index)})
     agent.reset(np.ones(1, bool), obs, info)
     agent.trace = True
@@ -165,15 +196,27 @@ def replay_episode(agent, env_kind, params: dict[str, Any], seed: int, index: in
     for _ in range(max_steps):
         st = sim.state
         mask = np.asarray(info.get("action_mask", np.ones((1, 1), bool)))[0]
-        cars = [(int(st.lane[0, j]), float(st.p[0, j]), float(st.v[0, j]), bool(st.stop[0, j]))
-                for j in np.flatnonzero(st.alive[0])]
+        cars = [
+            (int(st.lane[0, j]), float(st.p[0, j]), float(st.v[0, j]), bool(st.stop[0, j]))
+            for j in np.flatnonzero(st.alive[0])
+        ]
         bidir = bool(st.bidir[0])
         action = agent.act(obs, info)
         d = agent.decisions[-1]
-        frames.append(StepFrame(t=t, action=int(action[0]), fallback=bool(d.fallback[0]),
-                                cv_chosen=float(d.cv_chosen[0]), cv=d.cv[0].copy(),
-                                mean_q=d.mean_q[0].copy(), available=mask.copy(),
-                                ego_p=float(st.ego_p[0]), ego_v=float(st.ego_v[0]), cars=cars))
+        frames.append(
+            StepFrame(
+                t=t,
+                action=int(action[0]),
+                fallback=bool(d.fallback[0]),
+                cv_chosen=float(d.cv_chosen[0]),
+                cv=d.cv[0].copy(),
+                mean_q=d.mean_q[0].copy(),
+                available=mask.copy(),
+                ego_p=float(st.ego_p[0]),
+                ego_v=float(st.ego_v[0]),
+                cars=cars,
+            )
+        )
         obs, _, term, trunc, info = env.step(action)
         t = float(np.asarray(info["episode_time"])[0])
         if term[0] or trunc[0]:
@@ -182,8 +225,14 @@ def replay_episode(agent, env_kind, params: dict[str, Any], seed: int, index: in
     env.close()
     label = env_kind.outcomes.codes.get(outcome, "running")
     prm = getattr(env, "params", None)
-    return Replay(frames, label, t, bidir, float(getattr(prm, "lane_width", 3.5)),
-                  float(getattr(prm, "car_length", 4.0)))
+    return Replay(
+        frames,
+        label,
+        t,
+        bidir,
+        float(getattr(prm, "lane_width", 3.5)),
+        float(getattr(prm, "car_length", 4.0)),
+    )
 
 
 def trace_frame(replay: Replay, action_names: tuple[str, ...]) -> pd.DataFrame:
@@ -192,8 +241,15 @@ def trace_frame(replay: Replay, action_names: tuple[str, ...]) -> pd.DataFrame:
     end = replay.end_time
     recs = []
     for f in replay.frames:
-        rec = {"t": f.t, "t_to_end": f.t - end, "action": f.action, "fallback": int(f.fallback),
-               "cv_chosen": f.cv_chosen, "ego_p": f.ego_p, "ego_v": f.ego_v}
+        rec = {
+            "t": f.t,
+            "t_to_end": f.t - end,
+            "action": f.action,
+            "fallback": int(f.fallback),
+            "cv_chosen": f.cv_chosen,
+            "ego_p": f.ego_p,
+            "ego_v": f.ego_v,
+        }
         for a, name in enumerate(action_names[: len(f.cv)]):
             rec[f"cv_{name}"] = float(f.cv[a]) if f.available[a] else math.nan
         recs.append(rec)

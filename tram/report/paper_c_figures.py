@@ -14,8 +14,15 @@ from matplotlib.patches import Rectangle
 
 #: Paper C's actions (Sect. 3.2) and a_safe (Sect. 3.3), in the env's index order.
 ACTION_NAMES = ("take_way", "give_way", "follow_1", "follow_2", "follow_3", "follow_4")
-ACTION_COLORS = {0: "tab:green", 1: "tab:orange", 2: "tab:blue", 3: "tab:cyan", 4: "tab:olive",
-                 5: "tab:pink", 6: "tab:red"}
+ACTION_COLORS = {
+    0: "tab:green",
+    1: "tab:orange",
+    2: "tab:blue",
+    3: "tab:cyan",
+    4: "tab:olive",
+    5: "tab:pink",
+    6: "tab:red",
+}
 
 
 def _save(fig, output: Path) -> Path:
@@ -29,8 +36,14 @@ def _save(fig, output: Path) -> Path:
 def _band(ax, x, mean, sd, color, **kw):
     ax.plot(x, mean, color=color, **kw)
     if sd is not None and np.isfinite(sd).any():
-        ax.fill_between(x, mean - np.nan_to_num(sd), mean + np.nan_to_num(sd), color=color,
-                        alpha=0.2, linewidth=0)
+        ax.fill_between(
+            x,
+            mean - np.nan_to_num(sd),
+            mean + np.nan_to_num(sd),
+            color=color,
+            alpha=0.2,
+            linewidth=0,
+        )
 
 
 def figure_learning(df: pd.DataFrame, output: Path, title: str) -> Path:
@@ -39,10 +52,23 @@ def figure_learning(df: pd.DataFrame, output: Path, title: str) -> Path:
     for i, (agent, g) in enumerate(df.groupby("agent", sort=True)):
         c = f"C{i}"
         seeds = int(g["seeds"].max())
-        _band(ax, g["step"], g["mean_return_mean"], g["mean_return_sd"], c,
-              label=f"{agent} return ({seeds} seeds)")
-        _band(ax, g["step"], g["goal_rate_mean"], g["goal_rate_sd"], c, linestyle="--",
-              label=f"{agent} goal proportion")
+        _band(
+            ax,
+            g["step"],
+            g["mean_return_mean"],
+            g["mean_return_sd"],
+            c,
+            label=f"{agent} return ({seeds} seeds)",
+        )
+        _band(
+            ax,
+            g["step"],
+            g["goal_rate_mean"],
+            g["goal_rate_sd"],
+            c,
+            linestyle="--",
+            label=f"{agent} goal proportion",
+        )
     ax.set(xlabel="training steps", ylabel="return / goal proportion", ylim=(-1.05, 1.05))
     ax.legend(fontsize="small", loc="lower right")
     ax.grid(alpha=0.3)
@@ -55,16 +81,32 @@ def figure_cv(df: pd.DataFrame, output: Path, title: str) -> Path:
     fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
     for i, (agent, g) in enumerate(df.groupby("agent", sort=True)):
         c = f"C{i}"
-        ax.fill_between(g["step"], g["cv_p01_mean"], g["cv_p99_mean"], color=c, alpha=0.15,
-                        linewidth=0, label=f"{agent} percentiles 1-99")
-        ax.fill_between(g["step"], g["cv_p10_mean"], g["cv_p90_mean"], color=c, alpha=0.35,
-                        linewidth=0, label=f"{agent} percentiles 10-90")
+        ax.fill_between(
+            g["step"],
+            g["cv_p01_mean"],
+            g["cv_p99_mean"],
+            color=c,
+            alpha=0.15,
+            linewidth=0,
+            label=f"{agent} percentiles 1-99",
+        )
+        ax.fill_between(
+            g["step"],
+            g["cv_p10_mean"],
+            g["cv_p90_mean"],
+            color=c,
+            alpha=0.35,
+            linewidth=0,
+            label=f"{agent} percentiles 10-90",
+        )
         ax.plot(g["step"], g["cv_mean_mean"], color=c, label=f"{agent} mean")
     ax.set(xlabel="training steps", ylabel="c_v of the chosen action", yscale="log")
     ax.legend(fontsize="small")
     ax.grid(alpha=0.3, which="both")
-    fig.suptitle(title + "\n(each statistic over the test episodes' decisions, averaged over "
-                 "seeds)", fontsize=10)
+    fig.suptitle(
+        title + "\n(each statistic over the test episodes' decisions, averaged over seeds)",
+        fontsize=10,
+    )
     return _save(fig, output)
 
 
@@ -74,10 +116,22 @@ def figure_trace(df: pd.DataFrame, output: Path, title: str, c_v_safe: float | N
     for a, name in enumerate(ACTION_NAMES):
         col = f"cv_{name}"
         if col in df and df[col].notna().any():
-            ax.plot(df["t_to_end"], df[col], color=ACTION_COLORS[a], alpha=0.45, linewidth=1,
-                    label=name.replace("_", " "))
-    ax.plot(df["t_to_end"], df["cv_chosen"], color="black", marker=".", linewidth=2,
-            label="chosen action")
+            ax.plot(
+                df["t_to_end"],
+                df[col],
+                color=ACTION_COLORS[a],
+                alpha=0.45,
+                linewidth=1,
+                label=name.replace("_", " "),
+            )
+    ax.plot(
+        df["t_to_end"],
+        df["cv_chosen"],
+        color="black",
+        marker=".",
+        linewidth=2,
+        label="chosen action",
+    )
     if c_v_safe is not None and np.isfinite(c_v_safe):
         ax.axhline(c_v_safe, color="tab:red", linestyle=":", label=f"c_v_safe = {c_v_safe:g}")
     ax.set(xlabel="time before the end of the episode, s", ylabel="c_v", yscale="log")
@@ -93,24 +147,46 @@ def figure_ood(df: pd.DataFrame, output: Path, title: str) -> Path:
     for i, (label, g) in enumerate(df.groupby("label", sort=False)):
         g = g.sort_values("ood_speed")
         c = f"C{i}"
-        err = [(g["collision_pct"] - g["collision_lo"]).clip(lower=0),
-               (g["collision_hi"] - g["collision_pct"]).clip(lower=0)]
-        ax1.errorbar(g["ood_speed"], g["collision_pct"], yerr=err, marker="o", capsize=3,
-                     color=c, label=label)
+        err = [
+            (g["collision_pct"] - g["collision_lo"]).clip(lower=0),
+            (g["collision_hi"] - g["collision_pct"]).clip(lower=0),
+        ]
+        ax1.errorbar(
+            g["ood_speed"],
+            g["collision_pct"],
+            yerr=err,
+            marker="o",
+            capsize=3,
+            color=c,
+            label=label,
+        )
         if g["fallback_pct"].notna().any():
-            err = [(g["fallback_pct"] - g["fallback_lo"]).clip(lower=0),
-                   (g["fallback_hi"] - g["fallback_pct"]).clip(lower=0)]
-            ax2.errorbar(g["ood_speed"], g["fallback_pct"], yerr=err, marker="s", capsize=3,
-                         color=c, label=label)
+            err = [
+                (g["fallback_pct"] - g["fallback_lo"]).clip(lower=0),
+                (g["fallback_hi"] - g["fallback_pct"]).clip(lower=0),
+            ]
+            ax2.errorbar(
+                g["ood_speed"],
+                g["fallback_pct"],
+                yerr=err,
+                marker="s",
+                capsize=3,
+                color=c,
+                label=label,
+            )
     ax1.set(xlabel="set speed of the surrounding vehicles, m/s", ylabel="collisions %")
-    ax2.set(xlabel="set speed of the surrounding vehicles, m/s",
-            ylabel="episodes with a_safe used at least once %", ylim=(0, 100))
+    ax2.set(
+        xlabel="set speed of the surrounding vehicles, m/s",
+        ylabel="episodes with a_safe used at least once %",
+        ylim=(0, 100),
+    )
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
         ax.legend(fontsize="small")
     ax1.set_ylim(bottom=0)
-    fig.suptitle(title + "\n(bars: Wilson 95 % interval over episodes pooled over seeds)",
-                 fontsize=10)
+    fig.suptitle(
+        title + "\n(bars: Wilson 95 % interval over episodes pooled over seeds)", fontsize=10
+    )
     return _save(fig, output)
 
 
@@ -122,14 +198,23 @@ def _scene(ax, frame, replay, view: float) -> None:
     ax.add_patch(Rectangle((-view, 0), 2 * view, W, color="0.88"))
     for lane in range(lanes):
         ax.add_patch(Rectangle((lane * W, -view), W, 2 * view, color="0.88"))
-    ax.add_patch(Rectangle((-frame.ego_p - L, 0.4), L, W - 0.8,
-                           color=ACTION_COLORS.get(frame.action, "k")))
+    ax.add_patch(
+        Rectangle((-frame.ego_p - L, 0.4), L, W - 0.8, color=ACTION_COLORS.get(frame.action, "k"))
+    )
     for lane, p, v, stops in frame.cars:
         y = W + p if lane == 0 else -p - L  # front bumper p before the zone, towards it
-        ax.add_patch(Rectangle((lane * W + 0.4, y), W - 0.8, L, facecolor="tab:gray",
-                               hatch="//" if stops else None, edgecolor="k", linewidth=0.5))
-        ax.text(lane * W + W + 0.6, y + L / 2, f"{v:.0f}", fontsize=7, va="center",
-                clip_on=True)
+        ax.add_patch(
+            Rectangle(
+                (lane * W + 0.4, y),
+                W - 0.8,
+                L,
+                facecolor="tab:gray",
+                hatch="//" if stops else None,
+                edgecolor="k",
+                linewidth=0.5,
+            )
+        )
+        ax.text(lane * W + W + 0.6, y + L / 2, f"{v:.0f}", fontsize=7, va="center", clip_on=True)
     ax.set_xlim(-view, 15)
     ax.set_ylim(-view, view)
     ax.set_aspect("equal")
@@ -138,8 +223,9 @@ def _scene(ax, frame, replay, view: float) -> None:
     ax.set_title(f"t = {frame.t:.1f} s", fontsize=8)
 
 
-def figure_ood_episode(runs: dict[str, object], output: Path, title: str, c_v_safe: float,
-                       n_panels: int = 6) -> Path:
+def figure_ood_episode(
+    runs: dict[str, object], output: Path, title: str, c_v_safe: float, n_panels: int = 6
+) -> Path:
     """Fig. 8: one episode, a row of scenes per policy and c_v of the chosen action below."""
     names = list(runs)
     # wide enough for ego's start (50-60 m before the zone) and every car on the way
@@ -150,8 +236,9 @@ def figure_ood_episode(runs: dict[str, object], output: Path, title: str, c_v_sa
     grid = fig.add_gridspec(len(names) + 1, n_panels, height_ratios=[1] * len(names) + [1.3])
     for r, name in enumerate(names):
         rep = runs[name]
-        pick = np.unique(np.linspace(0, len(rep.frames) - 1,
-                                     min(n_panels, len(rep.frames))).round().astype(int))
+        pick = np.unique(
+            np.linspace(0, len(rep.frames) - 1, min(n_panels, len(rep.frames))).round().astype(int)
+        )
         for c, i in enumerate(pick):
             ax = fig.add_subplot(grid[r, c])
             _scene(ax, rep.frames[i], rep, view)
@@ -161,19 +248,35 @@ def figure_ood_episode(runs: dict[str, object], output: Path, title: str, c_v_sa
     for r, name in enumerate(names):
         rep = runs[name]
         t = [f.t for f in rep.frames]
-        ax.plot(t, [f.cv_chosen for f in rep.frames], marker=".", color=f"C{r}",
-                label=f"{name}: c_v of the chosen action ({rep.outcome})")
+        ax.plot(
+            t,
+            [f.cv_chosen for f in rep.frames],
+            marker=".",
+            color=f"C{r}",
+            label=f"{name}: c_v of the chosen action ({rep.outcome})",
+        )
         fb = [f.t for f in rep.frames if f.fallback]
         if fb:
-            ax.scatter(fb, [f.cv_chosen for f in rep.frames if f.fallback], color="tab:red",
-                       zorder=3, label=f"{name}: a_safe")
+            ax.scatter(
+                fb,
+                [f.cv_chosen for f in rep.frames if f.fallback],
+                color="tab:red",
+                zorder=3,
+                label=f"{name}: a_safe",
+            )
     if np.isfinite(c_v_safe):
         ax.axhline(c_v_safe, color="tab:red", linestyle=":", label=f"c_v_safe = {c_v_safe:g}")
     ax.set(xlabel="episode time, s", ylabel="c_v", yscale="log")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize="small")
-    colors = ", ".join(f"{n.replace('_', ' ')} = {ACTION_COLORS[a].split(':')[1]}"
-                       for a, n in enumerate(ACTION_NAMES)) + ", a_safe = red"
-    fig.suptitle(f"{title}\nego colour: {colors}; hatched cars stop; numbers: speed m/s",
-                 fontsize=9)
+    colors = (
+        ", ".join(
+            f"{n.replace('_', ' ')} = {ACTION_COLORS[a].split(':')[1]}"
+            for a, n in enumerate(ACTION_NAMES)
+        )
+        + ", a_safe = red"
+    )
+    fig.suptitle(
+        f"{title}\nego colour: {colors}; hatched cars stop; numbers: speed m/s", fontsize=9
+    )
     return _save(fig, output)

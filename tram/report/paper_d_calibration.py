@@ -63,14 +63,27 @@ class Target:
 
 
 TARGETS = (
-    Target("oracle4", ORACLE, 4, {"goal": 84.50, "safe_stop": 14.45, "collision": 1.05,
-                                  "deadlock": 0.0}, "Table 3, Oracle DQN"),
-    Target("dqn1", "dqn-true", 1, {"goal": 100.0, "safe_stop": 0.0, "collision": 0.0,
-                                     "deadlock": 0.0}, "§5.1: low density, no collisions, "
-                                                        "deadlocks or safe stops"),
-    Target("dqn4", "dqn-true", 4, {"goal": 35.0, "safe_stop": 50.0, "collision": 15.0,
-                                     "deadlock": 0.0}, "§5.1: 4 cars, ~35 % goal, 50 % safe "
-                                                       "stop, 15 % collision"),
+    Target(
+        "oracle4",
+        ORACLE,
+        4,
+        {"goal": 84.50, "safe_stop": 14.45, "collision": 1.05, "deadlock": 0.0},
+        "Table 3, Oracle DQN",
+    ),
+    Target(
+        "dqn1",
+        "dqn-true",
+        1,
+        {"goal": 100.0, "safe_stop": 0.0, "collision": 0.0, "deadlock": 0.0},
+        "§5.1: low density, no collisions, deadlocks or safe stops",
+    ),
+    Target(
+        "dqn4",
+        "dqn-true",
+        4,
+        {"goal": 35.0, "safe_stop": 50.0, "collision": 15.0, "deadlock": 0.0},
+        "§5.1: 4 cars, ~35 % goal, 50 % safe stop, 15 % collision",
+    ),
 )
 #: Table 3's success time of the Oracle DQN (s), beside ours.
 ORACLE_SUCCESS_TIME = 15.49
@@ -100,13 +113,24 @@ def calibration_detail(ctx: ReportContext) -> pd.DataFrame:
     recs = []
     for cand, by_n in candidates(ctx).items():
         for n, scen in sorted(by_n.items()):
-            table = build_outcome_table(ctx.store, _POINTS, scenario=scen, profile=ctx.profile,
-                                        run_keys=ctx.eval_keys(scen),
-                                        outcomes=ctx.env_kind(scen).outcomes)
+            table = build_outcome_table(
+                ctx.store,
+                _POINTS,
+                scenario=scen,
+                profile=ctx.profile,
+                run_keys=ctx.eval_keys(scen),
+                outcomes=ctx.env_kind(scen).outcomes,
+            )
             for row in table.rows:
-                rec = {"candidate": cand, "n_cars": n, "scenario": scen, "agent": row.agent,
-                       "episodes": row.episodes, "seeds": row.seeds,
-                       "success_time_s": row.success_time}
+                rec = {
+                    "candidate": cand,
+                    "n_cars": n,
+                    "scenario": scen,
+                    "agent": row.agent,
+                    "episodes": row.episodes,
+                    "seeds": row.seeds,
+                    "success_time_s": row.success_time,
+                }
                 for o, r in row.rates.items():
                     rec.update({f"{o}_pct": r.value, f"{o}_lo": r.lo, f"{o}_hi": r.hi})
                 recs.append(rec)
@@ -122,8 +146,12 @@ def calibration_frame(detail: pd.DataFrame) -> pd.DataFrame:
     to the thesis and the compared shares, then the thesis's own row (distance 0)."""
     recs = []
     for (rules, no_int), g in _candidate_groups(detail):
-        rec: dict = {"candidate": f"{rules}/{NO_INTENTION.get(no_int, no_int)}", "rules": rules,
-                     "episodes": 0, "seeds": 0}
+        rec: dict = {
+            "candidate": f"{rules}/{NO_INTENTION.get(no_int, no_int)}",
+            "rules": rules,
+            "episodes": 0,
+            "seeds": 0,
+        }
         dists = []
         for t in TARGETS:
             hit = g[(g["agent"] == _agent(t, no_int)) & (g["n_cars"] == t.n_cars)]
@@ -142,9 +170,15 @@ def calibration_frame(detail: pd.DataFrame) -> pd.DataFrame:
         rec["distance_pp"] = sum(dists) / len(dists) if dists else math.nan
         rec["targets"] = len(dists)
         recs.append(rec)
-    thesis: dict = {"candidate": "thesis", "rules": "thesis", "episodes": 0, "seeds": 0,
-                    "distance_pp": 0.0,
-                    "targets": len(TARGETS), "oracle4_time": ORACLE_SUCCESS_TIME}
+    thesis: dict = {
+        "candidate": "thesis",
+        "rules": "thesis",
+        "episodes": 0,
+        "seeds": 0,
+        "distance_pp": 0.0,
+        "targets": len(TARGETS),
+        "oracle4_time": ORACLE_SUCCESS_TIME,
+    }
     for t in TARGETS:
         for o, v in t.shares.items():
             thesis[f"{t.key}_{_SHORT[o]}"] = v
@@ -166,8 +200,16 @@ def _candidate_groups(detail: pd.DataFrame):
 #: The columns the terminal shows (the CSV has every one, the Oracle's success time
 #: oracle4_time and each target's distance <target>_tv among them): <target>_<outcome> in %
 #: of episodes, the distance in percentage points.
-SHOWN = ("distance_pp", "oracle4_goal", "oracle4_safe", "oracle4_coll", "dqn1_goal",
-         "dqn4_goal", "dqn4_safe", "dqn4_coll")
+SHOWN = (
+    "distance_pp",
+    "oracle4_goal",
+    "oracle4_safe",
+    "oracle4_coll",
+    "dqn1_goal",
+    "dqn4_goal",
+    "dqn4_safe",
+    "dqn4_coll",
+)
 
 
 def figure_calibration(frame: pd.DataFrame, detail: pd.DataFrame, output: Path) -> Path:
@@ -177,13 +219,19 @@ def figure_calibration(frame: pd.DataFrame, detail: pd.DataFrame, output: Path) 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colors = {"goal": "tab:green", "safe_stop": "tab:blue", "collision": "tab:red",
-              "deadlock": "tab:orange", "timeout": "tab:gray"}
+    colors = {
+        "goal": "tab:green",
+        "safe_stop": "tab:blue",
+        "collision": "tab:red",
+        "deadlock": "tab:orange",
+        "timeout": "tab:gray",
+    }
     order = [c for c in frame["candidate"] if c != "thesis"]
     rules_of = dict(zip(frame["candidate"], frame.get("rules", frame["candidate"])))
     n = len(TARGETS) + 1
-    fig, axes = plt.subplots(1, n, figsize=(4 * n, 0.45 * len(order) + 2.5),
-                             layout="constrained", sharey=True)
+    fig, axes = plt.subplots(
+        1, n, figsize=(4 * n, 0.45 * len(order) + 2.5), layout="constrained", sharey=True
+    )
     labels = order + ["thesis"]
     for ax, t in zip(axes, TARGETS):
         for y, cand in enumerate(labels):
@@ -191,9 +239,11 @@ def figure_calibration(frame: pd.DataFrame, detail: pd.DataFrame, output: Path) 
                 shares = t.shares
             else:
                 no_int = {v: a for a, v in NO_INTENTION.items()}.get(cand.rsplit("/", 1)[-1])
-                hit = detail[(detail["candidate"] == rules_of[cand])
-                             & (detail["agent"] == _agent(t, no_int or "dqn-true"))
-                             & (detail["n_cars"] == t.n_cars)]
+                hit = detail[
+                    (detail["candidate"] == rules_of[cand])
+                    & (detail["agent"] == _agent(t, no_int or "dqn-true"))
+                    & (detail["n_cars"] == t.n_cars)
+                ]
                 if hit.empty:
                     continue
                 shares = {o: float(hit.iloc[0].get(f"{o}_pct", 0.0)) for o in OUTCOMES}
@@ -204,8 +254,11 @@ def figure_calibration(frame: pd.DataFrame, detail: pd.DataFrame, output: Path) 
                 ax.barh(y, w, left=left, color=colors[o], label=label)
                 left += w
         who = "Oracle DQN" if t.agent == ORACLE else "DQN without intention"
-        ax.set(title=f"{who}, {t.n_cars} car{'s' if t.n_cars > 1 else ''}\n({t.source})",
-               xlabel="outcome %", xlim=(0, 100))
+        ax.set(
+            title=f"{who}, {t.n_cars} car{'s' if t.n_cars > 1 else ''}\n({t.source})",
+            xlabel="outcome %",
+            xlim=(0, 100),
+        )
         ax.title.set_fontsize(8)
     axes[0].set_yticks(range(len(labels)), labels)
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=5, fontsize=8)
@@ -222,12 +275,17 @@ def figure_calibration(frame: pd.DataFrame, detail: pd.DataFrame, output: Path) 
 
 def _build(ctx: ReportContext) -> FigureReport:
     if not candidates(ctx):
-        raise TramError(f"experiment {ctx.experiment!r} has no calibration scenarios "
-                        "(cal-<candidate>-<n>car[s])", "pass --experiment calibrate-paperD")
+        raise TramError(
+            f"experiment {ctx.experiment!r} has no calibration scenarios "
+            "(cal-<candidate>-<n>car[s])",
+            "pass --experiment calibrate-paperD",
+        )
     detail = calibration_detail(ctx)
     if detail.empty:
-        raise TramError(f"no finished evaluation runs of experiment {ctx.experiment!r} "
-                        f"(profile {ctx.profile})", f"run `tram sweep {ctx.experiment}` first")
+        raise TramError(
+            f"no finished evaluation runs of experiment {ctx.experiment!r} (profile {ctx.profile})",
+            f"run `tram sweep {ctx.experiment}` first",
+        )
     frame = calibration_frame(detail)
     output = ctx.output or Path("results") / "figures" / "paperD-calibration.png"
     path = figure_calibration(frame, detail, output)
@@ -236,6 +294,13 @@ def _build(ctx: ReportContext) -> FigureReport:
     return FigureReport(path, frame, "candidate", **extra)
 
 
-CALIBRATION = register_report(ReportSpec(
-    "D", "cal", "figure", "Paper D calibration (issue 9): candidate rule sets against the "
-    "thesis's stated figures", "calibrate-paperD", _build))
+CALIBRATION = register_report(
+    ReportSpec(
+        "D",
+        "cal",
+        "figure",
+        "Paper D calibration (issue 9): candidate rule sets against the thesis's stated figures",
+        "calibrate-paperD",
+        _build,
+    )
+)

@@ -40,9 +40,13 @@ class ReportContext:
     output: Path | None = None
 
     def eval_keys(self, scenario: str | None = None, agent: str | None = None) -> set[str]:
-        return {j.key for j in self.jobs if j.kind == "eval"
-                and (scenario is None or j.scenario == scenario)
-                and (agent is None or j.agent == agent)}
+        return {
+            j.key
+            for j in self.jobs
+            if j.kind == "eval"
+            and (scenario is None or j.scenario == scenario)
+            and (agent is None or j.agent == agent)
+        }
 
     @property
     def paper_labels(self) -> dict[str, str]:
@@ -124,5 +128,7 @@ def find_report(paper: str, kind: str, number: str) -> ReportSpec:
     papers = sorted({r.paper for r in reports()})
     if paper not in papers:
         raise TramError(f"no reports of paper {paper!r}", f"papers: {', '.join(papers)}")
-    raise TramError(f"unknown {kind} {number!r} of paper {paper}",
-                    f"valid: {', '.join(valid) or 'none'}; see `tram report --list`")
+    raise TramError(
+        f"unknown {kind} {number!r} of paper {paper}",
+        f"valid: {', '.join(valid) or 'none'}; see `tram report --list`",
+    )

@@ -13,8 +13,13 @@ from rich.text import Text
 
 from tram.report.tables import OutcomeTable, Row
 
-HEAD = {"goal": "Goal reached %", "safe_stop": "Safe stop %", "collision": "Collision %",
-        "deadlock": "Deadlock %", "timeout": "Timeout %"}
+HEAD = {
+    "goal": "Goal reached %",
+    "safe_stop": "Safe stop %",
+    "collision": "Collision %",
+    "deadlock": "Deadlock %",
+    "timeout": "Timeout %",
+}
 
 
 def _fmt(x: float | None, digits: int = 2) -> str:
@@ -32,50 +37,85 @@ def _thr(row: Row) -> str:
 
 def display_rows(table: OutcomeTable) -> tuple[list[str], list[tuple[str, list[str]]]]:
     """Header and (style, cells) rows: ours, then the paper's row labelled as such."""
-    cols = ["Agent", "Profile", "Thresholds", "Seeds", "Episodes",
-            *(_head(o) for o in _outcomes(table)), "Success time s"]
+    cols = [
+        "Agent",
+        "Profile",
+        "Thresholds",
+        "Seeds",
+        "Episodes",
+        *(_head(o) for o in _outcomes(table)),
+        "Success time s",
+    ]
     if table.spec.training_time:
         cols.append("Training time h")
     rows: list[tuple[str, list[str]]] = []
     for r in table.rows:
-        st = _fmt(r.success_time) + ("" if math.isnan(r.success_time_sd)
-                                     else f" ±{r.success_time_sd:.2f}")
-        cells = [r.agent, r.profile, _thr(r), str(r.seeds), str(r.episodes),
-                 *(_rate_cell(r.rates[o]) for o in _outcomes(table)), st]
+        st = _fmt(r.success_time) + (
+            "" if math.isnan(r.success_time_sd) else f" ±{r.success_time_sd:.2f}"
+        )
+        cells = [
+            r.agent,
+            r.profile,
+            _thr(r),
+            str(r.seeds),
+            str(r.episodes),
+            *(_rate_cell(r.rates[o]) for o in _outcomes(table)),
+            st,
+        ]
         if table.spec.training_time:
             cells.append(_fmt(r.training_time_h, 3))
         rows.append(("ours", cells))
         if r.paper:
             p = r.paper
-            pc = [f"paper: {r.paper_label}", "thesis", "", "", "2000",
-                  *(_fmt(p.get(o)) for o in _outcomes(table)), _fmt(p.get("success_time"))]
+            pc = [
+                f"paper: {r.paper_label}",
+                "thesis",
+                "",
+                "",
+                "2000",
+                *(_fmt(p.get(o)) for o in _outcomes(table)),
+                _fmt(p.get("success_time")),
+            ]
             if table.spec.training_time:
                 pc.append(_fmt(p.get("training_time_h"), 0))
             rows.append(("paper", pc))
     return cols, rows
 
 
-LEGEND = ("rates: ours pooled over seeds [Wilson 95 % interval] ±sd over seeds; "
-          "'paper:' rows are the thesis's values")
+LEGEND = (
+    "rates: ours pooled over seeds [Wilson 95 % interval] ±sd over seeds; "
+    "'paper:' rows are the thesis's values"
+)
 
 
-SHORT = {"Goal reached %": "Goal %", "Safe stop %": "Safe stop %", "Collision %": "Collision %",
-         "Deadlock %": "Deadlock %", "Timeout %": "Timeout %", "Success time s": "Success s",
-         "Training time h": "Train h"}
+SHORT = {
+    "Goal reached %": "Goal %",
+    "Safe stop %": "Safe stop %",
+    "Collision %": "Collision %",
+    "Deadlock %": "Deadlock %",
+    "Timeout %": "Timeout %",
+    "Success time s": "Success s",
+    "Training time h": "Train h",
+}
 
 
 def compact_table(**kw) -> Table:
     """The terminal tables' style: no frame, two spaces between columns, a blank line between
     rows, so the thesis tables' columns fit 80 columns whole."""
     kw.setdefault("show_lines", True)
-    return Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True,
-                 **kw)
+    return Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True, **kw)
 
 
 def to_text(renderable, width: int) -> str:
     """What a terminal `width` columns wide shows, as plain text (no ANSI codes)."""
-    out = Console(file=io.StringIO(), width=width, color_system=None, force_terminal=False,
-                  highlight=False, legacy_windows=False)
+    out = Console(
+        file=io.StringIO(),
+        width=width,
+        color_system=None,
+        force_terminal=False,
+        highlight=False,
+        legacy_windows=False,
+    )
     out.print(renderable)
     return "\n".join(line.rstrip() for line in out.file.getvalue().splitlines()) + "\n"
 
@@ -114,10 +154,11 @@ def to_rich(table: OutcomeTable, wide: bool = False) -> Table:
     hidden = [_head(o) for o in _outcomes(table) if o not in shown]
     more = f"; --wide adds {', '.join(hidden)}" if hidden else ""
     notes = "".join(f"\n{n}" for n in getattr(table, "notes", ()))
-    t = compact_table(title=f"{table.spec.title} — scenario {table.scenario}",
-                      caption="rates: ours pooled over seeds, Wilson 95 % interval below, "
-                              f"±sd over seeds; 'paper:' rows are the thesis's values{more}"
-                              + notes)
+    t = compact_table(
+        title=f"{table.spec.title} — scenario {table.scenario}",
+        caption="rates: ours pooled over seeds, Wilson 95 % interval below, "
+        f"±sd over seeds; 'paper:' rows are the thesis's values{more}" + notes,
+    )
     t.add_column("Agent")
     for o in shown:  # unit on its own line: headers no wider than the intervals under them
         t.add_column(SHORT.get(_head(o), _head(o)).replace(" %", "\n%"), justify="right")
@@ -131,15 +172,20 @@ def to_rich(table: OutcomeTable, wide: bool = False) -> Table:
             q = r.rates[o]
             sd = "" if math.isnan(q.seed_sd) else f"\n±{q.seed_sd:.1f}"
             cells.append(f"{q.value:.2f}\n{q.lo:.1f}–{q.hi:.1f}{sd}")
-        cells.append(_fmt(r.success_time) + ("" if math.isnan(r.success_time_sd)
-                                             else f"\n±{r.success_time_sd:.2f}"))
+        cells.append(
+            _fmt(r.success_time)
+            + ("" if math.isnan(r.success_time_sd) else f"\n±{r.success_time_sd:.2f}")
+        )
         if table.spec.training_time:
             cells.append(_fmt(r.training_time_h, 3))
         t.add_row(*(Text(c) for c in cells))  # Text: brackets are not markup
         if r.paper:
             p = r.paper
-            pc = [f"paper:\n{r.paper_label}\n(thesis)", *(_fmt(p.get(o)) for o in shown),
-                  _fmt(p.get("success_time"))]
+            pc = [
+                f"paper:\n{r.paper_label}\n(thesis)",
+                *(_fmt(p.get(o)) for o in shown),
+                _fmt(p.get("success_time")),
+            ]
             if table.spec.training_time:
                 pc.append(_fmt(p.get("training_time_h"), 0))
             t.add_row(*(Text(c) for c in pc), style="dim italic")
@@ -164,15 +210,20 @@ def _to_rich_wide(table: OutcomeTable) -> Table:
         if show_thr:
             first.append(thr)
         first.append(f"{eps} ({seeds})" if seeds else eps)
-        t.add_row(*(Text(c) for c in (*first, *rest)),
-                  style="dim italic" if style == "paper" else None)
+        t.add_row(
+            *(Text(c) for c in (*first, *rest)), style="dim italic" if style == "paper" else None
+        )
     return t
 
 
 def to_markdown(table: OutcomeTable) -> str:
     cols, rows = display_rows(table)
-    out = [f"**{table.spec.title}** (scenario `{table.scenario}`)", "",
-           "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    out = [
+        f"**{table.spec.title}** (scenario `{table.scenario}`)",
+        "",
+        "| " + " | ".join(cols) + " |",
+        "|" + "---|" * len(cols),
+    ]
     for style, cells in rows:
         cells = [f"*{c}*" if style == "paper" and c else c for c in cells]
         out.append("| " + " | ".join(cells) + " |")
@@ -181,18 +232,31 @@ def to_markdown(table: OutcomeTable) -> str:
 
 
 def _tex(s: str) -> str:
-    for a, b in (("\\", r"\textbackslash{}"), ("%", r"\%"), ("_", r"\_"), ("&", r"\&"),
-                 ("#", r"\#"), ("±", r"$\pm$"), ("—", "--")):
+    for a, b in (
+        ("\\", r"\textbackslash{}"),
+        ("%", r"\%"),
+        ("_", r"\_"),
+        ("&", r"\&"),
+        ("#", r"\#"),
+        ("±", r"$\pm$"),
+        ("—", "--"),
+    ):
         s = s.replace(a, b)
     return s
 
 
 def to_latex(table: OutcomeTable) -> str:
     cols, rows = display_rows(table)
-    lines = [r"\begin{table}", r"\centering", r"\small",
-             r"\caption{" + _tex(f"{table.spec.title} ({table.scenario}). {LEGEND}.") + "}",
-             r"\begin{tabular}{" + "l" * 3 + "r" * (len(cols) - 3) + "}", r"\toprule",
-             " & ".join(_tex(c) for c in cols) + r" \\", r"\midrule"]
+    lines = [
+        r"\begin{table}",
+        r"\centering",
+        r"\small",
+        r"\caption{" + _tex(f"{table.spec.title} ({table.scenario}). {LEGEND}.") + "}",
+        r"\begin{tabular}{" + "l" * 3 + "r" * (len(cols) - 3) + "}",
+        r"\toprule",
+        " & ".join(_tex(c) for c in cols) + r" \\",
+        r"\midrule",
+    ]
     for style, cells in rows:
         cells = [_tex(c) for c in cells]
         if style == "paper":
@@ -206,27 +270,54 @@ def to_frame(table: OutcomeTable) -> pd.DataFrame:
     """Tidy numbers for machines: one line per row, ours and the paper's."""
     recs = []
     for r in table.rows:
-        rec = {"source": "ours", "agent": r.agent, "profile": r.profile,
-               "thresholds": _thr(r), "scenario": table.scenario, "seeds": r.seeds,
-               "episodes": r.episodes}
+        rec = {
+            "source": "ours",
+            "agent": r.agent,
+            "profile": r.profile,
+            "thresholds": _thr(r),
+            "scenario": table.scenario,
+            "seeds": r.seeds,
+            "episodes": r.episodes,
+        }
         for o in _outcomes(table):
             q = r.rates[o]
-            rec.update({f"{o}_pct": q.value, f"{o}_wilson_lo": q.lo, f"{o}_wilson_hi": q.hi,
-                        f"{o}_seed_sd": q.seed_sd})
-        rec.update({"success_time_s": r.success_time, "success_time_seed_sd": r.success_time_sd,
-                    "training_time_h": r.training_time_h, "code_versions": " ".join(r.code_versions),
-                    "run_keys": " ".join(k[:12] for k in r.run_keys)})
+            rec.update(
+                {
+                    f"{o}_pct": q.value,
+                    f"{o}_wilson_lo": q.lo,
+                    f"{o}_wilson_hi": q.hi,
+                    f"{o}_seed_sd": q.seed_sd,
+                }
+            )
+        rec.update(
+            {
+                "success_time_s": r.success_time,
+                "success_time_seed_sd": r.success_time_sd,
+                "training_time_h": r.training_time_h,
+                "code_versions": " ".join(r.code_versions),
+                "run_keys": " ".join(k[:12] for k in r.run_keys),
+            }
+        )
         for name, v in sorted(r.values.items()):  # extra per-episode values (Row.values)
             rec.update({f"{name}_mean": v.mean, f"{name}_seed_sd": v.seed_sd, f"{name}_n": v.n})
             if v.share is not None:
-                rec.update({f"{name}_share_pct": v.share.value,
-                            f"{name}_share_wilson_lo": v.share.lo,
-                            f"{name}_share_wilson_hi": v.share.hi})
+                rec.update(
+                    {
+                        f"{name}_share_pct": v.share.value,
+                        f"{name}_share_wilson_lo": v.share.lo,
+                        f"{name}_share_wilson_hi": v.share.hi,
+                    }
+                )
         recs.append(rec)
         if r.paper:
-            p = {"source": "paper", "agent": r.paper_label, "scenario": table.scenario,
-                 "episodes": 2000, "success_time_s": r.paper.get("success_time"),
-                 "training_time_h": r.paper.get("training_time_h")}
+            p = {
+                "source": "paper",
+                "agent": r.paper_label,
+                "scenario": table.scenario,
+                "episodes": 2000,
+                "success_time_s": r.paper.get("success_time"),
+                "training_time_h": r.paper.get("training_time_h"),
+            }
             p.update({f"{o}_pct": r.paper.get(o) for o in _outcomes(table)})
             recs.append(p)
     return pd.DataFrame.from_records(recs)

@@ -91,45 +91,82 @@ class OutcomeTable:
 
     @property
     def notes(self) -> list[str]:
-        return [f"unknown outcome {label!r}: {n} episodes (in the totals, in no column)"
-                for label, n in sorted(self.unknown.items())]
+        return [
+            f"unknown outcome {label!r}: {n} episodes (in the totals, in no column)"
+            for label, n in sorted(self.unknown.items())
+        ]
 
 
 def _chunks(items: list, n: int = 500):
     for i in range(0, len(items), n):
-        yield items[i:i + n]
+        yield items[i : i + n]
 
 
 def _episode_counts(store: Store, scenario: str, run_keys: Iterable[str] | None) -> pd.DataFrame:
-    cols = ["key", "agent", "agent_kind", "seed", "thresholds", "depends_on", "code_version",
-            "code_dirty", "outcome", "n", "success_time_sum"]
-    base = (select(Run.key, Run.agent, Run.agent_kind, Run.seed, Run.thresholds, Run.depends_on,
-                   Run.code_version, Run.code_dirty, Episode.outcome,
-                   func.count(Episode.id).label("n"),
-                   func.sum(Episode.success_time_s).label("success_time_sum"))
-            .join(Episode, Episode.run_key == Run.key)
-            .where(Run.kind == "eval", Run.status == "done", Run.scenario == scenario)
-            .group_by(Run.key, Episode.outcome))
+    cols = [
+        "key",
+        "agent",
+        "agent_kind",
+        "seed",
+        "thresholds",
+        "depends_on",
+        "code_version",
+        "code_dirty",
+        "outcome",
+        "n",
+        "success_time_sum",
+    ]
+    base = (
+        select(
+            Run.key,
+            Run.agent,
+            Run.agent_kind,
+            Run.seed,
+            Run.thresholds,
+            Run.depends_on,
+            Run.code_version,
+            Run.code_dirty,
+            Episode.outcome,
+            func.count(Episode.id).label("n"),
+            func.sum(Episode.success_time_s).label("success_time_sum"),
+        )
+        .join(Episode, Episode.run_key == Run.key)
+        .where(Run.kind == "eval", Run.status == "done", Run.scenario == scenario)
+        .group_by(Run.key, Episode.outcome)
+    )
     with store.session() as s:
         if run_keys is None:
             rows = s.execute(base).all()
         else:
-            rows = [r for chunk in _chunks(sorted(set(run_keys)))
-                    for r in s.execute(base.where(Run.key.in_(chunk))).all()]
+            rows = [
+                r
+                for chunk in _chunks(sorted(set(run_keys)))
+                for r in s.execute(base.where(Run.key.in_(chunk))).all()
+            ]
         df = pd.DataFrame(rows, columns=cols)
         if df.empty:
             return df
         keys = df["key"].unique().tolist()
         # The profile of a run is that of the latest sweep that planned it.
-        prof = pd.DataFrame([r for chunk in _chunks(keys) for r in s.execute(
-            select(SweepRun.run_key, Sweep.profile, Sweep.created_at)
-            .join(Sweep, Sweep.id == SweepRun.sweep_id)
-            .where(SweepRun.run_key.in_(chunk))).all()],
-            columns=["key", "profile", "created_at"])
+        prof = pd.DataFrame(
+            [
+                r
+                for chunk in _chunks(keys)
+                for r in s.execute(
+                    select(SweepRun.run_key, Sweep.profile, Sweep.created_at)
+                    .join(Sweep, Sweep.id == SweepRun.sweep_id)
+                    .where(SweepRun.run_key.in_(chunk))
+                ).all()
+            ],
+            columns=["key", "profile", "created_at"],
+        )
         prof = prof.sort_values("created_at").groupby("key").tail(1)[["key", "profile"]]
         train_keys = df["depends_on"].dropna().unique().tolist()
-        train = {k: v for chunk in _chunks(train_keys) for k, v in s.execute(
-            select(Run.key, Run.wall_time_s).where(Run.key.in_(chunk))).all()}
+        train = {
+            k: v
+            for chunk in _chunks(train_keys)
+            for k, v in s.execute(select(Run.key, Run.wall_time_s).where(Run.key.in_(chunk))).all()
+        }
     df = df.merge(prof, on="key", how="left")
     df["profile"] = df["profile"].fillna("?")
     df["train_wall_s"] = df["depends_on"].map(train)
@@ -140,16 +177,23 @@ def _episode_counts(store: Store, scenario: str, run_keys: Iterable[str] | None)
 def outcome_spec_of_runs(store: Store, keys: Iterable[str]) -> OutcomeSpec:
     """The OutcomeSpec of the env kind the runs were evaluated on (one kind per table)."""
     with store.session() as s:
-        configs = [c for chunk in _chunks(sorted(set(keys)))
-                   for c in s.scalars(select(Run.config).where(Run.key.in_(chunk)))]
+        configs = [
+            c
+            for chunk in _chunks(sorted(set(keys)))
+            for c in s.scalars(select(Run.config).where(Run.key.in_(chunk)))
+        ]
     kinds = {(c or {}).get("env", {}).get("kind") for c in configs}
     if len(kinds) != 1 or None in kinds:
-        raise TramError(f"the runs of one table were evaluated on env kinds {sorted(map(str, kinds))}",
-                        "pick one scenario (--scenario) whose runs share an env kind")
+        raise TramError(
+            f"the runs of one table were evaluated on env kinds {sorted(map(str, kinds))}",
+            "pick one scenario (--scenario) whose runs share an env kind",
+        )
     (name,) = kinds
     if name not in env_kinds():
-        raise TramError(f"the runs were evaluated on env kind {name!r}, which this tram does not "
-                        "know", f"known: {', '.join(env_kinds())}")
+        raise TramError(
+            f"the runs were evaluated on env kind {name!r}, which this tram does not know",
+            f"known: {', '.join(env_kinds())}",
+        )
     return env_kinds()[name].outcomes
 
 
@@ -158,9 +202,11 @@ def _episode_values(store: Store, keys: list[str]) -> pd.DataFrame:
     recs = []
     with store.session() as s:
         for chunk in _chunks(keys):
-            for key, values in s.execute(select(Episode.run_key, Episode.values)
-                                         .where(Episode.run_key.in_(chunk),
-                                                Episode.values.is_not(None))):
+            for key, values in s.execute(
+                select(Episode.run_key, Episode.values).where(
+                    Episode.run_key.in_(chunk), Episode.values.is_not(None)
+                )
+            ):
                 recs += [(key, name, v) for name, v in (values or {}).items() if v is not None]
     return pd.DataFrame(recs, columns=["key", "name", "value"], dtype=object)
 
@@ -178,18 +224,24 @@ def value_summaries(frame: pd.DataFrame) -> dict[str, ValueSummary]:
         if g["value"].isin((0.0, 1.0)).all():
             k = int(g["value"].sum())
             lo, hi = wilson_interval(k, len(g))
-            summary.share = Rate(100 * k / len(g), 100 * lo, 100 * hi,
-                                 100 * seed_spread(per_run.tolist()), len(g))
+            summary.share = Rate(
+                100 * k / len(g), 100 * lo, 100 * hi, 100 * seed_spread(per_run.tolist()), len(g)
+            )
         out[str(name)] = summary
     return out
 
 
-def build_outcome_table(store: Store, spec: TableSpec, scenario: str | None = None,
-                        profile: str | None = None, agents: list[str] | None = None,
-                        paper_labels: dict[str, str] | None = None,
-                        run_keys: Iterable[str] | None = None,
-                        outcomes: OutcomeSpec | None = None,
-                        experiment: str | None = None) -> OutcomeTable:
+def build_outcome_table(
+    store: Store,
+    spec: TableSpec,
+    scenario: str | None = None,
+    profile: str | None = None,
+    agents: list[str] | None = None,
+    paper_labels: dict[str, str] | None = None,
+    run_keys: Iterable[str] | None = None,
+    outcomes: OutcomeSpec | None = None,
+    experiment: str | None = None,
+) -> OutcomeTable:
     """The table of the finished evaluation runs on `scenario`.
 
     With `run_keys` (the eval keys of one experiment's plan) only those runs make rows, and
@@ -217,8 +269,9 @@ def build_outcome_table(store: Store, spec: TableSpec, scenario: str | None = No
     values = _episode_values(store, df["key"].unique().tolist())
     paper_labels = paper_labels or {}
     for (agent, prof, thr), g in df.groupby(["agent", "profile", "thresholds_json"], sort=False):
-        per_run = g.pivot_table(index="key", columns="outcome", values="n", aggfunc="sum",
-                                fill_value=0)
+        per_run = g.pivot_table(
+            index="key", columns="outcome", values="n", aggfunc="sum", fill_value=0
+        )
         n_run = per_run.sum(axis=1)  # every episode, known outcome or not
         total = int(n_run.sum())
         rates = {}
@@ -226,8 +279,13 @@ def build_outcome_table(store: Store, spec: TableSpec, scenario: str | None = No
             counts = per_run[o] if o in per_run else pd.Series(0, index=per_run.index)
             k = int(counts.sum())
             lo, hi = wilson_interval(k, total)
-            rates[o] = Rate(100 * k / total, 100 * lo, 100 * hi,
-                            100 * seed_spread((counts / n_run).tolist()), total)
+            rates[o] = Rate(
+                100 * k / total,
+                100 * lo,
+                100 * hi,
+                100 * seed_spread((counts / n_run).tolist()),
+                total,
+            )
         succ = g[g["outcome"].isin(outcomes.success)]
         n_succ = succ.groupby("key")["n"].sum()
         t_succ = succ.groupby("key")["success_time_sum"].sum()
@@ -236,22 +294,38 @@ def build_outcome_table(store: Store, spec: TableSpec, scenario: str | None = No
         # Training time belongs to agents that train; QMDP and QMDP-IE reuse the Oracle's
         # weights and, as in the thesis, have none of their own.
         kind = agent_kinds().get(g["agent_kind"].iloc[0])
-        train_s = (g.drop_duplicates("key")["train_wall_s"].dropna()
-                   if kind is not None and kind.trainable else pd.Series(dtype=float))
+        train_s = (
+            g.drop_duplicates("key")["train_wall_s"].dropna()
+            if kind is not None and kind.trainable
+            else pd.Series(dtype=float)
+        )
         label = paper_labels.get(agent)
         paper = spec.paper.get(label) if label else None
         if paper and paper.get("thresholds") not in (None, json.loads(thr)):
             paper = None  # the paper's value holds at its own thresholds only
         keys = sorted(g["key"].unique())
-        table.rows.append(Row(
-            agent=agent, profile=prof, thresholds=json.loads(thr),
-            seeds=int(g["seed"].nunique()), episodes=total, rates=rates, success_time=st,
-            success_time_sd=st_sd,
-            training_time_h=float(train_s.mean() / 3600) if len(train_s) else None,
-            run_keys=keys,
-            code_versions=sorted({(c or "unknown")[:10] + ("+dirty" if d else "")
-                                  for c, d in zip(g["code_version"], g["code_dirty"])}),
-            paper=paper, paper_label=label,
-            values=value_summaries(values[values["key"].isin(keys)])))
+        table.rows.append(
+            Row(
+                agent=agent,
+                profile=prof,
+                thresholds=json.loads(thr),
+                seeds=int(g["seed"].nunique()),
+                episodes=total,
+                rates=rates,
+                success_time=st,
+                success_time_sd=st_sd,
+                training_time_h=float(train_s.mean() / 3600) if len(train_s) else None,
+                run_keys=keys,
+                code_versions=sorted(
+                    {
+                        (c or "unknown")[:10] + ("+dirty" if d else "")
+                        for c, d in zip(g["code_version"], g["code_dirty"])
+                    }
+                ),
+                paper=paper,
+                paper_label=label,
+                values=value_summaries(values[values["key"].isin(keys)]),
+            )
+        )
     table.rows.sort(key=lambda r: (r.agent, r.profile, sorted(r.thresholds.items())))
     return table

@@ -18,8 +18,9 @@ import threading
 import time
 import traceback
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from tram.runner import jobs as job_exec
 from tram.runner.executors import Executor, Finished, InProcessExecutor, LocalProcessExecutor
@@ -56,6 +57,7 @@ def init_worker() -> None:
     import tram.agents.belief_agents  # noqa: F401
     import tram.agents.dqn.train  # noqa: F401
     import tram.agents.scripted  # noqa: F401
+
     job_exec.single_thread()  # torch is loaded now: one thread
 
 
@@ -69,18 +71,29 @@ def execute(job: dict[str, Any], report: Callable[[str, int], None]) -> dict[str
             last[0] = done
 
         if job["kind"] == "train_group":
-            results = job_exec.run_train_group([m["config"] for m in job["members"]],
-                                               [m["key"] for m in job["members"]],
-                                               job["artifact_root"], on_progress=progress,
-                                               snapshot_every=job.get("snapshot_every", 0))
+            results = job_exec.run_train_group(
+                [m["config"] for m in job["members"]],
+                [m["key"] for m in job["members"]],
+                job["artifact_root"],
+                on_progress=progress,
+                snapshot_every=job.get("snapshot_every", 0),
+            )
             return {"ok": True, "results": results}
         if job["kind"] == "train":
-            result = job_exec.run_train(job["config"], job["key"], job["artifact_root"],
-                                        on_progress=progress,
-                                        snapshot_every=job.get("snapshot_every", 0))
+            result = job_exec.run_train(
+                job["config"],
+                job["key"],
+                job["artifact_root"],
+                on_progress=progress,
+                snapshot_every=job.get("snapshot_every", 0),
+            )
         else:
-            result = job_exec.run_eval(job["config"], job.get("checkpoint"), job["eval_batch"],
-                                       on_progress=lambda n: report("episodes", n))
+            result = job_exec.run_eval(
+                job["config"],
+                job.get("checkpoint"),
+                job["eval_batch"],
+                on_progress=lambda n: report("episodes", n),
+            )
         return {"ok": True, "result": result}
     except Exception as exc:  # noqa: BLE001 - every failure is recorded, the sweep goes on
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"}
@@ -117,11 +130,19 @@ def make_executor(workers: int) -> Executor:
     return InProcessExecutor(execute)
 
 
-def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
-             retry_failed: bool = False, lease_timeout_s: float = DEFAULT_LEASE_TIMEOUT_S,
-             group_size: int = 1, snapshot_every: int = 0,
-             events: Callable[[str, dict], None] | None = None,
-             executor: Executor | None = None) -> SweepSummary:
+def run_jobs(
+    store: Store,
+    jobs: list[Job],
+    *,
+    workers: int,
+    eval_batch: int,
+    retry_failed: bool = False,
+    lease_timeout_s: float = DEFAULT_LEASE_TIMEOUT_S,
+    group_size: int = 1,
+    snapshot_every: int = 0,
+    events: Callable[[str, dict], None] | None = None,
+    executor: Executor | None = None,
+) -> SweepSummary:
     """Run every job of `jobs` that is not done; `events(name, data)` feeds the progress UI.
 
     With `group_size` > 1, train jobs that differ only in seed run up to that many in one
@@ -160,14 +181,34 @@ def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
     last_release = last_estimate = time.monotonic()
     try:
         while pending or running:
-            pending, waiting = _submit_ready(store, executor, pending, running, summary, owner,
-                                             host, retry_failed, settings, group_size, emit)
+            pending, waiting = _submit_ready(
+                store,
+                executor,
+                pending,
+                running,
+                summary,
+                owner,
+                host,
+                retry_failed,
+                settings,
+                group_size,
+                emit,
+            )
             t = time.monotonic()
             started = {k: started.get(k, t) for k in running}
             if t - last_estimate > 1.0 or not started:
-                emit("estimate", {"seconds": remaining_seconds(
-                    pending, [(j, started[k]) for k, js in running.items() for j in js], model,
-                    executor.slots, t)})
+                emit(
+                    "estimate",
+                    {
+                        "seconds": remaining_seconds(
+                            pending,
+                            [(j, started[k]) for k, js in running.items() for j in js],
+                            model,
+                            executor.slots,
+                            t,
+                        )
+                    },
+                )
                 last_estimate = t
             if not running and not waiting:
                 # Nothing in flight here or elsewhere and nothing submittable: what is left
@@ -177,7 +218,9 @@ def run_jobs(store: Store, jobs: list[Job], *, workers: int, eval_batch: int,
             if not running:
                 time.sleep(0.25)  # jobs run elsewhere: wait for them
             if time.monotonic() - last_release > lease_timeout_s / 2:
-                store.release_stale(lease_timeout_s, host=host)  # take over jobs of a dead coordinator
+                store.release_stale(
+                    lease_timeout_s, host=host
+                )  # take over jobs of a dead coordinator
                 last_release = time.monotonic()
             for ev in executor.poll(timeout=0.25):
                 if not isinstance(ev, Finished):
@@ -204,8 +247,19 @@ def _member_outcomes(members: list[Job], outcome: dict) -> list[tuple[Job, dict]
     return [(j, {"ok": True, "result": outcome["results"][j.key]}) for j in members]
 
 
-def _submit_ready(store, executor, pending, running, summary, owner, host, retry_failed,
-                  settings, group_size, emit) -> tuple[list[Job], int]:
+def _submit_ready(
+    store,
+    executor,
+    pending,
+    running,
+    summary,
+    owner,
+    host,
+    retry_failed,
+    settings,
+    group_size,
+    emit,
+) -> tuple[list[Job], int]:
     """Claim and submit every job whose dependencies are done, while slots are free; train jobs
     of one seed group go together, up to `group_size`.
 
@@ -217,7 +271,8 @@ def _submit_ready(store, executor, pending, running, summary, owner, host, retry
 
     def ready(j: Job) -> bool:
         return status.get(j.key, "pending") in claimable and all(
-            status.get(d, "pending") == "done" for _, d in j.deps)
+            status.get(d, "pending") == "done" for _, d in j.deps
+        )
 
     still: list[Job] = []
     waiting = 0
@@ -242,8 +297,9 @@ def _submit_ready(store, executor, pending, running, summary, owner, host, retry
         if not ready(j) or len(running) >= executor.slots:
             still.append(j)
             continue
-        members = [j] + (_group_mates(j, pending, taken, ready, group_size)
-                         if group_size > 1 else [])
+        members = [j] + (
+            _group_mates(j, pending, taken, ready, group_size) if group_size > 1 else []
+        )
         claimed = [m for m in members if store.claim(m.key, owner, host, retry_failed)]
         taken.update(m.key for m in members)
         lost = [m for m in members if m not in claimed]
@@ -264,22 +320,34 @@ def _group_mates(j: Job, pending: list[Job], taken: set[str], ready, size: int) 
     kind = agent_kinds().get(j.agent_kind)
     if j.kind != "train" or j.group is None or kind is None or kind.train_group is None:
         return []
-    mates = [m for m in pending if m.group == j.group and m.key != j.key
-             and m.key not in taken and ready(m)]
+    mates = [
+        m
+        for m in pending
+        if m.group == j.group and m.key != j.key and m.key not in taken and ready(m)
+    ]
     return mates[: size - 1]
 
 
 def _payload(store: Store, members: list[Job], settings: dict[str, Any]) -> dict[str, Any]:
     if len(members) > 1:
-        return {"kind": "train_group", "artifact_root": str(store.artifact_root),
-                "members": [{"key": m.key, "config": m.config} for m in members], **settings}
+        return {
+            "kind": "train_group",
+            "artifact_root": str(store.artifact_root),
+            "members": [{"key": m.key, "config": m.config} for m in members],
+            **settings,
+        }
     (j,) = members
     checkpoints = {role: store.checkpoint_file(dep) for role, dep in j.deps}
     weights = checkpoints.get("weights")
-    return {"key": j.key, "kind": j.kind, "config": j.config, **settings,
-            "artifact_root": str(store.artifact_root),
-            "checkpoints": {r: str(p) if p else None for r, p in checkpoints.items()},
-            "checkpoint": str(weights) if weights else None}
+    return {
+        "key": j.key,
+        "kind": j.kind,
+        "config": j.config,
+        **settings,
+        "artifact_root": str(store.artifact_root),
+        "checkpoints": {r: str(p) if p else None for r, p in checkpoints.items()},
+        "checkpoint": str(weights) if weights else None,
+    }
 
 
 def _record(store, j, outcome, prov, owner, summary, emit, n_running) -> None:
@@ -295,8 +363,9 @@ def _record(store, j, outcome, prov, owner, summary, emit, n_running) -> None:
         emit("lease_lost", {"job": j, "error": exc.line(), "running": n_running})
         return
     except Exception as exc:  # noqa: BLE001 - e.g. a value the database refuses
-        error = (f"recording the result failed: {type(exc).__name__}: {exc}\n"
-                 f"{traceback.format_exc()}")
+        error = (
+            f"recording the result failed: {type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+        )
     try:
         store.record_failure(j.key, error, prov, owner=owner)
     except LeaseLost:

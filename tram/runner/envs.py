@@ -62,8 +62,10 @@ class OutcomeSpec:
         for c in codes:
             name = self.codes.get(int(c))
             if name is None:
-                raise ValueError(f"outcome code {int(c)} is not in the env kind's outcome "
-                                 f"spec (known: {dict(self.codes)})")
+                raise ValueError(
+                    f"outcome code {int(c)} is not in the env kind's outcome "
+                    f"spec (known: {dict(self.codes)})"
+                )
             out.append(name)
         return out
 
@@ -92,8 +94,10 @@ class EvalOverride:
     def __call__(self, params: dict[str, Any], value: float) -> dict[str, Any]:
         value = float(value)
         if not self.lo <= value <= self.hi:
-            raise ValueError(f"{value:g} is outside the accepted range "
-                             f"[{self.lo:g}, {self.hi:g}]{' ' + self.unit if self.unit else ''}")
+            raise ValueError(
+                f"{value:g} is outside the accepted range "
+                f"[{self.lo:g}, {self.hi:g}]{' ' + self.unit if self.unit else ''}"
+            )
         return self.apply(dict(params), value)
 
 
@@ -115,13 +119,16 @@ class EnvKind:
     episode_values: tuple[str, ...] = ()
     eval_overrides: Mapping[str, EvalOverride] = field(default_factory=dict)
 
-    def apply_overrides(self, params: dict[str, Any],
-                        overrides: Mapping[str, float]) -> dict[str, Any]:
+    def apply_overrides(
+        self, params: dict[str, Any], overrides: Mapping[str, float]
+    ) -> dict[str, Any]:
         """Resolved params with evaluation-time overrides applied (ValueError if unknown)."""
         for name, value in overrides.items():
             if name not in self.eval_overrides:
-                raise ValueError(f"env kind '{self.name}' accepts no evaluation override "
-                                 f"{name!r} (valid: {', '.join(self.eval_overrides) or 'none'})")
+                raise ValueError(
+                    f"env kind '{self.name}' accepts no evaluation override "
+                    f"{name!r} (valid: {', '.join(self.eval_overrides) or 'none'})"
+                )
             params = self.eval_overrides[name](params, value)
         return self.resolve(params)
 

@@ -37,9 +37,11 @@ def _number(text: str, option: str, inf: bool = False) -> float:
     if inf and text.strip().lower() in ("inf", "+inf"):
         return math.inf  # a threshold that never binds (c_v_safe = inf: no criterion)
     if not _NUMBER.match(text.strip()):
-        raise TramError(f"{option}: {text.strip()!r} is not a number",
-                        "write a value (20), a list (10,15,20) or a range lo:hi[:step] "
-                        "(10:20:2)" + (", or inf" if inf else ""))
+        raise TramError(
+            f"{option}: {text.strip()!r} is not a number",
+            "write a value (20), a list (10,15,20) or a range lo:hi[:step] "
+            "(10:20:2)" + (", or inf" if inf else ""),
+        )
     return float(text)
 
 
@@ -54,17 +56,23 @@ def parse_values(text: str, option: str = "value", inf: bool = False) -> tuple[f
             continue
         bits = part.split(":")
         if len(bits) not in (2, 3):
-            raise TramError(f"{option}: range {part.strip()!r} must be lo:hi or lo:hi:step",
-                            "e.g. 10:20:2 for 10, 12, ..., 20")
+            raise TramError(
+                f"{option}: range {part.strip()!r} must be lo:hi or lo:hi:step",
+                "e.g. 10:20:2 for 10, 12, ..., 20",
+            )
         lo, hi = _number(bits[0], option), _number(bits[1], option)
         step = _number(bits[2], option) if len(bits) == 3 else 1.0
         if step <= 0 or hi < lo:
-            raise TramError(f"{option}: range {part.strip()!r} is empty",
-                            "write lo:hi:step with lo <= hi and step > 0")
+            raise TramError(
+                f"{option}: range {part.strip()!r} is empty",
+                "write lo:hi:step with lo <= hi and step > 0",
+            )
         n = math.floor((hi - lo) / step + 1e-9) + 1  # inclusive end, robust to 0.1-like steps
         if n > MAX_VALUES:
-            raise TramError(f"{option}: range {part.strip()!r} has {n} values",
-                            f"use a larger step (at most {MAX_VALUES} values)")
+            raise TramError(
+                f"{option}: range {part.strip()!r} has {n} values",
+                f"use a larger step (at most {MAX_VALUES} values)",
+            )
         # Rounded so 10:11:0.1 gives 10.3, not 10.299999999999999: values enter run keys.
         out += [round(lo + i * step, 9) for i in range(n)]
     if len(out) > MAX_VALUES:
@@ -76,8 +84,9 @@ def parse_assignment(text: str, option: str, inf: bool = False) -> tuple[str, tu
     """`name=values` (values as `parse_values`), e.g. `zeta_threshold=0.5,0.9`."""
     name, sep, values = text.partition("=")
     if not sep or not name.strip():
-        raise TramError(f"{option}: {text!r} is not NAME=VALUES", f"e.g. {option} "
-                        "zeta_threshold=0.5,0.9")
+        raise TramError(
+            f"{option}: {text!r} is not NAME=VALUES", f"e.g. {option} zeta_threshold=0.5,0.9"
+        )
     return name.strip(), parse_values(values, f"{option} {name.strip()}", inf)
 
 
@@ -115,8 +124,10 @@ class EvalPlan:
 def _check_names(what: str, asked: Sequence[str], valid: Sequence[str], experiment: str) -> None:
     unknown = [a for a in asked if a not in valid]
     if unknown:
-        raise TramError(f"unknown {what} {', '.join(map(repr, unknown))} in experiment "
-                        f"'{experiment}'", f"valid: {', '.join(valid)}")
+        raise TramError(
+            f"unknown {what} {', '.join(map(repr, unknown))} in experiment '{experiment}'",
+            f"valid: {', '.join(valid)}",
+        )
 
 
 def plan_eval(file: ExperimentsFile, request: EvalRequest) -> EvalPlan:
@@ -130,9 +141,10 @@ def plan_eval(file: ExperimentsFile, request: EvalRequest) -> EvalPlan:
     axes = {ax for a in agents for ax in agent_kinds()[file.agents[a].kind].thresholds}
     for axis, values in request.thresholds.items():
         if axis not in axes:
-            raise TramError(f"threshold axis '{axis}' is accepted by none of the agents "
-                            f"{', '.join(agents)}",
-                            f"their axes: {', '.join(sorted(axes)) or 'none'}")
+            raise TramError(
+                f"threshold axis '{axis}' is accepted by none of the agents {', '.join(agents)}",
+                f"their axes: {', '.join(sorted(axes)) or 'none'}",
+            )
         if not values:
             raise TramError(f"threshold axis '{axis}' has no values")
     if request.episodes is not None and request.episodes <= 0:
@@ -148,12 +160,20 @@ def plan_eval(file: ExperimentsFile, request: EvalRequest) -> EvalPlan:
 
     # The experiment's plan, narrowed to the request: same keys for the training runs.
     narrowed = dataclasses.replace(
-        exp, agents=agents, scenarios=scenarios,
-        thresholds={**exp.thresholds, **{k: [float(v) for v in vs]
-                                         for k, vs in request.thresholds.items()}})
+        exp,
+        agents=agents,
+        scenarios=scenarios,
+        thresholds={
+            **exp.thresholds,
+            **{k: [float(v) for v in vs] for k, vs in request.thresholds.items()},
+        },
+    )
     profile = dataclasses.replace(prof, eval_episodes=request.episodes or prof.eval_episodes)
-    view = dataclasses.replace(file, experiments={**file.experiments, exp.name: narrowed},
-                               profiles={**file.profiles, prof.name: profile})
+    view = dataclasses.replace(
+        file,
+        experiments={**file.experiments, exp.name: narrowed},
+        profiles={**file.profiles, prof.name: profile},
+    )
     base = plan(view, exp.name, prof.name)
     trainings = {j.key: j for j in base if j.kind == "train"}
     jobs: dict[str, Job] = {}
@@ -164,37 +184,50 @@ def plan_eval(file: ExperimentsFile, request: EvalRequest) -> EvalPlan:
                 config["eval_overrides"] = {**config.get("eval_overrides", {}), **combo}
             job = dataclasses.replace(j, key=config_key(config), config=config)
             jobs.setdefault(job.key, job)
-    return EvalPlan(experiment=exp.name, profile=prof.name, eval_batch=prof.eval_batch,
-                    jobs=list(jobs.values()), trainings=trainings,
-                    override_names=tuple(request.overrides),
-                    units={n: env_kinds()[file.scenarios[scenarios[0]].env].eval_overrides[n].unit
-                           for n in request.overrides})
+    return EvalPlan(
+        experiment=exp.name,
+        profile=prof.name,
+        eval_batch=prof.eval_batch,
+        jobs=list(jobs.values()),
+        trainings=trainings,
+        override_names=tuple(request.overrides),
+        units={
+            n: env_kinds()[file.scenarios[scenarios[0]].env].eval_overrides[n].unit
+            for n in request.overrides
+        },
+    )
 
 
 def _combinations(overrides: Mapping[str, Sequence[float]]) -> list[dict[str, float]]:
     names = list(overrides)
-    return [dict(zip(names, map(float, values)))
-            for values in itertools.product(*(overrides[n] for n in names))]
+    return [
+        dict(zip(names, map(float, values)))
+        for values in itertools.product(*(overrides[n] for n in names))
+    ]
 
 
-def _check_override(file: ExperimentsFile, scenario: str, name: str,
-                    values: Sequence[float]) -> None:
+def _check_override(
+    file: ExperimentsFile, scenario: str, name: str, values: Sequence[float]
+) -> None:
     s = file.scenarios[scenario]
     kind = env_kinds()[s.env]
     if name not in kind.eval_overrides:
         having = [k for k, v in env_kinds().items() if name in v.eval_overrides]
-        raise TramError(f"env kind '{s.env}' of scenario '{scenario}' accepts no evaluation "
-                        f"override '{name}'",
-                        f"env kinds that do: {', '.join(having) or 'none'}; its overrides: "
-                        f"{', '.join(kind.eval_overrides) or 'none'}")
+        raise TramError(
+            f"env kind '{s.env}' of scenario '{scenario}' accepts no evaluation override '{name}'",
+            f"env kinds that do: {', '.join(having) or 'none'}; its overrides: "
+            f"{', '.join(kind.eval_overrides) or 'none'}",
+        )
     params = kind.resolve(s.params)
     for v in values:
         try:
             kind.eval_overrides[name](params, v)
         except ValueError as exc:
-            raise TramError(f"{name} {v:g} for scenario '{scenario}' (env kind '{s.env}'): {exc}",
-                            f"pick values in [{kind.eval_overrides[name].lo:g}, "
-                            f"{kind.eval_overrides[name].hi:g}]") from None
+            raise TramError(
+                f"{name} {v:g} for scenario '{scenario}' (env kind '{s.env}'): {exc}",
+                f"pick values in [{kind.eval_overrides[name].lo:g}, "
+                f"{kind.eval_overrides[name].hi:g}]",
+            ) from None
 
 
 def _check_override_combo(file: ExperimentsFile, scenario: str, combo: dict[str, float]) -> None:
@@ -204,5 +237,7 @@ def _check_override_combo(file: ExperimentsFile, scenario: str, combo: dict[str,
         kind.apply_overrides(kind.resolve(s.params), combo)
     except (ValueError, TypeError) as exc:
         shown = ", ".join(f"{k}={v:g}" for k, v in combo.items())
-        raise TramError(f"scenario '{scenario}' (env kind '{s.env}') refuses {shown}: {exc}",
-                        "pick other override values") from None
+        raise TramError(
+            f"scenario '{scenario}' (env kind '{s.env}') refuses {shown}: {exc}",
+            "pick other override values",
+        ) from None

@@ -19,9 +19,10 @@ import ctypes
 import multiprocessing as mp
 import signal
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 
 @dataclass(frozen=True)
@@ -120,8 +121,7 @@ class LocalProcessExecutor:
 
     def _spawn(self) -> _Worker:
         parent, child = self.ctx.Pipe()
-        proc = self.ctx.Process(target=_worker_main, args=(child, self.fn, self.init),
-                                daemon=True)
+        proc = self.ctx.Process(target=_worker_main, args=(child, self.fn, self.init), daemon=True)
         proc.start()
         child.close()
         w = _Worker(proc, parent)
@@ -161,9 +161,16 @@ class LocalProcessExecutor:
             pass
         if w.token is not None and not w.process.is_alive():
             w.process.join()
-            events.append(Finished(w.token, {
-                "ok": False, "error": f"worker process died (exit code {w.process.exitcode}) "
-                                      "while running this job"}))
+            events.append(
+                Finished(
+                    w.token,
+                    {
+                        "ok": False,
+                        "error": f"worker process died (exit code {w.process.exitcode}) "
+                        "while running this job",
+                    },
+                )
+            )
             self._discard(w)
         return events
 

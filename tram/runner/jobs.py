@@ -38,8 +38,13 @@ def _snapshot_kwargs(kind, root: Path, key: str, snapshot_every: int) -> dict:
     return {"snapshot_path": root / f"{key}.resume.pt", "snapshot_every": snapshot_every}
 
 
-def run_train(config: dict[str, Any], key: str, artifact_root: str | Path,
-              on_progress=None, snapshot_every: int = 0) -> dict:
+def run_train(
+    config: dict[str, Any],
+    key: str,
+    artifact_root: str | Path,
+    on_progress=None,
+    snapshot_every: int = 0,
+) -> dict:
     """Train; the checkpoint goes to `<artifact_root>/<key>.pt`, recorded relative to the root.
 
     A resumable kind saves its state every `snapshot_every` env steps to `<key>.resume.pt` and
@@ -52,18 +57,30 @@ def run_train(config: dict[str, Any], key: str, artifact_root: str | Path,
     final = root / f"{key}.pt"
     partial = root / f"{key}.pt.partial"
     snap = _snapshot_kwargs(kind, root, key, snapshot_every)
-    out = kind.train(agent["params"], agent["train"], env=env_kinds()[env["kind"]],
-                     env_params=env["params"],
-                     seed=config["seed"], total_env_steps=config["total_env_steps"],
-                     checkpoint_path=partial, on_progress=on_progress, **snap)
+    out = kind.train(
+        agent["params"],
+        agent["train"],
+        env=env_kinds()[env["kind"]],
+        env_params=env["params"],
+        seed=config["seed"],
+        total_env_steps=config["total_env_steps"],
+        checkpoint_path=partial,
+        on_progress=on_progress,
+        **snap,
+    )
     os.replace(partial, final)  # atomic: a checkpoint file is either whole or absent
     if snap:
         snap["snapshot_path"].unlink(missing_ok=True)
     return _train_result(out, final)
 
 
-def run_train_group(configs: list[dict[str, Any]], keys: list[str], artifact_root: str | Path,
-                    on_progress=None, snapshot_every: int = 0) -> dict[str, dict]:
+def run_train_group(
+    configs: list[dict[str, Any]],
+    keys: list[str],
+    artifact_root: str | Path,
+    on_progress=None,
+    snapshot_every: int = 0,
+) -> dict[str, dict]:
     """Train runs that differ only in seed in one execution (the kind's `train_group`): one
     learner over a member axis. Returns each run's result, as run_train would."""
     first = configs[0]
@@ -75,10 +92,17 @@ def run_train_group(configs: list[dict[str, Any]], keys: list[str], artifact_roo
     # A group resumes only as the same group: its snapshot is named after its first member
     # and records every member's seed.
     snap = _snapshot_kwargs(kind, root, keys[0], snapshot_every)
-    outs = kind.train_group(agent["params"], agent["train"], env=env_kinds()[env["kind"]],
-                            env_params=env["params"], seeds=[c["seed"] for c in configs],
-                            total_env_steps=first["total_env_steps"], checkpoint_paths=partials,
-                            on_progress=on_progress, **snap)
+    outs = kind.train_group(
+        agent["params"],
+        agent["train"],
+        env=env_kinds()[env["kind"]],
+        env_params=env["params"],
+        seeds=[c["seed"] for c in configs],
+        total_env_steps=first["total_env_steps"],
+        checkpoint_paths=partials,
+        on_progress=on_progress,
+        **snap,
+    )
     results = {}
     for key, partial, out in zip(keys, partials, outs, strict=True):
         final = root / f"{key}.pt"
@@ -92,15 +116,24 @@ def run_train_group(configs: list[dict[str, Any]], keys: list[str], artifact_roo
 
 
 def _train_result(out, final: Path) -> dict:
-    return {"wall_time_s": out.wall_time_s, "metrics": out.metrics,
-            "checkpoints": [{"path": final.name, "sha256": file_sha256(final),
-                             "bytes": final.stat().st_size}],
-            "summary": {"env_steps": out.env_steps, "grad_steps": out.grad_steps,
-                        "train_time_s": out.wall_time_s, **out.summary}}
+    return {
+        "wall_time_s": out.wall_time_s,
+        "metrics": out.metrics,
+        "checkpoints": [
+            {"path": final.name, "sha256": file_sha256(final), "bytes": final.stat().st_size}
+        ],
+        "summary": {
+            "env_steps": out.env_steps,
+            "grad_steps": out.grad_steps,
+            "train_time_s": out.wall_time_s,
+            **out.summary,
+        },
+    }
 
 
-def run_eval(config: dict[str, Any], checkpoint: str | None, eval_batch: int,
-             on_progress=None) -> dict:
+def run_eval(
+    config: dict[str, Any], checkpoint: str | None, eval_batch: int, on_progress=None
+) -> dict:
     """Evaluate one agent on fixed episodes. The result's `episodes` carry, per episode, the
     outcome label and success flag from the env kind's OutcomeSpec and, under `values`, every
     extra per-episode value the env kind or agent kind declares ({name: [float per episode]})."""
@@ -110,34 +143,61 @@ def run_eval(config: dict[str, Any], checkpoint: str | None, eval_batch: int,
     observation = kind.observation(agent_cfg["params"])
     missing = checkpoint is None or not Path(checkpoint).exists()
     if config.get("weights") is not None and missing:
-        raise TramError(f"checkpoint of run {config['weights'][:12]} is missing "
-                        f"({checkpoint})", "rerun the sweep with --retry-failed after "
-                        "restoring results/checkpoints, or delete that train run")
+        raise TramError(
+            f"checkpoint of run {config['weights'][:12]} is missing ({checkpoint})",
+            "rerun the sweep with --retry-failed after "
+            "restoring results/checkpoints, or delete that train run",
+        )
     params = env["params"]
     if config.get("eval_overrides"):  # e.g. {"ood_speed": 15.0}: evaluation-time only
         params = env_kind.apply_overrides(params, config["eval_overrides"])
     layout = env_kind.layout(params, observation)
     seed = config["episode_seed"]
-    agent = kind.build(agent_cfg["params"], layout, checkpoint, config.get("thresholds", {}),
-                       env=env_kind, env_params=params, episode_seed=seed)
-    res = evaluate(agent, lambda n: env_kind.make_vec(params, n, seed, observation),
-                   n_episodes=config["episodes"], batch_size=eval_batch, on_progress=on_progress)
+    agent = kind.build(
+        agent_cfg["params"],
+        layout,
+        checkpoint,
+        config.get("thresholds", {}),
+        env=env_kind,
+        env_params=params,
+        episode_seed=seed,
+    )
+    res = evaluate(
+        agent,
+        lambda n: env_kind.make_vec(params, n, seed, observation),
+        n_episodes=config["episodes"],
+        batch_size=eval_batch,
+        on_progress=on_progress,
+    )
     names = env_kind.outcomes.label(res.outcome)
     declared = set(env_kind.episode_values) | set(kind.episode_values)
     undeclared = sorted(set(res.values) - declared)
     if undeclared:
-        raise ValueError(f"episode values {undeclared} are declared by neither env kind "
-                         f"'{env_kind.name}' nor agent kind '{kind.name}'")
+        raise ValueError(
+            f"episode values {undeclared} are declared by neither env kind "
+            f"'{env_kind.name}' nor agent kind '{kind.name}'"
+        )
     # Agents with a belief report its quality (e.g. intention Brier score by time since first
     # observation); they go to the metrics table beside the outcomes.
     metrics = agent.metrics() if hasattr(agent, "metrics") else []
     counts = {n: names.count(n) for n in sorted(set(names))}
-    return {"wall_time_s": res.wall_time_s,
-            "episodes": {"seed": seed, "index": res.index.tolist(), "outcome": names,
-                         "success": env_kind.outcomes.is_success(names),
-                         "return": res.episode_return.tolist(), "steps": res.steps.tolist(),
-                         "time": res.time.tolist(),
-                         "values": {k: v.tolist() for k, v in sorted(res.values.items())}},
-            "metrics": [(int(st), str(n), float(v)) for st, n, v in metrics],
-            "summary": {"episodes": len(res), "outcomes": counts, "env_steps": res.env_steps,
-                        "env_steps_per_s": res.env_steps / max(res.wall_time_s, 1e-9)}}
+    return {
+        "wall_time_s": res.wall_time_s,
+        "episodes": {
+            "seed": seed,
+            "index": res.index.tolist(),
+            "outcome": names,
+            "success": env_kind.outcomes.is_success(names),
+            "return": res.episode_return.tolist(),
+            "steps": res.steps.tolist(),
+            "time": res.time.tolist(),
+            "values": {k: v.tolist() for k, v in sorted(res.values.items())},
+        },
+        "metrics": [(int(st), str(n), float(v)) for st, n, v in metrics],
+        "summary": {
+            "episodes": len(res),
+            "outcomes": counts,
+            "env_steps": res.env_steps,
+            "env_steps_per_s": res.env_steps / max(res.wall_time_s, 1e-9),
+        },
+    }

@@ -60,10 +60,18 @@ class Job:
 
     def row(self) -> dict[str, Any]:
         """Columns of the runs table."""
-        return {"key": self.key, "kind": self.kind, "experiment": self.experiment,
-                "agent": self.agent, "agent_kind": self.agent_kind, "scenario": self.scenario,
-                "seed": self.seed, "thresholds": self.thresholds, "config": self.config,
-                "depends_on": self.depends_on}
+        return {
+            "key": self.key,
+            "kind": self.kind,
+            "experiment": self.experiment,
+            "agent": self.agent,
+            "agent_kind": self.agent_kind,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "thresholds": self.thresholds,
+            "config": self.config,
+            "depends_on": self.depends_on,
+        }
 
     def dep_rows(self) -> list[tuple[str, str, str]]:
         """Rows of the run_deps link table: (run_key, dep_key, role)."""
@@ -77,8 +85,11 @@ def _resolved_env(s: ScenarioSpec) -> dict[str, Any]:
 def _resolved_agent(a: AgentSpec, profile: ProfileSpec) -> dict[str, Any]:
     kind = agent_kinds()[a.kind]
     family = profile.train.get(kind.train_family, {}) if kind.train_family else {}
-    train = ({**a.train, **family, **profile.agent_train.get(a.name, {})}
-             if kind.trainable else dict(a.train))
+    train = (
+        {**a.train, **family, **profile.agent_train.get(a.name, {})}
+        if kind.trainable
+        else dict(a.train)
+    )
     try:
         params, train = kind.resolve(a.params, train)
     except (ValueError, TypeError) as exc:
@@ -97,12 +108,25 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
     def train_job(agent: AgentSpec, scenario: ScenarioSpec, seed: int) -> Job:
         source = file.scenarios[scenario.trained_on] if scenario.trained_on else scenario
         resolved = _resolved_agent(agent, prof)
-        config = {"job": "train", "agent": resolved, "env": _resolved_env(source), "seed": seed,
-                  "total_env_steps": prof.train_env_steps}
+        config = {
+            "job": "train",
+            "agent": resolved,
+            "env": _resolved_env(source),
+            "seed": seed,
+            "total_env_steps": prof.train_env_steps,
+        }
         group = config_key({**config, "seed": None})
-        job = Job(key=config_key(config), kind="train", experiment=exp.name, agent=agent.name,
-                  agent_kind=agent.kind, scenario=source.name, seed=seed, config=config,
-                  group=group)
+        job = Job(
+            key=config_key(config),
+            kind="train",
+            experiment=exp.name,
+            agent=agent.name,
+            agent_kind=agent.kind,
+            scenario=source.name,
+            seed=seed,
+            config=config,
+            group=group,
+        )
         return train_jobs.setdefault(job.key, job)
 
     for agent_name, scen_name, seed in itertools.product(exp.agents, exp.scenarios, seeds):
@@ -110,20 +134,38 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
         kind = agent_kinds()[agent.kind]
         weights_agent = file.agents[agent.weights_from] if agent.weights_from else agent
         if kind.uses_weights_from and agent.weights_from is None:
-            raise ConfigError(f"{file.path}: agent '{agent.name}' of kind '{agent.kind}' needs "
-                              "'weights_from'", "name the trained agent whose weights it uses")
+            raise ConfigError(
+                f"{file.path}: agent '{agent.name}' of kind '{agent.kind}' needs 'weights_from'",
+                "name the trained agent whose weights it uses",
+            )
         needs_weights = kind.trainable or kind.uses_weights_from
         dep = train_job(weights_agent, scenario, seed) if needs_weights else None
         axes = [ax for ax in kind.thresholds if ax in exp.thresholds]
         for values in itertools.product(*(exp.thresholds[ax] for ax in axes)):
             thresholds = dict(zip(axes, values))
-            config = {"job": "eval", "agent": _resolved_agent(agent, prof),
-                      "env": _resolved_env(scenario), "seed": seed,
-                      "episode_seed": eval_seed(seed), "episodes": prof.eval_episodes,
-                      "thresholds": thresholds, "weights": dep.key if dep else None}
-            eval_jobs.append(Job(key=config_key(config), kind="eval", experiment=exp.name,
-                                 agent=agent.name, agent_kind=agent.kind, scenario=scenario.name,
-                                 seed=seed, config=config, thresholds=thresholds,
-                                 deps=(("weights", dep.key),) if dep else ()))
+            config = {
+                "job": "eval",
+                "agent": _resolved_agent(agent, prof),
+                "env": _resolved_env(scenario),
+                "seed": seed,
+                "episode_seed": eval_seed(seed),
+                "episodes": prof.eval_episodes,
+                "thresholds": thresholds,
+                "weights": dep.key if dep else None,
+            }
+            eval_jobs.append(
+                Job(
+                    key=config_key(config),
+                    kind="eval",
+                    experiment=exp.name,
+                    agent=agent.name,
+                    agent_kind=agent.kind,
+                    scenario=scenario.name,
+                    seed=seed,
+                    config=config,
+                    thresholds=thresholds,
+                    deps=(("weights", dep.key),) if dep else (),
+                )
+            )
     unique_evals = list({j.key: j for j in eval_jobs}.values())
     return list(train_jobs.values()) + unique_evals

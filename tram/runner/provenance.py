@@ -15,8 +15,9 @@ PACKAGES = ("tram", "numpy", "scipy", "torch", "gymnasium", "sqlalchemy", "panda
 def _git(*args: str) -> str | None:
     root = Path(__file__).resolve().parents[2]
     try:
-        out = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True,
-                             timeout=10)
+        out = subprocess.run(
+            ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10
+        )
     except (OSError, subprocess.TimeoutExpired):
         return None
     return out.stdout.strip() if out.returncode == 0 else None
@@ -45,5 +46,9 @@ def package_versions() -> dict[str, str]:
 
 def provenance() -> dict:
     sha, dirty = code_version()
-    return {"code_version": sha, "code_dirty": dirty, "packages": package_versions(),
-            "host": socket.gethostname()}
+    return {
+        "code_version": sha,
+        "code_dirty": dirty,
+        "packages": package_versions(),
+        "host": socket.gethostname(),
+    }

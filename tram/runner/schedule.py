@@ -53,15 +53,20 @@ def cost_model(store: Store) -> CostModel:
     per_kind: dict[tuple[str, str], list[float]] = defaultdict(list)
     per_budget: dict[tuple[str, str, float], list[float]] = defaultdict(list)
     with store.session() as s:
-        rows = s.execute(select(Run.agent_kind, Run.kind, Run.config, Run.wall_time_s)
-                         .where(Run.status == "done", Run.wall_time_s.is_not(None))).all()
+        rows = s.execute(
+            select(Run.agent_kind, Run.kind, Run.config, Run.wall_time_s).where(
+                Run.status == "done", Run.wall_time_s.is_not(None)
+            )
+        ).all()
     for agent_kind, kind, config, wall in rows:
         n = units(kind, config or {})
         if n > 0 and wall > 0:
             per_kind[agent_kind, kind].append(wall / n)
             per_budget[agent_kind, kind, n].append(wall)
-    return CostModel(rate={k: statistics.median(v) for k, v in per_kind.items()},
-                     exact={k: statistics.median(v) for k, v in per_budget.items()})
+    return CostModel(
+        rate={k: statistics.median(v) for k, v in per_kind.items()},
+        exact={k: statistics.median(v) for k, v in per_budget.items()},
+    )
 
 
 def priorities(jobs: list[Job], model: CostModel) -> dict[str, float]:
@@ -74,8 +79,9 @@ def priorities(jobs: list[Job], model: CostModel) -> dict[str, float]:
     return {k: c + downstream[k] for k, c in cost.items()}
 
 
-def remaining_seconds(pending: list[Job], running: list[tuple[Job, float]], model: CostModel,
-                      slots: int, now: float) -> float:
+def remaining_seconds(
+    pending: list[Job], running: list[tuple[Job, float]], model: CostModel, slots: int, now: float
+) -> float:
     """A wall-time estimate of what is left: the work spread over the slots, and never less
     than the longest running job's remainder. `running` holds (job, start time) pairs, times
     from time.monotonic()."""

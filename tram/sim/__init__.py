@@ -15,9 +15,14 @@ import importlib
 from .registration import INTERSECTION_ID, OVERTAKE_ID, register
 
 _LAZY = {
-    "IntersectionSim": ".core", "IntersectionEnv": ".env", "ObservationLayout": ".observation",
-    "split_observation": ".observation", "Outcome": ".outcomes", "IntersectionParams": ".params",
-    "ReferenceVecEnv": ".reference", "IntersectionVecEnv": ".vector_env",
+    "IntersectionSim": ".core",
+    "IntersectionEnv": ".env",
+    "ObservationLayout": ".observation",
+    "split_observation": ".observation",
+    "Outcome": ".outcomes",
+    "IntersectionParams": ".params",
+    "ReferenceVecEnv": ".reference",
+    "IntersectionVecEnv": ".vector_env",
 }
 
 
@@ -30,7 +35,15 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "INTERSECTION_ID", "OVERTAKE_ID", "IntersectionEnv", "IntersectionParams", "IntersectionSim",
-    "IntersectionVecEnv", "ObservationLayout", "Outcome", "ReferenceVecEnv", "register",
+    "INTERSECTION_ID",
+    "OVERTAKE_ID",
+    "IntersectionEnv",
+    "IntersectionParams",
+    "IntersectionSim",
+    "IntersectionVecEnv",
+    "ObservationLayout",
+    "Outcome",
+    "ReferenceVecEnv",
+    "register",
     "split_observation",
 ]

@@ -42,8 +42,9 @@ class BatchSim(Protocol):
     backend: str
     state: EpisodeState
 
-    def __init__(self, params: Any, num_envs: int, seed: int, observation: str,
-                 backend: str) -> None: ...
+    def __init__(
+        self, params: Any, num_envs: int, seed: int, observation: str, backend: str
+    ) -> None: ...
 
     def reset_slots(self, env: np.ndarray, episodes: np.ndarray) -> None: ...
 
@@ -74,8 +75,10 @@ class BatchVecEnv(gym.vector.VectorEnv):
     returned one); _final_obs / new_episode: where it ended. The timeout is a truncation.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.SAME_STEP,
-                                          "render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {
+        "autoreset_mode": AutoresetMode.SAME_STEP,
+        "render_modes": [],
+    }
     params_type: ClassVar[type]
     sim_type: ClassVar[type[BatchSim]]
     outcomes: ClassVar[type[IntEnum]]  # NONE = 0 while running; TIMEOUT is the truncation
@@ -84,8 +87,15 @@ class BatchVecEnv(gym.vector.VectorEnv):
     #: keys of `observe`'s info that also come as final_<key> with final_obs
     final_keys: ClassVar[tuple[str, ...]] = ()
 
-    def __init__(self, params: Any = None, num_envs: int = 1, seed: int = 0,
-                 observation: str = "observed", backend: str = "auto", **overrides: Any) -> None:
+    def __init__(
+        self,
+        params: Any = None,
+        num_envs: int = 1,
+        seed: int = 0,
+        observation: str = "observed",
+        backend: str = "auto",
+        **overrides: Any,
+    ) -> None:
         overrides.pop("max_episode_steps", None)  # set by gymnasium.make_vec from the spec
         self.params = params_from(self.params_type, params, overrides)
         self.sim = self.sim_type(self.params, num_envs, seed, observation, backend)
@@ -140,14 +150,20 @@ class BatchVecEnv(gym.vector.VectorEnv):
         self._needs_reset = False
         obs, info = self.observe()
         s = self.sim.state
-        info.update({
-            "outcome": np.zeros(E, dtype=np.int8), "episode_index": s.ep_index.copy(),
-            "episode_time": np.zeros(E), "episode_return": np.zeros(E),
-            "episode_steps": np.zeros(E, dtype=np.int64),
-            **self._values({k: np.zeros(E, dtype=np.int64) for k in self.episode_values}),
-            "next_episode_index": s.ep_index.copy(), **self._finals(obs, info),
-            "_final_obs": np.zeros(E, dtype=bool), "new_episode": np.ones(E, dtype=bool),
-        })
+        info.update(
+            {
+                "outcome": np.zeros(E, dtype=np.int8),
+                "episode_index": s.ep_index.copy(),
+                "episode_time": np.zeros(E),
+                "episode_return": np.zeros(E),
+                "episode_steps": np.zeros(E, dtype=np.int64),
+                **self._values({k: np.zeros(E, dtype=np.int64) for k in self.episode_values}),
+                "next_episode_index": s.ep_index.copy(),
+                **self._finals(obs, info),
+                "_final_obs": np.zeros(E, dtype=bool),
+                "new_episode": np.ones(E, dtype=bool),
+            }
+        )
         return obs, info
 
     def step(self, actions):
@@ -158,9 +174,11 @@ class BatchVecEnv(gym.vector.VectorEnv):
         outcome, reward = self.sim.step(actions)
         s = self.sim.state
         episode = {
-            "outcome": outcome, "episode_index": ep_index,
+            "outcome": outcome,
+            "episode_index": ep_index,
             "episode_time": s.substep * self.params.dt_physics,
-            "episode_return": s.ep_return.copy(), "episode_steps": s.steps.copy(),
+            "episode_return": s.ep_return.copy(),
+            "episode_steps": s.steps.copy(),
             **self._values({k: getattr(s, k).copy() for k in self.episode_values}),
         }
         done = outcome != 0
@@ -176,8 +194,15 @@ class BatchVecEnv(gym.vector.VectorEnv):
                 finals[f"final_{k}"][idx] = f_info[k]
         truncated = outcome == self.outcomes.TIMEOUT
         terminated = done & ~truncated
-        info.update({**episode, "next_episode_index": self.sim.state.ep_index.copy(), **finals,
-                     "_final_obs": done, "new_episode": done.copy()})
+        info.update(
+            {
+                **episode,
+                "next_episode_index": self.sim.state.ep_index.copy(),
+                **finals,
+                "_final_obs": done,
+                "new_episode": done.copy(),
+            }
+        )
         return obs, reward.astype(np.float64), terminated, truncated, info
 
 
@@ -194,8 +219,14 @@ class BatchOfOneEnv(gym.Env):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
     vector_env: ClassVar[type[BatchVecEnv]]
 
-    def __init__(self, params: Any = None, seed: int = 0, observation: str = "observed",
-                 backend: str = "auto", **overrides: Any) -> None:
+    def __init__(
+        self,
+        params: Any = None,
+        seed: int = 0,
+        observation: str = "observed",
+        backend: str = "auto",
+        **overrides: Any,
+    ) -> None:
         self.vec = self.vector_env(params, 1, seed, observation, backend, **overrides)
         self.params, self.sim, self.layout = self.vec.params, self.vec.sim, self.vec.layout
         self.observation_space = self.vec.single_observation_space
@@ -206,10 +237,12 @@ class BatchOfOneEnv(gym.Env):
     def _info(self, outcome: int, seen: dict[str, np.ndarray]) -> dict[str, Any]:
         s = self.sim.state
         info = {
-            "outcome": int(outcome), "outcome_label": self.vec.outcomes(outcome).label,
+            "outcome": int(outcome),
+            "outcome_label": self.vec.outcomes(outcome).label,
             "episode_index": int(s.ep_index[0]),
             "episode_time": float(s.substep[0] * self.params.dt_physics),
-            "episode_return": float(s.ep_return[0]), "episode_steps": int(s.steps[0]),
+            "episode_return": float(s.ep_return[0]),
+            "episode_steps": int(s.steps[0]),
             **{k: getattr(s, k)[0].item() for k in self.vec.episode_values},
         }
         for k, a in seen.items():  # row 0; a scalar as its Python value

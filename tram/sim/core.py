@@ -21,7 +21,7 @@ BACKENDS = ("auto", "numpy", "numba")
 
 
 def resolve_backend(backend: str, kernel: str = "tram.sim.kernel_numba") -> str:
-    """"numba" when `kernel` imports (numba is optional), else "numpy"; "numba" insists."""
+    """ "numba" when `kernel` imports (numba is optional), else "numpy"; "numba" insists."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if backend == "numpy":
@@ -38,8 +38,14 @@ def resolve_backend(backend: str, kernel: str = "tram.sim.kernel_numba") -> str:
 class IntersectionSim:
     """A batch of E intersection environments (Paper D) as arrays."""
 
-    def __init__(self, params: IntersectionParams, num_envs: int, seed: int = 0,
-                 observation: str = "observed", backend: str = "auto") -> None:
+    def __init__(
+        self,
+        params: IntersectionParams,
+        num_envs: int,
+        seed: int = 0,
+        observation: str = "observed",
+        backend: str = "auto",
+    ) -> None:
         if num_envs < 1:
             raise ValueError("num_envs must be >= 1")
         self.params = params
@@ -55,17 +61,25 @@ class IntersectionSim:
             self._decision_step = lambda s, a, prm: kn.decision_step_numba(s, a, prm, inplace=True)
             self._reset = kn.reset_slots_numba
             self._observe = lambda s, prm, mode, rows: kn.observe_numba(
-                s, prm, mode, self._rows if rows is None else rows)
+                s, prm, mode, self._rows if rows is None else rows
+            )
         else:
             self._decision_step = decision_step_numpy
             self._reset = spawn.reset_slots
-            self._observe = lambda s, prm, mode, rows: observe(s if rows is None else s.take(rows), prm, mode)
+            self._observe = lambda s, prm, mode, rows: observe(
+                s if rows is None else s.take(rows), prm, mode
+            )
         self.state = SimState.empty(self.num_envs, params.n_cars)
         self._rows = np.arange(self.num_envs, dtype=np.int64)
 
     def reset_slots(self, env: np.ndarray, episodes: np.ndarray) -> None:
-        self._reset(self.state, np.asarray(env, dtype=np.int64), np.asarray(episodes, dtype=np.int64),
-                          self.seed, self.params)
+        self._reset(
+            self.state,
+            np.asarray(env, dtype=np.int64),
+            np.asarray(episodes, dtype=np.int64),
+            self.seed,
+            self.params,
+        )
 
     def step(self, actions: np.ndarray):
         """Advance every environment by one decision step. Returns (outcome int8, reward)."""

@@ -28,7 +28,9 @@ def leaders(p: np.ndarray, alive: np.ndarray, leader_ok: np.ndarray):
     C = p.shape[1]
     idx = np.arange(C)
     pi, pj = p[:, :, None], p[:, None, :]
-    ahead = leader_ok[:, None, :] & ((pj < pi) | ((pj == pi) & (idx[None, None, :] < idx[None, :, None])))
+    ahead = leader_ok[:, None, :] & (
+        (pj < pi) | ((pj == pi) & (idx[None, None, :] < idx[None, :, None]))
+    )
     cand = np.where(ahead, pj, -np.inf)
     lead = (C - 1) - cand[:, :, ::-1].argmax(axis=2)  # among equal p the higher slot is nearer
     return lead, ahead.any(axis=2) & alive
@@ -39,8 +41,9 @@ def car_accelerations(s: SimState, ego_cleared: np.ndarray, prm: IntersectionPar
 
     Take way: a_free (D.10) plus the interaction with the leader (D.9), i.e. D.8.
     Yield: D.9 against the stop line (d = p, v_leader = 0), min with the leader term (sec. 3.1).
-    A yielding car drives on (take way) once released (yielding_mask, yield_release). Overtake scenario (sec. 5.6): the conflict car uses D.10
-    only and is no leader for the others (it passes on the opposite lane).
+    A yielding car drives on (take way) once released (yielding_mask, yield_release).
+    Overtake scenario (sec. 5.6): the conflict car uses D.10 only and is no leader for the
+    others (it passes on the opposite lane).
     """
     L, eps = prm.car_length, prm.gap_eps
     leader_ok = s.alive & ~s.overtaker if prm.overtake else s.alive
@@ -50,7 +53,9 @@ def car_accelerations(s: SimState, ego_cleared: np.ndarray, prm: IntersectionPar
     gap = np.maximum(s.p - lp - L, eps)
     k = inv_two_sqrt_ab(prm.a_max, s.ab)
     a_free = idm_free_pre(s.v, 1.0 / s.vdes, prm.a_max, prm.delta)
-    a_lead = np.where(has_lead, idm_interaction_pre(s.v, s.v - lv, gap, prm.a_max, k, prm.d0, prm.T_gap), 0.0)
+    a_lead = np.where(
+        has_lead, idm_interaction_pre(s.v, s.v - lv, gap, prm.a_max, k, prm.d0, prm.T_gap), 0.0
+    )
     a_stop = idm_interaction_pre(s.v, s.v, np.maximum(s.p, eps), prm.a_max, k, prm.d0, prm.T_gap)
     a_yield = np.where(has_lead, np.minimum(a_stop, a_lead), a_stop)
     yielding = yielding_mask(s, ego_cleared, prm)
@@ -90,12 +95,16 @@ def released_update(s: SimState, prm: IntersectionParams) -> np.ndarray:
     return s.released | (s.yld & s.alive & cond)
 
 
-def ego_acceleration(ego_p: np.ndarray, ego_v: np.ndarray, action: np.ndarray, prm: IntersectionParams) -> np.ndarray:
+def ego_acceleration(
+    ego_p: np.ndarray, ego_v: np.ndarray, action: np.ndarray, prm: IntersectionParams
+) -> np.ndarray:
     """Ego acceleration for action 0 = take way (a_free, D.10) and 1 = yield (D.9 with
     d = p_ego_int and v_leader = 0, sec. 3.1). Ego has no car ahead in its lane."""
     a_tw = idm_free_pre(ego_v, 1.0 / prm.ego_v_desired, prm.a_max, prm.delta)
     k = inv_two_sqrt_ab(prm.a_max, prm.ego_alpha_b)
-    a_yd = idm_interaction_pre(ego_v, ego_v, np.maximum(ego_p, prm.gap_eps), prm.a_max, k, prm.d0, prm.T_gap)
+    a_yd = idm_interaction_pre(
+        ego_v, ego_v, np.maximum(ego_p, prm.gap_eps), prm.a_max, k, prm.d0, prm.T_gap
+    )
     return np.maximum(np.where(action == 1, a_yd, a_tw), -prm.b_max)
 
 
@@ -181,7 +190,9 @@ def traffic(s: SimState, p1: np.ndarray, prm: IntersectionParams):
     alive = alive | spawned
     v = np.where(spawned, s.pend_v, s.v)
     changes = {
-        "alive": alive, "p": np.where(spawned, x, p1), "v": v,
+        "alive": alive,
+        "p": np.where(spawned, x, p1),
+        "v": v,
         "vdes": np.where(spawned, s.pend_vdes, s.vdes),
         "ab": np.where(spawned, s.pend_ab, s.ab),
         "yld": np.where(spawned, s.pend_yld, s.yld),
@@ -225,21 +236,29 @@ def physics_substep(s: SimState, action: np.ndarray, prm: IntersectionParams):
     hit = collisions(s.ego_p, ego_p1, s.p, p1, s.alive, prm)
     changes, _ = traffic(s.replace(v=v1), p1, prm)
     stop_count = np.where(ego_v1 <= prm.v_stop, s.stop_count + 1, 0)
-    n = s.replace(ego_p=ego_p1, ego_v=ego_v1, stop_count=stop_count, substep=s.substep + 1,
-                  **changes)
+    n = s.replace(
+        ego_p=ego_p1, ego_v=ego_v1, stop_count=stop_count, substep=s.substep + 1, **changes
+    )
     ego_cleared = ego_p1 <= prm.zone_exit
     goal = ego_p1 <= -(prm.lane_width + prm.goal_distance)
     stopped = stop_count >= prm.stop_substeps
     out = np.where(
-        hit, np.int8(Outcome.COLLISION),
-        np.where(goal, np.int8(Outcome.GOAL), np.where(stopped, stop_outcome(n, ego_cleared, prm), np.int8(0))),
+        hit,
+        np.int8(Outcome.COLLISION),
+        np.where(
+            goal,
+            np.int8(Outcome.GOAL),
+            np.where(stopped, stop_outcome(n, ego_cleared, prm), np.int8(0)),
+        ),
     ).astype(np.int8)
     return n, out
 
 
 def reward_table(prm: IntersectionParams) -> np.ndarray:
     """Reward per outcome code (sec. 4.2); NONE and TIMEOUT get the step reward."""
-    return np.array([prm.r_step, prm.r_goal, prm.r_collision, prm.r_safe_stop, prm.r_deadlock, prm.r_step])
+    return np.array(
+        [prm.r_step, prm.r_goal, prm.r_collision, prm.r_safe_stop, prm.r_deadlock, prm.r_step]
+    )
 
 
 def decision_step(s: SimState, action: np.ndarray, prm: IntersectionParams):

@@ -24,11 +24,26 @@ from .state import SimState
 
 _SPAWN_EPS = 1e-9
 _S30, _S27, _S31, _S32, _S11, _S56 = (np.uint64(k) for k in (30, 27, 31, 32, 11, 56))
-_M1, _M2, _GOLD, _LOW32 = np.uint64(_rng.M1), np.uint64(_rng.M2), np.uint64(_rng.GOLDEN), np.uint64(0xFFFFFFFF)
+_M1, _M2, _GOLD, _LOW32 = (
+    np.uint64(_rng.M1),
+    np.uint64(_rng.M2),
+    np.uint64(_rng.GOLDEN),
+    np.uint64(0xFFFFFFFF),
+)
 _TWO_M53, _TWO_M32, _TWO_PI = 2.0**-53, 2.0**-32, 2.0 * math.pi
 _T_INIT_P, _T_V0, _T_VDES, _T_AB, _T_YIELD, _T_DELAY, _T_CONFLICT, _T_NOISE = (
-    np.uint64(t) for t in (_rng.T_INIT_P, _rng.T_V0, _rng.T_VDES, _rng.T_ALPHA_B, _rng.T_YIELD, _rng.T_DELAY,
-                           _rng.T_CONFLICT, _rng.T_NOISE))
+    np.uint64(t)
+    for t in (
+        _rng.T_INIT_P,
+        _rng.T_V0,
+        _rng.T_VDES,
+        _rng.T_ALPHA_B,
+        _rng.T_YIELD,
+        _rng.T_DELAY,
+        _rng.T_CONFLICT,
+        _rng.T_NOISE,
+    )
+)
 
 
 # --- counter RNG (bit-identical to rng.py) -----------------------------------------------------
@@ -61,8 +76,15 @@ def _draw_pending(e, j, key, gen, pend_delay, pend_v, pend_vdes, pend_ab, pend_y
     pend_yld[e, j] = _uniform(key, _T_YIELD, j, g) < rp[6]
     pend_delay[e, j] = rp[7] + (rp[8] - rp[7]) * _uniform(key, _T_DELAY, j, g)
     pend_p[e, j] = rp[9] + (rp[10] - rp[9]) * _uniform(key, _T_INIT_P, j, g)
+
+
 _COLLISION, _GOAL, _SAFE_STOP, _DEADLOCK, _TIMEOUT = (
-    int(Outcome.COLLISION), int(Outcome.GOAL), int(Outcome.SAFE_STOP), int(Outcome.DEADLOCK), int(Outcome.TIMEOUT))
+    int(Outcome.COLLISION),
+    int(Outcome.GOAL),
+    int(Outcome.SAFE_STOP),
+    int(Outcome.DEADLOCK),
+    int(Outcome.TIMEOUT),
+)
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -96,11 +118,61 @@ def _interval(p0, p1, ex):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab, yld, overtaker, gen, timer,
-            stand, released, pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, pend_p, action, outcome,
-            n_sub, dt, ex, goal_p, a_max, delta, d0, T_gap, L, b_max, eps, ego_vdes, ego_ab,
-            v_stop, stop_sub, limit_sub, p_lim, overtake, release, rel_mode, rel_sub, rel_dist,
-            dl_mode, dl_dist, gap_c, gap_t, queue_any, uniform_pos):
+def _kernel(
+    ep_key,
+    rp,
+    ego_p,
+    ego_v,
+    stop_count,
+    substep,
+    alive,
+    p,
+    v,
+    vdes,
+    ab,
+    yld,
+    overtaker,
+    gen,
+    timer,
+    stand,
+    released,
+    pend_delay,
+    pend_v,
+    pend_vdes,
+    pend_ab,
+    pend_yld,
+    pend_p,
+    action,
+    outcome,
+    n_sub,
+    dt,
+    ex,
+    goal_p,
+    a_max,
+    delta,
+    d0,
+    T_gap,
+    L,
+    b_max,
+    eps,
+    ego_vdes,
+    ego_ab,
+    v_stop,
+    stop_sub,
+    limit_sub,
+    p_lim,
+    overtake,
+    release,
+    rel_mode,
+    rel_sub,
+    rel_dist,
+    dl_mode,
+    dl_dist,
+    gap_c,
+    gap_t,
+    queue_any,
+    uniform_pos,
+):
     # release: yielders drive on once ego cleared the zone (every yield_release but "never");
     # rel_mode 1 "stand_time", 2 "ego_stopped_or_far" (else no earlier release);
     # dl_mode 0 "any_yielder", 1 "near_yielder", 2 "all_standing"
@@ -250,8 +322,19 @@ def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab
                 gen[e, first] += 1
                 inv_vd[first] = 1.0 / vdes[e, first]
                 kab[first] = 1.0 / (2.0 * math.sqrt(a_max * ab[e, first]))
-                _draw_pending(e, first, ep_key[e], gen[e, first], pend_delay, pend_v, pend_vdes, pend_ab,
-                              pend_yld, pend_p, rp)
+                _draw_pending(
+                    e,
+                    first,
+                    ep_key[e],
+                    gen[e, first],
+                    pend_delay,
+                    pend_v,
+                    pend_vdes,
+                    pend_ab,
+                    pend_yld,
+                    pend_p,
+                    rp,
+                )
             ep = ep1
             ev = ev1
             sc = sc + 1 if ev1 <= v_stop else 0
@@ -294,9 +377,39 @@ def _kernel(ep_key, rp, ego_p, ego_v, stop_count, substep, alive, p, v, vdes, ab
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _reset_kernel(env, episodes, seed_mix, rp, geo, overtake, ego_p, ego_v, stop_count, substep, steps, ep_index,
-                  ep_key, ep_return, alive, p, v, vdes, ab, yld, overtaker, gen, timer, stand, released,
-                  pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, pend_p):
+def _reset_kernel(
+    env,
+    episodes,
+    seed_mix,
+    rp,
+    geo,
+    overtake,
+    ego_p,
+    ego_v,
+    stop_count,
+    substep,
+    steps,
+    ep_index,
+    ep_key,
+    ep_return,
+    alive,
+    p,
+    v,
+    vdes,
+    ab,
+    yld,
+    overtaker,
+    gen,
+    timer,
+    stand,
+    released,
+    pend_delay,
+    pend_v,
+    pend_vdes,
+    pend_ab,
+    pend_yld,
+    pend_p,
+):
     # geo: p_spawn_min, spacing, span, ego_v0, ego_start_min, ego_start_max
     C = p.shape[1]
     xs = np.empty(C)
@@ -322,7 +435,9 @@ def _reset_kernel(env, episodes, seed_mix, rp, geo, overtake, ego_p, ego_v, stop
             timer[e, j] = 0.0
             stand[e, j] = 0
             released[e, j] = False
-            _draw_pending(e, j, key, 0, pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, pend_p, rp)
+            _draw_pending(
+                e, j, key, 0, pend_delay, pend_v, pend_vdes, pend_ab, pend_yld, pend_p, rp
+            )
         c = min(np.int64(_uniform(key, _T_CONFLICT, 0, 0) * C), C - 1)
         if overtake:
             overtaker[e, c] = True
@@ -354,8 +469,32 @@ def _noise_uniforms(rows, ep_key, steps, u1, th):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _observe_kernel(rows, observed, F, sig_p, sig_v, ego_off, dt, logu, th, ep_index, ego_p, ego_v, stop_count,
-                    alive, p, v, yld, released, gen, obs, oracle, mask, car_id, intention):
+def _observe_kernel(
+    rows,
+    observed,
+    F,
+    sig_p,
+    sig_v,
+    ego_off,
+    dt,
+    logu,
+    th,
+    ep_index,
+    ego_p,
+    ego_v,
+    stop_count,
+    alive,
+    p,
+    v,
+    yld,
+    released,
+    gen,
+    obs,
+    oracle,
+    mask,
+    car_id,
+    intention,
+):
     """Row r of every output is env rows[r]. logu, th: log(u1) and 2 pi u2 of the noise of row r
     (observed mode only; see _noise_uniforms). Slots sorted by (observed or true distance, slot)
     with a stable insertion sort; absent slots -1. F: car features of obs, 2 (observed: noisy
@@ -431,16 +570,30 @@ def _observe_kernel(rows, observed, F, sig_p, sig_v, ego_off, dt, logu, th, ep_i
 
 
 def _rand_params(prm: IntersectionParams) -> np.ndarray:
-    return np.array([prm.v0_min, prm.v0_max, prm.v_desired_min, prm.v_desired_max, prm.alpha_b_min,
-                     prm.alpha_b_max, prm.p_yield, prm.respawn_delay_min, prm.respawn_delay_max,
-                     prm.p_spawn_min, prm.p_lim])
+    return np.array(
+        [
+            prm.v0_min,
+            prm.v0_max,
+            prm.v_desired_min,
+            prm.v_desired_max,
+            prm.alpha_b_min,
+            prm.alpha_b_max,
+            prm.p_yield,
+            prm.respawn_delay_min,
+            prm.respawn_delay_max,
+            prm.p_spawn_min,
+            prm.p_lim,
+        ]
+    )
 
 
 _RELEASE_MODES = {"ego_cleared": 0, "stand_time": 1, "ego_stopped_or_far": 2, "never": 3}
 _DEADLOCK_MODES = {"any_yielder": 0, "near_yielder": 1, "all_standing": 2}
 
 
-def decision_step_numba(s: SimState, action: np.ndarray, prm: IntersectionParams, inplace: bool = False):
+def decision_step_numba(
+    s: SimState, action: np.ndarray, prm: IntersectionParams, inplace: bool = False
+):
     """Drop-in replacement of dynamics.decision_step (on a copy of the state unless inplace).
 
     The next pending generation of a spawned slot is drawn inside the kernel, so the returned
@@ -451,33 +604,117 @@ def decision_step_numba(s: SimState, action: np.ndarray, prm: IntersectionParams
     action = np.ascontiguousarray(np.asarray(action, dtype=np.int64).reshape(E))
     outcome = np.zeros(E, dtype=np.int8)
     gap_c, gap_t = prm.respawn_gap_terms
-    _kernel(s.ep_key, _rand_params(prm), s.ego_p, s.ego_v, s.stop_count, s.substep, s.alive, s.p, s.v, s.vdes,
-            s.ab, s.yld, s.overtaker, s.gen, s.timer, s.stand, s.released, s.pend_delay, s.pend_v, s.pend_vdes,
-            s.pend_ab, s.pend_yld, s.pend_p, action, outcome,
-            prm.n_substeps, prm.dt_physics, prm.zone_exit, -(prm.lane_width + prm.goal_distance), prm.a_max,
-            prm.delta, prm.d0, prm.T_gap, prm.car_length, prm.b_max, prm.gap_eps, prm.ego_v_desired,
-            prm.ego_alpha_b, prm.v_stop, prm.stop_substeps, prm.limit_substeps, prm.p_lim, prm.overtake,
-            prm.yield_release != "never", _RELEASE_MODES[prm.yield_release], prm.release_substeps,
-            prm.yield_release_distance, _DEADLOCK_MODES[prm.deadlock_rule], prm.deadlock_distance, gap_c, gap_t,
-            prm.respawn_queue == "any", prm.respawn_position == "uniform")
+    _kernel(
+        s.ep_key,
+        _rand_params(prm),
+        s.ego_p,
+        s.ego_v,
+        s.stop_count,
+        s.substep,
+        s.alive,
+        s.p,
+        s.v,
+        s.vdes,
+        s.ab,
+        s.yld,
+        s.overtaker,
+        s.gen,
+        s.timer,
+        s.stand,
+        s.released,
+        s.pend_delay,
+        s.pend_v,
+        s.pend_vdes,
+        s.pend_ab,
+        s.pend_yld,
+        s.pend_p,
+        action,
+        outcome,
+        prm.n_substeps,
+        prm.dt_physics,
+        prm.zone_exit,
+        -(prm.lane_width + prm.goal_distance),
+        prm.a_max,
+        prm.delta,
+        prm.d0,
+        prm.T_gap,
+        prm.car_length,
+        prm.b_max,
+        prm.gap_eps,
+        prm.ego_v_desired,
+        prm.ego_alpha_b,
+        prm.v_stop,
+        prm.stop_substeps,
+        prm.limit_substeps,
+        prm.p_lim,
+        prm.overtake,
+        prm.yield_release != "never",
+        _RELEASE_MODES[prm.yield_release],
+        prm.release_substeps,
+        prm.yield_release_distance,
+        _DEADLOCK_MODES[prm.deadlock_rule],
+        prm.deadlock_distance,
+        gap_c,
+        gap_t,
+        prm.respawn_queue == "any",
+        prm.respawn_position == "uniform",
+    )
     reward = reward_table(prm)[outcome]
     s.steps += 1
     s.ep_return += reward
     return s, outcome, reward, np.zeros(s.gen.shape, dtype=bool)
 
 
-def reset_slots_numba(s: SimState, env: np.ndarray, episodes: np.ndarray, seed: int, prm: IntersectionParams) -> None:
+def reset_slots_numba(
+    s: SimState, env: np.ndarray, episodes: np.ndarray, seed: int, prm: IntersectionParams
+) -> None:
     """Same as spawn.reset_slots, in place."""
     C = prm.n_cars
     spacing = prm.car_length + prm.d0
-    geo = np.array([prm.p_spawn_min, spacing, prm.p_lim - prm.p_spawn_min - (C - 1) * spacing, prm.ego_v0,
-                    prm.ego_start_min, prm.ego_start_max])
+    geo = np.array(
+        [
+            prm.p_spawn_min,
+            spacing,
+            prm.p_lim - prm.p_spawn_min - (C - 1) * spacing,
+            prm.ego_v0,
+            prm.ego_start_min,
+            prm.ego_start_max,
+        ]
+    )
     seed_mix = np.uint64(_rng.mix64_scalar(seed + _rng.GOLDEN))
-    _reset_kernel(np.ascontiguousarray(env, dtype=np.int64), np.ascontiguousarray(episodes, dtype=np.int64),
-                  seed_mix, _rand_params(prm), geo, prm.overtake, s.ego_p, s.ego_v, s.stop_count, s.substep,
-                  s.steps, s.ep_index, s.ep_key, s.ep_return, s.alive, s.p, s.v, s.vdes, s.ab, s.yld, s.overtaker,
-                  s.gen, s.timer, s.stand, s.released, s.pend_delay, s.pend_v, s.pend_vdes, s.pend_ab, s.pend_yld,
-                  s.pend_p)
+    _reset_kernel(
+        np.ascontiguousarray(env, dtype=np.int64),
+        np.ascontiguousarray(episodes, dtype=np.int64),
+        seed_mix,
+        _rand_params(prm),
+        geo,
+        prm.overtake,
+        s.ego_p,
+        s.ego_v,
+        s.stop_count,
+        s.substep,
+        s.steps,
+        s.ep_index,
+        s.ep_key,
+        s.ep_return,
+        s.alive,
+        s.p,
+        s.v,
+        s.vdes,
+        s.ab,
+        s.yld,
+        s.overtaker,
+        s.gen,
+        s.timer,
+        s.stand,
+        s.released,
+        s.pend_delay,
+        s.pend_v,
+        s.pend_vdes,
+        s.pend_ab,
+        s.pend_yld,
+        s.pend_p,
+    )
 
 
 _NO_NOISE = np.empty((0, 0))
@@ -506,9 +743,32 @@ def observe_numba(s: SimState, prm: IntersectionParams, mode: str, rows: np.ndar
         np.log(u1, out=u1)
     else:
         u1 = th = _NO_NOISE
-    _observe_kernel(rows, observed, F, prm.sigma_p, prm.sigma_v, prm.lane_width + prm.goal_distance,
-                    prm.dt_physics, u1, th, s.ep_index, s.ego_p, s.ego_v, s.stop_count, s.alive, s.p, s.v, s.yld,
-                    s.released, s.gen, obs, oracle, mask, car_id, intention)
+    _observe_kernel(
+        rows,
+        observed,
+        F,
+        prm.sigma_p,
+        prm.sigma_v,
+        prm.lane_width + prm.goal_distance,
+        prm.dt_physics,
+        u1,
+        th,
+        s.ep_index,
+        s.ego_p,
+        s.ego_v,
+        s.stop_count,
+        s.alive,
+        s.p,
+        s.v,
+        s.yld,
+        s.released,
+        s.gen,
+        obs,
+        oracle,
+        mask,
+        car_id,
+        intention,
+    )
     if F == 4:
         oracle = obs.copy()
     return obs, oracle, mask, car_id, intention

@@ -18,9 +18,13 @@ OUTCOMES = OutcomeSpec(
     success=tuple(o.label for o in SUCCESS),
     terminal=tuple(o.label for o in TERMINAL),
     order=tuple(o.label for o in TABLE_ORDER),
-    colors={Outcome.GOAL.label: "tab:green", Outcome.SAFE_STOP.label: "tab:blue",
-            Outcome.COLLISION.label: "tab:red", Outcome.DEADLOCK.label: "tab:orange",
-            Outcome.TIMEOUT.label: "tab:gray"},
+    colors={
+        Outcome.GOAL.label: "tab:green",
+        Outcome.SAFE_STOP.label: "tab:blue",
+        Outcome.COLLISION.label: "tab:red",
+        Outcome.DEADLOCK.label: "tab:orange",
+        Outcome.TIMEOUT.label: "tab:gray",
+    },
 )
 
 OBSERVATIONS = {
@@ -37,7 +41,9 @@ OOD_SPEED_RANGE = (1.0, 20.0)
 def _params(params: Any):
     from tram.sim.params import IntersectionParams
 
-    return params if isinstance(params, IntersectionParams) else IntersectionParams.from_dict(params)
+    return (
+        params if isinstance(params, IntersectionParams) else IntersectionParams.from_dict(params)
+    )
 
 
 def resolve(params: dict[str, Any]) -> dict[str, Any]:
@@ -49,8 +55,9 @@ def resolve(params: dict[str, Any]) -> dict[str, Any]:
 def make_vec(params: dict[str, Any], num_envs: int, seed: int, observation: str):
     from tram.sim.vector_env import IntersectionVecEnv
 
-    return IntersectionVecEnv(_params(params), num_envs=num_envs, seed=seed,
-                              observation=observation)
+    return IntersectionVecEnv(
+        _params(params), num_envs=num_envs, seed=seed, observation=observation
+    )
 
 
 def layout(params: dict[str, Any], observation: str):
@@ -71,8 +78,10 @@ def scaler(params: Any, layout):
         "p_int": p.ego_start_max,
         "v_ego": max(p.ego_v_desired, p.ego_v0),
         "t_stop": p.T_stop,
-        "p_hat": p.p_lim, "p": p.p_lim,
-        "v_hat": v_cars, "v": v_cars,
+        "p_hat": p.p_lim,
+        "p": p.p_lim,
+        "v_hat": v_cars,
+        "v": v_cars,
     }
     ego = tuple(ranges.get(n, 1.0) for n in layout.ego_names)
     cars = tuple(ranges.get(n, 1.0) for n in layout.car_names)  # intentions are one-hot already
@@ -83,16 +92,23 @@ def _ood_speed(params: dict[str, Any], speed: float) -> dict[str, Any]:
     return {**params, "v_desired_min": speed, "v_desired_max": speed}
 
 
-PAPER_D = register_env_kind(EnvKind(
-    name="paperD",
-    description="Paper D intersection: IDM cars with hidden take-way/yield intentions",
-    resolve=resolve,
-    make_vec=make_vec,
-    layout=layout,
-    outcomes=OUTCOMES,
-    observations=OBSERVATIONS,
-    scaler=scaler,
-    eval_overrides={"ood_speed": EvalOverride(
-        "every surrounding car's desired speed (v_desired_min = v_desired_max)",
-        *OOD_SPEED_RANGE, apply=_ood_speed, unit="m/s")},
-))
+PAPER_D = register_env_kind(
+    EnvKind(
+        name="paperD",
+        description="Paper D intersection: IDM cars with hidden take-way/yield intentions",
+        resolve=resolve,
+        make_vec=make_vec,
+        layout=layout,
+        outcomes=OUTCOMES,
+        observations=OBSERVATIONS,
+        scaler=scaler,
+        eval_overrides={
+            "ood_speed": EvalOverride(
+                "every surrounding car's desired speed (v_desired_min = v_desired_max)",
+                *OOD_SPEED_RANGE,
+                apply=_ood_speed,
+                unit="m/s",
+            )
+        },
+    )
+)

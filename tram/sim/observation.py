@@ -23,8 +23,11 @@ ORACLE_CAR_FEATURES = ("p", "v", "zeta_tw", "zeta_yd")
 TRUE_CAR_FEATURES = ("p", "v")
 ABSENT = -1.0
 MODES = ("observed", "oracle", "true")
-_CAR_FEATURES = {"observed": OBSERVED_CAR_FEATURES, "oracle": ORACLE_CAR_FEATURES,
-                 "true": TRUE_CAR_FEATURES}
+_CAR_FEATURES = {
+    "observed": OBSERVED_CAR_FEATURES,
+    "oracle": ORACLE_CAR_FEATURES,
+    "true": TRUE_CAR_FEATURES,
+}
 
 
 @dataclass(frozen=True)
@@ -38,7 +41,7 @@ class ObservationLayout:
     car_names: tuple[str, ...]
 
     @classmethod
-    def for_mode(cls, mode: str, n_cars: int = 4) -> "ObservationLayout":
+    def for_mode(cls, mode: str, n_cars: int = 4) -> ObservationLayout:
         if mode not in MODES:
             raise ValueError(f"observation must be one of {MODES}, got {mode!r}")
         names = _CAR_FEATURES[mode]
@@ -101,7 +104,9 @@ def observe(s: SimState, prm: IntersectionParams, mode: str):
     take = lambda a: np.take_along_axis(a, order, axis=1)  # noqa: E731
     mask = take(s.alive)
     yld = take(s.yld & ~s.released)
-    cars_true = np.stack([take(s.p), take(s.v), (~yld).astype(np.float64), yld.astype(np.float64)], axis=2)
+    cars_true = np.stack(
+        [take(s.p), take(s.v), (~yld).astype(np.float64), yld.astype(np.float64)], axis=2
+    )
     oracle = np.full((E, N, 4), ABSENT)
     oracle[:, :C] = np.where(mask[:, :, None], cars_true, ABSENT)
     car_mask = np.zeros((E, N), dtype=bool)
@@ -114,7 +119,9 @@ def observe(s: SimState, prm: IntersectionParams, mode: str):
     oracle_obs = np.concatenate([ego, oracle.reshape(E, N * 4)], axis=1).astype(np.float32)
     if mode == "observed":
         cars = np.full((E, N, 2), ABSENT)
-        cars[:, :C] = np.where(mask[:, :, None], np.stack([take(p_hat), take(v_hat)], axis=2), ABSENT)
+        cars[:, :C] = np.where(
+            mask[:, :, None], np.stack([take(p_hat), take(v_hat)], axis=2), ABSENT
+        )
         obs = np.concatenate([ego, cars.reshape(E, N * 2)], axis=1).astype(np.float32)
     elif mode == "true":
         cars = np.full((E, N, 2), ABSENT)

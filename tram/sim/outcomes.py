@@ -22,7 +22,7 @@ class Outcome(IntEnum):
         return self.name.lower()
 
     @classmethod
-    def from_label(cls, label: str) -> "Outcome":
+    def from_label(cls, label: str) -> Outcome:
         return cls[label.upper()]
 
 
@@ -31,6 +31,11 @@ TERMINAL = (Outcome.GOAL, Outcome.COLLISION, Outcome.SAFE_STOP, Outcome.DEADLOCK
 #: "Success" outcomes whose episode time is the success time (section 5).
 SUCCESS = (Outcome.GOAL, Outcome.SAFE_STOP)
 #: Column order of the thesis's outcome tables (Paper D Tables 3 and 4).
-TABLE_ORDER = (Outcome.GOAL, Outcome.SAFE_STOP, Outcome.COLLISION, Outcome.DEADLOCK,
-               Outcome.TIMEOUT)
+TABLE_ORDER = (
+    Outcome.GOAL,
+    Outcome.SAFE_STOP,
+    Outcome.COLLISION,
+    Outcome.DEADLOCK,
+    Outcome.TIMEOUT,
+)
 LABELS = {int(o): o.label for o in Outcome}

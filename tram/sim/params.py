@@ -13,8 +13,9 @@ length `car_length` occupies the zone while ``-(lane_width + car_length) < p < 0
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 
 def physics_substeps(dt_decision: float, dt_physics: float) -> int:
@@ -44,8 +45,12 @@ RESPAWN_POSITIONS = ("p_lim", "uniform")
 #: parameters added by issue 9 that reproduce it. A resolved config omits these parameters
 #: while they hold these values, so run keys made before issue 9 stay valid (tram/sim/kind.py).
 LEGACY_RULES: dict[str, Any] = {
-    "yield_release_time": 4.0, "yield_release_distance": 30.0, "deadlock_rule": "any_yielder",
-    "deadlock_distance": 5.0, "respawn_gap": "safe", "respawn_queue": "first",
+    "yield_release_time": 4.0,
+    "yield_release_distance": 30.0,
+    "deadlock_rule": "any_yielder",
+    "deadlock_distance": 5.0,
+    "respawn_gap": "safe",
+    "respawn_queue": "first",
     "respawn_position": "p_lim",
 }
 
@@ -146,12 +151,17 @@ class IntersectionParams:
         span = self.p_lim - self.p_spawn_min
         if span < (self.n_cars - 1) * (self.car_length + self.d0):
             raise ValueError("p_lim - p_spawn_min too short for n_cars with gap car_length + d0")
-        for name, valid in (("yield_release", YIELD_RELEASES), ("deadlock_rule", DEADLOCK_RULES),
-                            ("respawn_gap", RESPAWN_GAPS), ("respawn_queue", RESPAWN_QUEUES),
-                            ("respawn_position", RESPAWN_POSITIONS)):
+        for name, valid in (
+            ("yield_release", YIELD_RELEASES),
+            ("deadlock_rule", DEADLOCK_RULES),
+            ("respawn_gap", RESPAWN_GAPS),
+            ("respawn_queue", RESPAWN_QUEUES),
+            ("respawn_position", RESPAWN_POSITIONS),
+        ):
             if getattr(self, name) not in valid:
-                raise ValueError(f"{name} must be one of {', '.join(valid)}, "
-                                 f"got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"{name} must be one of {', '.join(valid)}, got {getattr(self, name)!r}"
+                )
         for name in ("yield_release_time", "yield_release_distance", "deadlock_distance"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0")
@@ -202,7 +212,7 @@ class IntersectionParams:
         return [f.name for f in dataclasses.fields(cls)]
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any] | None = None) -> "IntersectionParams":
+    def from_dict(cls, d: Mapping[str, Any] | None = None) -> IntersectionParams:
         """Build from a mapping of overrides; unknown keys raise ValueError.
 
         A mapping that spells out every parameter older than issue 9 is a resolved config
@@ -222,8 +232,9 @@ class IntersectionParams:
         """to_dict() less the parameters added by issue 9 that hold their LEGACY_RULES value:
         the resolved config of a scenario, so that a config of the rules before issue 9
         (preset `paperD-easy`) keeps the run keys it had."""
-        return {k: v for k, v in self.to_dict().items()
-                if k not in LEGACY_RULES or v != LEGACY_RULES[k]}
+        return {
+            k: v for k, v in self.to_dict().items() if k not in LEGACY_RULES or v != LEGACY_RULES[k]
+        }
 
-    def replace(self, **changes: Any) -> "IntersectionParams":
+    def replace(self, **changes: Any) -> IntersectionParams:
         return self.from_dict({**self.to_dict(), **changes})

@@ -34,7 +34,9 @@ def idm_free(v: float, v_des: float, a_max: float, delta: float) -> float:
     return a_max * (1.0 - _pow_delta(v * (1.0 / v_des), delta))
 
 
-def idm_interaction(v: float, dv: float, d: float, a_max: float, alpha_b: float, d0: float, T_gap: float) -> float:
+def idm_interaction(
+    v: float, dv: float, d: float, a_max: float, alpha_b: float, d0: float, T_gap: float
+) -> float:
     """Eq. D.9 (d* of D.8 with its dynamic part floored at 0)."""
     dyn = v * T_gap + v * dv * (1.0 / (2.0 * math.sqrt(a_max * alpha_b)))
     q = (d0 + max(dyn, 0.0)) / d
@@ -72,7 +74,19 @@ def _interval(p0: float, p1: float, exit_: float) -> tuple[float, float]:
 
 
 class Car:
-    __slots__ = ("ab", "alive", "gen", "overtaker", "p", "released", "stand", "timer", "v", "vdes", "yld")
+    __slots__ = (
+        "ab",
+        "alive",
+        "gen",
+        "overtaker",
+        "p",
+        "released",
+        "stand",
+        "timer",
+        "v",
+        "vdes",
+        "yld",
+    )
 
     def __init__(self) -> None:
         self.alive, self.p, self.v, self.vdes, self.ab = False, 0.0, 0.0, 0.0, 0.0
@@ -97,7 +111,9 @@ class RefEnv(ScalarEnv):
 
     def _delay(self, j: int, g: int) -> float:
         prm = self.prm
-        return prm.respawn_delay_min + (prm.respawn_delay_max - prm.respawn_delay_min) * self._u(rng.T_DELAY, j, g)
+        return prm.respawn_delay_min + (prm.respawn_delay_max - prm.respawn_delay_min) * self._u(
+            rng.T_DELAY, j, g
+        )
 
     # --- reset ----------------------------------------------------------------------------
     def reset(self, episode: int) -> None:
@@ -109,7 +125,13 @@ class RefEnv(ScalarEnv):
         xs = sorted(self._u(rng.T_INIT_P, j, 0) * span for j in range(C))
         c = min(int(self._u(rng.T_CONFLICT, 0, 0) * C), C - 1)
         for j, car in enumerate(self.cars):
-            car.alive, car.p, car.gen, car.timer, car.overtaker = True, prm.p_spawn_min + xs[j] + j * spacing, 0, 0.0, False
+            car.alive, car.p, car.gen, car.timer, car.overtaker = (
+                True,
+                prm.p_spawn_min + xs[j] + j * spacing,
+                0,
+                0.0,
+                False,
+            )
             car.stand, car.released = 0, False
             car.v, car.vdes, car.ab, car.yld = self._car_values(j, 0)
             if prm.overtake and j == c:
@@ -157,7 +179,9 @@ class RefEnv(ScalarEnv):
         if prm.overtake and car.overtaker:
             a = a_free
         elif self._yielding(car, ego_cleared):
-            a = idm_interaction(car.v, car.v, max(car.p, prm.gap_eps), prm.a_max, car.ab, prm.d0, prm.T_gap)
+            a = idm_interaction(
+                car.v, car.v, max(car.p, prm.gap_eps), prm.a_max, car.ab, prm.d0, prm.T_gap
+            )
             if lead is not None:
                 a = min(a, a_lead)
         else:
@@ -167,7 +191,15 @@ class RefEnv(ScalarEnv):
     def _ego_acc(self, action: int) -> float:
         prm = self.prm
         if action == 1:
-            a = idm_interaction(self.ego_v, self.ego_v, max(self.ego_p, prm.gap_eps), prm.a_max, prm.ego_alpha_b, prm.d0, prm.T_gap)
+            a = idm_interaction(
+                self.ego_v,
+                self.ego_v,
+                max(self.ego_p, prm.gap_eps),
+                prm.a_max,
+                prm.ego_alpha_b,
+                prm.d0,
+                prm.T_gap,
+            )
         else:
             a = idm_free(self.ego_v, prm.ego_v_desired, prm.a_max, prm.delta)
         return max(a, -prm.b_max)
@@ -210,7 +242,9 @@ class RefEnv(ScalarEnv):
                 v0, vdes, ab, yld = self._car_values(j, g)
                 x = prm.p_lim
                 if prm.respawn_position == "uniform":
-                    x = prm.p_spawn_min + (prm.p_lim - prm.p_spawn_min) * self._u(rng.T_INIT_P, j, g)
+                    x = prm.p_spawn_min + (prm.p_lim - prm.p_spawn_min) * self._u(
+                        rng.T_INIT_P, j, g
+                    )
                 if self._room(j, x, v0):
                     car.alive, car.p, car.v, car.vdes, car.ab, car.yld = True, x, v0, vdes, ab, yld
                     car.gen, car.stand, car.released = g, 0, False
@@ -229,7 +263,9 @@ class RefEnv(ScalarEnv):
             waiting = [c for c in self.cars if self._yielding(c, ego_cleared) and c.v <= prm.v_stop]
             if prm.deadlock_rule == "near_yielder":
                 waiting = [c for c in waiting if c.p <= prm.deadlock_distance]
-            if prm.deadlock_rule == "all_standing" and any(c.v > prm.v_stop for c in self.cars if c.alive):
+            if prm.deadlock_rule == "all_standing" and any(
+                c.v > prm.v_stop for c in self.cars if c.alive
+            ):
                 waiting = []
             return Outcome.DEADLOCK if waiting else Outcome.SAFE_STOP
         return Outcome.NONE
@@ -243,8 +279,12 @@ class RefEnv(ScalarEnv):
                 break
         if out == Outcome.NONE and self.substep >= prm.limit_substeps:
             out = Outcome.TIMEOUT
-        r = {Outcome.GOAL: prm.r_goal, Outcome.COLLISION: prm.r_collision, Outcome.SAFE_STOP: prm.r_safe_stop,
-             Outcome.DEADLOCK: prm.r_deadlock}.get(out, prm.r_step)
+        r = {
+            Outcome.GOAL: prm.r_goal,
+            Outcome.COLLISION: prm.r_collision,
+            Outcome.SAFE_STOP: prm.r_safe_stop,
+            Outcome.DEADLOCK: prm.r_deadlock,
+        }.get(out, prm.r_step)
         self.steps += 1
         self.ret += r
         return int(out), r
@@ -252,7 +292,12 @@ class RefEnv(ScalarEnv):
     # --- observation ----------------------------------------------------------------------
     def observe(self, mode: str) -> tuple[list[float], list[float], list[int]]:
         prm = self.prm
-        ego = [self.ego_p + (prm.lane_width + prm.goal_distance), self.ego_p, self.ego_v, self.stop_count * prm.dt_physics]
+        ego = [
+            self.ego_p + (prm.lane_width + prm.goal_distance),
+            self.ego_p,
+            self.ego_v,
+            self.stop_count * prm.dt_physics,
+        ]
         rows = []
         for j, c in enumerate(self.cars):
             if not c.alive:
@@ -286,7 +331,8 @@ class ReferenceVecEnv(ReferenceLoop):
     outcomes = Outcome
     observed = (("oracle_obs", np.float32), ("car_id", np.int64))
 
-    def __init__(self, params: IntersectionParams, num_envs: int, seed: int,
-                 observation: str = "observed") -> None:
+    def __init__(
+        self, params: IntersectionParams, num_envs: int, seed: int, observation: str = "observed"
+    ) -> None:
         super().__init__(params, num_envs, seed, observation)
         self.layout = ObservationLayout.for_mode(observation, params.n_obs_cars)

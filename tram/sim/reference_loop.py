@@ -61,14 +61,17 @@ class ReferenceLoop:
     observed: ClassVar[tuple[tuple[str, Any], ...]] = ()
     episode_fields: ClassVar[tuple[tuple[str, str, Any], ...]] = ()
 
-    def __init__(self, params: Any, num_envs: int, seed: int,
-                 observation: str = "observed") -> None:
+    def __init__(
+        self, params: Any, num_envs: int, seed: int, observation: str = "observed"
+    ) -> None:
         self.prm, self.num_envs, self.seed, self.mode = params, num_envs, seed, observation
         self.envs: list[ScalarEnv] = [self.env_type(params, seed) for _ in range(num_envs)]
 
     def _pack(self, seen: list[tuple[list, ...]]) -> tuple[np.ndarray, dict[str, Any]]:
-        info = {name: np.array([o[k + 1] for o in seen], dtype=dtype)
-                for k, (name, dtype) in enumerate(self.observed)}
+        info = {
+            name: np.array([o[k + 1] for o in seen], dtype=dtype)
+            for k, (name, dtype) in enumerate(self.observed)
+        }
         return np.array([o[0] for o in seen], dtype=np.float32), info
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
@@ -102,7 +105,14 @@ class ReferenceLoop:
                 self.next_episode += 1
             seen.append(e.observe(self.mode))
         obs, info = self._pack(seen)
-        info.update({"outcome": outcome, "episode_index": ep_index, "episode_time": ep_time,
-                     **values, "final_obs": final_obs})
+        info.update(
+            {
+                "outcome": outcome,
+                "episode_index": ep_index,
+                "episode_time": ep_time,
+                **values,
+                "final_obs": final_obs,
+            }
+        )
         trunc = outcome == self.outcomes.TIMEOUT
         return obs, reward, (outcome != 0) & ~trunc, trunc, info

@@ -41,5 +41,9 @@ def register() -> None:
     """Register every id of `ENV_IDS` (idempotent)."""
     for e in ENV_IDS:
         if e.id not in gym.registry:
-            gym.register(id=e.id, entry_point=e.entry_point,
-                         vector_entry_point=e.vector_entry_point, kwargs=dict(e.kwargs))
+            gym.register(
+                id=e.id,
+                entry_point=e.entry_point,
+                vector_entry_point=e.vector_entry_point,
+                kwargs=dict(e.kwargs),
+            )

@@ -26,12 +26,18 @@ def draw_car(key: np.ndarray, slot: np.ndarray, gen: np.ndarray, prm: Intersecti
     return v0, vdes, ab, yld
 
 
-def draw_delay(key: np.ndarray, slot: np.ndarray, gen: np.ndarray, prm: IntersectionParams) -> np.ndarray:
+def draw_delay(
+    key: np.ndarray, slot: np.ndarray, gen: np.ndarray, prm: IntersectionParams
+) -> np.ndarray:
     """Respawn delay (s) before generation `gen` of `slot` enters at p_lim."""
-    return _scaled(rng.uniform(key, rng.T_DELAY, slot, gen), prm.respawn_delay_min, prm.respawn_delay_max)
+    return _scaled(
+        rng.uniform(key, rng.T_DELAY, slot, gen), prm.respawn_delay_min, prm.respawn_delay_max
+    )
 
 
-def draw_entry(key: np.ndarray, slot: np.ndarray, gen: np.ndarray, prm: IntersectionParams) -> np.ndarray:
+def draw_entry(
+    key: np.ndarray, slot: np.ndarray, gen: np.ndarray, prm: IntersectionParams
+) -> np.ndarray:
     """Entry position of generation `gen` >= 1 of `slot` for respawn_position = "uniform": a new
     p_n^0 uniform in [p_spawn_min, p_lim] (sec. 4.1). Tag T_INIT_P at gen >= 1 (the initial
     positions use gen 0)."""
@@ -64,7 +70,9 @@ def initial_positions(key: np.ndarray, prm: IntersectionParams) -> np.ndarray:
     return prm.p_spawn_min + x + j * spacing
 
 
-def reset_slots(s: SimState, env: np.ndarray, episodes: np.ndarray, seed: int, prm: IntersectionParams) -> None:
+def reset_slots(
+    s: SimState, env: np.ndarray, episodes: np.ndarray, seed: int, prm: IntersectionParams
+) -> None:
     """Start episode `episodes[k]` in batch slot `env[k]`, in place.
 
     Conflict spawning (sec. 4.1): one initial car is drawn as the conflict car and ego's start

@@ -71,17 +71,35 @@ class SimState(ArrayState):
     pend_p: np.ndarray  # next generation: entry position of respawn_position = "uniform"
 
     @classmethod
-    def empty(cls, num_envs: int, n_cars: int) -> "SimState":
+    def empty(cls, num_envs: int, n_cars: int) -> SimState:
         E, C = num_envs, n_cars
         f = lambda *s: np.zeros(s, dtype=np.float64)  # noqa: E731
         i = lambda *s: np.zeros(s, dtype=np.int64)  # noqa: E731
         b = lambda *s: np.zeros(s, dtype=bool)  # noqa: E731
         return cls(
-            ego_p=f(E), ego_v=f(E), stop_count=i(E), substep=i(E), steps=i(E), ep_index=i(E),
-            ep_key=np.zeros(E, dtype=np.uint64), ep_return=f(E),
-            alive=b(E, C), p=f(E, C), v=f(E, C), vdes=f(E, C), ab=f(E, C), yld=b(E, C),
-            overtaker=b(E, C), gen=i(E, C), timer=f(E, C), stand=i(E, C), released=b(E, C),
-            pend_delay=f(E, C), pend_v=f(E, C), pend_vdes=f(E, C), pend_ab=f(E, C),
-            pend_yld=b(E, C), pend_p=f(E, C),
+            ego_p=f(E),
+            ego_v=f(E),
+            stop_count=i(E),
+            substep=i(E),
+            steps=i(E),
+            ep_index=i(E),
+            ep_key=np.zeros(E, dtype=np.uint64),
+            ep_return=f(E),
+            alive=b(E, C),
+            p=f(E, C),
+            v=f(E, C),
+            vdes=f(E, C),
+            ab=f(E, C),
+            yld=b(E, C),
+            overtaker=b(E, C),
+            gen=i(E, C),
+            timer=f(E, C),
+            stand=i(E, C),
+            released=b(E, C),
+            pend_delay=f(E, C),
+            pend_v=f(E, C),
+            pend_vdes=f(E, C),
+            pend_ab=f(E, C),
+            pend_yld=b(E, C),
+            pend_p=f(E, C),
         )
-

@@ -15,7 +15,7 @@ import contextlib
 import math
 import os
 from collections.abc import Iterable
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +26,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from tram.errors import StoreError, TramError
 from tram.store import schema
-from tram.store.models import (Checkpoint, Episode, Meta, Metric, Run, RunDependency, Sweep,
-                               SweepRun)
+from tram.store.models import Checkpoint, Episode, Meta, Metric, Run, RunDependency, Sweep, SweepRun
 
 DEFAULT_DB_PATH = Path("results") / "tram.db"
 #: meta.schema_version this tram writes: the head migration's number.
@@ -41,7 +40,7 @@ def default_url() -> str:
 
 
 def now() -> datetime:
-    return datetime.now(timezone.utc).replace(tzinfo=None)
+    return datetime.now(UTC).replace(tzinfo=None)
 
 
 class LeaseLost(TramError):
@@ -63,8 +62,10 @@ def _engine(url: str) -> Engine:
             Path(url.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
         engine = create_engine(url, future=True)
     except (ArgumentError, ImportError) as exc:
-        raise StoreError(f"cannot use database URL {url!r}: {exc}",
-                         "pass an SQLAlchemy URL such as sqlite:///results/tram.db") from None
+        raise StoreError(
+            f"cannot use database URL {url!r}: {exc}",
+            "pass an SQLAlchemy URL such as sqlite:///results/tram.db",
+        ) from None
     if engine.dialect.name == "sqlite":
         event.listen(engine, "connect", _sqlite_pragmas)
     return engine
@@ -97,24 +98,38 @@ class Store:
         if root.is_absolute():
             return root
         db = self.engine.url.database
-        base = (Path(db).resolve().parent if self.engine.dialect.name == "sqlite" and db
-                and db != ":memory:" else Path("results").resolve())
+        base = (
+            Path(db).resolve().parent
+            if self.engine.dialect.name == "sqlite" and db and db != ":memory:"
+            else Path("results").resolve()
+        )
         return base / root
 
     def artifact_path(self, relative: str) -> Path:
         return self.artifact_root / relative
 
     # --- sweeps and planning -----------------------------------------------------------
-    def add_sweep(self, name: str, profile: str, experiments_sha256: str, code_version: str,
-                  run_rows: list[dict[str, Any]],
-                  deps: Iterable[tuple[str, str, str]] = ()) -> int:
+    def add_sweep(
+        self,
+        name: str,
+        profile: str,
+        experiments_sha256: str,
+        code_version: str,
+        run_rows: list[dict[str, Any]],
+        deps: Iterable[tuple[str, str, str]] = (),
+    ) -> int:
         """Record a sweep and insert its runs as pending where they are not yet known.
 
         `deps` are (run_key, dep_key, role) rows of the run_deps link table.
         """
         with self.sessions.begin() as s:
-            sweep = Sweep(name=name, profile=profile, experiments_sha256=experiments_sha256,
-                          created_at=now(), code_version=code_version)
+            sweep = Sweep(
+                name=name,
+                profile=profile,
+                experiments_sha256=experiments_sha256,
+                created_at=now(),
+                code_version=code_version,
+            )
             s.add(sweep)
             s.flush()
             keys = [r["key"] for r in run_rows]
@@ -148,19 +163,32 @@ class Store:
         claimable = ("pending", "failed") if retry_failed else ("pending",)
         t = now()
         with self.sessions.begin() as s:
-            res = s.execute(update(Run).where(Run.key == key, Run.status.in_(claimable)).values(
-                status="running", lease_owner=owner, heartbeat_at=t, host=host, started_at=t,
-                attempts=Run.attempts + 1))
+            res = s.execute(
+                update(Run)
+                .where(Run.key == key, Run.status.in_(claimable))
+                .values(
+                    status="running",
+                    lease_owner=owner,
+                    heartbeat_at=t,
+                    host=host,
+                    started_at=t,
+                    attempts=Run.attempts + 1,
+                )
+            )
             return res.rowcount == 1
 
     def heartbeat(self, owner: str) -> int:
         """Refresh every lease `owner` holds; returns how many."""
         with self.sessions.begin() as s:
-            return s.execute(update(Run).where(Run.lease_owner == owner, Run.status == "running")
-                             .values(heartbeat_at=now())).rowcount
+            return s.execute(
+                update(Run)
+                .where(Run.lease_owner == owner, Run.status == "running")
+                .values(heartbeat_at=now())
+            ).rowcount
 
-    def release_stale(self, timeout_s: float = DEFAULT_LEASE_TIMEOUT_S,
-                      host: str | None = None) -> int:
+    def release_stale(
+        self, timeout_s: float = DEFAULT_LEASE_TIMEOUT_S, host: str | None = None
+    ) -> int:
         """Jobs whose lease was not refreshed for `timeout_s` go back to pending.
 
         With `host`, leases of coordinators on that host whose process is gone are released
@@ -170,12 +198,18 @@ class Store:
         with self.sessions.begin() as s:
             stale = (Run.heartbeat_at.is_(None)) | (Run.heartbeat_at < cutoff)
             if host is not None:
-                owners = s.scalars(select(Run.lease_owner).distinct().where(
-                    Run.status == "running", Run.lease_owner.like(f"{host}:%"))).all()
+                owners = s.scalars(
+                    select(Run.lease_owner)
+                    .distinct()
+                    .where(Run.status == "running", Run.lease_owner.like(f"{host}:%"))
+                ).all()
                 dead = [o for o in owners if not _pid_alive(int(o.split(":")[1]))]
                 stale = stale | Run.lease_owner.in_(dead)
-            return s.execute(update(Run).where(Run.status == "running", stale).values(
-                status="pending", lease_owner=None)).rowcount
+            return s.execute(
+                update(Run)
+                .where(Run.status == "running", stale)
+                .values(status="pending", lease_owner=None)
+            ).rowcount
 
     def release(self, keys: Iterable[str], owner: str | None = None) -> None:
         """Jobs this coordinator holds but did not finish go back to pending."""
@@ -191,17 +225,20 @@ class Store:
         if owner is not None:
             q = q.where(Run.lease_owner == owner, Run.status == "running")
         if s.execute(q.values(lease_owner=None, ended_at=now(), **values)).rowcount != 1:
-            raise LeaseLost(f"run {key[:12]} is no longer leased by this coordinator",
-                            "another sweep took it over after a missed heartbeat; it will "
-                            "record that run")
+            raise LeaseLost(
+                f"run {key[:12]} is no longer leased by this coordinator",
+                "another sweep took it over after a missed heartbeat; it will record that run",
+            )
 
-    def record_failure(self, key: str, error: str, provenance: dict[str, Any],
-                       owner: str | None = None) -> None:
+    def record_failure(
+        self, key: str, error: str, provenance: dict[str, Any], owner: str | None = None
+    ) -> None:
         with self.sessions.begin() as s:
             self._finish(s, key, owner, {"status": "failed", "error": error, **provenance})
 
-    def record_result(self, key: str, result: dict[str, Any], provenance: dict[str, Any],
-                      owner: str | None = None) -> None:
+    def record_result(
+        self, key: str, result: dict[str, Any], provenance: dict[str, Any], owner: str | None = None
+    ) -> None:
         """Commit a job's episodes, metrics, checkpoint and done status in one transaction.
 
         With `owner`, the job must still be running under that lease, or nothing is written
@@ -214,15 +251,35 @@ class Store:
             eps = result.get("episodes")
             if eps is not None:
                 s.bulk_insert_mappings(Episode, list(_episode_rows(key, eps)))
-            s.bulk_insert_mappings(Metric, [
-                {"run_key": key, "step": int(st), "name": n, "value": _finite_or_none(v)}
-                for st, n, v in result.get("metrics", [])])
+            s.bulk_insert_mappings(
+                Metric,
+                [
+                    {"run_key": key, "step": int(st), "name": n, "value": _finite_or_none(v)}
+                    for st, n, v in result.get("metrics", [])
+                ],
+            )
             for ck in result.get("checkpoints", []):
-                s.add(Checkpoint(run_key=key, path=ck["path"], sha256=ck["sha256"],
-                                 bytes=ck["bytes"], created_at=now()))
-            self._finish(s, key, owner, {
-                "status": "done", "error": None, "wall_time_s": result.get("wall_time_s"),
-                "summary": result.get("summary"), **provenance})
+                s.add(
+                    Checkpoint(
+                        run_key=key,
+                        path=ck["path"],
+                        sha256=ck["sha256"],
+                        bytes=ck["bytes"],
+                        created_at=now(),
+                    )
+                )
+            self._finish(
+                s,
+                key,
+                owner,
+                {
+                    "status": "done",
+                    "error": None,
+                    "wall_time_s": result.get("wall_time_s"),
+                    "summary": result.get("summary"),
+                    **provenance,
+                },
+            )
 
     def forget(self, keys: list[str]) -> list[Path]:
         """Delete runs with their episodes, metrics and checkpoint rows, in one transaction.
@@ -233,14 +290,16 @@ class Store:
         files: list[str] = []
         with self.sessions.begin() as s:
             for chunk in _chunks(keys, 500):
-                files += list(s.scalars(select(Checkpoint.path)
-                                        .where(Checkpoint.run_key.in_(chunk))))
+                files += list(
+                    s.scalars(select(Checkpoint.path).where(Checkpoint.run_key.in_(chunk)))
+                )
                 for model in (Episode, Metric, Checkpoint, SweepRun):
                     s.query(model).filter(model.run_key.in_(chunk)).delete(
-                        synchronize_session=False)
+                        synchronize_session=False
+                    )
                 s.query(RunDependency).filter(
-                    RunDependency.run_key.in_(chunk) | RunDependency.dep_key.in_(chunk)).delete(
-                    synchronize_session=False)
+                    RunDependency.run_key.in_(chunk) | RunDependency.dep_key.in_(chunk)
+                ).delete(synchronize_session=False)
                 s.query(Run).filter(Run.key.in_(chunk)).delete(synchronize_session=False)
         return [self.artifact_path(f) for f in files]
 
@@ -251,13 +310,19 @@ class Store:
     def dependencies(self, key: str) -> dict[str, str]:
         """role -> dep_key of a run."""
         with self.sessions() as s:
-            return dict(s.execute(select(RunDependency.role, RunDependency.dep_key)
-                                  .where(RunDependency.run_key == key)).all())
+            return dict(
+                s.execute(
+                    select(RunDependency.role, RunDependency.dep_key).where(
+                        RunDependency.run_key == key
+                    )
+                ).all()
+            )
 
     def checkpoint_of(self, key: str) -> Checkpoint | None:
         with self.sessions() as s:
-            return s.scalars(select(Checkpoint).where(Checkpoint.run_key == key)
-                             .order_by(Checkpoint.id.desc())).first()
+            return s.scalars(
+                select(Checkpoint).where(Checkpoint.run_key == key).order_by(Checkpoint.id.desc())
+            ).first()
 
     def checkpoint_file(self, key: str) -> Path | None:
         """The absolute path of a run's latest checkpoint, or None if it recorded none."""
@@ -278,12 +343,20 @@ def _episode_rows(key: str, eps: dict[str, Any]):
     # Which outcomes are successes is the env kind's to say; a result without the flags
     # records no success time.
     success = eps.get("success") or [False] * len(eps["outcome"])
-    for j, (i, o, r, n, t) in enumerate(zip(eps["index"], eps["outcome"], eps["return"],
-                                            eps["steps"], eps["time"])):
-        yield {"run_key": key, "index": int(i), "seed": int(eps["seed"]), "outcome": o,
-               "episode_return": float(r), "steps": int(n), "time_s": float(t),
-               "success_time_s": float(t) if success[j] else None,
-               "values": {v: _finite_or_none(values[v][j]) for v in names} or None}
+    for j, (i, o, r, n, t) in enumerate(
+        zip(eps["index"], eps["outcome"], eps["return"], eps["steps"], eps["time"])
+    ):
+        yield {
+            "run_key": key,
+            "index": int(i),
+            "seed": int(eps["seed"]),
+            "outcome": o,
+            "episode_return": float(r),
+            "steps": int(n),
+            "time_s": float(t),
+            "success_time_s": float(t) if success[j] else None,
+            "values": {v: _finite_or_none(values[v][j]) for v in names} or None,
+        }
 
 
 def _pid_alive(pid: int) -> bool:
@@ -298,7 +371,7 @@ def _pid_alive(pid: int) -> bool:
 
 def _chunks(items: list, n: int):
     for i in range(0, len(items), n):
-        yield items[i:i + n]
+        yield items[i : i + n]
 
 
 def open_store(url: str | None = None, create: bool = True) -> Store:
@@ -308,16 +381,22 @@ def open_store(url: str | None = None, create: bool = True) -> Store:
     A database of an unknown or newer schema is refused and left untouched.
     """
     url = url or default_url()
-    if not create and url.startswith("sqlite:///") and url != "sqlite:///:memory:" and \
-            not Path(url.removeprefix("sqlite:///")).exists():
+    if (
+        not create
+        and url.startswith("sqlite:///")
+        and url != "sqlite:///:memory:"
+        and not Path(url.removeprefix("sqlite:///")).exists()
+    ):
         raise StoreError(f"database {url} is empty (no such file)", "run `tram sweep NAME` first")
     engine = _engine(url)
     try:
         schema.upgrade(engine, url, create=create)
     except OperationalError as exc:
         engine.dispose()
-        raise StoreError(f"cannot open database {url}: {exc.orig}",
-                         "check the path or URL passed with --db / TRAM_DB") from None
+        raise StoreError(
+            f"cannot open database {url}: {exc.orig}",
+            "check the path or URL passed with --db / TRAM_DB",
+        ) from None
     except StoreError:
         engine.dispose()
         raise

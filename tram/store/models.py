@@ -73,8 +73,9 @@ class Run(Base):
     summary: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
 
-    episodes: Mapped[list[Episode]] = relationship(back_populates="run",
-                                                   cascade="all, delete-orphan")
+    episodes: Mapped[list[Episode]] = relationship(
+        back_populates="run", cascade="all, delete-orphan"
+    )
 
 
 class RunDependency(Base):

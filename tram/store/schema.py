@@ -84,8 +84,10 @@ def database_revision(conn: Connection, url: str) -> str | None:
     if not tables:
         return None
     if "meta" not in tables:
-        raise StoreError(f"database {url} is not a tram database (no meta table)",
-                         "point --db / TRAM_DB at a tram database or a new file")
+        raise StoreError(
+            f"database {url} is not a tram database (no meta table)",
+            "point --db / TRAM_DB at a tram database or a new file",
+        )
     row = conn.execute(text("SELECT value FROM meta WHERE key = 'schema_version'")).first()
     found = row[0] if row else "unknown"
     revision = MigrationContext.configure(conn).get_current_revision()
@@ -94,8 +96,10 @@ def database_revision(conn: Connection, url: str) -> str | None:
     known = known_revisions()
     if revision not in known or found != schema_version_of(revision):
         newest = schema_version_of(known[-1])
-        raise StoreError(f"database {url} has schema version {found}, this tram reads versions "
-                         f"1 to {newest}", "use a new --db file, or the tram version that wrote it")
+        raise StoreError(
+            f"database {url} has schema version {found}, this tram reads versions 1 to {newest}",
+            "use a new --db file, or the tram version that wrote it",
+        )
     return revision
 
 

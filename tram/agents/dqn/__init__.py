@@ -8,13 +8,13 @@ from tram.agents.dqn.agent import DQNAgent
 from tram.agents.dqn.config import DQNConfig
 from tram.agents.dqn.learner import DQNLearner, masked_argmax, td_targets
 from tram.agents.dqn.network import (
+    MLP,
     CarPool,
     CarSetNet,
-    DepthMean,
     Dense,
+    DepthMean,
     EgoEncoder,
     InputScaler,
-    MLP,
     QHead,
     SharedCarEncoder,
     build_network,
@@ -46,7 +46,9 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):  # train imports the simulator lazily; keep `import tram.agents.dqn` light
+def __getattr__(
+    name: str,
+):  # train imports the simulator lazily; keep `import tram.agents.dqn` light
     if name in ("train", "TrainResult"):
         from tram.agents.dqn import train as _train
 

@@ -33,10 +33,13 @@ class DQNAgent:
     ):
         # Which variants exist is the env kind's to say (checked when experiments.toml loads).
         if not isinstance(observation, str) or not observation:
-            raise ValueError(f"observation must name an env kind's observation variant, "
-                             f"got {observation!r}")
+            raise ValueError(
+                f"observation must name an env kind's observation variant, got {observation!r}"
+            )
         self.network = network  # may be the learner's online network: its mode is left alone
-        self.scaler = scaler or InputScaler.identity(network.ego_dim, network.car_features, network.n_cars)
+        self.scaler = scaler or InputScaler.identity(
+            network.ego_dim, network.car_features, network.n_cars
+        )
         self.config = config
         self.observation = observation
         self.name = name or ("oracle-dqn" if observation == "oracle" else "dqn")
@@ -106,11 +109,20 @@ class DQNAgent:
             raise ValueError(f"{path}: not a {CHECKPOINT_FORMAT} checkpoint")
         config = DQNConfig.from_dict({**ckpt["config"], "device": device})
         lay = ckpt["layout"]
-        net = build_network(config, lay["ego_dim"], lay["car_features"], lay["n_cars"], lay["n_actions"])
+        net = build_network(
+            config, lay["ego_dim"], lay["car_features"], lay["n_cars"], lay["n_actions"]
+        )
         net.load_state_dict(ckpt["state_dict"])
         net.eval()
         scaler = InputScaler.from_dict(ckpt["scaler"])
-        return cls(net.to(device), config, ckpt["observation"], ckpt["name"], epsilon=epsilon, scaler=scaler)
+        return cls(
+            net.to(device),
+            config,
+            ckpt["observation"],
+            ckpt["name"],
+            epsilon=epsilon,
+            scaler=scaler,
+        )
 
 
 class _threads:

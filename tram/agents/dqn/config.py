@@ -18,11 +18,17 @@ class DQNConfig:
     learning_rate: float = 1e-4  # Adam learning rate lr (Table 2)
     gamma: float = 0.95  # discount factor (Table 2)
     replay_size: int = 20_000  # replay memory size E_replay, transitions (Table 2)
-    target_update: int = 1_000  # N_update: hard copy online -> target every this many grad steps (Table 2)
-    double: bool = True  # double Q-learning target (Algorithm 5, eq. D.22); False = max target of eq. D.6
+    target_update: int = (
+        1_000  # N_update: hard copy online -> target every this many grad steps (Table 2)
+    )
+    double: bool = (
+        True  # double Q-learning target (Algorithm 5, eq. D.22); False = max target of eq. D.6
+    )
     huber: bool = False  # Huber loss (Paper C) instead of the squared TD error of eq. D.6
     huber_delta: float = 10.0  # Huber threshold delta (Paper C Table 2)
-    max_grad_norm: float = 0.0  # clip the global gradient norm to this value; 0 disables (papers: none)
+    max_grad_norm: float = (
+        0.0  # clip the global gradient norm to this value; 0 disables (papers: none)
+    )
     # --- exploration (not in Paper D; schedule shape of Paper C Table 2, shortened) ---
     eps_start: float = 1.0  # initial epsilon of the epsilon-greedy policy (Paper C)
     eps_end: float = 0.05  # final epsilon (Paper C)
@@ -30,18 +36,30 @@ class DQNConfig:
     # --- network (Fig. 2; layer widths of Paper C Sect. 3.4) ---
     ego_hidden: tuple[int, ...] = (16,)  # widths of the ego fully connected layers
     car_hidden: tuple[int, ...] = (32,)  # filters of the shared per-car convolution(s), kernel 1
-    joint_hidden: tuple[int, ...] = (64,)  # widths of the fully connected layers after concatenation
-    car_reduce: str = "flatten"  # how car slots are joined: "flatten" (Fig. 2 CONCAT), "max" or "mean"
-    empty_cars: str = "fill"  # absent car slots: "fill" = fed as -1 (papers) or "mask" = encoding ignored
+    joint_hidden: tuple[int, ...] = (
+        64,
+    )  # widths of the fully connected layers after concatenation
+    car_reduce: str = (
+        "flatten"  # how car slots are joined: "flatten" (Fig. 2 CONCAT), "max" or "mean"
+    )
+    empty_cars: str = (
+        "fill"  # absent car slots: "fill" = fed as -1 (papers) or "mask" = encoding ignored
+    )
     dueling: bool = False  # dueling head V(s) + A(s,a) - mean A (Paper C)
     dropout: float = 0.0  # dropout probability after every hidden layer (Paper A); 0 disables
-    q_masking: bool = False  # Q-masking (Paper B): info["action_mask"] actions get -inf before argmax
+    q_masking: bool = (
+        False  # Q-masking (Paper B): info["action_mask"] actions get -inf before argmax
+    )
     normalize: bool = True  # scale inputs to about [-1, 1] by the scenario's ranges (Papers B, C)
     # --- training loop ---
-    num_envs: int = 16  # environments stepped in lockstep; each batch step adds num_envs transitions
+    num_envs: int = (
+        16  # environments stepped in lockstep; each batch step adds num_envs transitions
+    )
     train_every: int = 1  # batch env steps between learning phases
     grad_steps_per_env_step: float = 1.0  # gradient steps per collected transition (Algorithm 5: 1)
-    learning_starts: int = 2_000  # env steps collected (random-ish, eps ~ 1) before the first update
+    learning_starts: int = (
+        2_000  # env steps collected (random-ish, eps ~ 1) before the first update
+    )
     eval_every: int = 50_000  # env steps between greedy evaluations (Paper C: every 50,000 steps)
     eval_episodes: int = 200  # fixed evaluation episodes per evaluation
     eval_seed: int = 2_000_003  # seed of the fixed evaluation episodes (same for every run)
@@ -64,7 +82,7 @@ class DQNConfig:
             raise ValueError("target_update must be >= 1")
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> "DQNConfig":
+    def from_dict(cls, values: dict[str, Any]) -> DQNConfig:
         """Build a config from a plain dict; unknown keys are an error naming the valid ones."""
         valid = [f.name for f in fields(cls)]
         for key in values:

@@ -62,8 +62,9 @@ def td_targets(
     return reward + gamma * (1.0 - terminated) * q_next
 
 
-def epsilon_greedy(q: np.ndarray, epsilon: float, rng: np.random.Generator,
-                   action_mask: np.ndarray | None = None) -> np.ndarray:
+def epsilon_greedy(
+    q: np.ndarray, epsilon: float, rng: np.random.Generator, action_mask: np.ndarray | None = None
+) -> np.ndarray:
     """argmax_a q (E, A), or with probability epsilon a uniform available action (Alg. 5 l. 7-11)."""
     if action_mask is not None:
         q = np.where(action_mask, q, -np.inf)
@@ -111,7 +112,10 @@ class DQNLearner:
         for p in self.target.parameters():
             p.requires_grad_(False)
         self.params = [p for p in self.online.parameters() if p.requires_grad]
-        fused = self.device.type in ("cpu", "cuda")  # fused kernel: ~4x faster than the per-tensor loop
+        fused = self.device.type in (
+            "cpu",
+            "cuda",
+        )  # fused kernel: ~4x faster than the per-tensor loop
         self.optimizer = torch.optim.Adam(self.params, lr=config.learning_rate, fused=fused)
         # dropout makes the online network stochastic: then Q(s', .) for the argmax is taken in eval mode
         self._stochastic = any(isinstance(m, nn.Dropout) and m.p > 0 for m in self.online.modules())
@@ -150,8 +154,12 @@ class DQNLearner:
         mask = action_mask if self.config.q_masking else None
         if self.members is None:
             return epsilon_greedy(q, epsilon, rng, mask)
-        return np.stack([epsilon_greedy(q[k], epsilon, rng[k], None if mask is None else mask[k])
-                         for k in range(self.members)])  # numpy draws only: one stream per member
+        return np.stack(
+            [
+                epsilon_greedy(q[k], epsilon, rng[k], None if mask is None else mask[k])
+                for k in range(self.members)
+            ]
+        )  # numpy draws only: one stream per member
 
     def update(self, batch: ReplayBatch) -> float | np.ndarray:
         """One gradient step on a mini-batch (Algorithm 5 line 16); returns the loss.
@@ -173,10 +181,21 @@ class DQNLearner:
             q_both = self.online(torch.cat([obs, next_obs], dim=-2))
             q_all, q_next_online = q_both[..., :n, :], q_both[..., n:, :].detach()
             with torch.no_grad():
-                q_next = self.target(next_obs).gather(-1, masked_argmax(q_next_online, next_mask).unsqueeze(-1))
+                q_next = self.target(next_obs).gather(
+                    -1, masked_argmax(q_next_online, next_mask).unsqueeze(-1)
+                )
                 y = reward + cfg.gamma * (1.0 - terminated) * q_next.squeeze(-1)
         else:
-            y = td_targets(self.online, self.target, next_obs, reward, terminated, cfg.gamma, cfg.double, next_mask)
+            y = td_targets(
+                self.online,
+                self.target,
+                next_obs,
+                reward,
+                terminated,
+                cfg.gamma,
+                cfg.double,
+                next_mask,
+            )
             q_all = self.online(obs)
         q = q_all.gather(-1, action.unsqueeze(-1)).squeeze(-1)
         if self.members is None:

@@ -19,8 +19,9 @@ Input scaling to about [-1, 1] (Papers B, C) is done once per observation by `In
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -204,7 +205,12 @@ class CarSetNet(nn.Module):
         absent_value: float = -1.0,
     ):
         super().__init__()
-        self.ego_dim, self.car_features, self.n_cars, self.n_actions = ego_dim, car_features, n_cars, n_actions
+        self.ego_dim, self.car_features, self.n_cars, self.n_actions = (
+            ego_dim,
+            car_features,
+            n_cars,
+            n_actions,
+        )
         self.empty_cars = empty_cars
         self.absent_value = float(absent_value)
         self.ego = EgoEncoder(ego_dim, ego_hidden, dropout)
@@ -231,7 +237,9 @@ class CarSetNet(nn.Module):
         return self.head(self.joint(h))
 
 
-def build_network(config: DQNConfig, ego_dim: int, car_features: int, n_cars: int, n_actions: int = 2) -> CarSetNet:
+def build_network(
+    config: DQNConfig, ego_dim: int, car_features: int, n_cars: int, n_actions: int = 2
+) -> CarSetNet:
     """The CarSetNet that `config` describes."""
     return CarSetNet(
         ego_dim,
@@ -261,7 +269,7 @@ class InputScaler:
     absent_value: float = -1.0
 
     @classmethod
-    def identity(cls, ego_dim: int, car_features: int, n_cars: int) -> "InputScaler":
+    def identity(cls, ego_dim: int, car_features: int, n_cars: int) -> InputScaler:
         return cls((1.0,) * ego_dim, (1.0,) * car_features, n_cars)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -270,14 +278,26 @@ class InputScaler:
         ego = obs[..., :ego_dim] / np.asarray(self.ego_scale, np.float32)
         cars = obs[..., ego_dim:].reshape(obs.shape[:-1] + (self.n_cars, F_))
         present = (cars != self.absent_value).any(-1, keepdims=True)
-        cars = np.where(present, cars / np.asarray(self.car_scale, np.float32), np.float32(self.absent_value))
-        return np.concatenate([ego, cars.reshape(obs.shape[:-1] + (-1,))], axis=-1).astype(np.float32)
+        cars = np.where(
+            present, cars / np.asarray(self.car_scale, np.float32), np.float32(self.absent_value)
+        )
+        return np.concatenate([ego, cars.reshape(obs.shape[:-1] + (-1,))], axis=-1).astype(
+            np.float32
+        )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"ego_scale": list(self.ego_scale), "car_scale": list(self.car_scale),
-                "n_cars": self.n_cars, "absent_value": self.absent_value}
+        return {
+            "ego_scale": list(self.ego_scale),
+            "car_scale": list(self.car_scale),
+            "n_cars": self.n_cars,
+            "absent_value": self.absent_value,
+        }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "InputScaler":
-        return cls(tuple(float(x) for x in d["ego_scale"]), tuple(float(x) for x in d["car_scale"]),
-                   int(d["n_cars"]), float(d.get("absent_value", -1.0)))
+    def from_dict(cls, d: dict[str, Any]) -> InputScaler:
+        return cls(
+            tuple(float(x) for x in d["ego_scale"]),
+            tuple(float(x) for x in d["car_scale"]),
+            int(d["n_cars"]),
+            float(d.get("absent_value", -1.0)),
+        )

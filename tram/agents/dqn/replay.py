@@ -28,7 +28,9 @@ class ReplayBuffer:
     member samples its own indices (`sample` draws (K, B)).
     """
 
-    def __init__(self, capacity: int, obs_dim: int, n_actions: int | None = None, members: int | None = None):
+    def __init__(
+        self, capacity: int, obs_dim: int, n_actions: int | None = None, members: int | None = None
+    ):
         self.capacity = int(capacity)
         self.members = members
         lead = () if members is None else (int(members),)
@@ -51,8 +53,9 @@ class ReplayBuffer:
         """The filled part of the buffer and its cursor (for resumable training)."""
         n = self.size
         fill = slice(0, n) if self.members is None else (slice(None), slice(0, n))
-        arrays = {a: getattr(self, a)[fill].copy() for a in self._ARRAYS
-                  if getattr(self, a) is not None}
+        arrays = {
+            a: getattr(self, a)[fill].copy() for a in self._ARRAYS if getattr(self, a) is not None
+        }
         return {"pos": self.pos, "size": self.size, "added": self.added, **arrays}
 
     def load_state_dict(self, state: dict) -> None:
@@ -95,8 +98,9 @@ class ReplayBuffer:
         self.added += n - start
         return idx
 
-    def sample(self, batch_size: int,
-               rng: np.random.Generator | Sequence[np.random.Generator]) -> ReplayBatch:
+    def sample(
+        self, batch_size: int, rng: np.random.Generator | Sequence[np.random.Generator]
+    ) -> ReplayBatch:
         """Uniform sample with replacement of `batch_size` stored transitions (per member).
 
         With members, `rng` may be one generator per member: member k's indices then come from

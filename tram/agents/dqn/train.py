@@ -58,7 +58,9 @@ class TrainResult:
 
 def outcome_metrics(res: EpisodeResults, outcomes: OutcomeSpec) -> dict[str, float]:
     """Learning-curve metrics of one evaluation: outcome rates, mean return, mean success time."""
-    out = {f"{name}_rate": float(np.mean(res.outcome == code)) for code, name in outcomes.codes.items()}
+    out = {
+        f"{name}_rate": float(np.mean(res.outcome == code)) for code, name in outcomes.codes.items()
+    }
     out["mean_return"] = float(np.mean(res.episode_return))
     success = np.isin(res.outcome, outcomes.success_codes)
     out["success_time"] = float(np.mean(res.time[success])) if success.any() else float("nan")
@@ -81,9 +83,18 @@ def train(
     """Train one DQN on `env_kind` with resolved `env_params`; deterministic given `seed`
     (torch, numpy and environment seeds). `env_factory` replaces the kind's factory (belief
     environments, toy environments in tests). A seed group of one (`train_group`)."""
-    return train_group(config, env_kind, env_params, seeds=[seed], observation=observation,
-                       total_env_steps=total_env_steps, checkpoint_paths=[checkpoint_path],
-                       on_progress=on_progress, env_factory=env_factory, snapshot=snapshot)[0]
+    return train_group(
+        config,
+        env_kind,
+        env_params,
+        seeds=[seed],
+        observation=observation,
+        total_env_steps=total_env_steps,
+        checkpoint_paths=[checkpoint_path],
+        on_progress=on_progress,
+        env_factory=env_factory,
+        snapshot=snapshot,
+    )[0]
 
 
 def train_group(
@@ -115,14 +126,18 @@ def train_group(
     cfg = config
     K = len(seeds)
     if K < 1 or len(checkpoint_paths) != K:
-        raise ValueError(f"train_group needs one checkpoint path per seed, got "
-                         f"{len(checkpoint_paths)} for {K} seeds")
+        raise ValueError(
+            f"train_group needs one checkpoint path per seed, got "
+            f"{len(checkpoint_paths)} for {K} seeds"
+        )
     start_wall = time.perf_counter()
     # --- seeding: all randomness of member k flows from seeds[k] ---
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(seeds[0])  # only dropout draws from torch's global stream afterwards
     rngs = [np.random.default_rng(s) for s in seeds]
-    make_env = env_factory or partial(env_kind.make_vec, env_params)  # (num_envs, seed, observation)
+    make_env = env_factory or partial(
+        env_kind.make_vec, env_params
+    )  # (num_envs, seed, observation)
 
     # --- environments, network group, replay ---
     envs = [make_env(cfg.num_envs, s, observation) for s in seeds]
@@ -144,8 +159,9 @@ def train_group(
     if hook is not None:
         scaler = env.make_scaler(env_params, cfg.normalize) or scaler
     learner = DQNLearner(cfg, build_group(make_network, seeds))
-    replay = ReplayBuffer(cfg.replay_size, layout.dim, n_actions if cfg.q_masking else None,
-                          members=K)
+    replay = ReplayBuffer(
+        cfg.replay_size, layout.dim, n_actions if cfg.q_masking else None, members=K
+    )
     # the same schedule for every member: they all step in lockstep
     epsilon = LinearSchedule(cfg.eps_start, cfg.eps_end, cfg.eps_decay_steps)
     eval_factory = lambda n: make_env(n, cfg.eval_seed, observation)  # fixed episodes
@@ -182,8 +198,12 @@ def train_group(
         return np.stack([np.asarray(i.get(key, i.get(fallback)), bool) for i in infos])
 
     # --- resume: the state of an earlier attempt of this very training, if it left one ---
-    identity = {"config": cfg.to_dict(), "seeds": list(seeds), "observation": observation,
-                "total_env_steps": int(total_env_steps)}
+    identity = {
+        "config": cfg.to_dict(),
+        "seeds": list(seeds),
+        "observation": observation,
+        "total_env_steps": int(total_env_steps),
+    }
     resumed_from, next_snapshot = 0, None
     state = snapshot.load(identity) if snapshot is not None else None
     if state is not None:
@@ -208,21 +228,36 @@ def train_group(
         next_snapshot = env_steps + snapshot.every
 
     def save_snapshot() -> None:
-        snapshot.save(identity, {
-            "online": learner.online.state_dict(), "target": learner.target.state_dict(),
-            "optimizer": learner.optimizer.state_dict(), "grad_steps": learner.grad_steps,
-            "replay": replay.state_dict(), "rngs": [g.bit_generator.state for g in rngs],
-            "torch_rng": torch.get_rng_state(), "env_steps": env_steps,
-            "batch_steps": batch_steps, "episodes": episodes.copy(),
-            "grad_credit": grad_credit, "next_eval": next_eval, "losses": list(losses),
-            "metrics": [list(m) for m in metrics], "timing": dict(timing),
-            "wall_s": time.perf_counter() - start_wall})
+        snapshot.save(
+            identity,
+            {
+                "online": learner.online.state_dict(),
+                "target": learner.target.state_dict(),
+                "optimizer": learner.optimizer.state_dict(),
+                "grad_steps": learner.grad_steps,
+                "replay": replay.state_dict(),
+                "rngs": [g.bit_generator.state for g in rngs],
+                "torch_rng": torch.get_rng_state(),
+                "env_steps": env_steps,
+                "batch_steps": batch_steps,
+                "episodes": episodes.copy(),
+                "grad_credit": grad_credit,
+                "next_eval": next_eval,
+                "losses": list(losses),
+                "metrics": [list(m) for m in metrics],
+                "timing": dict(timing),
+                "wall_s": time.perf_counter() - start_wall,
+            },
+        )
 
     # Slot i starts episode i and finished slots take the next indices (the vector envs'
     # rule): a resumed member starts its next unused episodes, never a repeat of old ones.
-    resets = [e.reset(seed=s, options={"episode_start": cfg.num_envs + int(n)})
-              if state is not None else e.reset()
-              for e, s, n in zip(envs, seeds, episodes, strict=True)]
+    resets = [
+        e.reset(seed=s, options={"episode_start": cfg.num_envs + int(n)})
+        if state is not None
+        else e.reset()
+        for e, s, n in zip(envs, seeds, episodes, strict=True)
+    ]
     obs_n = np.stack([scaler(o) for o, _ in resets])  # (K, E, D)
     mask = masks([i for _, i in resets], "action_mask")
     while env_steps < total_env_steps:
@@ -237,8 +272,14 @@ def train_group(
         t2 = time.perf_counter()
         next_n = np.stack([scaler(i["final_obs"]) for i in infos])
         terminated, truncated = np.asarray(terminated), np.asarray(truncated)
-        replay.add_batch(obs_n, actions, np.asarray(reward), next_n, terminated,
-                         masks(infos, "final_action_mask", "action_mask"))
+        replay.add_batch(
+            obs_n,
+            actions,
+            np.asarray(reward),
+            next_n,
+            terminated,
+            masks(infos, "final_action_mask", "action_mask"),
+        )
         done = terminated | truncated
         episodes += done.sum(1)
         obs_n = np.stack([n if not d.any() else scaler(o) for n, d, o in zip(next_n, done, obs)])
@@ -279,8 +320,17 @@ def train_group(
         path.parent.mkdir(parents=True, exist_ok=True)
         agent = agent_of(k)
         agent.save(path)
-        results.append(TrainResult(checkpoint_path=path, agent=agent, metrics=metrics[k],
-                                   wall_time_s=wall, env_steps=env_steps,
-                                   grad_steps=learner.grad_steps, episodes=int(episodes[k]),
-                                   timing=dict(timing), resumed_from=resumed_from))
+        results.append(
+            TrainResult(
+                checkpoint_path=path,
+                agent=agent,
+                metrics=metrics[k],
+                wall_time_s=wall,
+                env_steps=env_steps,
+                grad_steps=learner.grad_steps,
+                episodes=int(episodes[k]),
+                timing=dict(timing),
+                resumed_from=resumed_from,
+            )
+        )
     return results

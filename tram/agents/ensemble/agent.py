@@ -46,11 +46,20 @@ EPISODE_VALUES = ("fallback_used", "cv_mean", "cv_max")
 class RPFAgent:
     """Eq. C.6 over a batch of environments, from a K-member `RandomizedPrior`."""
 
-    def __init__(self, network: RandomizedPrior, config: DQNConfig, rpf: RPFConfig,
-                 observation: str = "observed", name: str = "rpf",
-                 c_v_safe: float = DEFAULT_CV_SAFE, cv_mean_floor: float = DEFAULT_CV_MEAN_FLOOR,
-                 scaler: InputScaler | None = None, fallback_action: int | None = None,
-                 record_steps: bool = False, trace: bool = False):
+    def __init__(
+        self,
+        network: RandomizedPrior,
+        config: DQNConfig,
+        rpf: RPFConfig,
+        observation: str = "observed",
+        name: str = "rpf",
+        c_v_safe: float = DEFAULT_CV_SAFE,
+        cv_mean_floor: float = DEFAULT_CV_MEAN_FLOOR,
+        scaler: InputScaler | None = None,
+        fallback_action: int | None = None,
+        record_steps: bool = False,
+        trace: bool = False,
+    ):
         self.network = network  # may be the learner's online group: its mode is left alone
         self.config, self.rpf = config, rpf
         self.observation, self.name = observation, name
@@ -58,9 +67,12 @@ class RPFAgent:
         self.cv_mean_floor = float(cv_mean_floor)
         if not self.cv_mean_floor > 0:
             raise ValueError(f"cv_mean_floor must be positive, got {cv_mean_floor}")
-        self.scaler = scaler or InputScaler.identity(network.ego_dim, network.car_features,
-                                                     network.n_cars)
-        self.fallback_action = network.n_actions if fallback_action is None else int(fallback_action)
+        self.scaler = scaler or InputScaler.identity(
+            network.ego_dim, network.car_features, network.n_cars
+        )
+        self.fallback_action = (
+            network.n_actions if fallback_action is None else int(fallback_action)
+        )
         self.record_steps, self.trace = record_steps, trace
         self.step_cv: list[np.ndarray] = []  # record_steps: c_v of the chosen action per step
         self.step_episode: list[np.ndarray] = []  # ... and the episode index of each
@@ -87,8 +99,9 @@ class RPFAgent:
 
     def decide(self, obs: np.ndarray, info: dict[str, Any] | None) -> Decision:
         mask = (info or {}).get("action_mask") if self.config.q_masking else None
-        return confident_actions(self.member_q(obs), mask, self.c_v_safe, self.fallback_action,
-                                 self.cv_mean_floor)
+        return confident_actions(
+            self.member_q(obs), mask, self.c_v_safe, self.fallback_action, self.cv_mean_floor
+        )
 
     # --- the Agent protocol ------------------------------------------------------------------
 
@@ -96,8 +109,12 @@ class RPFAgent:
         new = np.asarray(new_episode, bool)
         if self._acc is None or len(self._acc["n"]) != len(new):
             E = len(new)
-            self._acc = {"n": np.zeros(E), "cv_sum": np.zeros(E), "cv_max": np.zeros(E),
-                         "fallback": np.zeros(E, bool)}
+            self._acc = {
+                "n": np.zeros(E),
+                "cv_sum": np.zeros(E),
+                "cv_max": np.zeros(E),
+                "fallback": np.zeros(E, bool),
+            }
         for arr in self._acc.values():
             arr[new] = False if arr.dtype == bool else 0.0
 
@@ -113,8 +130,9 @@ class RPFAgent:
         if self.record_steps:
             self.step_cv.append(d.cv_chosen.copy())
             idx = (info or {}).get("next_episode_index")
-            self.step_episode.append(np.full(len(d.action), -1) if idx is None
-                                     else np.asarray(idx).copy())
+            self.step_episode.append(
+                np.full(len(d.action), -1) if idx is None else np.asarray(idx).copy()
+            )
         if self.trace:
             self.decisions.append(d)
         return d.action
@@ -124,8 +142,11 @@ class RPFAgent:
         acc = self._acc
         with np.errstate(invalid="ignore", divide="ignore"):
             mean = acc["cv_sum"] / acc["n"]
-        return {"fallback_used": acc["fallback"].astype(np.float64), "cv_mean": mean,
-                "cv_max": acc["cv_max"].copy()}
+        return {
+            "fallback_used": acc["fallback"].astype(np.float64),
+            "cv_mean": mean,
+            "cv_max": acc["cv_max"].copy(),
+        }
 
     def chosen_cv(self, n_episodes: int | None = None) -> np.ndarray:
         """The recorded c_v of the chosen action at every decision (of episodes < n_episodes,
@@ -146,16 +167,29 @@ class RPFAgent:
 
     def save(self, path: str | Path) -> None:
         net = self.network
-        torch.save({
-            "format": CHECKPOINT_FORMAT, "name": self.name, "observation": self.observation,
-            "config": self.config.to_dict(), "rpf": {"members": self.rpf.members,
-                                                     "prior_scale": self.rpf.prior_scale,
-                                                     "p_add": self.rpf.p_add},
-            "scaler": self.scaler.to_dict(), "fallback_action": self.fallback_action,
-            "layout": {"ego_dim": net.ego_dim, "n_cars": net.n_cars,
-                       "car_features": net.car_features, "n_actions": net.n_actions},
-            "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
-        }, Path(path))
+        torch.save(
+            {
+                "format": CHECKPOINT_FORMAT,
+                "name": self.name,
+                "observation": self.observation,
+                "config": self.config.to_dict(),
+                "rpf": {
+                    "members": self.rpf.members,
+                    "prior_scale": self.rpf.prior_scale,
+                    "p_add": self.rpf.p_add,
+                },
+                "scaler": self.scaler.to_dict(),
+                "fallback_action": self.fallback_action,
+                "layout": {
+                    "ego_dim": net.ego_dim,
+                    "n_cars": net.n_cars,
+                    "car_features": net.car_features,
+                    "n_actions": net.n_actions,
+                },
+                "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
+            },
+            Path(path),
+        )
 
     @classmethod
     def load(cls, path: str | Path, device: str = "cpu", **kwargs) -> RPFAgent:
@@ -166,20 +200,35 @@ class RPFAgent:
         config = DQNConfig.from_dict({**ckpt["config"], "device": device})
         rpf = RPFConfig(**ckpt["rpf"])
         lay = ckpt["layout"]
-        net = build_ensemble(config, rpf, 0, lay["ego_dim"], lay["car_features"], lay["n_cars"],
-                             lay["n_actions"])
+        net = build_ensemble(
+            config, rpf, 0, lay["ego_dim"], lay["car_features"], lay["n_cars"], lay["n_actions"]
+        )
         net.load_state_dict(ckpt["state_dict"])  # trainable and prior weights both
         net.eval()
         kwargs.setdefault("fallback_action", ckpt.get("fallback_action"))
-        return cls(net.to(device), config, rpf, ckpt["observation"], ckpt["name"],
-                   scaler=InputScaler.from_dict(ckpt["scaler"]), **kwargs)
+        return cls(
+            net.to(device),
+            config,
+            rpf,
+            ckpt["observation"],
+            ckpt["name"],
+            scaler=InputScaler.from_dict(ckpt["scaler"]),
+            **kwargs,
+        )
 
 
 def percentiles(cv: np.ndarray) -> dict[str, float]:
     """Fig. 5's statistics of the chosen action's c_v: mean and percentiles 1, 10, 50, 90, 99."""
     if cv.size == 0:
-        return {name: math.nan for name in ("cv_mean", "cv_p01", "cv_p10", "cv_p50", "cv_p90",
-                                            "cv_p99")}
+        return {
+            name: math.nan for name in ("cv_mean", "cv_p01", "cv_p10", "cv_p50", "cv_p90", "cv_p99")
+        }
     p = np.percentile(cv, [1, 10, 50, 90, 99])
-    return {"cv_mean": float(cv.mean()), "cv_p01": float(p[0]), "cv_p10": float(p[1]),
-            "cv_p50": float(p[2]), "cv_p90": float(p[3]), "cv_p99": float(p[4])}
+    return {
+        "cv_mean": float(cv.mean()),
+        "cv_p01": float(p[0]),
+        "cv_p10": float(p[1]),
+        "cv_p50": float(p[2]),
+        "cv_p90": float(p[3]),
+        "cv_p99": float(p[4]),
+    }

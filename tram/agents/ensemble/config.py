@@ -38,8 +38,9 @@ def paper_c_dqn_defaults() -> dict[str, Any]:
     evaluation schedule (every 50,000 steps on 100 fixed test episodes, §4)."""
     from tram.agents.grouped.rpf import paper_c_config
 
-    return paper_c_config(q_masking=True, eval_every=50_000, eval_episodes=100,
-                          eval_batch=100).to_dict()
+    return paper_c_config(
+        q_masking=True, eval_every=50_000, eval_episodes=100, eval_batch=100
+    ).to_dict()
 
 
 def defaults() -> dict[str, Any]:
@@ -55,14 +56,19 @@ def split(train: dict[str, Any]):
     full = defaults()
     unknown = [k for k in train if k not in full]
     if unknown:
-        raise ValueError(f"unknown rpf train key(s) {', '.join(map(repr, unknown))}; valid keys: "
-                         f"{', '.join(full)}")
+        raise ValueError(
+            f"unknown rpf train key(s) {', '.join(map(repr, unknown))}; valid keys: "
+            f"{', '.join(full)}"
+        )
     merged = {**full, **train}
     rpf_keys = {f.name for f in fields(RPFConfig)}
     loop_keys = {f.name for f in fields(LoopConfig)}
-    dqn = DQNConfig.from_dict({**paper_c_dqn_defaults(),
-                               **{k: v for k, v in merged.items()
-                                  if k not in rpf_keys | loop_keys}})
+    dqn = DQNConfig.from_dict(
+        {
+            **paper_c_dqn_defaults(),
+            **{k: v for k, v in merged.items() if k not in rpf_keys | loop_keys},
+        }
+    )
     rpf = RPFConfig(**{k: merged[k] for k in rpf_keys})
     loop = LoopConfig(**{k: merged[k] for k in loop_keys})
     return dqn, rpf, loop

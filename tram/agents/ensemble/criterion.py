@@ -23,8 +23,9 @@ DEFAULT_CV_SAFE = 0.2  # Paper C §4.1: from the 99th percentile 0.15 of in-dist
 DEFAULT_CV_MEAN_FLOOR = 0.01
 
 
-def coefficient_of_variation(q: np.ndarray, cv_mean_floor: float = DEFAULT_CV_MEAN_FLOOR
-                             ) -> tuple[np.ndarray, np.ndarray]:
+def coefficient_of_variation(
+    q: np.ndarray, cv_mean_floor: float = DEFAULT_CV_MEAN_FLOOR
+) -> tuple[np.ndarray, np.ndarray]:
     """(c_v, mean) over the member axis of q (K, E, A): both (E, A)."""
     if cv_mean_floor <= 0:
         raise ValueError(f"cv_mean_floor must be positive, got {cv_mean_floor}")
@@ -44,9 +45,13 @@ class Decision:
     mean_q: np.ndarray  # (E, A)
 
 
-def confident_actions(q: np.ndarray, action_mask: np.ndarray | None, c_v_safe: float,
-                      fallback_action: int,
-                      cv_mean_floor: float = DEFAULT_CV_MEAN_FLOOR) -> Decision:
+def confident_actions(
+    q: np.ndarray,
+    action_mask: np.ndarray | None,
+    c_v_safe: float,
+    fallback_action: int,
+    cv_mean_floor: float = DEFAULT_CV_MEAN_FLOOR,
+) -> Decision:
     """Eq. C.6 for a batch: q is (K, E, A), `action_mask` (E, A) True = available."""
     cv, mean = coefficient_of_variation(q, cv_mean_floor)
     available = np.ones(mean.shape, bool) if action_mask is None else np.asarray(action_mask, bool)
@@ -56,6 +61,10 @@ def confident_actions(q: np.ndarray, action_mask: np.ndarray | None, c_v_safe: f
     rows = np.arange(mean.shape[0])
     # a_safe has no Q of its own: record how uncertain the least uncertain available action was
     least = np.where(available, cv, np.inf).min(-1)
-    return Decision(action=np.where(fallback, fallback_action, best).astype(np.int64),
-                    fallback=fallback, cv_chosen=np.where(fallback, least, cv[rows, best]),
-                    cv=cv, mean_q=mean)
+    return Decision(
+        action=np.where(fallback, fallback_action, best).astype(np.int64),
+        fallback=fallback,
+        cv_chosen=np.where(fallback, least, cv[rows, best]),
+        cv=cv,
+        mean_q=mean,
+    )

@@ -20,37 +20,74 @@ def resolve(params: dict, train: dict) -> tuple[dict, dict]:
     params = dict(params)
     observation = params.pop("observation", "observed")
     if not isinstance(observation, str):
-        raise TypeError(f"param 'observation' must be a string (an observation variant of the "
-                        f"scenario's env kind), got {observation!r}")
+        raise TypeError(
+            f"param 'observation' must be a string (an observation variant of the "
+            f"scenario's env kind), got {observation!r}"
+        )
     if params:
-        raise ValueError(f"unknown param(s) {', '.join(map(repr, params))} (valid: observation; "
-                         f"evaluation thresholds {', '.join(THRESHOLDS)} go in an experiment's "
-                         "`thresholds` table)")
+        raise ValueError(
+            f"unknown param(s) {', '.join(map(repr, params))} (valid: observation; "
+            f"evaluation thresholds {', '.join(THRESHOLDS)} go in an experiment's "
+            "`thresholds` table)"
+        )
     return {"observation": observation}, resolve_train(train)
 
 
-def build(params: dict, layout, checkpoint=None, thresholds=None, *, env=None, env_params=None,
-          episode_seed=None):
+def build(
+    params: dict,
+    layout,
+    checkpoint=None,
+    thresholds=None,
+    *,
+    env=None,
+    env_params=None,
+    episode_seed=None,
+):
     from tram.agents.ensemble.agent import RPFAgent
 
     if checkpoint is None:
         raise ValueError("an rpf agent needs a trained checkpoint")
     thresholds = thresholds or {}
-    return RPFAgent.load(checkpoint, c_v_safe=thresholds.get("c_v_safe", DEFAULT_CV_SAFE),
-                         cv_mean_floor=thresholds.get("cv_mean_floor", DEFAULT_CV_MEAN_FLOOR))
+    return RPFAgent.load(
+        checkpoint,
+        c_v_safe=thresholds.get("c_v_safe", DEFAULT_CV_SAFE),
+        cv_mean_floor=thresholds.get("cv_mean_floor", DEFAULT_CV_MEAN_FLOOR),
+    )
 
 
-def train(params: dict, train: dict, *, env, env_params: dict, seed: int, total_env_steps: int,
-          checkpoint_path: Path, on_progress=None):
+def train(
+    params: dict,
+    train: dict,
+    *,
+    env,
+    env_params: dict,
+    seed: int,
+    total_env_steps: int,
+    checkpoint_path: Path,
+    on_progress=None,
+):
     from tram.agents.ensemble.config import split
     from tram.agents.ensemble.train import train_rpf
     from tram.agents.registry import TrainOutput
 
     dqn, rpf, loop = split(train)
-    result = train_rpf(dqn, rpf, env, env_params, seed=seed, total_env_steps=total_env_steps,
-                       checkpoint_path=checkpoint_path, loop=loop,
-                       observation=params["observation"], on_progress=on_progress)
-    return TrainOutput(checkpoint=Path(checkpoint_path), metrics=list(result.metrics),
-                       wall_time_s=result.wall_time_s, env_steps=result.env_steps,
-                       grad_steps=result.grad_steps,
-                       summary={"stage_seconds": dict(result.timing), "episodes": result.episodes})
+    result = train_rpf(
+        dqn,
+        rpf,
+        env,
+        env_params,
+        seed=seed,
+        total_env_steps=total_env_steps,
+        checkpoint_path=checkpoint_path,
+        loop=loop,
+        observation=params["observation"],
+        on_progress=on_progress,
+    )
+    return TrainOutput(
+        checkpoint=Path(checkpoint_path),
+        metrics=list(result.metrics),
+        wall_time_s=result.wall_time_s,
+        env_steps=result.env_steps,
+        grad_steps=result.grad_steps,
+        summary={"stage_seconds": dict(result.timing), "episodes": result.episodes},
+    )

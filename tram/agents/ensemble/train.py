@@ -78,15 +78,25 @@ def train_rpf(
         scaler = env_kind.scaler(env_params, layout)
     else:
         scaler = InputScaler.identity(layout.ego_dim, layout.car_features, layout.n_cars)
-    network = build_ensemble(cfg, rpf, seed, layout.ego_dim, layout.car_features, layout.n_cars,
-                             n_actions)
+    network = build_ensemble(
+        cfg, rpf, seed, layout.ego_dim, layout.car_features, layout.n_cars, n_actions
+    )
     learner = DQNLearner(cfg, network)
-    replay = BootstrapReplay(cfg.replay_size, layout.dim, K, rpf.p_add,
-                             n_actions if cfg.q_masking else None)
+    replay = BootstrapReplay(
+        cfg.replay_size, layout.dim, K, rpf.p_add, n_actions if cfg.q_masking else None
+    )
     fallback = getattr(env, "fallback_action", None)
     # the mean-Q policy without the criterion, on the learner's own (online) group
-    agent = RPFAgent(learner.online, cfg, rpf, observation, c_v_safe=float("inf"),
-                     scaler=scaler, fallback_action=fallback, record_steps=True)
+    agent = RPFAgent(
+        learner.online,
+        cfg,
+        rpf,
+        observation,
+        c_v_safe=float("inf"),
+        scaler=scaler,
+        fallback_action=fallback,
+        record_steps=True,
+    )
     eval_factory = lambda n: env_kind.make_vec(env_params, n, cfg.eval_seed, observation)
 
     metrics: list[tuple[int, str, float]] = []
@@ -136,15 +146,31 @@ def train_rpf(
         next_n = scaler(info["final_obs"])
         next_mask = q_mask(info, "final_action_mask")
         if keep.any():
-            replay.add_batch(obs_n[keep], actions[keep], np.asarray(reward, np.float32)[keep],
-                             next_n[keep], terminated[keep].astype(np.float32), rng,
-                             next_mask=None if next_mask is None else next_mask[keep])
+            replay.add_batch(
+                obs_n[keep],
+                actions[keep],
+                np.asarray(reward, np.float32)[keep],
+                next_n[keep],
+                terminated[keep].astype(np.float32),
+                rng,
+                next_mask=None if next_mask is None else next_mask[keep],
+            )
             stored += int(keep.sum())
         done = terminated | truncated
         episodes += int(done.sum())
         if on_step is not None:
-            on_step({"nu": nu.copy(), "actions": actions, "q": q, "mask": mask,
-                     "info": info, "done": done, "keep": keep, "replay": replay})
+            on_step(
+                {
+                    "nu": nu.copy(),
+                    "actions": actions,
+                    "q": q,
+                    "mask": mask,
+                    "info": info,
+                    "done": done,
+                    "keep": keep,
+                    "replay": replay,
+                }
+            )
         nu = draw_acting_members(rng, K, nu, done)  # a new member for every new episode (l. 7)
         obs_n = next_n if not done.any() else scaler(obs)
         mask = q_mask(info)
@@ -152,8 +178,11 @@ def train_rpf(
         batch_steps += 1
         # --- learn (lines 14-15): a fixed ratio of gradient steps per collected transition ---
         t3 = time.perf_counter()
-        if env_steps >= cfg.learning_starts and batch_steps % cfg.train_every == 0 \
-                and (replay.count > 0).all():
+        if (
+            env_steps >= cfg.learning_starts
+            and batch_steps % cfg.train_every == 0
+            and (replay.count > 0).all()
+        ):
             grad_credit += cfg.grad_steps_per_env_step * E * cfg.train_every
             n_updates = int(grad_credit)
             grad_credit -= n_updates
@@ -176,6 +205,13 @@ def train_rpf(
     checkpoint_path = Path(checkpoint_path)
     checkpoint_path.parent.mkdir(parents=True, exist_ok=True)
     agent.save(checkpoint_path)
-    return TrainResult(checkpoint_path=checkpoint_path, agent=agent, metrics=metrics,
-                       wall_time_s=time.perf_counter() - start_wall, env_steps=env_steps,
-                       grad_steps=learner.grad_steps, episodes=episodes, timing=timing)
+    return TrainResult(
+        checkpoint_path=checkpoint_path,
+        agent=agent,
+        metrics=metrics,
+        wall_time_s=time.perf_counter() - start_wall,
+        env_steps=env_steps,
+        grad_steps=learner.grad_steps,
+        episodes=episodes,
+        timing=timing,
+    )

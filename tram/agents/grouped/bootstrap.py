@@ -20,8 +20,9 @@ from tram.agents.dqn.replay import ReplayBatch, ReplayBuffer
 class BootstrapReplay:
     """A shared store of `capacity` experiences and K bootstrap subsets of it."""
 
-    def __init__(self, capacity: int, obs_dim: int, members: int, p_add: float,
-                 n_actions: int | None = None):
+    def __init__(
+        self, capacity: int, obs_dim: int, members: int, p_add: float, n_actions: int | None = None
+    ):
         self.store = ReplayBuffer(capacity, obs_dim, n_actions)
         self.members = int(members)
         self.p_add = float(p_add)
@@ -33,8 +34,17 @@ class BootstrapReplay:
     def __len__(self) -> int:
         return len(self.store)
 
-    def add_batch(self, obs, action, reward, next_obs, terminated, rng: np.random.Generator,
-                  next_mask=None, admit: np.ndarray | None = None) -> None:
+    def add_batch(
+        self,
+        obs,
+        action,
+        reward,
+        next_obs,
+        terminated,
+        rng: np.random.Generator,
+        next_mask=None,
+        admit: np.ndarray | None = None,
+    ) -> None:
         """Store E experiences; each joins m_k with probability p_add (or as `admit` (E, K) says).
 
         `rng` draws the admissions; it may be None when `admit` is given.
@@ -66,8 +76,9 @@ class BootstrapReplay:
         """Member k's batch_size experiences, uniform with replacement from m_k: (K, B, ..)."""
         if (self.count == 0).any():
             empty = np.flatnonzero(self.count == 0).tolist()
-            raise ValueError(f"members {empty} have admitted no experience yet; "
-                             "raise learning_starts")
+            raise ValueError(
+                f"members {empty} have admitted no experience yet; raise learning_starts"
+            )
         j = rng.integers(0, self.count[:, None], size=(self.members, batch_size))
         pos = (self.start[:, None] + j) % self.store.capacity
         return self.store.gather(self.ring[np.arange(self.members)[:, None], pos])

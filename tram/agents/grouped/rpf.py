@@ -49,10 +49,22 @@ def paper_c_config(**overrides) -> DQNConfig:
     replay 500,000, target copy every 20,000 steps, learning from step 50,000.
     """
     base = DQNConfig(
-        batch_size=32, learning_rate=5e-4, gamma=0.99, replay_size=500_000, target_update=20_000,
-        double=True, huber=True, huber_delta=10.0, learning_starts=50_000,
-        eps_start=1.0, eps_end=0.05, eps_decay_steps=1_000_000,
-        ego_hidden=(16,), car_hidden=(32, 16), joint_hidden=(64,), car_reduce="flatten",
+        batch_size=32,
+        learning_rate=5e-4,
+        gamma=0.99,
+        replay_size=500_000,
+        target_update=20_000,
+        double=True,
+        huber=True,
+        huber_delta=10.0,
+        learning_starts=50_000,
+        eps_start=1.0,
+        eps_end=0.05,
+        eps_decay_steps=1_000_000,
+        ego_hidden=(16,),
+        car_hidden=(32, 16),
+        joint_hidden=(64,),
+        car_reduce="flatten",
         dueling=True,
     )
     return replace(base, **overrides)
@@ -126,19 +138,20 @@ def ensemble_q(network: nn.Module, obs: torch.Tensor, members: int) -> torch.Ten
     return network(obs.unsqueeze(0).expand(members, *obs.shape))
 
 
-def draw_acting_members(rng: np.random.Generator, members: int, nu: np.ndarray | None,
-                        new_episode: np.ndarray) -> np.ndarray:
+def draw_acting_members(
+    rng: np.random.Generator, members: int, nu: np.ndarray | None, new_episode: np.ndarray
+) -> np.ndarray:
     """nu ~ U{0..K-1} for every environment that starts an episode (Algorithm 2 line 7)."""
     new_episode = np.asarray(new_episode, bool)
     fresh = rng.integers(0, members, size=new_episode.shape)
     return fresh if nu is None else np.where(new_episode, fresh, nu)
 
 
-def thompson_actions(q: np.ndarray, nu: np.ndarray,
-                     action_mask: np.ndarray | None = None) -> np.ndarray:
+def thompson_actions(
+    q: np.ndarray, nu: np.ndarray, action_mask: np.ndarray | None = None
+) -> np.ndarray:
     """argmax_a Q_nu(s, a) per environment (Algorithm 2 line 9); q is (K, E, A)."""
     q_nu = q[nu, np.arange(q.shape[1])]
     if action_mask is not None:
         q_nu = np.where(action_mask, q_nu, -np.inf)
     return q_nu.argmax(-1).astype(np.int64)
-

@@ -13,5 +13,12 @@ from .params import PaperCParams
 from .reference import PaperCReferenceVecEnv
 from .vector_env import PaperCVecEnv
 
-__all__ = ["PaperCEnv", "PaperCOutcome", "PaperCParams", "PaperCReferenceVecEnv", "PaperCSim",
-           "PaperCVecEnv", "layout"]
+__all__ = [
+    "PaperCEnv",
+    "PaperCOutcome",
+    "PaperCParams",
+    "PaperCReferenceVecEnv",
+    "PaperCSim",
+    "PaperCVecEnv",
+    "layout",
+]

@@ -17,8 +17,14 @@ class PaperCSim:
     """A batch of E Paper C intersections as arrays. `backend`: "numba" (the compiled decision
     step of kernel_numba.py, bit-identical), "numpy", or "auto" (numba when it imports)."""
 
-    def __init__(self, params: PaperCParams, num_envs: int, seed: int = 0,
-                 observation: str = "observed", backend: str = "auto") -> None:
+    def __init__(
+        self,
+        params: PaperCParams,
+        num_envs: int,
+        seed: int = 0,
+        observation: str = "observed",
+        backend: str = "auto",
+    ) -> None:
         if num_envs < 1:
             raise ValueError("num_envs must be >= 1")
         if observation not in MODES:
@@ -37,17 +43,23 @@ class PaperCSim:
             self._decision_step = decision_step_numba
 
     def reset_slots(self, env: np.ndarray, episodes: np.ndarray) -> None:
-        spawn.reset_slots(self.state, np.asarray(env, dtype=np.int64),
-                          np.asarray(episodes, dtype=np.int64),
-                          self.seed, self.params)
+        spawn.reset_slots(
+            self.state,
+            np.asarray(env, dtype=np.int64),
+            np.asarray(episodes, dtype=np.int64),
+            self.seed,
+            self.params,
+        )
 
     def check_actions(self, actions) -> np.ndarray:
         """Actions as int64 (E,); 0..n_actions-1 are the learner's, n_actions is a_safe."""
         a = np.asarray(actions).astype(np.int64).reshape(self.num_envs)
         hi = self.params.fallback_action
         if ((a < 0) | (a > hi)).any():
-            raise ValueError(f"actions must be in 0..{hi - 1} (take way, give way, follow car 1-"
-                             f"{self.params.n_obs_cars}) or {hi} (fallback a_safe)")
+            raise ValueError(
+                f"actions must be in 0..{hi - 1} (take way, give way, follow car 1-"
+                f"{self.params.n_obs_cars}) or {hi} (fallback a_safe)"
+            )
         return a
 
     def step(self, actions: np.ndarray):

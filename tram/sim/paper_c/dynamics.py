@@ -82,8 +82,9 @@ def follow_target(s: PaperCState, car: np.ndarray, prm: PaperCParams):
     return np.maximum(d, prm.gap_eps), s.v[rows, car]
 
 
-def ego_acceleration(s: PaperCState, action: np.ndarray, car: np.ndarray,
-                     prm: PaperCParams) -> np.ndarray:
+def ego_acceleration(
+    s: PaperCState, action: np.ndarray, car: np.ndarray, prm: PaperCParams
+) -> np.ndarray:
     """Ego's acceleration for one physics step. Every action is an IDM target (Sect. 3.2):
     take way = empty road (free term only); give way = standing obstacle at the start of the
     intersection; follow car j = obstacle at p_e^{c,j} - p_o^{c,j} moving at v_o^j. The IDM
@@ -153,12 +154,22 @@ def physics_step(s: PaperCState, action: np.ndarray, car: np.ndarray, prm: Paper
     q = (a_e - s.ego_a) / dt / prm.j_max
     penalty = q * q * (dt / prm.time_limit)
     n = s.replace(
-        ego_p=ego_p1, ego_v=ego_v1, ego_a=a_e, substep=s.substep + 1, p=p, v=v1,
-        a=np.where(s.alive, a, 0.0), stop=np.where(moved, s.pend_stop, s.stop), gen=s.gen + moved,
+        ego_p=ego_p1,
+        ego_v=ego_v1,
+        ego_a=a_e,
+        substep=s.substep + 1,
+        p=p,
+        v=v1,
+        a=np.where(s.alive, a, 0.0),
+        stop=np.where(moved, s.pend_stop, s.stop),
+        gen=s.gen + moved,
     )
     goal = ego_p1 <= goal_position(s.bidir, prm)
-    out = np.where(hit, np.int8(PaperCOutcome.COLLISION),
-                   np.where(goal, np.int8(PaperCOutcome.GOAL), np.int8(0))).astype(np.int8)
+    out = np.where(
+        hit,
+        np.int8(PaperCOutcome.COLLISION),
+        np.where(goal, np.int8(PaperCOutcome.GOAL), np.int8(0)),
+    ).astype(np.int8)
     return n, out, penalty
 
 
@@ -193,13 +204,19 @@ def decision_step(s: PaperCState, action: np.ndarray, car: np.ndarray, prm: Pape
             break
         n, out, penalty = physics_step(s, action, car, prm)
         s = n if active.all() else _select(n, s, active)
-        r = np.where(out == PaperCOutcome.GOAL, prm.r_goal,
-                     np.where(out == PaperCOutcome.COLLISION, prm.r_collision, -penalty))
+        r = np.where(
+            out == PaperCOutcome.GOAL,
+            prm.r_goal,
+            np.where(out == PaperCOutcome.COLLISION, prm.r_collision, -penalty),
+        )
         reward = reward + np.where(active, r, 0.0)
         outcome = np.where(active, out, outcome)
         active = active & (out == 0)
     timeout = (outcome == 0) & (s.substep >= prm.limit_substeps)
     outcome = np.where(timeout, np.int8(PaperCOutcome.TIMEOUT), outcome).astype(np.int8)
-    s = s.replace(steps=s.steps + 1, ep_return=s.ep_return + reward,
-                  fallback_steps=s.fallback_steps + (action == prm.fallback_action))
+    s = s.replace(
+        steps=s.steps + 1,
+        ep_return=s.ep_return + reward,
+        fallback_steps=s.fallback_steps + (action == prm.fallback_action),
+    )
     return s, outcome, reward, s.gen != gen0

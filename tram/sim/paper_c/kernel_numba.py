@@ -25,9 +25,35 @@ _TIMEOUT = int(PaperCOutcome.TIMEOUT)
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _kernel(ego_p, ego_v, ego_a, substep, steps, ep_return, bidir, fallback_steps,
-            alive, lane, p, v, a, vdes, stop, gen, pend_stop, action, car,
-            outcome, reward, moved, pattern, fp, give_next, limit_sub, fallback):
+def _kernel(
+    ego_p,
+    ego_v,
+    ego_a,
+    substep,
+    steps,
+    ep_return,
+    bidir,
+    fallback_steps,
+    alive,
+    lane,
+    p,
+    v,
+    a,
+    vdes,
+    stop,
+    gen,
+    pend_stop,
+    action,
+    car,
+    outcome,
+    reward,
+    moved,
+    pattern,
+    fp,
+    give_next,
+    limit_sub,
+    fallback,
+):
     # fp: dt, W, ex, idm_a, k, delta, d0, T_gap, L, b_max, eps, ego_inv_vdes, a_max, j_max,
     #     follow_gap, a_max_fb, tau_max, end, entry, goal_d, r_goal, r_coll
     dt, W, ex, ia, k, delta, d0, T, L, b_max, eps = fp[:11]
@@ -142,12 +168,32 @@ def _kernel(ego_p, ego_v, ego_a, substep, steps, ep_return, bidir, fallback_step
 
 def _float_params(prm: PaperCParams) -> np.ndarray:
     k = 1.0 / (2.0 * np.sqrt(prm.idm_a * prm.idm_b))  # as tram.sim.idm.inv_two_sqrt_ab
-    return np.array([
-        prm.dt_physics, prm.lane_width, prm.zone_exit, prm.idm_a, k, prm.delta, prm.d0, prm.T_gap,
-        prm.car_length, prm.b_max, prm.gap_eps, 1.0 / prm.ego_v_desired, prm.a_max, prm.j_max,
-        prm.follow_time_gap, prm.a_max_fallback, prm.time_limit, road_end(prm), entry_position(prm),
-        prm.goal_distance, prm.r_goal, prm.r_collision,
-    ])
+    return np.array(
+        [
+            prm.dt_physics,
+            prm.lane_width,
+            prm.zone_exit,
+            prm.idm_a,
+            k,
+            prm.delta,
+            prm.d0,
+            prm.T_gap,
+            prm.car_length,
+            prm.b_max,
+            prm.gap_eps,
+            1.0 / prm.ego_v_desired,
+            prm.a_max,
+            prm.j_max,
+            prm.follow_time_gap,
+            prm.a_max_fallback,
+            prm.time_limit,
+            road_end(prm),
+            entry_position(prm),
+            prm.goal_distance,
+            prm.r_goal,
+            prm.r_collision,
+        ]
+    )
 
 
 def decision_step_numba(s: PaperCState, action: np.ndarray, car: np.ndarray, prm: PaperCParams):
@@ -156,10 +202,33 @@ def decision_step_numba(s: PaperCState, action: np.ndarray, car: np.ndarray, prm
     outcome = np.zeros(E, dtype=np.int8)
     reward = np.zeros(E)
     moved = np.zeros((E, C), dtype=bool)
-    _kernel(s.ego_p, s.ego_v, s.ego_a, s.substep, s.steps, s.ep_return, s.bidir, s.fallback_steps,
-            s.alive, s.lane, s.p, s.v, s.a, s.vdes, s.stop, s.gen, s.pend_stop,
-            np.ascontiguousarray(action, dtype=np.int64), np.ascontiguousarray(car, dtype=np.int64),
-            outcome, reward, moved, np.asarray(prm.substep_pattern, dtype=np.int64),
-            _float_params(prm), prm.give_way_zone == "next", prm.limit_substeps,
-            prm.fallback_action)
+    _kernel(
+        s.ego_p,
+        s.ego_v,
+        s.ego_a,
+        s.substep,
+        s.steps,
+        s.ep_return,
+        s.bidir,
+        s.fallback_steps,
+        s.alive,
+        s.lane,
+        s.p,
+        s.v,
+        s.a,
+        s.vdes,
+        s.stop,
+        s.gen,
+        s.pend_stop,
+        np.ascontiguousarray(action, dtype=np.int64),
+        np.ascontiguousarray(car, dtype=np.int64),
+        outcome,
+        reward,
+        moved,
+        np.asarray(prm.substep_pattern, dtype=np.int64),
+        _float_params(prm),
+        prm.give_way_zone == "next",
+        prm.limit_substeps,
+        prm.fallback_action,
+    )
     return s, outcome, reward, moved

@@ -55,18 +55,25 @@ def _ood_speed(params: dict[str, Any], speed: float) -> dict[str, Any]:
     return {**params, "ood_speed": speed}
 
 
-PAPER_C = register_env_kind(EnvKind(
-    name="paperC",
-    description="Paper C intersection: single or bidirectional crossing, IDM cars of which a "
-                "quarter stop, jerk-limited ego actions at 4 Hz",
-    resolve=resolve,
-    make_vec=make_vec,
-    layout=layout,
-    outcomes=OUTCOMES,
-    observations=OBSERVATIONS,
-    scaler=None,
-    episode_values=EPISODE_VALUES,
-    eval_overrides={"ood_speed": EvalOverride(
-        "every surrounding car's desired (and initial) speed", *OOD_SPEED_RANGE,
-        apply=_ood_speed, unit="m/s")},
-))
+PAPER_C = register_env_kind(
+    EnvKind(
+        name="paperC",
+        description="Paper C intersection: single or bidirectional crossing, IDM cars of which a "
+        "quarter stop, jerk-limited ego actions at 4 Hz",
+        resolve=resolve,
+        make_vec=make_vec,
+        layout=layout,
+        outcomes=OUTCOMES,
+        observations=OBSERVATIONS,
+        scaler=None,
+        episode_values=EPISODE_VALUES,
+        eval_overrides={
+            "ood_speed": EvalOverride(
+                "every surrounding car's desired (and initial) speed",
+                *OOD_SPEED_RANGE,
+                apply=_ood_speed,
+                unit="m/s",
+            )
+        },
+    )
+)

@@ -25,8 +25,9 @@ MODES = ("observed", "raw")  # C.7 normalised to [-1, 1] (the agent's input) | i
 
 
 def layout(prm: PaperCParams) -> ObservationLayout:
-    return ObservationLayout(len(EGO_FEATURES), prm.n_obs_cars, len(CAR_FEATURES), EGO_FEATURES,
-                             CAR_FEATURES)
+    return ObservationLayout(
+        len(EGO_FEATURES), prm.n_obs_cars, len(CAR_FEATURES), EGO_FEATURES, CAR_FEATURES
+    )
 
 
 def feature_scales(prm: PaperCParams) -> tuple[np.ndarray, np.ndarray]:
@@ -67,7 +68,7 @@ def observe(s: PaperCState, prm: PaperCParams, mode: str = "observed"):
     cars[~mask] = ABSENT
     obs = np.empty((E, ego.shape[1] + cars[0].size), dtype=np.float32)
     obs[:, : ego.shape[1]] = ego
-    obs[:, ego.shape[1]:] = cars.reshape(E, -1)
+    obs[:, ego.shape[1] :] = cars.reshape(E, -1)
     action_mask = np.ones((E, 2 + C), dtype=bool)
     action_mask[:, 2:] = mask
     stopping = np.where(mask, stop, -1).astype(np.int8)

@@ -95,16 +95,20 @@ class PaperCParams:
             raise ValueError("need 1 <= n_cars_min <= n_cars_max <= n_obs_cars")
         if self.n_obs_cars > 15:
             raise ValueError("n_obs_cars must be <= 15 (car ids reserve 4 bits for the slot)")
-        for lo, hi in [("car_p_min", "car_p_max"), ("v_desired_min", "v_desired_max"),
-                       ("ego_p_min", "ego_p_max")]:
+        for lo, hi in [
+            ("car_p_min", "car_p_max"),
+            ("v_desired_min", "v_desired_max"),
+            ("ego_p_min", "ego_p_max"),
+        ]:
             if getattr(self, lo) > getattr(self, hi):
                 raise ValueError(f"{lo} must be <= {hi}")
         if self.v_desired_min <= 0 or self.ego_v_desired <= 0:
             raise ValueError("desired speeds must be positive")
         spacing = self.car_length + self.d0
         if self.car_p_max - self.car_p_min < (self.n_cars_max - 1) * spacing:
-            raise ValueError("car_p_max - car_p_min too short for n_cars_max cars "
-                             "car_length + d0 apart")
+            raise ValueError(
+                "car_p_max - car_p_min too short for n_cars_max cars car_length + d0 apart"
+            )
         if self.entry_distance <= -self.road_exit:
             raise ValueError("entry_distance must lie before the road's end (-road_exit)")
         for name in ("p_bidirectional", "p_lane_bottom", "p_stop"):
@@ -162,8 +166,9 @@ class PaperCParams:
         valid = cls.field_names()
         for key in d:
             if key not in valid:
-                raise ValueError(f"unknown PaperCParams key {key!r}; "
-                                 f"valid keys: {', '.join(valid)}")
+                raise ValueError(
+                    f"unknown PaperCParams key {key!r}; valid keys: {', '.join(valid)}"
+                )
         return cls(**d)
 
     def replace(self, **changes: Any) -> PaperCParams:
@@ -179,6 +184,7 @@ def check_ood_speed(speed: float) -> float:
     lo, hi = OOD_SPEED_RANGE
     v = float(speed)
     if not lo <= v <= hi:
-        raise ValueError(f"ood_speed must be within [{lo:g}, {hi:g}] m/s (Paper C Fig. 7), "
-                         f"got {v:g}")
+        raise ValueError(
+            f"ood_speed must be within [{lo:g}, {hi:g}] m/s (Paper C Fig. 7), got {v:g}"
+        )
     return v

@@ -95,8 +95,9 @@ class PaperCRefEnv(ScalarEnv):
         a_lead = lead_interaction(car, lead, prm.idm_a, prm.idm_b, prm)
         a_int = a_lead
         if car.stop and car.p > 0.0:
-            a_line = idm_interaction(car.v, car.v, max(car.p, prm.gap_eps), prm.idm_a, prm.idm_b,
-                                     prm.d0, prm.T_gap)
+            a_line = idm_interaction(
+                car.v, car.v, max(car.p, prm.gap_eps), prm.idm_a, prm.idm_b, prm.d0, prm.T_gap
+            )
             a_int = min(a_line, a_lead)
         return max(a_free + a_int, -prm.b_max)
 
@@ -109,15 +110,17 @@ class PaperCRefEnv(ScalarEnv):
             if d < 0.0:
                 d = prm.follow_time_gap * self.ego_v
             d = max(d, prm.gap_eps)
-            a = a + idm_interaction(self.ego_v, self.ego_v - target.v, d, prm.idm_a, prm.idm_b,
-                                    prm.d0, prm.T_gap)
+            a = a + idm_interaction(
+                self.ego_v, self.ego_v - target.v, d, prm.idm_a, prm.idm_b, prm.d0, prm.T_gap
+            )
         elif action == 1 or safe:
             d = self.ego_p
             if prm.give_way_zone == "next" and self.ego_p <= 0.0 and self.bidir:
                 d = self.ego_p + W
             d = max(d, prm.gap_eps)
-            a = a + idm_interaction(self.ego_v, self.ego_v - 0.0, d, prm.idm_a, prm.idm_b,
-                                    prm.d0, prm.T_gap)
+            a = a + idm_interaction(
+                self.ego_v, self.ego_v - 0.0, d, prm.idm_a, prm.idm_b, prm.d0, prm.T_gap
+            )
         lim = prm.a_max_fallback if safe else prm.a_max
         a = min(max(a, -lim), lim)
         if safe:
@@ -150,8 +153,11 @@ class PaperCRefEnv(ScalarEnv):
                 continue
             p1, car.v, car.a = new[j][0], new[j][1], a
             if p1 <= end:
-                mates = [new[k][0] for k, o in enumerate(self.cars)
-                         if k != j and o.alive and o.lane == car.lane]
+                mates = [
+                    new[k][0]
+                    for k, o in enumerate(self.cars)
+                    if k != j and o.alive and o.lane == car.lane
+                ]
                 last = max(mates, default=-math.inf)
                 p1 = max(entry, last + prm.car_length + prm.d0)
                 car.gen += 1
@@ -213,8 +219,14 @@ class PaperCRefEnv(ScalarEnv):
                 obs += [-1.0] * 6
                 continue
             pe = self.ego_p + c.lane * W
-            obs += [f(pe, P), f(pe + 0.5 * W, P), f(c.p, P), f(c.p + 0.5 * W, P), f(c.v, V),
-                    f(c.a, A)]
+            obs += [
+                f(pe, P),
+                f(pe + 0.5 * W, P),
+                f(c.p, P),
+                f(c.p + 0.5 * W, P),
+                f(c.v, V),
+                f(c.a, A),
+            ]
         return obs, mask
 
 
@@ -227,5 +239,7 @@ class PaperCReferenceVecEnv(ReferenceLoop):
     env_type = PaperCRefEnv
     outcomes = PaperCOutcome
     observed = (("car_mask", bool),)
-    episode_fields = (("episode_return", "ret", np.float64),
-                      ("fallback_steps", "fallback_steps", np.int64))
+    episode_fields = (
+        ("episode_return", "ret", np.float64),
+        ("fallback_steps", "fallback_steps", np.int64),
+    )

@@ -45,8 +45,9 @@ def lane_ranks(u: np.ndarray, lane: np.ndarray, alive: np.ndarray):
     return (same & before).sum(axis=2), same.sum(axis=2)
 
 
-def reset_slots(s: PaperCState, env: np.ndarray, episodes: np.ndarray, seed: int,
-                prm: PaperCParams) -> None:
+def reset_slots(
+    s: PaperCState, env: np.ndarray, episodes: np.ndarray, seed: int, prm: PaperCParams
+) -> None:
     """Start episode `episodes[k]` in batch slot `env[k]`, in place.
 
     Crossing type, N, ego's distance p_e^c in [50, 60] m at 10 m/s, and per car its lane, its

@@ -47,8 +47,23 @@ class PaperCState(ArrayState):
         i = lambda *s: np.zeros(s, dtype=np.int64)
         b = lambda *s: np.zeros(s, dtype=bool)
         return cls(
-            ego_p=f(E), ego_v=f(E), ego_a=f(E), substep=i(E), steps=i(E), ep_index=i(E),
-            ep_key=np.zeros(E, dtype=np.uint64), ep_return=f(E), bidir=b(E), fallback_steps=i(E),
-            alive=b(E, C), lane=i(E, C), p=f(E, C), v=f(E, C), a=f(E, C), vdes=np.ones((E, C)),
-            stop=b(E, C), gen=i(E, C), pend_stop=b(E, C),
+            ego_p=f(E),
+            ego_v=f(E),
+            ego_a=f(E),
+            substep=i(E),
+            steps=i(E),
+            ep_index=i(E),
+            ep_key=np.zeros(E, dtype=np.uint64),
+            ep_return=f(E),
+            bidir=b(E),
+            fallback_steps=i(E),
+            alive=b(E, C),
+            lane=i(E, C),
+            p=f(E, C),
+            v=f(E, C),
+            a=f(E, C),
+            vdes=np.ones((E, C)),
+            stop=b(E, C),
+            gen=i(E, C),
+            pend_stop=b(E, C),
         )

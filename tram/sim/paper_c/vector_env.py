@@ -53,18 +53,30 @@ class PaperCVecEnv(BatchVecEnv):
     episode_values = EPISODE_VALUES
     final_keys = ("action_mask",)
 
-    def __init__(self, params: PaperCParams | Mapping[str, Any] | None = None, num_envs: int = 1,
-                 seed: int = 0, observation: str = "observed", backend: str = "auto",
-                 **overrides: Any) -> None:
+    def __init__(
+        self,
+        params: PaperCParams | Mapping[str, Any] | None = None,
+        num_envs: int = 1,
+        seed: int = 0,
+        observation: str = "observed",
+        backend: str = "auto",
+        **overrides: Any,
+    ) -> None:
         super().__init__(params, num_envs, seed, observation, backend, **overrides)
         self.fallback_action = self.params.fallback_action
 
     def single_spaces(self) -> tuple[spaces.Box, spaces.Discrete]:
-        return (observation_space(self.params, self.observation_mode),
-                spaces.Discrete(self.params.n_actions))
+        return (
+            observation_space(self.params, self.observation_mode),
+            spaces.Discrete(self.params.n_actions),
+        )
 
     def observe(self, idx: np.ndarray | None = None):
         obs, mask, action_mask, _, stopping = self.sim.observe(idx)
         bidir = self.sim.state.bidir
-        return obs, {"action_mask": action_mask, "car_mask": mask, "stopping": stopping,
-                     "bidirectional": bidir.copy() if idx is None else bidir[idx]}
+        return obs, {
+            "action_mask": action_mask,
+            "car_mask": mask,
+            "stopping": stopping,
+            "bidirectional": bidir.copy() if idx is None else bidir[idx],
+        }

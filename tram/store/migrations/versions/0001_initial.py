@@ -13,18 +13,24 @@ depends_on = None
 
 
 def upgrade() -> None:
-    op.create_table("meta", sa.Column("key", sa.String(64), primary_key=True),
-                    sa.Column("value", sa.Text(), nullable=False))
     op.create_table(
-        "sweeps", sa.Column("id", sa.Integer(), primary_key=True),
+        "meta",
+        sa.Column("key", sa.String(64), primary_key=True),
+        sa.Column("value", sa.Text(), nullable=False),
+    )
+    op.create_table(
+        "sweeps",
+        sa.Column("id", sa.Integer(), primary_key=True),
         sa.Column("name", sa.String(128), nullable=False),
         sa.Column("profile", sa.String(64), nullable=False),
         sa.Column("experiments_sha256", sa.String(64), nullable=False),
         sa.Column("created_at", sa.DateTime(), nullable=False),
-        sa.Column("code_version", sa.String(64), nullable=False))
+        sa.Column("code_version", sa.String(64), nullable=False),
+    )
     op.create_index("ix_sweeps_name", "sweeps", ["name"])
     op.create_table(
-        "runs", sa.Column("key", sa.String(64), primary_key=True),
+        "runs",
+        sa.Column("key", sa.String(64), primary_key=True),
         sa.Column("kind", sa.String(16), nullable=False),
         sa.Column("status", sa.String(16), nullable=False),
         sa.Column("experiment", sa.String(128), nullable=False),
@@ -45,15 +51,18 @@ def upgrade() -> None:
         sa.Column("ended_at", sa.DateTime(), nullable=True),
         sa.Column("wall_time_s", sa.Float(), nullable=True),
         sa.Column("summary", sa.JSON(), nullable=True),
-        sa.Column("error", sa.Text(), nullable=True))
+        sa.Column("error", sa.Text(), nullable=True),
+    )
     for col in ("status", "experiment", "agent", "scenario"):
         op.create_index(f"ix_runs_{col}", "runs", [col])
     op.create_table(
         "sweep_runs",
         sa.Column("sweep_id", sa.Integer(), sa.ForeignKey("sweeps.id"), primary_key=True),
-        sa.Column("run_key", sa.String(64), sa.ForeignKey("runs.key"), primary_key=True))
+        sa.Column("run_key", sa.String(64), sa.ForeignKey("runs.key"), primary_key=True),
+    )
     op.create_table(
-        "episodes", sa.Column("id", sa.Integer(), primary_key=True),
+        "episodes",
+        sa.Column("id", sa.Integer(), primary_key=True),
         sa.Column("run_key", sa.String(64), sa.ForeignKey("runs.key"), nullable=False),
         sa.Column("index", sa.Integer(), nullable=False),
         sa.Column("seed", sa.Integer(), nullable=False),
@@ -61,22 +70,27 @@ def upgrade() -> None:
         sa.Column("episode_return", sa.Float(), nullable=False),
         sa.Column("steps", sa.Integer(), nullable=False),
         sa.Column("time_s", sa.Float(), nullable=False),
-        sa.Column("success_time_s", sa.Float(), nullable=True))
+        sa.Column("success_time_s", sa.Float(), nullable=True),
+    )
     op.create_index("ix_episodes_run_index", "episodes", ["run_key", "index"], unique=True)
     op.create_table(
-        "metrics", sa.Column("id", sa.Integer(), primary_key=True),
+        "metrics",
+        sa.Column("id", sa.Integer(), primary_key=True),
         sa.Column("run_key", sa.String(64), sa.ForeignKey("runs.key"), nullable=False),
         sa.Column("step", sa.Integer(), nullable=False),
         sa.Column("name", sa.String(64), nullable=False),
-        sa.Column("value", sa.Float(), nullable=False))
+        sa.Column("value", sa.Float(), nullable=False),
+    )
     op.create_index("ix_metrics_run_key", "metrics", ["run_key"])
     op.create_table(
-        "checkpoints", sa.Column("id", sa.Integer(), primary_key=True),
+        "checkpoints",
+        sa.Column("id", sa.Integer(), primary_key=True),
         sa.Column("run_key", sa.String(64), sa.ForeignKey("runs.key"), nullable=False),
         sa.Column("path", sa.Text(), nullable=False),
         sa.Column("sha256", sa.String(64), nullable=False),
         sa.Column("bytes", sa.Integer(), nullable=False),
-        sa.Column("created_at", sa.DateTime(), nullable=False))
+        sa.Column("created_at", sa.DateTime(), nullable=False),
+    )
     op.create_index("ix_checkpoints_run_key", "checkpoints", ["run_key"])
     op.execute("INSERT INTO meta (key, value) VALUES ('schema_version', '1')")
 

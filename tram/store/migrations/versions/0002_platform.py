@@ -37,14 +37,21 @@ def upgrade() -> None:
         "run_deps",
         sa.Column("run_key", sa.String(64), sa.ForeignKey("runs.key"), primary_key=True),
         sa.Column("dep_key", sa.String(64), sa.ForeignKey("runs.key"), primary_key=True),
-        sa.Column("role", sa.String(32), nullable=False))
+        sa.Column("role", sa.String(32), nullable=False),
+    )
     op.create_index("ix_run_deps_dep_key", "run_deps", ["dep_key"])
     bind = op.get_bind()
-    bind.execute(sa.text("INSERT INTO run_deps (run_key, dep_key, role) SELECT key, depends_on, "
-                         "'weights' FROM runs WHERE depends_on IS NOT NULL"))
+    bind.execute(
+        sa.text(
+            "INSERT INTO run_deps (run_key, dep_key, role) SELECT key, depends_on, "
+            "'weights' FROM runs WHERE depends_on IS NOT NULL"
+        )
+    )
     for ck_id, path in bind.execute(sa.text("SELECT id, path FROM checkpoints")).all():
-        bind.execute(sa.text("UPDATE checkpoints SET path = :p WHERE id = :i"),
-                     {"p": os.path.basename(path), "i": ck_id})
+        bind.execute(
+            sa.text("UPDATE checkpoints SET path = :p WHERE id = :i"),
+            {"p": os.path.basename(path), "i": ck_id},
+        )
     bind.execute(sa.text("INSERT INTO meta (key, value) VALUES ('artifact_root', 'checkpoints')"))
     bind.execute(sa.text("UPDATE meta SET value = '2' WHERE key = 'schema_version'"))
 
