@@ -65,6 +65,7 @@ def test_invalid_params_are_refused_naming_the_field(overrides, message):
         {"yield_release_time": 0.0, "yield_release_distance": 0.0, "deadlock_distance": 0.0},
         {"p_yield": 0.0},
         {"p_yield": 1.0},
+        {"b_max": 0.5},
         {"dt_decision": 0.25, "dt_physics": 0.25},
     ],
 )
@@ -93,3 +94,14 @@ def test_derived_quantities_by_hand():
     assert IntersectionParams(respawn_gap="d0").respawn_gap_terms == (2.0, 0.0)
     assert IntersectionParams(respawn_gap="none").respawn_gap_terms == (0.0, 0.0)
     assert IntersectionParams(yield_release_time=3.0).release_substeps == 12
+
+
+def test_replace_changes_only_the_named_fields_and_validates():
+    prm = IntersectionParams(n_cars=2)
+    new = prm.replace(p_lim=60.0)
+    assert new.p_lim == 60.0 and new.n_cars == 2 and prm.p_lim == 50.0
+    assert new == IntersectionParams(n_cars=2, p_lim=60.0)
+    with pytest.raises(ValueError, match="unknown IntersectionParams key 'nope'"):
+        prm.replace(nope=1)
+    with pytest.raises(ValueError, match="p_yield must be in"):
+        prm.replace(p_yield=2.0)

@@ -87,3 +87,18 @@ def test_paper_d_scaler_ranges_by_hand():
     x = observed(np.array([[83.5, 35.0, 3.0, 5.0, 30.0, 4.5] + [-1.0] * 6], np.float32))
     np.testing.assert_allclose(x[0, :6], [1.0, 0.5, 0.5, 0.5, 0.5, 0.5], rtol=1e-6)
     assert (x[0, 6:] == -1.0).all()  # absent cars stay -1
+
+
+def test_paper_d_kind_builds_envs_and_layouts_from_params():
+    env = paper_d.make_vec({"n_cars": 2, "n_obs_cars": 3}, num_envs=5, seed=7, observation="oracle")
+    assert env.num_envs == 5 and env.params.n_cars == 2 and env.sim.seed == 7
+    assert env.layout.n_cars == 3 and env.layout.car_features == 4
+    layout = paper_d.layout({"n_obs_cars": 6}, "observed")
+    assert (layout.n_cars, layout.car_features) == (6, 2)
+    ood = paper_d.PAPER_D.eval_overrides["ood_speed"]
+    assert ood.apply({"n_cars": 2}, 12.0) == {
+        "n_cars": 2,
+        "v_desired_min": 12.0,
+        "v_desired_max": 12.0,
+    }
+    assert paper_d.resolve({"n_cars": 2})["n_cars"] == 2
