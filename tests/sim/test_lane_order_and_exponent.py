@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tram.sim import IntersectionParams, IntersectionSim, IntersectionVecEnv, ReferenceVecEnv
+from tram.sim import (
+    IntersectionParams,
+    IntersectionSim,
+    IntersectionVecEnv,
+    Outcome,
+    ReferenceVecEnv,
+)
 
 ONE = {"n_cars": 2, "dt_decision": 0.25, "dt_physics": 0.25}
 
@@ -54,3 +60,43 @@ def test_delta_three_matches_the_reference(seed, all_backends):
     for _ in range(25):
         _, _, _, _, info4 = other.step((g.random(E) < 0.35).astype(np.int64))
     assert not np.allclose(info4["oracle_obs"], r_info["oracle_obs"])
+
+
+REFERENCE_VARIANTS = [
+    ({"respawn_delay_min": 1.0, "respawn_delay_max": 2.5}, "observed"),
+    ({"yield_release": "never", "deadlock_rule": "any_yielder"}, "observed"),
+    ({"deadlock_rule": "near_yielder", "deadlock_distance": 8.0}, "oracle"),
+    ({"yield_release": "ego_cleared", "deadlock_rule": "any_yielder"}, "true"),
+]
+
+
+@pytest.mark.parametrize("overrides, observation", REFERENCE_VARIANTS)
+def test_rule_variants_match_the_reference(overrides, observation, all_backends):
+    # envs 0-2 always yield (ego stops: safe stops and deadlocks after T_stop), envs 3-5 act
+    # at random; every backend must give the reference's outcomes and observations
+    prm = IntersectionParams(n_cars=3, **overrides)
+    E = 6
+    ref = ReferenceVecEnv(prm, E, seed=5, observation=observation)
+    envs = [
+        IntersectionVecEnv(prm, E, seed=5, observation=observation, backend=b) for b in all_backends
+    ]
+    r_obs, _ = ref.reset()
+    for e in envs:
+        np.testing.assert_allclose(e.reset()[0], r_obs, rtol=1e-6, atol=1e-5)
+    g = np.random.default_rng(5)
+    seen = set()
+    for _ in range(40):
+        act = np.where(np.arange(E) < 3, 1, (g.random(E) < 0.35).astype(np.int64))
+        r_obs, r_rew, r_term, r_trunc, r_info = ref.step(act)
+        seen |= set(r_info["outcome"].tolist())
+        for e in envs:
+            obs, rew, term, trunc, info = e.step(act)
+            np.testing.assert_array_equal(info["outcome"], r_info["outcome"])
+            np.testing.assert_array_equal(term, r_term)
+            np.testing.assert_array_equal(trunc, r_trunc)
+            np.testing.assert_allclose(rew, r_rew)
+            np.testing.assert_allclose(obs, r_obs, rtol=1e-6, atol=1e-5)
+            np.testing.assert_allclose(
+                info["oracle_obs"], r_info["oracle_obs"], rtol=1e-6, atol=1e-5
+            )
+    assert seen & {Outcome.SAFE_STOP, Outcome.DEADLOCK}, seen  # the stop rules were exercised
