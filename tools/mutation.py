@@ -189,6 +189,8 @@ def summarise(name: str, work: Path, mod: dict) -> dict:
         else:
             counts["no_tests" if c in NO_TESTS else "survived"] += 1
             survivors.append(m)
+    mods = {re.sub(r"\.(x_|xǁ).*$", "", m) for m in codes}
+    stale = sorted(m for m in eq if re.sub(r"\.(x_|xǁ).*$", "", m) in mods and m not in codes)
     n = sum(r[1] for r in rows.values())
     k = counts["killed"] + counts["timeout"]
     lo, hi = wilson(k, n)
@@ -198,6 +200,7 @@ def summarise(name: str, work: Path, mod: dict) -> dict:
         "sampled": len(pick) < len(codes),
         "selected": len(pick),
         "tested": n,
+        "stale_equivalents": stale,
         "killed_or_timeout": k,
         "rate": k / n if n else 0.0,
         "wilson95": [lo, hi],
@@ -223,6 +226,10 @@ def print_summary(s: dict) -> None:
         f"snapshot {s['snapshot']}"
     )
     print("    " + ", ".join(f"{k} {v}" for k, v in s["counts"].items() if v))
+    if s.get("stale_equivalents"):
+        print(
+            "    listed as equivalent but no mutant any more: " + ", ".join(s["stale_equivalents"])
+        )
     for file, (k, n) in sorted(s["files"].items()):
         if n:
             print(f"    {file:40s} {k:5d}/{n:<5d} {100 * k / n:5.1f} %")
