@@ -165,9 +165,9 @@ def test_always_yield_never_collides(backend):
         assert set(outs) <= {Outcome.SAFE_STOP, Outcome.DEADLOCK}
         assert outs[Outcome.SAFE_STOP] > 0
         shares[name] = outs[Outcome.DEADLOCK] / sum(outs.values())
-    # old rules: standing yielders block ego for good (deadlocks); the thesis's deadlock rule
-    # with yielders that drive on after 4 s makes most long stops safe stops (issue 9)
-    assert shares["easy"] > 0.3 and shares["default"] < 0.1
+    # any standing yielder made a deadlock before issue 9; the thesis's rule (every other car
+    # stands and one waits for ego) makes the stops with traffic still moving safe stops
+    assert shares["easy"] > 0.6 and shares["default"] < shares["easy"] - 0.15
 
 
 def test_timeout_is_truncation():

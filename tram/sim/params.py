@@ -80,8 +80,8 @@ class IntersectionParams:
     respawn_delay_max: float = 4.0  # s
     #: when a yielding car drives on (choice, sec. 3.1): see YIELD_RELEASES. Defaults from the
     #: calibration of issue 9 (docs/results/paperD-calibration.md); the rules before it are
-    #: LEGACY_RULES plus yield_release = "ego_cleared" (scenario preset `paperD-easy`)
-    yield_release: str = "stand_time"
+    #: LEGACY_RULES (scenario preset `paperD-easy`)
+    yield_release: str = "ego_cleared"
     yield_release_time: float = 4.0  # s, T of "stand_time": standstill before a yielder goes
     yield_release_distance: float = 30.0  # m, d of "ego_stopped_or_far"
     #: which standing cars make a stop a deadlock (choice, secs. 3.1, 4.2): see DEADLOCK_RULES
