@@ -45,10 +45,18 @@ def _batch(mask=None) -> ReplayBatch:
     )
 
 
-def _learner(**cfg) -> DQNLearner:
+@pytest.fixture(params=[True, False], ids=["one-pass", "two-pass"])
+def concat(request):
+    """The learner's two target computations: one online pass over [s; s'] or td_targets."""
+    return request.param
+
+
+def _learner(concat: bool = True, **cfg) -> DQNLearner:
     torch.manual_seed(0)
     config = DQNConfig(**{"gamma": GAMMA, "learning_rate": 0.01, "target_update": 1000, **cfg})
-    learner = DQNLearner(config, TableQ(ONLINE))
+    net = TableQ(ONLINE)
+    net.concat_double_forward = concat
+    learner = DQNLearner(config, net)
     with torch.no_grad():
         learner.target.table.copy_(torch.tensor(TARGET))  # target != online
     return learner
@@ -63,29 +71,32 @@ def _learner(**cfg) -> DQNLearner:
 MSE = (12.25 + 0.25 + 72.25) / 3
 
 
-def test_double_target_takes_the_target_networks_value_at_the_online_argmax():
-    assert _learner().update(_batch()) == pytest.approx(MSE, rel=1e-6)
+def test_double_target_takes_the_target_networks_value_at_the_online_argmax(concat):
+    assert _learner(concat).update(_batch()) == pytest.approx(MSE, rel=1e-6)
 
 
-def test_plain_target_is_the_max_of_the_target_network():
+def test_plain_target_is_the_max_of_the_target_network(concat):
     # double = False (eq. D.6): y = 4.5, -1 + 0.5 * 2 = 0, 0.5 -> errors -3.5, 0, 8.5
-    loss = _learner(double=False).update(_batch())
+    loss = _learner(concat, double=False).update(_batch())
     assert loss == pytest.approx((12.25 + 0.0 + 72.25) / 3, rel=1e-6)
 
 
-def test_huber_loss_by_hand():
+def test_huber_loss_by_hand(concat):
     # delta = 1: |e| <= 1 -> e^2 / 2, else |e| - 1/2: 3.0, 0.125, 8.0 -> mean 11.125 / 3
-    loss = _learner(huber=True, huber_delta=1.0).update(_batch())
+    loss = _learner(concat, huber=True, huber_delta=1.0).update(_batch())
     assert loss == pytest.approx((3.0 + 0.125 + 8.0) / 3, rel=1e-6)
+    # delta = 2 (not torch's default 1): 2 (|e| - 1) = 5.0, 15.0 and 0.5^2 / 2 = 0.125
+    loss = _learner(concat, huber=True, huber_delta=2.0).update(_batch())
+    assert loss == pytest.approx((5.0 + 0.125 + 15.0) / 3, rel=1e-6)
 
 
-def test_q_masking_restricts_the_argmax_of_the_target():
+def test_q_masking_restricts_the_argmax_of_the_target(concat):
     # s' = 2 with only action 0 available: a* = 0, y = -1 + 0.5 * 2 = 0 -> error 0
     mask = np.array([[True, True], [True, False], [True, True]])
-    loss = _learner(q_masking=True).update(_batch(mask))
+    loss = _learner(concat, q_masking=True).update(_batch(mask))
     assert loss == pytest.approx((12.25 + 0.0 + 72.25) / 3, rel=1e-6)
     # without q_masking in the config the mask is ignored
-    assert _learner().update(_batch(mask)) == pytest.approx(MSE, rel=1e-6)
+    assert _learner(concat).update(_batch(mask)) == pytest.approx(MSE, rel=1e-6)
 
 
 def test_gradient_step_moves_the_taken_actions_values_towards_their_targets():
