@@ -1,0 +1,145 @@
+"""Small runner rules by hand: value lists of `tram eval` options, outcome-spec validation, env
+kind overrides, and a worker's results and errors (problem and fix of each TramError)."""
+
+from __future__ import annotations
+
+import pytest
+
+from tram.errors import TramError
+from tram.runner import jobs
+from tram.runner.envs import EnvKind, EvalOverride, OutcomeSpec, env_kinds
+from tram.runner.evaluate_plan import MAX_VALUES, parse_values
+
+CODES = {1: "goal", 2: "crash", 3: "timeout"}
+
+
+def test_value_lists_ranges_and_their_limits():
+    assert parse_values("20") == (20.0,)
+    assert parse_values("10,15,10") == (10.0, 15.0)  # each once, in order
+    assert parse_values("10:11:0.25") == (10.0, 10.25, 10.5, 10.75, 11.0)
+    assert parse_values("10:11:0.1")[3] == 10.3  # rounded: values enter run keys
+    assert parse_values("1:3") == (1.0, 2.0, 3.0)
+    assert len(parse_values(f"1:{MAX_VALUES}")) == MAX_VALUES  # exactly the limit is fine
+    with pytest.raises(TramError) as err:
+        parse_values(f"1:{MAX_VALUES + 1}", "--ood-speed")
+    assert (
+        err.value.problem == f"--ood-speed: range '1:{MAX_VALUES + 1}' has {MAX_VALUES + 1} values"
+    )
+    assert err.value.fix == f"use a larger step (at most {MAX_VALUES} values)"
+    many = ",".join(str(i) for i in range(MAX_VALUES + 1))
+    with pytest.raises(TramError) as err:
+        parse_values(many, "--x")
+    assert (err.value.problem, err.value.fix) == (
+        f"--x: {MAX_VALUES + 1} values",
+        f"at most {MAX_VALUES}",
+    )
+
+
+@pytest.mark.parametrize("inf, tail", [(False, ""), (True, ", or inf")])
+def test_a_non_number_names_the_forms_that_are(inf, tail):
+    with pytest.raises(TramError) as err:
+        parse_values("fast", "--threshold", inf=inf)
+    assert err.value.problem == "--threshold: 'fast' is not a number"
+    assert err.value.fix == (
+        "write a value (20), a list (10,15,20) or a range lo:hi[:step] (10:20:2)" + tail
+    )
+    assert parse_values("inf", inf=True) == (float("inf"),)
+
+
+def test_outcome_spec_refuses_unknown_labels_in_every_field():
+    OutcomeSpec(CODES, success=("goal",), terminal=("goal", "crash"), colors={"goal": "g"})
+    for field, value in (
+        ("success", ("win",)),
+        ("terminal", ("win",)),
+        ("order", ("win",)),
+        ("colors", {"win": "g"}),
+    ):
+        kw = {"success": (), "terminal": (), field: value}
+        with pytest.raises(
+            ValueError, match=rf"^OutcomeSpec.{field} names unknown labels \['win'\]$"
+        ):
+            OutcomeSpec(CODES, **kw)
+    with pytest.raises(ValueError, match="^OutcomeSpec.order must list every label once$"):
+        OutcomeSpec(CODES, (), (), order=("goal", "crash"))
+    with pytest.raises(ValueError, match="^outcome code 0 means 'still running'"):
+        OutcomeSpec({0: "none", 1: "goal"}, (), ())
+    spec = OutcomeSpec(CODES, ("goal",), ("goal",), order=("crash", "goal", "timeout"))
+    assert spec.labels == ("crash", "goal", "timeout")
+    assert OutcomeSpec(CODES, (), ()).labels == ("goal", "crash", "timeout")
+    assert spec.label([2, 1]) == ["crash", "goal"] and spec.is_success(["goal", "crash"]) == [
+        True,
+        False,
+    ]
+    with pytest.raises(ValueError, match="outcome code 9 is not in the env kind's outcome spec"):
+        spec.label([9])
+    assert spec.success_codes.tolist() == [1]
+
+
+def test_overrides_are_checked_and_named():
+    kind = EnvKind(
+        name="toy",
+        description="",
+        resolve=dict,
+        make_vec=None,
+        layout=None,
+        outcomes=OutcomeSpec(CODES, (), ()),
+        observations={},
+        eval_overrides={
+            "speed": EvalOverride("s", 1.0, 5.0, lambda p, v: {**p, "v": v}, "m/s"),
+            "gap": EvalOverride("g", 0.0, 1.0, lambda p, v: {**p, "g": v}),
+        },
+    )
+    assert kind.apply_overrides({"a": 1}, {"speed": 2.0, "gap": 0.5}) == {
+        "a": 1,
+        "v": 2.0,
+        "g": 0.5,
+    }
+    with pytest.raises(
+        ValueError,
+        match=r"^env kind 'toy' accepts no evaluation override 'x' \(valid: speed, gap\)$",
+    ):
+        kind.apply_overrides({}, {"x": 1.0})
+    with pytest.raises(ValueError, match=r"^7 is outside the accepted range \[1, 5\] m/s$"):
+        kind.apply_overrides({}, {"speed": 7.0})
+    bare = EnvKind(
+        name="b",
+        description="",
+        resolve=dict,
+        make_vec=None,
+        layout=None,
+        outcomes=OutcomeSpec(CODES, (), ()),
+        observations={},
+    )
+    with pytest.raises(ValueError, match=r"\(valid: none\)$"):
+        bare.apply_overrides({}, {"x": 1.0})
+
+
+def _eval_config(episodes=3, weights=None):
+    params = env_kinds()["paperD"].resolve({"n_cars": 1})
+    return {
+        "job": "eval",
+        "agent": {"name": "y", "kind": "always_yield", "params": {}, "train": {}},
+        "env": {"kind": "paperD", "params": params},
+        "seed": 0,
+        "episode_seed": 11,
+        "episodes": episodes,
+        "thresholds": {},
+        "weights": weights,
+    }
+
+
+def test_an_eval_job_returns_its_episodes_and_summary():
+    out = jobs.run_eval(_eval_config(), None, eval_batch=2)
+    assert out["summary"]["episodes"] == 3 and sum(out["summary"]["outcomes"].values()) == 3
+    assert out["episodes"]["seed"] == 11 and sorted(out["episodes"]["index"]) == [0, 1, 2]
+    assert out["summary"]["env_steps"] > 0 and out["wall_time_s"] >= 0
+
+
+def test_an_eval_job_whose_checkpoint_is_gone_says_how_to_recover(tmp_path):
+    with pytest.raises(TramError) as err:
+        jobs.run_eval(_eval_config(weights="a" * 64), str(tmp_path / "gone.pt"), eval_batch=2)
+    assert err.value.problem == f"checkpoint of run {'a' * 12} is missing ({tmp_path / 'gone.pt'})"
+    assert err.value.fix == (
+        "rerun the sweep with --retry-failed after restoring results/checkpoints, "
+        "or delete that train run"
+    )
