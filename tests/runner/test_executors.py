@@ -3,11 +3,15 @@ exactly its job, slots are enforced, cancel and shutdown leave no worker behind.
 
 from __future__ import annotations
 
+import ctypes
+import multiprocessing
 import os
+import signal
 import time
 
 import pytest
 
+from tram.runner import executors
 from tram.runner.executors import Finished, InProcessExecutor, LocalProcessExecutor, Progress
 
 
@@ -108,3 +112,52 @@ def test_cancel_kills_the_jobs_worker():
         assert _drain(ex, {"next"})[-1] == Finished("next", {"ok": True, "result": 10})
     finally:
         ex.shutdown(kill=True)
+
+
+def test_worker_main_in_this_process_sends_progress_then_the_outcome_per_job():
+    """The worker loop runs in child processes, out of sight of coverage tools: run it here, on
+    one end of a pipe whose other end has the jobs queued, then restore what it set up (the
+    parent-death signal and the ignored Ctrl-C) for this test process."""
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    old_sig = ctypes.c_int(0)
+    assert libc.prctl(2, ctypes.byref(old_sig)) == 0  # PR_GET_PDEATHSIG
+    old_int = signal.getsignal(signal.SIGINT)
+    parent, child = multiprocessing.Pipe()
+    inits = []
+    parent.send({"n": 2})
+    parent.send({"n": 0})
+    parent.send(None)  # stop
+    try:
+        executors._worker_main(child, _job, lambda: inits.append(1))
+        now = ctypes.c_int(0)
+        assert libc.prctl(2, ctypes.byref(now)) == 0
+        assert now.value == signal.SIGKILL  # dies with the coordinator
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        libc.prctl(1, old_sig.value)  # PR_SET_PDEATHSIG
+        signal.signal(signal.SIGINT, old_int)
+    assert inits == [1]  # init ran once, before the first job
+    got = []
+    while parent.poll():
+        got.append(parent.recv())
+    assert got == [
+        ("progress", "episodes", 1),
+        ("progress", "episodes", 2),
+        ("finished", {"ok": True, "result": 20}),
+        ("finished", {"ok": True, "result": 0}),
+    ]
+    parent.close()
+    child.close()
+
+
+def test_worker_main_without_init_returns_on_none():
+    parent, child = multiprocessing.Pipe()
+    old_int = signal.getsignal(signal.SIGINT)
+    parent.send(None)
+    try:
+        executors._worker_main(child, _job, None)
+    finally:
+        signal.signal(signal.SIGINT, old_int)
+    assert not parent.poll()  # nothing sent back
+    parent.close()
+    child.close()
