@@ -66,6 +66,9 @@ class DQNConfig:
     eval_batch: int = 200  # environments stepped in lockstep during evaluation
     device: str = "cpu"  # torch device
     torch_threads: int = 1  # torch.set_num_threads during training / acting
+    #: Paper C §3.5: a timed-out episode's last transition is not stored (True); Paper D stores
+    #: it as a truncation that bootstraps (False). Single-seed trainings only.
+    drop_truncated: bool = False
 
     def __post_init__(self) -> None:
         for name in ("ego_hidden", "car_hidden", "joint_hidden"):
@@ -91,4 +94,14 @@ class DQNConfig:
         return cls(**values)
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        out = asdict(self)
+        for name in _OMIT_AT_DEFAULT:  # keys of configs that leave them at default unchanged
+            if out[name] == _DEFAULTS[name]:
+                del out[name]
+        return out
+
+
+#: Fields added after run keys existed: left out of `to_dict()` (hence of run keys) at their
+#: default, so every config that does not set them keeps its key.
+_OMIT_AT_DEFAULT = ("drop_truncated",)
+_DEFAULTS = {f.name: f.default for f in fields(DQNConfig)}

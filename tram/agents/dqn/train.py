@@ -130,6 +130,8 @@ def train_group(
             f"train_group needs one checkpoint path per seed, got "
             f"{len(checkpoint_paths)} for {K} seeds"
         )
+    if cfg.drop_truncated and K > 1:  # the members share one replay position
+        raise ValueError("drop_truncated trains one seed per execution: run without --seed-group")
     start_wall = time.perf_counter()
     # --- seeding: all randomness of member k flows from seeds[k] ---
     torch.set_num_threads(cfg.torch_threads)
@@ -272,13 +274,16 @@ def train_group(
         t2 = time.perf_counter()
         next_n = np.stack([scaler(i["final_obs"]) for i in infos])
         terminated, truncated = np.asarray(terminated), np.asarray(truncated)
+        # drop_truncated (Paper C §3.5): a timed-out episode's last transition is not stored
+        keep = ~truncated[0] if cfg.drop_truncated else slice(None)
+        stored_mask = masks(infos, "final_action_mask", "action_mask")
         replay.add_batch(
-            obs_n,
-            actions,
-            np.asarray(reward),
-            next_n,
-            terminated,
-            masks(infos, "final_action_mask", "action_mask"),
+            obs_n[:, keep],
+            actions[:, keep],
+            np.asarray(reward)[:, keep],
+            next_n[:, keep],
+            terminated[:, keep],
+            None if stored_mask is None else stored_mask[:, keep],
         )
         done = terminated | truncated
         episodes += done.sum(1)
