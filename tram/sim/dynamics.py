@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import rng
 from .idm import idm_free_pre, idm_interaction_pre, inv_two_sqrt_ab
 from .outcomes import Outcome
 from .params import IntersectionParams
@@ -221,13 +222,45 @@ def stop_outcome(s: SimState, ego_cleared: np.ndarray, prm: IntersectionParams) 
     return np.where(dead, Outcome.DEADLOCK, Outcome.SAFE_STOP).astype(np.int8)
 
 
-def physics_substep(s: SimState, action: np.ndarray, prm: IntersectionParams):
-    """One physics substep for every environment. Returns (new state, outcome (E,) int8)."""
+def switch_intentions(s: SimState, prm: IntersectionParams) -> SimState:
+    """Each car flips its intention with probability intention_switch at the start of a
+    decision step (Table 2's xi, as the filter's Alg. 4 l. 7-8 assumes; choice: the thesis
+    states xi for the filter only). Eligible: alive, not released, not the overtaker, front
+    before its line (p > 0), and for a flip to yield able to stop d0 before the line at b_max
+    (p - v^2 / (2 b_max) > d0), so that no car stops inside the conflict zone. Uniforms:
+    T_SWITCH at (decision step, slot), so the other draws are unchanged."""
+    if prm.intention_switch <= 0.0:
+        return s
+    slots = np.arange(s.p.shape[1])[None, :]
+    u = rng.uniform(s.ep_key[:, None], rng.T_SWITCH, s.steps[:, None], slots)
+    can_stop = s.p - s.v * s.v / (2.0 * prm.b_max) > prm.d0
+    ok = s.alive & ~s.released & ~s.overtaker & (s.p > 0.0) & (s.yld | can_stop)
+    return s.replace(yld=s.yld ^ (ok & (u < prm.intention_switch)))
+
+
+def accel_noise(s: SimState, prm: IntersectionParams) -> np.ndarray | None:
+    """accel_noise * z per car (E, C), z ~ N(0, 1) drawn per decision step and held over its
+    substeps, as the filter's prediction does (Alg. 4 l. 9); None when accel_noise = 0.
+    z: the high half of T_ACCEL at (decision step, slot), by inversion (rng.normal_pair_icdf)."""
+    if prm.accel_noise <= 0.0:
+        return None
+    slots = np.arange(s.p.shape[1])[None, :]
+    z, _ = rng.normal_pair_icdf(s.ep_key[:, None], rng.T_ACCEL, s.steps[:, None], slots)
+    return prm.accel_noise * z
+
+
+def physics_substep(
+    s: SimState, action: np.ndarray, prm: IntersectionParams, noise: np.ndarray | None = None
+):
+    """One physics substep for every environment. Returns (new state, outcome (E,) int8).
+    `noise`: the acceleration noise of the decision step (accel_noise), added after b_max."""
     dt = prm.dt_physics
     ego_cleared0 = s.ego_p <= prm.zone_exit
     if prm.yield_release in ("stand_time", "ego_stopped_or_far"):
         s = s.replace(released=released_update(s, prm))
     a = car_accelerations(s, ego_cleared0, prm)
+    if noise is not None:
+        a = a + noise
     a_e = ego_acceleration(s.ego_p, s.ego_v, action, prm)
     p1, v1 = integrate(s.p, s.v, a, dt)
     p1 = np.where(s.alive, p1, s.p)
@@ -262,7 +295,8 @@ def reward_table(prm: IntersectionParams) -> np.ndarray:
 
 
 def decision_step(s: SimState, action: np.ndarray, prm: IntersectionParams):
-    """All physics substeps of one decision step (numpy path).
+    """All physics substeps of one decision step (numpy path), after the intention switch and
+    the acceleration-noise draw of the step (switch_intentions, accel_noise).
 
     Returns (state, outcome (E,) int8, reward (E,), spawned (E, C) bool: slots whose car
     generation changed, so the caller draws their next pending generation).
@@ -272,8 +306,10 @@ def decision_step(s: SimState, action: np.ndarray, prm: IntersectionParams):
     outcome = np.zeros(E, dtype=np.int8)
     active = np.ones(E, dtype=bool)
     gen0 = s.gen
+    s = switch_intentions(s, prm)
+    noise = accel_noise(s, prm)
     for _ in range(prm.n_substeps):
-        n, out = physics_substep(s, action, prm)
+        n, out = physics_substep(s, action, prm, noise)
         s = n.select(active, s)
         outcome = np.where(active, out, outcome)
         active = active & (out == 0)

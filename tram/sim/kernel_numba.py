@@ -17,7 +17,7 @@ import numba
 import numpy as np
 
 from . import rng as _rng
-from .dynamics import reward_table
+from .dynamics import accel_noise, reward_table, switch_intentions
 from .outcomes import Outcome
 from .params import IntersectionParams
 from .state import SimState
@@ -172,7 +172,10 @@ def _kernel(
     gap_t,
     queue_any,
     uniform_pos,
+    noise,
+    use_noise,
 ):
+    # noise: acceleration noise (E, C) of this decision step, added after b_max if use_noise;
     # release: yielders drive on once ego cleared the zone (every yield_release but "never");
     # rel_mode 1 "stand_time", 2 "ego_stopped_or_far" (else no earlier release);
     # dl_mode 0 "any_yielder", 1 "near_yielder", 2 "all_standing"
@@ -251,6 +254,8 @@ def _kernel(
                 else:
                     a = a_free + a_lead
                 acc[i] = max(a, -b_max)
+                if use_noise:
+                    acc[i] += noise[e, i]
             if yield_action:
                 a_e = _inter(ev, ev, max(ep, eps), a_max, ego_k, d0, T_gap)
             else:
@@ -587,6 +592,7 @@ def _rand_params(prm: IntersectionParams) -> np.ndarray:
     )
 
 
+_NO_NOISE = np.empty((0, 0))
 _RELEASE_MODES = {"ego_cleared": 0, "stand_time": 1, "ego_stopped_or_far": 2, "never": 3}
 _DEADLOCK_MODES = {"any_yielder": 0, "near_yielder": 1, "all_standing": 2}
 
@@ -604,6 +610,9 @@ def decision_step_numba(
     action = np.ascontiguousarray(np.asarray(action, dtype=np.int64).reshape(E))
     outcome = np.zeros(E, dtype=np.int8)
     gap_c, gap_t = prm.respawn_gap_terms
+    if prm.intention_switch > 0.0:  # drawn by numpy, as on the numpy path
+        s.yld[...] = switch_intentions(s, prm).yld
+    noise = accel_noise(s, prm)
     _kernel(
         s.ep_key,
         _rand_params(prm),
@@ -658,6 +667,8 @@ def decision_step_numba(
         gap_t,
         prm.respawn_queue == "any",
         prm.respawn_position == "uniform",
+        _NO_NOISE if noise is None else np.ascontiguousarray(noise),
+        noise is not None,
     )
     reward = reward_table(prm)[outcome]
     s.steps += 1
@@ -715,9 +726,6 @@ def reset_slots_numba(
         s.pend_yld,
         s.pend_p,
     )
-
-
-_NO_NOISE = np.empty((0, 0))
 
 
 def observe_numba(s: SimState, prm: IntersectionParams, mode: str, rows: np.ndarray | None = None):

@@ -52,6 +52,8 @@ LEGACY_RULES: dict[str, Any] = {
     "respawn_gap": "safe",
     "respawn_queue": "first",
     "respawn_position": "p_lim",
+    "intention_switch": 0.0,
+    "accel_noise": 0.0,
 }
 
 
@@ -96,6 +98,15 @@ class IntersectionParams:
     #: uniform in [p_spawn_min, p_lim], where it has room) (choice, sec. 4.1)
     respawn_position: str = "p_lim"
     overtake: bool = False  # sec. 5.6: the conflict car uses only the free-road term D.10
+    #: probability per decision step that a car flips its intention (Table 2's xi = 5 % is the
+    #: filter's; here the simulated cars, choice, default 0 = cars keep their intention). Only
+    #: a car whose front is before its line may flip, and to "yield" only if it can still stop
+    #: d0 before the line at b_max (dynamics.switch_intentions)
+    intention_switch: float = 0.0
+    #: m/s^2, std of a Gaussian added to every crossing car's acceleration, one draw per car and
+    #: decision step held over its substeps as in the filter's prediction (Table 2's sigma_a,
+    #: Alg. 4 l. 9; choice, default 0)
+    accel_noise: float = 0.0
 
     # --- IDM (eqs. D.7-D.10, Table 2) ----------------------------------------------------
     a_max: float = 0.73  # m/s^2, IDM maximum acceleration (Table 2)
@@ -169,6 +180,10 @@ class IntersectionParams:
             raise ValueError("b_max must be positive (a very large value disables the floor)")
         if not 0.0 <= self.p_yield <= 1.0:
             raise ValueError("p_yield must be in [0, 1]")
+        if not 0.0 <= self.intention_switch <= 1.0:
+            raise ValueError("intention_switch must be in [0, 1]")
+        if self.accel_noise < 0:
+            raise ValueError("accel_noise must be >= 0")
 
     # --- derived quantities -------------------------------------------------------------
     @property

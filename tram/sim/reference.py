@@ -141,6 +141,7 @@ class RefEnv(ScalarEnv):
         self.ego_v = prm.ego_v0
         self.stop_count = self.substep = self.steps = 0
         self.ret = 0.0
+        self.noise = [0.0] * C
 
     # --- dynamics -------------------------------------------------------------------------
     def _yielding(self, car: Car, ego_cleared: bool) -> bool:
@@ -186,7 +187,8 @@ class RefEnv(ScalarEnv):
                 a = min(a, a_lead)
         else:
             a = a_free + a_lead
-        return max(a, -prm.b_max)
+        a = max(a, -prm.b_max)
+        return a + self.noise[i] if prm.accel_noise > 0.0 else a
 
     def _ego_acc(self, action: int) -> float:
         prm = self.prm
@@ -270,9 +272,26 @@ class RefEnv(ScalarEnv):
             return Outcome.DEADLOCK if waiting else Outcome.SAFE_STOP
         return Outcome.NONE
 
+    def _switch_and_noise(self) -> None:
+        """Start of a decision step: intention switches and acceleration noise (dynamics.
+        switch_intentions, dynamics.accel_noise), one car at a time."""
+        prm = self.prm
+        self.noise = [0.0] * len(self.cars)
+        for j, car in enumerate(self.cars):
+            if prm.intention_switch > 0.0:
+                can_stop = car.p - car.v * car.v / (2.0 * prm.b_max) > prm.d0
+                ok = car.alive and not car.released and not car.overtaker and car.p > 0.0
+                if ok and (car.yld or can_stop):
+                    if self._u(rng.T_SWITCH, self.steps, j) < prm.intention_switch:
+                        car.yld = not car.yld
+            if prm.accel_noise > 0.0:
+                z = rng.normal_pair_icdf_scalar(self.key, rng.T_ACCEL, self.steps, j)[0]
+                self.noise[j] = prm.accel_noise * z
+
     def step(self, action: int) -> tuple[int, float]:
         prm = self.prm
         out = Outcome.NONE
+        self._switch_and_noise()
         for _ in range(prm.n_substeps):
             out = self.substep_once(action)
             if out != Outcome.NONE:

@@ -30,6 +30,9 @@ T_YIELD = 5  # intention
 T_DELAY = 6  # respawn delay before this generation enters
 T_CONFLICT = 7  # which initial car is the conflict car
 T_NOISE = 8  # observation noise (D.13, D.14): one hash gives the (position, velocity) pair
+# rules of the simulated cars drawn per decision step: ``a`` = decision step, ``b`` = car slot
+T_SWITCH = 9  # intention switch uniform (intention_switch)
+T_ACCEL = 10  # acceleration noise: the high half's normal by inversion (accel_noise)
 # particle filter of the belief agents (tram/belief); keyed like the simulator by (filter seed,
 # episode index), ``a`` = decision step within the episode (updates since the episode's first
 # observation), ``b`` = particle / car coordinate (see tram.belief.particle_filter.draw_noise)
