@@ -107,6 +107,9 @@ RULE_OPTIONS = [
         "ego_start_min": 0.0,
         "ego_start_max": 1e3,
     },
+    # calibration round 3: switching intentions and acceleration noise (Table 2's xi, sigma_a)
+    {"intention_switch": 0.3, "accel_noise": 0.5},
+    {"intention_switch": 0.2, "yield_release": "stand_time", "overtake": True, "n_cars": 3},
 ]
 
 
