@@ -271,7 +271,11 @@ def run(name: str, args) -> None:
         f"{name}: {len(codes)} mutants, {len(names)} selected, {len(todo)} to run in {work}",
         flush=True,
     )
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1"}
+    # A test that runs `python -m tram.cli` in a subprocess would import the editable install,
+    # i.e. the working tree with other people's uncommitted edits: point it at the snapshot's
+    # unmutated tram/ instead (mutmut's own test process imports mutants/tram before it).
+    path = os.pathsep.join(filter(None, [str(work), os.environ.get("PYTHONPATH")]))
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONDONTWRITEBYTECODE": "1", "PYTHONPATH": path}
     chunk = 400  # names per mutmut call (argument length); verdicts persist between calls
     with open(work / "mutmut.log", "a") as log:
         for i in range(0, len(todo), chunk):

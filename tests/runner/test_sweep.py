@@ -211,7 +211,11 @@ def test_a_worker_that_dies_fails_its_job_and_the_sweep_goes_on(sql, tmp_path, d
         "    return _real(config, *a, **k)\n"
         "jobs.run_eval = _run_eval\n"
     )
-    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    # prepended: a PYTHONPATH already set (tools/mutation.py: the snapshot's tram) still holds
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")])),
+    }
     cmd = [
         sys.executable,
         "-m",
