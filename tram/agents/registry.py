@@ -59,6 +59,9 @@ class AgentKind:
     #: family share a `train` schema (every DQN-trained kind is "dqn"), so a new learner is
     #: never handed another family's keys.
     train_family: str | None = None
+    #: (one evaluation's thresholds, its episode count) -> their canonical form, for values
+    #: resolved when the evaluation runs (rpf: c_v_safe = "auto" -> percentile and episodes)
+    plan_thresholds: Callable[[dict, int], dict] | None = None
 
 
 def _kwargs_resolver(cls_path: str) -> Callable[[dict, dict], tuple[dict, dict]]:
@@ -249,6 +252,12 @@ def _rpf(name: str) -> Callable:
     return call
 
 
+def _rpf_plan_thresholds(thresholds: dict, episodes: int) -> dict:
+    from tram.agents.ensemble.calibration import plan_thresholds
+
+    return plan_thresholds(thresholds, episodes)
+
+
 # --- belief-state agents (Paper D §3.3) ---------------------------------------------------
 # tram.agents.belief_agents imports torch (about a second): load it only when a kind is used,
 # so validating experiments.toml stays fast.
@@ -336,6 +345,7 @@ AGENT_KINDS: dict[str, AgentKind] = {
             train=_rpf("train"),
             episode_values=("fallback_used", "cv_mean", "cv_max"),
             train_family="rpf",
+            plan_thresholds=_rpf_plan_thresholds,
         ),
         _belief_kind(
             "qpf",

@@ -96,7 +96,8 @@ class ExperimentSpec:
     scenarios: list[str]
     seeds: list[int]
     profile: str = "quick"
-    thresholds: dict[str, list[float]] = field(default_factory=dict)
+    #: numbers, or words an agent kind resolves at evaluation time (c_v_safe = "auto")
+    thresholds: dict[str, list[float | str]] = field(default_factory=dict)
     description: str = ""
 
 
@@ -366,7 +367,9 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
             if (
                 not isinstance(values, list)
                 or not values
-                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+                or not all(
+                    isinstance(v, (int, float, str)) and not isinstance(v, bool) for v in values
+                )
             ):
                 raise ConfigError(
                     f"{path}: '{where}.thresholds.{axis}' must be a non-empty "
@@ -381,13 +384,16 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
                     f"experiment's agents",
                     f"their threshold axes: {', '.join(sorted(known_axes)) or '(none)'}",
                 )
+            _check_threshold_words(path, where, axis, values, [agents[a] for a in table["agents"]])
         experiments[name] = ExperimentSpec(
             name=name,
             agents=list(table["agents"]),
             scenarios=list(table["scenarios"]),
             seeds=list(table["seeds"]),
             profile=profile,
-            thresholds={k: [float(x) for x in v] for k, v in thresholds.items()},
+            thresholds={
+                k: [x if isinstance(x, str) else float(x) for x in v] for k, v in thresholds.items()
+            },
             description=table.get("description", ""),
         )
     return ExperimentsFile(
@@ -406,3 +412,31 @@ def load_experiments(path: str | Path) -> ExperimentsFile:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}", "fix the syntax at that line") from None
     return parse_experiments(data, path)
+
+
+def _check_threshold_words(path, where: str, axis: str, values: list, agents: list) -> None:
+    """A word among a threshold axis's values (rpf's c_v_safe = "auto") must be one that an
+    agent kind with that axis resolves at evaluation time (its `plan_thresholds`)."""
+    from tram.agents.registry import agent_kinds
+
+    words = [v for v in values if isinstance(v, str)]
+    if not words:
+        return
+    kinds = [
+        agent_kinds()[a.kind]
+        for a in agents
+        if axis in agent_kinds()[a.kind].thresholds and agent_kinds()[a.kind].plan_thresholds
+    ]
+    for word in words:
+        problem = f"no agent kind with axis {axis!r} resolves words"
+        for kind in kinds:
+            try:
+                kind.plan_thresholds({axis: word}, 1)
+                break
+            except ValueError as exc:
+                problem = str(exc)
+        else:
+            raise ConfigError(
+                f"{path}: '{where}.thresholds.{axis}' value {word!r}: {problem}",
+                "write numbers (inf: no criterion), or 'auto' / 'auto:P' for c_v_safe",
+            )

@@ -52,6 +52,11 @@ class EvalRow:
     rates: dict[str, Rate]
     values: dict[str, ValueStat]
     run_keys: list[str]
+    #: thresholds resolved when the runs ran (c_v_safe = "auto"): name -> one value per run
+    resolved: dict[str, list[float]] = field(default_factory=dict)
+    #: AUROC of the per-decision c_v, this override against in distribution (mean, sd over
+    #: seeds, seeds), where the runs and their in-distribution references stored the scores
+    auroc: tuple[float, float, int] | None = None
 
 
 @dataclass
@@ -106,6 +111,7 @@ def build_eval_table(store, plan) -> EvalTable:
             dict.fromkeys(lab for k in sorted(kinds) for lab in env_kinds()[k].outcomes.labels)
         )
     names: dict[str, None] = {}
+    configs = {j.key: j.config for j in plan.jobs}
     for (scenario, over), keys in groups.items():
         spec = TableSpec("eval", table.title, scenario, paper={}, training_time=False)
         part = build_outcome_table(
@@ -126,16 +132,20 @@ def build_eval_table(store, plan) -> EvalTable:
             names.update(dict.fromkeys(stats))
             nan = Rate(math.nan, math.nan, math.nan, math.nan, r.episodes)
             table.rows.append(
-                EvalRow(
-                    scenario=scenario,
-                    agent=r.agent,
-                    overrides=json.loads(over),
-                    thresholds=r.thresholds,
-                    seeds=r.seeds,
-                    episodes=r.episodes,
-                    rates={o: r.rates.get(o, nan) for o in table.outcomes},
-                    values=stats,
-                    run_keys=r.run_keys,
+                _with_run_data(
+                    EvalRow(
+                        scenario=scenario,
+                        agent=r.agent,
+                        overrides=json.loads(over),
+                        thresholds=r.thresholds,
+                        seeds=r.seeds,
+                        episodes=r.episodes,
+                        rates={o: r.rates.get(o, nan) for o in table.outcomes},
+                        values=stats,
+                        run_keys=r.run_keys,
+                    ),
+                    store,
+                    configs,
                 )
             )
     table.value_names = tuple(sorted(names))
@@ -151,6 +161,30 @@ def build_eval_table(store, plan) -> EvalTable:
         )
     )
     return table
+
+
+def _with_run_data(row: EvalRow, store, configs: dict[str, dict]) -> EvalRow:
+    """The row's resolved thresholds (from its runs' summaries) and its c_v AUROC."""
+    from sqlalchemy import select
+
+    from tram.report import paper_c_auroc as A
+    from tram.store.models import Run
+
+    with store.session() as s:
+        summaries = dict(
+            s.execute(select(Run.key, Run.summary).where(Run.key.in_(row.run_keys))).all()
+        )
+    seed = {k: (configs.get(k) or {}).get("seed", 0) for k in row.run_keys}
+    for key in sorted(row.run_keys, key=lambda k: seed[k]):  # per run, by seed
+        for name, v in ((summaries.get(key) or {}).get("resolved_thresholds") or {}).items():
+            if name in ("c_v_safe",):
+                row.resolved.setdefault(name, []).append(float(v))
+    if row.overrides:
+        got = A.run_aurocs(store, {k: configs[k] for k in row.run_keys if k in configs})
+        if got:
+            mean, sd = A.over_seeds([a for a, _, _ in got.values()])
+            row.auroc = (mean, sd, len(got))
+    return row
 
 
 def _value_stats(frame: pd.DataFrame) -> dict[str, ValueStat]:
@@ -184,7 +218,26 @@ def _over(r: EvalRow) -> str:
 
 def _thr(r: EvalRow, short: bool = False) -> str:
     name = (lambda k: k.removesuffix("_threshold")) if short else (lambda k: k)
-    return ", ".join(f"{name(k)}={v:g}" for k, v in r.thresholds.items()) or "—"
+    return ", ".join(threshold_words(r.thresholds, r.resolved, name)) or "—"
+
+
+def threshold_words(thresholds: dict, resolved: dict | None = None, name=lambda k: k) -> list:
+    """`c_v_safe=0.2`, and an auto threshold as `c_v_safe=auto p99 (n=500) -> 0.17/0.21`
+    (what it resolved to, per run) instead of its two canonical axes."""
+    from tram.agents.ensemble.calibration import AUTO_AXIS, AUTO_EPISODES
+
+    out = []
+    for k, v in thresholds.items():
+        if k == AUTO_EPISODES:
+            continue
+        if k == AUTO_AXIS:
+            n = thresholds.get(AUTO_EPISODES)
+            word = f"c_v_safe=auto p{v:g}" + (f" (n={n:g})" if n is not None else "")
+            got = (resolved or {}).get("c_v_safe")
+            out.append(word + (" → " + "/".join(f"{x:.3g}" for x in got) if got else ""))
+        else:
+            out.append(f"{name(k)}={v:g}")
+    return out
 
 
 def _head(label: str) -> str:
@@ -225,6 +278,9 @@ def to_rich(table: EvalTable, wide: bool = False):
     for v in shown:
         unit = ">0 %" if v in table.share_values else "mean"
         t.add_column(f"{v.replace('_', chr(10))}\n{unit}", justify="right")
+    with_auroc = any(r.auroc for r in table.rows)
+    if with_auroc:
+        t.add_column("c_v\nAUROC", justify="right")
     for r in table.rows:
         seeds = f"{r.seeds} seed" + "s" * (r.seeds != 1)
         first = [
@@ -238,9 +294,17 @@ def to_rich(table: EvalTable, wide: bool = False):
             _over(r),
             *(_cell(r.rates[o]) for o in table.outcomes),
             *(_value_cell(table, r, v) for v in shown),
+            *([_auroc_cell(r)] if with_auroc else []),
         ]
         t.add_row(*(Text(c) for c in cells))  # Text: brackets are not markup
     return t
+
+
+def _auroc_cell(r: EvalRow, sep: str = "\n") -> str:
+    if r.auroc is None:
+        return "—"
+    mean, sd, _ = r.auroc
+    return f"{mean:.3f}" + ("" if math.isnan(sd) else f"{sep}±{sd:.3f}")
 
 
 def _value_cell(table: EvalTable, r: EvalRow, v: str, sep: str = "\n") -> str:
@@ -263,6 +327,7 @@ def _columns(table: EvalTable) -> list[str]:
         *(f"{_head(o)} %" for o in table.outcomes),
         *(f"{v} >0 %" for v in table.value_names if v in table.share_values),
         *(f"{v} mean" for v in table.value_names),
+        *(["c_v AUROC"] if any(r.auroc for r in table.rows) else []),
     ]
 
 
@@ -293,12 +358,15 @@ def _cells(table: EvalTable, r: EvalRow) -> list[str]:
             else "—"
             for v in table.value_names
         ),
+        *([_auroc_cell(r, " ")] if any(x.auroc for x in table.rows) else []),
     ]
 
 
 LEGEND = (
     "rates: % pooled over seeds [Wilson 95 % interval] ±sd over seeds; '>0 %': share of "
-    "episodes where the value is > 0; 'mean': over episodes ±sd over seeds"
+    "episodes where the value is > 0; 'mean': over episodes ±sd over seeds; 'c_v AUROC' "
+    "(without the criterion): the chosen action's c_v at every decision as a detector of "
+    "this override against the in-distribution run of the same checkpoint, mean ±sd over seeds"
 )
 
 
@@ -354,6 +422,11 @@ def to_frame(table: EvalTable) -> pd.DataFrame:
             )
         for v in (v for v in table.value_names if v in r.values):
             rec.update({f"{v}_mean": r.values[v].mean, f"{v}_mean_seed_sd": r.values[v].mean_sd})
+        for name, got in r.resolved.items():
+            rec[f"{name}_resolved_mean"] = sum(got) / len(got)
+            rec[f"{name}_resolved"] = " ".join(f"{x:.4g}" for x in got)
+        if r.auroc is not None:
+            rec.update({"cv_auroc": r.auroc[0], "cv_auroc_seed_sd": r.auroc[1]})
         rec["run_keys"] = " ".join(k[:12] for k in r.run_keys)
         recs.append(rec)
     return pd.DataFrame.from_records(recs)

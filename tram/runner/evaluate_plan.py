@@ -80,6 +80,20 @@ def parse_values(text: str, option: str = "value", inf: bool = False) -> tuple[f
     return tuple(dict.fromkeys(out))  # in order, each once
 
 
+def parse_thresholds(text: str, option: str = "value") -> tuple[float | str, ...]:
+    """As `parse_values` with inf, where a part may also be a word that an agent kind resolves
+    when the evaluation runs (its `plan_thresholds`; checked by `plan_eval`): rpf's `auto` or
+    `auto:P` (c_v_safe from the P-th percentile of in-distribution c_v), e.g. `0.2,inf,auto`."""
+    out: list[float | str] = []
+    for part in text.split(","):
+        word = part.strip().lower()
+        if word[:1].isalpha() and word not in ("inf", "+inf"):
+            out.append(word)
+        else:
+            out += parse_values(part, option, inf=True)
+    return tuple(dict.fromkeys(out))
+
+
 def parse_assignment(text: str, option: str, inf: bool = False) -> tuple[str, tuple[float, ...]]:
     """`name=values` (values as `parse_values`), e.g. `zeta_threshold=0.5,0.9`."""
     name, sep, values = text.partition("=")
@@ -100,8 +114,9 @@ class EvalRequest:
     overrides: Mapping[str, Sequence[float]] = field(default_factory=dict)
     agents: Sequence[str] = ()
     scenarios: Sequence[str] = ()
-    #: threshold axis -> values; replaces the experiment's values of that axis
-    thresholds: Mapping[str, Sequence[float]] = field(default_factory=dict)
+    #: threshold axis -> values (numbers, or "auto[:P]" for c_v_safe); replaces the
+    #: experiment's values of that axis
+    thresholds: Mapping[str, Sequence[float | str]] = field(default_factory=dict)
     episodes: int | None = None
 
 
@@ -115,6 +130,9 @@ class EvalPlan:
     trainings: dict[str, Job]
     override_names: tuple[str, ...]
     units: dict[str, str] = field(default_factory=dict)  # override name -> unit ("m/s")
+    #: in-distribution counterparts (same config without eval_overrides) of the jobs at an
+    #: infinite threshold (no criterion): run too, not shown, the AUROC's negatives
+    references: list[Job] = field(default_factory=list)
 
     def missing_trainings(self, statuses: Mapping[str, str]) -> list[Job]:
         """The trainings that are not done, given `store.statuses(...)` of their keys."""
@@ -147,6 +165,8 @@ def plan_eval(file: ExperimentsFile, request: EvalRequest) -> EvalPlan:
             )
         if not values:
             raise TramError(f"threshold axis '{axis}' has no values")
+        for word in (v for v in values if isinstance(v, str)):
+            _check_word(file, agents, axis, word)
     if request.episodes is not None and request.episodes <= 0:
         raise TramError(f"--episodes must be positive, got {request.episodes}")
     for name, values in request.overrides.items():
@@ -165,7 +185,10 @@ def plan_eval(file: ExperimentsFile, request: EvalRequest) -> EvalPlan:
         scenarios=scenarios,
         thresholds={
             **exp.thresholds,
-            **{k: [float(v) for v in vs] for k, vs in request.thresholds.items()},
+            **{
+                k: [v if isinstance(v, str) else float(v) for v in vs]
+                for k, vs in request.thresholds.items()
+            },
         },
     )
     profile = dataclasses.replace(prof, eval_episodes=request.episodes or prof.eval_episodes)
@@ -177,7 +200,12 @@ def plan_eval(file: ExperimentsFile, request: EvalRequest) -> EvalPlan:
     base = plan(view, exp.name, prof.name)
     trainings = {j.key: j for j in base if j.kind == "train"}
     jobs: dict[str, Job] = {}
+    references: dict[str, Job] = {}
     for j in (j for j in base if j.kind == "eval"):
+        if request.overrides and any(
+            isinstance(v, float) and math.isinf(v) for v in j.thresholds.values()
+        ):
+            references[j.key] = j
         for combo in _combinations(request.overrides):
             config = dict(j.config)
             if combo:
@@ -191,11 +219,25 @@ def plan_eval(file: ExperimentsFile, request: EvalRequest) -> EvalPlan:
         jobs=list(jobs.values()),
         trainings=trainings,
         override_names=tuple(request.overrides),
+        references=[j for k, j in references.items() if k not in jobs],
         units={
             n: env_kinds()[file.scenarios[scenarios[0]].env].eval_overrides[n].unit
             for n in request.overrides
         },
     )
+
+
+def _check_word(file: ExperimentsFile, agents: Sequence[str], axis: str, word: str) -> None:
+    problem = f"no agent with axis '{axis}' resolves words"
+    for a in agents:
+        kind = agent_kinds()[file.agents[a].kind]
+        if axis in kind.thresholds and kind.plan_thresholds is not None:
+            try:
+                kind.plan_thresholds({axis: word}, 1)
+                return
+            except ValueError as exc:
+                problem = str(exc)
+    raise TramError(f"threshold {axis} = {word!r}: {problem}", "write auto or auto:P, or numbers")
 
 
 def _combinations(overrides: Mapping[str, Sequence[float]]) -> list[dict[str, float]]:

@@ -199,5 +199,11 @@ def run_eval(
             "outcomes": counts,
             "env_steps": res.env_steps,
             "env_steps_per_s": res.env_steps / max(res.wall_time_s, 1e-9),
+            # what evaluation-time rules resolved to (rpf: c_v_safe = "auto")
+            **(
+                {"resolved_thresholds": agent.resolved_thresholds}
+                if getattr(agent, "resolved_thresholds", None)
+                else {}
+            ),
         },
     }

@@ -143,6 +143,8 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
         axes = [ax for ax in kind.thresholds if ax in exp.thresholds]
         for values in itertools.product(*(exp.thresholds[ax] for ax in axes)):
             thresholds = dict(zip(axes, values))
+            if kind.plan_thresholds is not None:  # e.g. rpf's c_v_safe = "auto"
+                thresholds = kind.plan_thresholds(thresholds, prof.eval_episodes)
             config = {
                 "job": "eval",
                 "agent": _resolved_agent(agent, prof),

@@ -78,6 +78,8 @@ class RPFAgent:
         self.step_episode: list[np.ndarray] = []  # ... and the episode index of each
         self.decisions: list[Decision] = []  # trace: every Decision (environment 0 is [.., 0])
         self._acc: dict[str, np.ndarray] | None = None
+        #: what evaluation-time rules resolved to (c_v_safe = "auto": `calibration.py`)
+        self.resolved_thresholds: dict[str, float] = {}
 
     # --- Q values --------------------------------------------------------------------------
 
@@ -157,6 +159,15 @@ class RPFAgent:
         if n_episodes is not None:
             cv = cv[(ep < 0) | (ep < n_episodes)]
         return cv
+
+    def metrics(self) -> list[tuple[int, str, float]]:
+        """Run data for the metrics table (`tram.runner.jobs.run_eval`): with `record_steps`,
+        the chosen action's c_v at every decision as ("cv_chosen", step = its episode index),
+        the sample behind the out-of-distribution AUROC (`tram.report.paper_c_auroc`)."""
+        if not (self.record_steps and self.step_cv):
+            return []
+        cv, ep = np.concatenate(self.step_cv), np.concatenate(self.step_episode)
+        return [(int(e), "cv_chosen", float(v)) for e, v in zip(ep.tolist(), cv.tolist())]
 
     def clear_steps(self) -> None:
         self.step_cv.clear()

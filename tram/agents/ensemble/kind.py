@@ -2,11 +2,14 @@
 
 Params: `observation` (an env kind's variant, default "observed"). Thresholds (evaluation-time
 axes, one checkpoint evaluated at every value, never retrained): `c_v_safe` (default 0.2, inf =
-no criterion) and `cv_mean_floor` (the guard of c_v's denominator, default 0.01).
+no criterion, "auto" / "auto:P" = the P-th percentile of in-distribution c_v, `calibration.py`)
+and `cv_mean_floor` (the guard of c_v's denominator, default 0.01). Without the criterion the
+agent records every decision's c_v (run metrics "cv_chosen": the out-of-distribution AUROC).
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from tram.agents.ensemble.criterion import DEFAULT_CV_MEAN_FLOOR, DEFAULT_CV_SAFE
@@ -44,15 +47,29 @@ def build(
     episode_seed=None,
 ):
     from tram.agents.ensemble.agent import RPFAgent
+    from tram.agents.ensemble.calibration import calibrate, is_auto
 
     if checkpoint is None:
         raise ValueError("an rpf agent needs a trained checkpoint")
     thresholds = thresholds or {}
-    return RPFAgent.load(
+    calibration = None
+    if is_auto(thresholds):  # c_v_safe = "auto": from in-distribution episodes of this checkpoint
+        if env is None or env_params is None or episode_seed is None:
+            raise ValueError("c_v_safe = auto needs the env kind, its params and the episode seed")
+        calibration = calibrate(checkpoint, thresholds, env, env_params, episode_seed)
+        c_v_safe = calibration.c_v_safe
+    else:
+        c_v_safe = float(thresholds.get("c_v_safe", DEFAULT_CV_SAFE))
+    agent = RPFAgent.load(
         checkpoint,
-        c_v_safe=thresholds.get("c_v_safe", DEFAULT_CV_SAFE),
+        c_v_safe=c_v_safe,
         cv_mean_floor=thresholds.get("cv_mean_floor", DEFAULT_CV_MEAN_FLOOR),
+        # without the criterion, keep every decision's c_v: the detector's scores (AUROC)
+        record_steps=math.isinf(c_v_safe),
     )
+    if calibration is not None:
+        agent.resolved_thresholds = calibration.as_dict()
+    return agent
 
 
 def train(
