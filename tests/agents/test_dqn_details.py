@@ -222,3 +222,22 @@ def test_training_clocks_add_up_and_a_resumed_run_keeps_its_episode_count(tmp_pa
     assert resumed.resumed_from == 160
     assert {"episode_start": cfg.num_envs + int(episodes[0])} in starts
     assert resumed.wall_time_s < 600  # the saved wall time is the elapsed one, not a clock reading
+
+
+def test_epsilon_greedy_explores_only_on_draws_below_epsilon():
+    """u < epsilon with u ~ U[0, 1) explores with probability epsilon exactly: a draw equal to
+    epsilon acts greedily."""
+    from tram.agents.dqn.learner import epsilon_greedy
+
+    class Draws:  # the exploration draws, then the scores of the random actions
+        def __init__(self, u):
+            self.calls = [np.asarray(u, float), np.array([[0.0, 1.0], [0.0, 1.0], [0.0, 1.0]])]
+
+        def random(self, size):
+            out = self.calls.pop(0)
+            assert out.shape == (size if isinstance(size, tuple) else (size,))
+            return out
+
+    q = np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]])  # greedy: 0; random scores pick 1
+    np.testing.assert_array_equal(epsilon_greedy(q, 0.5, Draws([0.5, 0.2, 0.7])), [0, 1, 0])
+    np.testing.assert_array_equal(epsilon_greedy(q, 0.5, Draws([0.49, 0.5, 0.5])), [1, 0, 0])

@@ -168,3 +168,53 @@ def test_lazy_train_names():
     assert dqn.TrainResult is train_mod.TrainResult
     with pytest.raises(AttributeError, match="nope"):
         dqn.nope  # noqa: B018
+
+
+def test_q_masking_acts_only_on_allowed_actions_while_training(tmp_path):
+    """Exploration and greedy acting both obey the mask of the observation acted on, from the
+    reset's mask on through every step's (eps_start = 1: random actions at first)."""
+    got = []  # (the mask the env offered, the actions it received)
+
+    class Checked(MaskedToy):
+        def reset(self, *, seed=None, options=None):
+            obs, info = super().reset(seed=seed, options=options)
+            self.offered = info["action_mask"]
+            return obs, info
+
+        def step(self, actions):
+            got.append((self.offered.copy(), np.asarray(actions).copy()))
+            out = super().step(actions)
+            self.offered = out[4]["action_mask"]
+            return out
+
+    kind = TOY_KIND.__class__(
+        **{**TOY_KIND.__dict__, "make_vec": lambda params, n, seed, obs: Checked(n, seed, obs)}
+    )
+    cfg = DQNConfig.from_dict({**CFG.to_dict(), "q_masking": True, "eps_start": 1.0})
+    _train(tmp_path, cfg, total=400, kind=kind)
+    forbidden = sum(int((~m[:, 0]).sum()) for m, _ in got)
+    assert len(got) > 25 and forbidden > 100  # training steps and evaluation steps, often masked
+    for mask, actions in got:
+        assert not (actions == 0)[~mask[:, 0]].any()
+
+
+def test_stage_timings_add_up_on_a_clock_that_ticks_once_per_reading(tmp_path, monkeypatch):
+    """No wall-clock assertion: train.py's clock advances by one per reading, so every stage
+    and every evaluation spans at least one tick, and the stages fit in the wall time."""
+    ticks = iter(range(10**9))
+
+    class Clock:
+        @staticmethod
+        def perf_counter():
+            return float(next(ticks))
+
+    monkeypatch.setattr(train_mod, "time", Clock)
+    res = _train(tmp_path, total=1200)  # evaluations at 400, 800 and 1200
+    n_batches, n_evals = 1200 // CFG.num_envs, 3
+    assert {s for s, n, _ in res.metrics if n == "epsilon"} == {400, 800, 1200}
+    for stage in ("act", "simulate", "store", "learn"):
+        assert res.timing[stage] >= n_batches, stage
+    assert res.timing["evaluate"] >= n_evals  # summed over evaluations, not the last one
+    assert sum(res.timing.values()) <= res.wall_time_s
+    walls = [v for _, n, v in res.metrics if n == "wall_time_s"]
+    assert walls == sorted(walls) and walls[-1] <= res.wall_time_s
