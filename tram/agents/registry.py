@@ -62,6 +62,10 @@ class AgentKind:
     #: (one evaluation's thresholds, its episode count) -> their canonical form, for values
     #: resolved when the evaluation runs (rpf: c_v_safe = "auto" -> percentile and episodes)
     plan_thresholds: Callable[[dict, int], dict] | None = None
+    #: thresholds -> whether such an evaluation stores per-decision detector scores (rpf
+    #: without the criterion: metric "cv_chosen"); `tram eval` then also runs its
+    #: in-distribution counterpart, the AUROC's negatives
+    stores_scores: Callable[[dict], bool] | None = None
 
 
 def _kwargs_resolver(cls_path: str) -> Callable[[dict, dict], tuple[dict, dict]]:
@@ -258,6 +262,16 @@ def _rpf_plan_thresholds(thresholds: dict, episodes: int) -> dict:
     return plan_thresholds(thresholds, episodes)
 
 
+def _rpf_stores_scores(thresholds: dict) -> bool:
+    """As `tram.agents.ensemble.kind.build`: without the criterion (c_v_safe = inf)."""
+    import math
+
+    from tram.agents.ensemble.criterion import DEFAULT_CV_SAFE
+
+    v = thresholds.get("c_v_safe", DEFAULT_CV_SAFE)
+    return "c_v_safe_auto" not in thresholds and isinstance(v, float) and math.isinf(v)
+
+
 # --- belief-state agents (Paper D §3.3) ---------------------------------------------------
 # tram.agents.belief_agents imports torch (about a second): load it only when a kind is used,
 # so validating experiments.toml stays fast.
@@ -346,6 +360,7 @@ AGENT_KINDS: dict[str, AgentKind] = {
             episode_values=("fallback_used", "cv_mean", "cv_max"),
             train_family="rpf",
             plan_thresholds=_rpf_plan_thresholds,
+            stores_scores=_rpf_stores_scores,
         ),
         _belief_kind(
             "qpf",

@@ -218,10 +218,13 @@ def _over(r: EvalRow) -> str:
 
 def _thr(r: EvalRow, short: bool = False) -> str:
     name = (lambda k: k.removesuffix("_threshold")) if short else (lambda k: k)
-    return ", ".join(threshold_words(r.thresholds, r.resolved, name)) or "—"
+    sep = "\n" if short else " "  # the terminal's cell is narrow: the values on a line of their own
+    return ", ".join(threshold_words(r.thresholds, r.resolved, name, sep)) or "—"
 
 
-def threshold_words(thresholds: dict, resolved: dict | None = None, name=lambda k: k) -> list:
+def threshold_words(
+    thresholds: dict, resolved: dict | None = None, name=lambda k: k, sep: str = " "
+) -> list:
     """`c_v_safe=0.2`, and an auto threshold as `c_v_safe=auto p99 (n=500) -> 0.17/0.21`
     (what it resolved to, per run) instead of its two canonical axes."""
     from tram.agents.ensemble.calibration import AUTO_AXIS, AUTO_EPISODES
@@ -234,7 +237,7 @@ def threshold_words(thresholds: dict, resolved: dict | None = None, name=lambda 
             n = thresholds.get(AUTO_EPISODES)
             word = f"c_v_safe=auto p{v:g}" + (f" (n={n:g})" if n is not None else "")
             got = (resolved or {}).get("c_v_safe")
-            out.append(word + (" → " + "/".join(f"{x:.3g}" for x in got) if got else ""))
+            out.append(word + (f"{sep}→ " + "/".join(f"{x:.3g}" for x in got) if got else ""))
         else:
             out.append(f"{name(k)}={v:g}")
     return out

@@ -9,6 +9,12 @@
     C7  collisions and a_safe use against the surrounding vehicles' set speed (`tram eval
         --ood-speed` runs), with and without the criterion, and DQN
     C8  one episode at 20 m/s with and without the criterion (replayed), drawn as scenes
+    Ctradeoff  collisions against timeouts over the c_v_safe axis, in distribution and at every
+        evaluated set speed (beyond the paper)
+
+Fig. 7's numbers also carry, for Ensemble RPF without the criterion, the AUROC of the chosen
+action's c_v as a detector of each set speed against in distribution
+(`tram.report.paper_c_auroc`), and every auto threshold its resolved values per seed.
 
 All are built from the runs of the `paperC` experiment's plan (or `--experiment`'s).
 """
@@ -60,6 +66,10 @@ def _output(ctx: ReportContext, number: str) -> Path:
 
 
 def _label(agent: str, thresholds: dict) -> str:
+    from tram.agents.ensemble.calibration import AUTO_AXIS
+
+    if AUTO_AXIS in thresholds:  # per checkpoint: the resolved values are in their own column
+        return f"{agent}, c_v_safe = auto (p{thresholds[AUTO_AXIS]:g})"
     cv = thresholds.get("c_v_safe")
     if cv is None:
         return agent
@@ -292,9 +302,22 @@ def ood_frame(ctx: ReportContext, scenario: str, agents: list[str] | None = None
     runs = D.one_per_cell(
         [r for r in D.eval_runs(ctx.store, scenario, trains) if "ood_speed" in r.overrides]
     )
+    return _outcome_frame(ctx, scenario, runs, lambda r: r.overrides["ood_speed"])
+
+
+def _outcome_frame(ctx: ReportContext, scenario: str, runs, speed_of) -> pd.DataFrame:
+    """Rows per speed (speed_of(run); NaN: in distribution), agent and thresholds."""
+    from tram.agents.ensemble.calibration import AUTO_AXIS
+    from tram.report import paper_c_auroc as A
+
+    configs = {r.key: r.config for r in runs}
+    resolved = _resolved(ctx, [r.key for r in runs])
     recs = []
-    for speed in sorted({r.overrides["ood_speed"] for r in runs}):
-        keys = [r.key for r in runs if r.overrides["ood_speed"] == speed]
+    # in distribution (NaN) first; NaN != NaN, so runs are matched by a key of their own
+    cell = {r.key: ("in", 0.0) if math.isnan(speed_of(r)) else ("ood", speed_of(r)) for r in runs}
+    for where, speed in sorted(set(cell.values())):
+        keys = [k for k, c in cell.items() if c == (where, speed)]
+        speed = math.nan if where == "in" else speed
         table = build_outcome_table(
             ctx.store,
             _POINTS,
@@ -304,11 +327,25 @@ def ood_frame(ctx: ReportContext, scenario: str, agents: list[str] | None = None
             outcomes=ctx.env_kind(scenario).outcomes,
         )
         for row in table.rows:
+            got = [resolved[k] for k in sorted(row.run_keys, key=lambda k: configs[k]["seed"])]
+            got = [v for v in got if v is not None]
+            aurocs = (
+                A.run_aurocs(ctx.store, {k: configs[k] for k in row.run_keys})
+                if not math.isnan(speed)
+                else {}
+            )
+            auroc_mean, auroc_sd = A.over_seeds([a for a, _, _ in aurocs.values()])
             rec = {
                 "ood_speed": speed,
                 "agent": row.agent,
                 "label": _label(row.agent, row.thresholds),
                 "c_v_safe": row.thresholds.get("c_v_safe", math.nan),
+                "c_v_safe_auto": row.thresholds.get(AUTO_AXIS, math.nan),
+                "c_v_safe_resolved": " ".join(f"{v:.4g}" for v in got),
+                "c_v_safe_resolved_mean": sum(got) / len(got) if got else math.nan,
+                "cv_auroc": auroc_mean,
+                "cv_auroc_seed_sd": auroc_sd,
+                "cv_auroc_seeds": len(aurocs),
                 "episodes": row.episodes,
                 "seeds": row.seeds,
             }
@@ -335,8 +372,8 @@ def ood_frame(ctx: ReportContext, scenario: str, agents: list[str] | None = None
     if df.empty:
         return df
     # without the criterion first, then by decreasing threshold, agents without one last
-    df["_last"] = df["c_v_safe"].isna()
-    df["_cv"] = -df["c_v_safe"].fillna(0.0)
+    df["_last"] = df["c_v_safe"].isna() & df["c_v_safe_auto"].isna()
+    df["_cv"] = -df["c_v_safe"].fillna(0.0)  # auto rows after the numbers
     return (
         df.sort_values(["_last", "_cv", "agent", "ood_speed"])
         .drop(columns=["_last", "_cv"])
@@ -361,8 +398,76 @@ def _fig7(ctx: ReportContext) -> FigureReport:
         path,
         df,
         "ood_speed",
-        shown=("label", "episodes", "collision_pct", "goal_pct", "timeout_pct", "fallback_pct"),
+        shown=(
+            "label",
+            "episodes",
+            "collision_pct",
+            "goal_pct",
+            "timeout_pct",
+            "fallback_pct",
+            "cv_auroc",
+        ),
     )
+
+
+def _resolved(ctx: ReportContext, keys: list[str]) -> dict[str, float | None]:
+    """Per run: the c_v_safe an auto threshold resolved to (its summary), else None."""
+    from sqlalchemy import select
+
+    from tram.store.models import Run
+
+    out: dict[str, float | None] = {}
+    with ctx.store.session() as s:
+        for i in range(0, len(keys), 500):
+            for k, summary in s.execute(
+                select(Run.key, Run.summary).where(Run.key.in_(keys[i : i + 500]))
+            ).all():
+                v = ((summary or {}).get("resolved_thresholds") or {}).get("c_v_safe")
+                out[k] = None if v is None else float(v)
+    return out
+
+
+# --- the collision / timeout trade-off over c_v_safe (beyond the paper) ----------------------
+
+
+def tradeoff_frame(ctx: ReportContext, scenario: str, agent: str = RPF) -> pd.DataFrame:
+    """Ensemble RPF at every c_v_safe of the plan (and of `tram eval --cv-safe`), in
+    distribution (ood_speed NaN: the plan's evaluations) and at every evaluated set speed."""
+    from tram.report import paper_c_data as D
+
+    trains = set(D.train_jobs(ctx, scenario, [agent]))
+    plan_evals = ctx.eval_keys(scenario, agent)
+    runs = D.one_per_cell(
+        [
+            r
+            for r in D.eval_runs(ctx.store, scenario, trains)
+            if r.key in plan_evals or "ood_speed" in r.overrides
+        ]
+    )
+    if not runs:
+        return pd.DataFrame()
+    return _outcome_frame(ctx, scenario, runs, lambda r: r.overrides.get("ood_speed", math.nan))
+
+
+def _tradeoff(ctx: ReportContext) -> FigureReport:
+    from tram.report.paper_c_figures import figure_tradeoff
+
+    scenario = _scenario(ctx)
+    df = tradeoff_frame(ctx, scenario, ctx.agent or RPF)
+    if df.empty:
+        raise _no_runs(ctx, f"evaluations of {ctx.agent or RPF!r}", "tradeoff")
+    df.insert(0, "condition", df["ood_speed"].map(_condition))
+    path = figure_tradeoff(df, _output(ctx, "-tradeoff"), FIG_TRADEOFF.title)
+    return FigureReport(
+        path,
+        df,
+        "condition",
+        shown=("label", "episodes", "collision_pct", "timeout_pct", "fallback_pct"),
+    )
+
+
+def _condition(speed: float) -> str:
+    return "in distribution" if math.isnan(speed) else f"{speed:g} m/s"
 
 
 C1 = register_report(
@@ -426,5 +531,17 @@ FIG_8 = register_report(
         _fig8,
         scenario=SCENARIO,
         options={"--agent": RPF, "--episode": "0"},
+    )
+)
+FIG_TRADEOFF = register_report(
+    ReportSpec(
+        "C",
+        "tradeoff",
+        "figure",
+        "Beyond Paper C: collisions against timeouts over c_v_safe, in and out of distribution",
+        "paperC",
+        _tradeoff,
+        scenario=SCENARIO,
+        options={"--agent": RPF},
     )
 )

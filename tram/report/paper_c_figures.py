@@ -280,3 +280,68 @@ def figure_ood_episode(
         f"{title}\nego colour: {colors}; hatched cars stop; numbers: speed m/s", fontsize=9
     )
     return _save(fig, output)
+
+
+def figure_tradeoff(df: pd.DataFrame, output: Path, title: str) -> Path:
+    """Collisions against timeouts, one line per condition (in distribution, each set speed)
+    through the c_v_safe values (labelled; inf = without the criterion, auto starred), Wilson
+    95 % bars on both axes."""
+    fig, ax = plt.subplots(figsize=(8.5, 6), constrained_layout=True)
+    for i, (cond, g) in enumerate(df.groupby("condition", sort=False)):
+        c = f"C{i}"
+        fixed = g[g["c_v_safe"].notna()].sort_values("c_v_safe")
+        auto = g[g["c_v_safe_auto"].notna()]
+        for part, marker in ((fixed, "o"), (auto, "*")):
+            if part.empty:
+                continue
+            ax.errorbar(
+                part["timeout_pct"],
+                part["collision_pct"],
+                xerr=[
+                    (part["timeout_pct"] - part["timeout_lo"]).clip(lower=0),
+                    (part["timeout_hi"] - part["timeout_pct"]).clip(lower=0),
+                ],
+                yerr=[
+                    (part["collision_pct"] - part["collision_lo"]).clip(lower=0),
+                    (part["collision_hi"] - part["collision_pct"]).clip(lower=0),
+                ],
+                marker=marker,
+                markersize=12 if marker == "*" else 5,
+                linestyle="-" if marker == "o" else "none",
+                capsize=2,
+                color=c,
+                alpha=0.9,
+                label=cond if marker == "o" or fixed.empty else None,
+            )
+        for _, r in fixed.iterrows():
+            word = "inf" if np.isinf(r["c_v_safe"]) else f"{r['c_v_safe']:g}"
+            ax.annotate(
+                word,
+                (r["timeout_pct"], r["collision_pct"]),
+                fontsize=7,
+                xytext=(3, 3),
+                textcoords="offset points",
+                color=c,
+            )
+        for _, r in auto.iterrows():
+            ax.annotate(
+                f"auto p{r['c_v_safe_auto']:g}",
+                (r["timeout_pct"], r["collision_pct"]),
+                fontsize=7,
+                xytext=(4, -9),
+                textcoords="offset points",
+                color=c,
+            )
+    ax.set(
+        xlabel="timeouts % (ego waits too long)",
+        ylabel="collisions %",
+    )
+    ax.set_xlim(left=0)
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small", title="condition")
+    ax.set_title(
+        title + "\n(labels: c_v_safe; ★ auto; bars: Wilson 95 % intervals, seeds pooled)",
+        fontsize=10,
+    )
+    return _save(fig, output)

@@ -130,8 +130,9 @@ class EvalPlan:
     trainings: dict[str, Job]
     override_names: tuple[str, ...]
     units: dict[str, str] = field(default_factory=dict)  # override name -> unit ("m/s")
-    #: in-distribution counterparts (same config without eval_overrides) of the jobs at an
-    #: infinite threshold (no criterion): run too, not shown, the AUROC's negatives
+    #: in-distribution counterparts (same config without eval_overrides) of the jobs whose
+    #: agent kind stores detector scores (`AgentKind.stores_scores`; rpf without the
+    #: criterion): run too, not shown, the AUROC's negatives
     references: list[Job] = field(default_factory=list)
 
     def missing_trainings(self, statuses: Mapping[str, str]) -> list[Job]:
@@ -202,9 +203,8 @@ def plan_eval(file: ExperimentsFile, request: EvalRequest) -> EvalPlan:
     jobs: dict[str, Job] = {}
     references: dict[str, Job] = {}
     for j in (j for j in base if j.kind == "eval"):
-        if request.overrides and any(
-            isinstance(v, float) and math.isinf(v) for v in j.thresholds.values()
-        ):
+        scores = agent_kinds()[j.agent_kind].stores_scores
+        if request.overrides and scores is not None and scores(j.thresholds):
             references[j.key] = j
         for combo in _combinations(request.overrides):
             config = dict(j.config)
