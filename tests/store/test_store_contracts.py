@@ -3,13 +3,15 @@ the env kind's success flags and values, claims and retries, dependencies, and f
 
 from __future__ import annotations
 
+import shutil
 import sqlite3
+import time
 from datetime import UTC, datetime
 
 import pytest
 
 from tram.errors import StoreError
-from tram.store import open_store
+from tram.store import LeaseLost, open_store, schema
 from tram.store.db import now
 from tram.store.schema import known_revisions, schema_version_of
 
@@ -149,3 +151,93 @@ def test_forget_returns_the_checkpoint_files_it_owned(db_url, sql):
     assert files == [store.artifact_path("checkpoints/k.pt")] and files[0].is_absolute()
     assert sql(db_url, "select key from runs") == [(DEP,)]
     assert sql(db_url, "select count(*) from episodes") == [(0,)]
+
+
+def test_now_is_utc_whatever_the_local_time_zone(monkeypatch):
+    monkeypatch.setenv("TZ", "JST-9")  # POSIX form: no tz database needed
+    time.tzset()
+    try:
+        local_offset = datetime.now() - datetime.now(UTC).replace(tzinfo=None)
+        t = now()
+        utc = datetime.now(UTC).replace(tzinfo=None)
+    finally:
+        monkeypatch.undo()
+        time.tzset()
+    assert round(local_offset.total_seconds() / 3600) == 9  # the zone did change
+    assert abs((utc - t).total_seconds()) < 600  # hours apart if now() were local time
+
+
+def test_retry_failed_claims_pending_runs_too(db_url):
+    store = open_store(db_url)
+    store.add_sweep("e", "p", "sha", "c", [{**ROW, "key": KEY}])
+    assert store.claim(KEY, "h:1:a", "h", retry_failed=True)
+    store.close()
+
+
+def test_a_result_under_a_lost_lease_names_the_problem_and_the_fix(db_url, sql):
+    store = open_store(db_url)
+    store.add_sweep("e", "p", "sha", "c", [{**ROW, "key": KEY}])
+    assert store.claim(KEY, "h:1:a", "h")
+    with pytest.raises(LeaseLost) as err:
+        store.record_result(KEY, _eps(), PROV, owner="h:2:b")
+    assert (err.value.problem, err.value.fix) == (
+        f"run {KEY[:12]} is no longer leased by this coordinator",
+        "another sweep took it over after a missed heartbeat; it will record that run",
+    )
+    assert sql(db_url, "select count(*) from episodes") == [(0,)]  # nothing written
+    store.close()
+
+
+def test_a_path_that_cannot_be_opened_names_the_fix(tmp_path):
+    with pytest.raises(StoreError) as err:
+        open_store(f"sqlite:///{tmp_path}")  # a folder, not a database file
+    assert err.value.problem.startswith(f"cannot open database sqlite:///{tmp_path}: ")
+    assert err.value.fix == "check the path or URL passed with --db / TRAM_DB"
+
+
+def test_foreign_keys_hold_on_every_connection_after_creating_the_schema(tmp_path):
+    """Creating or migrating the schema turns SQLite's foreign keys off on its connection
+    (tables are altered by copying); that connection goes back to the pool with them on."""
+    store = open_store(f"sqlite:///{tmp_path / 't.db'}")
+    conns = [store.engine.connect() for _ in range(3)]  # the pooled ones and a fresh one
+    try:
+        assert [c.exec_driver_sql("PRAGMA foreign_keys").scalar() for c in conns] == [1, 1, 1]
+    finally:
+        for c in conns:
+            c.close()
+        store.close()
+
+
+def test_close_folds_the_wal_into_the_database_file_while_others_read(tmp_path):
+    """The last connection to close folds the WAL into the file by itself; close() does it
+    also while another process keeps the database open, so the file alone is complete."""
+    path = tmp_path / "t.db"
+    store = open_store(f"sqlite:///{path}")
+    reader = sqlite3.connect(path)
+    try:
+        assert reader.execute("select count(*) from runs").fetchall() == [(0,)]
+        store.add_sweep("e", "p", "sha", "c", [{**ROW, "key": KEY}])
+        store.close()
+        shutil.copyfile(path, tmp_path / "copy.db")  # the database file without its -wal
+    finally:
+        reader.close()
+    con = sqlite3.connect(tmp_path / "copy.db")
+    try:
+        assert con.execute("select key, status from runs").fetchall() == [(KEY, "pending")]
+    finally:
+        con.close()
+
+
+def test_the_newest_version_named_in_a_refusal_is_the_last_revision(tmp_path, monkeypatch):
+    """With more than two revisions the refusal still names the head's version."""
+    url = f"sqlite:///{tmp_path / 't.db'}"
+    open_store(url).close()
+    con = sqlite3.connect(tmp_path / "t.db")
+    con.execute("update meta set value = '999' where key = 'schema_version'")
+    con.commit()
+    con.close()
+    real = known_revisions()
+    monkeypatch.setattr(schema, "known_revisions", lambda: [*real, "0777"])
+    with pytest.raises(StoreError) as err:
+        open_store(url)
+    assert err.value.problem.endswith("this tram reads versions 1 to 777")
