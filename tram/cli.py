@@ -146,7 +146,6 @@ def sweep(
     sweeps may run on one database at once: each job runs exactly once."""
     from tram.config import load_experiments
     from tram.runner.plan import plan
-    from tram.runner.provenance import code_version
 
     try:
         file = load_experiments(experiments)  # validated before the database is touched
@@ -158,10 +157,43 @@ def sweep(
     if dry_run:
         _print_plan(jobs, store.statuses(j.key for j in jobs), name, prof.name)
         return
+    _record_and_run(
+        store,
+        experiments,
+        name,
+        prof.name,
+        jobs,
+        workers,
+        eval_batch or prof.eval_batch,
+        retry_failed,
+        lease_timeout,
+        seed_group=seed_group or prof.seed_group,
+        snapshot_every=prof.snapshot_every if snapshot_every is None else snapshot_every,
+    )
+
+
+def _record_and_run(
+    store,
+    experiments,
+    name,
+    profile,
+    jobs,
+    workers,
+    eval_batch,
+    retry_failed,
+    lease_timeout,
+    out=None,
+    **run_options,
+):
+    """Record the sweep (experiment, profile, file hash, code version, its jobs and their
+    dependencies), run what is not done with a progress bar and a summary on `out`, and exit
+    130 if interrupted, 1 if a job failed."""
+    from tram.runner.provenance import code_version
+
     sha = hashlib.sha256(experiments.read_bytes()).hexdigest()
     store.add_sweep(
         name,
-        prof.name,
+        profile,
         sha,
         code_version()[0],
         [j.row() for j in jobs],
@@ -169,16 +201,9 @@ def sweep(
     )
     n_workers = _cpu_count() if workers is None else max(workers, 0)
     summary = _run_with_progress(
-        store,
-        jobs,
-        n_workers,
-        eval_batch or prof.eval_batch,
-        retry_failed,
-        lease_timeout,
-        seed_group=seed_group or prof.seed_group,
-        snapshot_every=prof.snapshot_every if snapshot_every is None else snapshot_every,
+        store, jobs, n_workers, eval_batch, retry_failed, lease_timeout, out=out, **run_options
     )
-    _print_summary(summary, store.url)
+    _print_summary(summary, store.url, out=out)
     if summary.interrupted:
         raise typer.Exit(130)
     if not summary.ok:
@@ -695,8 +720,9 @@ def eval_cmd(
     cv_safe: Optional[list[str]] = typer.Option(
         None,
         "--cv-safe",
-        help="Values of the c_v_safe threshold axis (e.g. 0.1,0.2,inf; inf: "
-        "no criterion), replacing the experiment's",
+        help="Values of the c_v_safe threshold axis (e.g. 0.1,0.2,inf,auto; inf: "
+        "no criterion; auto[:P]: the P-th (default 99th) percentile of each checkpoint's "
+        "in-distribution c_v), replacing the experiment's",
     ),
     threshold: Optional[list[str]] = typer.Option(
         None,
@@ -741,7 +767,6 @@ def eval_cmd(
     from tram.config import load_experiments
     from tram.report import eval_table as E
     from tram.runner import evaluate_plan as P
-    from tram.runner.provenance import code_version
 
     try:
         overrides: dict[str, tuple[float, ...]] = {}
@@ -755,7 +780,7 @@ def eval_cmd(
         thresholds: dict[str, tuple[float, ...]] = {}
         if cv_safe:
             thresholds["c_v_safe"] = tuple(
-                v for t in cv_safe for v in P.parse_values(t, "--cv-safe", inf=True)
+                v for t in cv_safe for v in P.parse_thresholds(t, "--cv-safe")
             )
         for text in threshold or ():
             name, values = P.parse_assignment(text, "--threshold", inf=True)
@@ -784,31 +809,18 @@ def eval_cmd(
             )
     except TramError as exc:
         _fail(exc)
-    jobs = ev.jobs
-    sha = hashlib.sha256(experiments.read_bytes()).hexdigest()
-    store.add_sweep(
+    _record_and_run(
+        store,
+        experiments,
         ev.experiment,
         ev.profile,
-        sha,
-        code_version()[0],
-        [j.row() for j in jobs],
-        deps=[d for j in jobs for d in j.dep_rows()],
-    )
-    n_workers = _cpu_count() if workers is None else max(workers, 0)
-    summary = _run_with_progress(
-        store,
-        jobs,
-        n_workers,
+        ev.jobs + ev.references,  # references: the AUROC's in-distribution runs
+        workers,
         eval_batch or ev.eval_batch,
         retry_failed,
         lease_timeout,
-        out=err_console,
+        out=err_console,  # stdout holds the table alone
     )
-    _print_summary(summary, store.url, out=err_console)  # stdout holds the table alone
-    if summary.interrupted:
-        raise typer.Exit(130)
-    if not summary.ok:
-        raise typer.Exit(1)
     table = E.build_eval_table(store, ev)
     if fmt is Fmt.terminal and output is None:
         console.print(E.to_rich(table, wide=wide))
