@@ -7,8 +7,12 @@
    simulate / act / learn split, if tram.sim.vector_env is importable;
 3. wall time until the Oracle DQN's greedy evaluation first reaches a goal rate (default the
    paper's 84.5 %, Table 3) with collisions at most the paper's 1.05 %.
-Prints medians over repeats, each rate beside its ratio to the first row of its part (the
-Paper D default network; one gradient step per env step), timed in the same process.
+Prints medians over repeats (gradient steps per CPU second of this process: the machine is
+shared), each rate beside its ratio to the first row of its part (the Paper D default network;
+one gradient step per env step), timed in the same process; then the default update against
+the one before issue 10 (autograd and torch's Adam: `reference_learner`) in interleaved pairs.
+The default network's update runs its gradient by hand (CarSetNet.backward_cached) with
+`FlatAdam`; dueling, dropout and max pooling keep autograd.
 """
 
 from __future__ import annotations
@@ -27,13 +31,30 @@ import torch
 from tram.agents.dqn import DQNConfig, DQNLearner, ReplayBuffer, build_network
 
 
+def reference_learner(cfg: DQNConfig, net) -> DQNLearner:
+    """The update before issue 10's single-network work: autograd and torch's fused Adam."""
+    learner = DQNLearner(cfg, net)
+    learner.manual_backward = False
+    learner.optimizer = torch.optim.Adam(learner.params, lr=cfg.learning_rate, fused=True)
+    for p in learner.params:
+        p.grad = None
+    return learner
+
+
 def grad_steps_per_s(
-    cfg: DQNConfig, car_features: int, n_steps: int, repeats: int, warmup: int = 200
+    cfg: DQNConfig,
+    car_features: int,
+    n_steps: int,
+    repeats: int,
+    warmup: int = 200,
+    reference: bool = False,
 ) -> float:
+    """Median gradient steps per CPU second (this process's time: the machine is shared)."""
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     dim = 4 + 4 * car_features
-    learner = DQNLearner(cfg, build_network(cfg, 4, car_features, 4))
+    net = build_network(cfg, 4, car_features, 4)
+    learner = reference_learner(cfg, net) if reference else DQNLearner(cfg, net)
     buf = ReplayBuffer(cfg.replay_size, dim)
     n = cfg.replay_size
     buf.add_batch(
@@ -47,10 +68,10 @@ def grad_steps_per_s(
         learner.update(buf.sample(cfg.batch_size, rng))
     rates = []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = time.process_time()
         for _ in range(n_steps):
             learner.update(buf.sample(cfg.batch_size, rng))
-        rates.append(n_steps / (time.perf_counter() - t))
+        rates.append(n_steps / (time.process_time() - t))
     return statistics.median(rates)
 
 
@@ -78,6 +99,17 @@ def main() -> None:
             r = grad_steps_per_s(cfg, feats, args.grad_steps, args.repeats, args.warmup)
             base.setdefault(obs, r)
             print(f"grad steps/s  {name:32s} {obs:8s}: {r:8.0f}  {r / base[obs]:5.2f}x default")
+    # the default against the update before issue 10, in interleaved pairs (load hits both alike)
+    now, ref = [], []
+    for _ in range(args.repeats):
+        now.append(grad_steps_per_s(DQNConfig(), 2, args.grad_steps, 1, args.warmup))
+        ref.append(grad_steps_per_s(DQNConfig(), 2, args.grad_steps, 1, args.warmup, True))
+    r, r0 = statistics.median(now), statistics.median(ref)
+    print(
+        f"paper-D default, observed: {r:.0f} grad steps/s (by hand + FlatAdam) vs {r0:.0f} "
+        f"(autograd + torch Adam): {r / r0:.2f}x; target >= 1,500: "
+        f"{'met' if r >= 1500 else 'not met'}"
+    )
 
     try:
         from tram.sim.params import IntersectionParams

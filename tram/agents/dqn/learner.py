@@ -25,6 +25,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from tram.agents.dqn.config import DQNConfig
+from tram.agents.dqn.flat_adam import FlatAdam
 from tram.agents.dqn.network import members_of
 from tram.agents.dqn.replay import ReplayBatch
 
@@ -112,17 +113,20 @@ class DQNLearner:
         for p in self.target.parameters():
             p.requires_grad_(False)
         self.params = [p for p in self.online.parameters() if p.requires_grad]
-        fused = self.device.type in (
-            "cpu",
-            "cuda",
-        )  # fused kernel: ~4x faster than the per-tensor loop
-        self.optimizer = torch.optim.Adam(self.params, lr=config.learning_rate, fused=fused)
+        if self.device.type in ("cpu", "cuda"):
+            # torch's fused Adam kernel once over flat buffers (the same numbers; see flat_adam)
+            self.optimizer: torch.optim.Adam = FlatAdam(self.params, lr=config.learning_rate)
+        else:
+            self.optimizer = torch.optim.Adam(self.params, lr=config.learning_rate)
         # dropout makes the online network stochastic: then Q(s', .) for the argmax is taken in eval mode
         self._stochastic = any(isinstance(m, nn.Dropout) and m.p > 0 for m in self.online.modules())
         self.grad_steps = 0
         # one online pass over [s; s'] saves per-op overhead on small networks; an arithmetic-bound
         # network (QPF's particle set) sets concat_double_forward = False to skip the s' backward
         self._concat = bool(getattr(network, "concat_double_forward", True))
+        # the Fig. 2 network's gradient by hand (CarSetNet.backward_cached): the same function as
+        # autograd's with a third of the ops; False forces autograd (tests compare the two)
+        self.manual_backward = bool(getattr(network, "manual_backward", False))
 
     def sync_target(self) -> None:
         """theta^- <- theta (Algorithm 5 line 18)."""
@@ -175,6 +179,8 @@ class DQNLearner:
         next_mask = None
         if cfg.q_masking and batch.next_mask is not None:
             next_mask = torch.from_numpy(batch.next_mask).to(dev)
+        if self.manual_backward:
+            return self._update_by_hand(obs, next_obs, action, reward, terminated, next_mask)
         if cfg.double and not self._stochastic and self._concat:
             # Same targets as td_targets(), with the online network run once on [s; s'] (speed).
             n = obs.shape[-2]  # the batch axis: (B, D) or (K, B, D)
@@ -221,3 +227,42 @@ class DQNLearner:
         if self.members is None:
             return float(loss.detach())
         return member_loss.detach().cpu().numpy()
+
+    @torch.no_grad()
+    def _update_by_hand(self, obs, next_obs, action, reward, terminated, next_mask):
+        """`update` for a network with `manual_backward`: forward with cached activations, the
+        loss gradient dL/dQ(s, a) written out, then `backward_cached` (no autograd graph)."""
+        cfg = self.config
+        n = obs.shape[-2]
+        if cfg.double:  # one online pass over [s; s'], as in the autograd path
+            q_both, cache = self.online.forward_cached(torch.cat([obs, next_obs], dim=-2))
+            q_all, q_choose = q_both[..., :n, :], q_both[..., n:, :]
+            q_target = self.target.forward_cached(next_obs)[0]
+        else:
+            q_all, cache = self.online.forward_cached(obs)
+            q_target = q_choose = self.target.forward_cached(next_obs)[0]
+        a_star = masked_argmax(q_choose, next_mask).unsqueeze(-1)
+        y = reward + cfg.gamma * (1.0 - terminated) * q_target.gather(-1, a_star).squeeze(-1)
+        act = action.unsqueeze(-1)
+        d = q_all.gather(-1, act).squeeze(-1) - y
+        if cfg.huber:  # d/dq of the mean Huber loss: the clipped error over B
+            each = F.huber_loss(d, torch.zeros_like(d), reduction="none", delta=cfg.huber_delta)
+            g = d.clamp(-cfg.huber_delta, cfg.huber_delta).mul_(1.0 / n)
+        else:  # d/dq of the mean squared error: 2 (q - y) / B
+            each = d.square()
+            g = d * (2.0 / n)
+        member_loss = each.mean(-1)
+        dq = torch.zeros_like(q_all).scatter_(-1, act, g.unsqueeze(-1))  # dL/dQ(s, .)
+        self.online.backward_cached(cache, dq)
+        if cfg.max_grad_norm > 0:
+            if self.members is None:
+                nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
+            else:
+                clip_grad_norm_per_member_(self.params, cfg.max_grad_norm)
+        self.optimizer.step()
+        self.grad_steps += 1
+        if self.grad_steps % cfg.target_update == 0:
+            self.sync_target()
+        if self.members is None:
+            return float(member_loss)
+        return member_loss.cpu().numpy()

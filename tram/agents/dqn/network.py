@@ -236,6 +236,114 @@ class CarSetNet(nn.Module):
         h = torch.cat([self.ego(ego), self.pool(self.car(cars), present)], dim=-1)
         return self.head(self.joint(h))
 
+    # --- the gradient by hand (DQNLearner's fast path; the same numbers as autograd's) -----------
+    # A Paper D update at batch 128 is bound by per-op overhead: autograd's graph of ~25 nodes
+    # and the module calls cost ~0.4 ms of a ~1 ms step. `forward_cached` keeps each layer's
+    # input and relu output as row matrices and `backward_cached` runs the chain rule on them
+    # with the kernels autograd would call (mm, sum, threshold_backward), ~20 ops in all.
+
+    @property
+    def manual_backward(self) -> bool:
+        """True when `forward_cached` / `backward_cached` give this network's gradient: the Fig. 2
+        network itself (not a subclass with its own forward), flatten pooling of filled slots, no
+        dropout, a plain Q head."""
+        return (
+            type(self).forward is CarSetNet.forward
+            and type(self).forward_split is CarSetNet.forward_split
+            and self.pool.mode == "flatten"
+            and self.empty_cars == "fill"
+            and self.head.value is None
+            and all(m.dropout == 0 for m in (self.ego.body, self.car.body, self.joint))
+        )
+
+    def _layer_params(self) -> tuple[list, list, list, tuple]:
+        """(weight, bias) of the ego, car and joint layers and the head, read without module
+        attribute lookups (they cost as much as the small kernels). The Dense modules are
+        listed once: they are never replaced (stack / member replace their parameters)."""
+        order = self.__dict__.get("_dense_order")
+        if order is None:
+            ne, nc = len(self.ego.body.layers), len(self.car.body.layers)
+            dense = [*self.ego.body.layers, *self.car.body.layers, *self.joint.layers]
+            order = self.__dict__["_dense_order"] = (dense + [self.head.advantage], ne, nc)
+        dense, ne, nc = order
+        wb = [(m._parameters["weight"], m._parameters["bias"]) for m in dense]
+        return wb[:ne], wb[ne : ne + nc], wb[ne + nc : -1], wb[-1]
+
+    def forward_cached(self, obs: torch.Tensor) -> tuple[torch.Tensor, list]:
+        """Q(obs) as `forward` for obs (R, D), or (K, R, D) for a group, and the row matrices
+        `backward_cached` needs: [(input, relu output) per hidden layer], head input. No grad."""
+        ego_l, car_l, joint_l, (wq, bq) = self._layer_params()
+        group = wq.dim() == 3
+        De, F_ = self.ego_dim, self.car_features
+        lead = (wq.shape[0], -1) if group else (-1,)
+        e = obs[..., :De]
+        c = obs[..., De : self.obs_dim].reshape(*lead, F_)  # (R N, F): one row per car slot
+        cache = []
+        for layers, x in ((ego_l, e), (car_l, c)):
+            for w, b in layers:
+                y = (torch.baddbmm(b.unsqueeze(1), x, w) if group else torch.addmm(b, x, w)).relu_()
+                cache.append((x, y))
+                x = y
+            if layers is ego_l:
+                e = x
+            else:
+                c = x
+        x = torch.cat([e, c.reshape(*lead, self.n_cars * c.shape[-1])], -1)  # flatten pooling
+        for w, b in joint_l:
+            y = (torch.baddbmm(b.unsqueeze(1), x, w) if group else torch.addmm(b, x, w)).relu_()
+            cache.append((x, y))
+            x = y
+        cache.append(x)
+        q = torch.baddbmm(bq.unsqueeze(1), x, wq) if group else torch.addmm(bq, x, wq)
+        return q, cache
+
+    def backward_cached(self, cache: list, dq: torch.Tensor) -> None:
+        """Write dL/dtheta into each parameter's .grad, given dL/dQ (n, A), or (K, n, A), for the
+        first n rows of the `forward_cached` pass (the others, e.g. s' of [s; s'], get none)."""
+        ego_l, car_l, joint_l, head = self._layer_params()
+        group = head[0].dim() == 3
+        n = dq.shape[-2]
+
+        def rows(x: torch.Tensor, k: int) -> torch.Tensor:
+            return x[:, :k] if group else x[:k]
+
+        def layer(w: torch.Tensor, b: torch.Tensor, x: torch.Tensor, g: torch.Tensor, inp: bool):
+            if group:
+                _write_grad(w, torch.bmm, x.transpose(1, 2), g)
+                _write_grad(b, torch.sum, g, 1)
+                return torch.bmm(g, w.transpose(1, 2)) if inp else None
+            _write_grad(w, torch.mm, x.t(), g)
+            _write_grad(b, torch.sum, g, 0)
+            return torch.mm(g, w.t()) if inp else None
+
+        ne, nc = len(ego_l), len(car_l)
+        g = layer(*head, rows(cache[-1], n), dq, True)
+        for (w, b), (x, y) in zip(reversed(joint_l), reversed(cache[ne + nc : -1]), strict=True):
+            g = layer(w, b, rows(x, n), _relu_grad(g, rows(y, n), 0), True)
+        He = ego_l[-1][0].shape[-1] if ego_l else self.ego_dim
+        lead = (g.shape[0], -1) if group else (-1,)
+        for layers, acts, gi, k in (
+            (ego_l, cache[:ne], g[..., :He], n),
+            (car_l, cache[ne : ne + nc], g[..., He:], n * self.n_cars),
+        ):
+            if layers:
+                gi = gi.reshape(*lead, layers[-1][0].shape[-1])
+            for i in range(len(layers) - 1, -1, -1):
+                x, y = acts[i]
+                gi = _relu_grad(gi, rows(y, k), 0)
+                gi = layer(*layers[i], rows(x, k), gi, i > 0)
+
+
+_relu_grad = torch.ops.aten.threshold_backward  # (g, relu output, 0): autograd's ReluBackward
+
+
+def _write_grad(p: torch.Tensor, op, *args) -> None:
+    """p.grad = op(*args) (an mm or sum), written into an existing .grad in place."""
+    if p.grad is None:
+        p.grad = op(*args)
+    else:
+        op(*args, out=p.grad)
+
 
 def build_network(
     config: DQNConfig, ego_dim: int, car_features: int, n_cars: int, n_actions: int = 2
