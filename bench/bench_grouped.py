@@ -12,6 +12,10 @@
    beside eager.
 The contenders of each comparison are timed in interleaved blocks (A B C A B C ...), so load
 from other processes hits them alike; every rate is the median over the repeats.
+The single network is the learner's default path (gradient by hand, `FlatAdam`: ~2x the
+autograd step), so the group ratios are against that faster baseline: with load average ~12
+on 2 cores they read 1.81-1.84x at K = 5 and 2.08x at K = 10 (against the autograd single
+step they were 2.18-2.42x and 2.55-2.76x); the group step itself is close to arithmetic-bound.
 """
 
 from __future__ import annotations

@@ -13,8 +13,13 @@ interleaved blocks so that load from other processes hits every contender alike:
     loop      the Fig. 2 network once per particle, then the weighted mean (`per_particle_q`)
 
 Prints the median ms per step as wall time and as this process's CPU time (the machine is
-shared: CPU time is what one core spends), and the ratios. `--profile` adds a torch profiler
-table of the batched step (ops by self CPU time, with their shapes).
+shared: CPU time is what one core spends), and the ratios; then the step's matmul FLOPs
+(~1.1 G at batch 128 x 100 particles: three forwards and one backward of the 128 -> 64 joint
+layer on 12,800 rows carry 95 % of them) against the fp32 rate this core reaches on those
+shapes, i.e. the arithmetic floor of a step (~9-11 ms on this machine class: the 10 ms target
+sits on it; bf16 autocast was measured at 14.4 vs 17.3 ms, with Q off by ~1 %: not used).
+`--profile` adds a torch profiler table of the batched step (ops by self CPU time, with their
+shapes).
 """
 
 from __future__ import annotations
@@ -145,6 +150,28 @@ def main() -> None:
     print(
         f"batched vs before: {med['before'][1] / med['batched'][1]:.2f}x (cpu); "
         f"target <= 10 ms: {'met' if med['batched'][1] <= 10 else 'not met'} ({med['batched'][1]:.1f} ms cpu)"
+    )
+
+    # the arithmetic floor: the step's matmul FLOPs at the rate this core reaches on them
+    J, P = cfg.joint_hidden[0], CARS * cfg.car_hidden[0]
+    rows, car_rows = B * M, B * M * CARS
+    joint = 2 * rows * P * J  # first joint layer, the (B x M) x P x J product
+    car = 2 * car_rows * (FEATURES + 1) * cfg.car_hidden[0]
+    flops = 3 * (joint + car) + 2 * joint + car  # 3 forwards (s, s' online, s' target), backward
+    a, w, g = torch.randn(rows, P), torch.randn(P, J), torch.randn(rows, J)
+    rate = []
+    for _ in range(args.repeats):
+        c = time.process_time()
+        for _ in range(5):
+            a @ w
+            a.t() @ g
+            g @ w.t()
+        rate.append(15 * joint / (time.process_time() - c))
+    gflops = statistics.median(rate) / 1e9
+    print(
+        f"matmul FLOPs per step {flops / 1e9:.2f} G; this core's fp32 mm rate on the joint "
+        f"layer's shapes {gflops:.0f} GFLOP/s: floor {flops / gflops / 1e6:.1f} ms "
+        f"(batched reaches {flops / med['batched'][1] / 1e6:.0f} GFLOP/s overall)"
     )
 
     if args.profile:
