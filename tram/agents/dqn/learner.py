@@ -12,6 +12,10 @@ and Adam, being elementwise, is K independent Adams in one fused call.
 Q-masking (Paper B, eq. B.15): unavailable actions get -inf before every argmax / max, in acting
 and in the target. Truncated (timed-out) transitions are stored with terminated = 0, so they
 bootstrap; only true terminal states cut the return.
+Speed (issue 10, docs/results/throughput.md): Adam runs as `FlatAdam` (one fused kernel over
+flat buffers), and a network with `manual_backward` (the Fig. 2 CarSetNet) gets its gradient
+by hand from `forward_cached` / `backward_cached` instead of autograd: the same numbers, 2x
+the step rate at batch 128.
 """
 
 from __future__ import annotations
