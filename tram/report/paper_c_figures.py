@@ -334,11 +334,13 @@ def figure_tradeoff(df: pd.DataFrame, output: Path, title: str) -> Path:
             )
     ax.set(
         xlabel="timeouts % (ego waits too long)",
-        ylabel="collisions %",
+        ylabel="collisions % (linear below 1, log above)",
     )
     ax.set_xlim(left=0)
+    # in distribution collisions are below 1 %, out of it up to ~30 %: linear below 1, log above
+    ax.set_yscale("symlog", linthresh=1.0, linscale=1.5)
     ax.set_ylim(bottom=0)
-    ax.grid(alpha=0.3)
+    ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize="small", title="condition")
     ax.set_title(
         title + "\n(labels: c_v_safe; ★ auto; bars: Wilson 95 % intervals, seeds pooled)",
