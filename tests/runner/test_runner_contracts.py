@@ -8,7 +8,7 @@ import pytest
 from tram.errors import TramError
 from tram.runner import jobs
 from tram.runner.envs import EnvKind, EvalOverride, OutcomeSpec, env_kinds
-from tram.runner.evaluate_plan import MAX_VALUES, parse_values
+from tram.runner.evaluate_plan import MAX_VALUES, parse_assignment, parse_thresholds, parse_values
 
 CODES = {1: "goal", 2: "crash", 3: "timeout"}
 
@@ -143,3 +143,35 @@ def test_an_eval_job_whose_checkpoint_is_gone_says_how_to_recover(tmp_path):
         "rerun the sweep with --retry-failed after restoring results/checkpoints, "
         "or delete that train run"
     )
+
+
+def test_value_parsing_refusals_name_the_option_and_the_fix():
+    with pytest.raises(TramError) as err:
+        parse_values("1:2:3:4", "--ood-speed")
+    assert (err.value.problem, err.value.fix) == (
+        "--ood-speed: range '1:2:3:4' must be lo:hi or lo:hi:step",
+        "e.g. 10:20:2 for 10, 12, ..., 20",
+    )
+    with pytest.raises(TramError) as err:
+        parse_values("x:2", "--ood-speed")  # the low end of a range
+    assert err.value.problem == "--ood-speed: 'x' is not a number"
+    with pytest.raises(TramError) as err:
+        parse_assignment("zeta", "--threshold")
+    assert (err.value.problem, err.value.fix) == (
+        "--threshold: 'zeta' is not NAME=VALUES",
+        "e.g. --threshold zeta_threshold=0.5,0.9",
+    )
+    assert parse_assignment(" zeta = 0.5,0.9", "--threshold") == ("zeta", (0.5, 0.9))
+
+
+def test_range_values_are_rounded_to_nine_decimals():
+    assert parse_values("1.0000000004:2") == (1.0, 2.0)
+
+
+def test_thresholds_are_numbers_inf_or_words_each_once():
+    inf = float("inf")
+    assert parse_thresholds("0.2,inf,Auto,auto:90,0.2,auto") == (0.2, inf, "auto", "auto:90")
+    assert parse_thresholds("0:1:0.5,+inf") == (0.0, 0.5, 1.0, inf)
+    with pytest.raises(TramError) as err:
+        parse_thresholds("1:x")
+    assert err.value.problem == "value: 'x' is not a number"  # the default option name

@@ -45,7 +45,7 @@ def calls(monkeypatch):
                     metrics=[(total_env_steps, "seed", float(seed))],
                 )
             )
-        return outs
+        return outs[:-1] if "short" in flags else outs
 
     def single(params, train, *, seed, checkpoint_path, total_env_steps, **kw):
         return one(
@@ -155,3 +155,21 @@ profile = "tiny"
         json.loads(s) for (s,) in sql(db_url, "select summary from runs where kind = 'train'")
     ]
     assert [(s["seed_group"], s["env_steps"]) for s in summaries] == [(3, 256)] * 3
+
+
+def test_run_train_group_into_an_existing_folder_and_one_result_per_key(tmp_path, calls):
+    from tram.runner import jobs as job_exec
+
+    _, flags = calls
+    trains = [j for j in jobs_of(tmp_path) if j.kind == "train"][:2]
+    root = tmp_path / "checkpoints"
+    root.mkdir()  # the artifact root exists already (every sweep after the first)
+    keys = [j.key for j in trains]
+    out = job_exec.run_train_group([j.config for j in trains], keys, root)
+    assert sorted(out) == sorted(keys)
+    for j in trains:
+        assert (root / f"{j.key}.pt").read_bytes() == f"weights of seed {j.config['seed']}".encode()
+        assert out[j.key]["summary"]["seed_group"] == 2
+    flags.add("short")  # a kind that returns fewer results than it was given seeds
+    with pytest.raises(ValueError, match="zip"):
+        job_exec.run_train_group([j.config for j in trains], keys, root)
