@@ -3,6 +3,7 @@ intervals whole; `--wide`, `--status` choices, `-f terminal -o FILE`, `forget --
 report failures end in one error line, never a traceback."""
 
 import math
+import re
 
 import pytest
 from typer.testing import CliRunner
@@ -236,3 +237,27 @@ def test_to_rich_at_80_columns_keeps_thresholds_intervals_and_paper_rows():
         "123.456",
     ):
         assert s in text, s
+
+
+@pytest.mark.parametrize("group", [(), ("db",)])
+def test_command_lists_show_whole_one_line_summaries(group):
+    """`tram --help` lists each command by its docstring's first paragraph: one sentence,
+    never a paragraph cut mid-sentence by the docstring's own line breaks."""
+    out = tram(*group, "--help").output
+    panel = out[out.index("Commands") :]
+    entries, current = [], None
+    for line in panel.splitlines()[1:]:
+        body = line.strip("│ ╰─╯")
+        if not body:
+            continue
+        name, _, text = line.strip("│").partition("  ")
+        if name.strip():
+            current = [text.strip()]
+            entries.append(current)
+        elif current is not None:
+            current.append(body.strip())
+    assert len(entries) >= 2
+    for parts in entries:
+        summary = " ".join(parts)
+        assert summary.endswith((".", ")")), summary
+        assert not re.search(r"\. [A-Z]", summary), summary  # no second sentence run on

@@ -142,8 +142,9 @@ def sweep(
         help="Seconds without a heartbeat after which another sweep's job is taken over",
     ),
 ) -> None:
-    """Run every job of an experiment that is not done yet (resumable, idempotent). Several
-    sweeps may run on one database at once: each job runs exactly once."""
+    """Run every job of an experiment that is not done yet (resumable, idempotent).
+
+    Several sweeps may run on one database at once: each job runs exactly once."""
     from tram.config import load_experiments
     from tram.runner.plan import plan
 
@@ -420,8 +421,10 @@ def report(
         Path("experiments.toml"), "--experiments", "-e", help=EXP_HELP
     ),
 ) -> None:
-    """Regenerate a thesis table or figure from the runs of one experiment's plan, with
-    intervals and the paper's values. `--table 3` is Paper D's Table 3 (`--paper D`)."""
+    """Regenerate a thesis table or figure from the database, beside the paper's values.
+
+    Built from the runs of one experiment's plan, with intervals. `--table 3` is Paper D's
+    Table 3 (`--paper D`)."""
     from tram.report.registry import find_report
 
     if curves:
@@ -761,9 +764,10 @@ def eval_cmd(
         Path("experiments.toml"), "--experiments", "-e", help=EXP_HELP
     ),
 ) -> None:
-    """Evaluate an experiment's trained agents out of distribution, e.g. `tram eval --ood-speed
-    20` (Paper C Fig. 7): outcome rates and fallback use per agent, speed and threshold, each
-    with its Wilson interval. Evaluations are stored runs: a second call recomputes nothing."""
+    """Evaluate trained agents out of distribution, e.g. `tram eval --ood-speed 20`.
+
+    Paper C Fig. 7: outcome rates and fallback use per agent, speed and threshold, each with
+    its Wilson interval. Evaluations are stored runs: a second call recomputes nothing."""
     from tram.config import load_experiments
     from tram.report import eval_table as E
     from tram.runner import evaluate_plan as P
@@ -948,8 +952,9 @@ def forget(
     yes: bool = typer.Option(False, "--yes", help="Delete; without it, only say what would go"),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
 ) -> None:
-    """Delete runs (and their episodes, metrics, checkpoints) so the next sweep redoes them,
-    e.g. after a bug fix. Needs at least one filter."""
+    """Delete runs with their episodes, metrics and checkpoints, so a sweep redoes them.
+
+    E.g. after a bug fix. Needs at least one filter."""
     from sqlalchemy import select
 
     from tram.store.models import Run
@@ -1064,8 +1069,9 @@ app.add_typer(db_app, name="db")
 
 @db_app.command("upgrade")
 def db_upgrade(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> None:
-    """Migrate the database to this tram's schema, keeping every row (every command also does
-    this when it opens an older database)."""
+    """Migrate the database to this tram's schema, keeping every row.
+
+    Every command also does this when it opens an older database."""
     from tram.store import schema
     from tram.store.db import _engine, default_url
 
