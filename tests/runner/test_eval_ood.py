@@ -408,3 +408,28 @@ def test_paper_c_fallback_share_and_speed_range(tmp_path, db_url, monkeypatch):
         assert sum(
             float(rec[f"{o}_pct"]) for o in ("goal", "collision", "timeout")
         ) == pytest.approx(100.0)
+
+
+def test_plan_refusals_name_the_fix(tmp_path, monkeypatch):
+    file = load_experiments(write(tmp_path))
+
+    def refusal(**kw):
+        with pytest.raises(TramError) as exc:
+            plan_eval(file, EvalRequest("paperD", **kw))
+        return exc.value.problem, exc.value.fix
+
+    assert refusal(overrides={"ood_speed": (25.0,)})[1] == "pick values in [1, 20]"
+    assert refusal(overrides={"gravity": (9.8,)})[1] == (
+        "env kinds that do: none; its overrides: ood_speed"
+    )
+    # an override whose value is in range but whose resolved scenario the env kind refuses
+    kind = envs.ENV_KINDS["paperD"]
+    bad = envs.EvalOverride("no cars", 0.0, 1.0, apply=lambda p, v: {**p, "n_cars": -1})
+    monkeypatch.setitem(
+        envs.ENV_KINDS,
+        "paperD",
+        dataclasses.replace(kind, eval_overrides={**kind.eval_overrides, "nocars": bad}),
+    )
+    problem, fix = refusal(overrides={"nocars": (0.5,)})
+    assert problem.startswith("scenario ") and " refuses nocars=0.5: " in problem
+    assert fix == "pick other override values"
