@@ -433,3 +433,34 @@ def test_plan_refusals_name_the_fix(tmp_path, monkeypatch):
     problem, fix = refusal(overrides={"nocars": (0.5,)})
     assert problem.startswith("scenario ") and " refuses nocars=0.5: " in problem
     assert fix == "pick other override values"
+
+
+def test_threshold_words_are_checked_by_the_agent_kinds_hook(tmp_path, monkeypatch):
+    seen = []
+
+    def hook(thresholds, episodes):  # a kind that resolves the word "auto" only
+        seen.append((dict(thresholds), episodes))
+        if thresholds["zeta_threshold"] != "auto":
+            raise ValueError("only auto")
+        return {"zeta_threshold_auto": 1.0}
+
+    kind = dataclasses.replace(
+        registry.AGENT_KINDS["always_yield"],
+        name="fake_thr",
+        thresholds=("zeta_threshold",),
+        plan_thresholds=hook,
+    )
+    monkeypatch.setitem(registry.AGENT_KINDS, "fake_thr", kind)
+    text = (TOML + '[agents.thr]\nkind = "fake_thr"\n').replace(
+        'agents = ["go", "dqn"]',
+        'agents = ["go", "dqn", "thr"]\nthresholds = { zeta_threshold = [0.5] }',
+    )
+    file = load_experiments(write(tmp_path, text))
+    plan_eval(file, EvalRequest("paperD", thresholds={"zeta_threshold": ("auto",)}))
+    assert ({"zeta_threshold": "auto"}, 1) in seen  # checked once, for one episode
+    with pytest.raises(TramError) as exc:
+        plan_eval(file, EvalRequest("paperD", thresholds={"zeta_threshold": ("bogus",)}))
+    assert (exc.value.problem, exc.value.fix) == (
+        "threshold zeta_threshold = 'bogus': only auto",
+        "write auto or auto:P, or numbers",
+    )

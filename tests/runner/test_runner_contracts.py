@@ -3,6 +3,9 @@ kind overrides, and a worker's results and errors (problem and fix of each TramE
 
 from __future__ import annotations
 
+import shutil
+
+import numpy as np
 import pytest
 
 from tram.errors import TramError
@@ -175,3 +178,24 @@ def test_thresholds_are_numbers_inf_or_words_each_once():
     with pytest.raises(TramError) as err:
         parse_thresholds("1:x")
     assert err.value.problem == "value: 'x' is not a number"  # the default option name
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+def test_git_returns_the_commands_output_and_none_on_failure():
+    from tram.runner.provenance import _git
+
+    assert _git("--version").startswith("git version ")  # runs outside any repository too
+    assert _git("no-such-git-command") is None
+
+
+def test_provenance_names_the_host_and_package_versions():
+    import platform
+    import socket
+
+    from tram.runner.provenance import provenance
+
+    p = provenance()
+    assert p["host"] == socket.gethostname()
+    assert p["packages"]["python"] == platform.python_version()
+    assert p["packages"]["numpy"] == np.__version__
+    assert isinstance(p["code_dirty"], bool) and p["code_version"]
