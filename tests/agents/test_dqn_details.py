@@ -241,3 +241,15 @@ def test_epsilon_greedy_explores_only_on_draws_below_epsilon():
     q = np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]])  # greedy: 0; random scores pick 1
     np.testing.assert_array_equal(epsilon_greedy(q, 0.5, Draws([0.5, 0.2, 0.7])), [0, 1, 0])
     np.testing.assert_array_equal(epsilon_greedy(q, 0.5, Draws([0.49, 0.5, 0.5])), [1, 0, 0])
+
+
+def test_input_scaler_round_trips_its_absent_value():
+    from tram.agents.dqn import InputScaler
+
+    s = InputScaler((2.0,), (4.0, 8.0), 2, absent_value=0.0)
+    back = InputScaler.from_dict(s.to_dict())
+    assert back == s
+    obs = np.array([[2.0, 4.0, 8.0, 0.0, 0.0]], np.float32)  # car 2 absent (all 0.0)
+    np.testing.assert_array_equal(back(obs), [[1.0, 1.0, 1.0, 0.0, 0.0]])
+    old = {k: v for k, v in s.to_dict().items() if k != "absent_value"}  # written before it
+    assert InputScaler.from_dict(old).absent_value == -1.0

@@ -134,3 +134,37 @@ def test_interrupted_training_resumes_to_the_same_result(tmp_path):
         m for m in whole.metrics if m[0] <= 480 and m[1] != "wall_time_s"
     ]
     assert [m[:2] for m in whole.metrics] == [m[:2] for m in resumed.metrics]
+
+
+def test_snapshots_are_saved_every_interval_and_not_at_the_end(tmp_path, monkeypatch):
+    saved_at = []
+
+    class Counting(Snapshot):
+        def save(self, identity, state):
+            saved_at.append(state["env_steps"])
+            return super().save(identity, state)
+
+    cfg = _cfg()  # 16 envs: 160 env steps are 10 batch steps
+    train(
+        cfg,
+        TOY_KIND,
+        {},
+        seed=3,
+        observation="observed",
+        total_env_steps=800,
+        checkpoint_path=tmp_path / "c.pt",
+        snapshot=Counting(tmp_path / "s.pt", every=160),
+    )
+    assert saved_at == [160, 320, 480, 640]  # 800 is the end: the checkpoint, no snapshot
+
+
+def test_a_batch_larger_than_the_buffer_keeps_its_newest_and_the_ring_goes_on():
+    buf = ReplayBuffer(5, 1)
+    z = np.zeros((7, 1), np.float32)
+    idx = buf.add_batch(z, np.arange(7), np.zeros(7), z, np.zeros(7))
+    np.testing.assert_array_equal(idx, [2, 3, 4, 0, 1])  # the newest 5 of 7, ring order kept
+    np.testing.assert_array_equal(buf.action, [5, 6, 2, 3, 4])
+    assert buf.size == 5 and buf.added == 7
+    nxt = buf.add_batch(z[:1], np.array([7]), np.zeros(1), z[:1], np.zeros(1))
+    np.testing.assert_array_equal(nxt, [2])  # overwrites the oldest kept (action 2)
+    np.testing.assert_array_equal(buf.action, [5, 6, 7, 3, 4])
