@@ -253,3 +253,11 @@ def test_input_scaler_round_trips_its_absent_value():
     np.testing.assert_array_equal(back(obs), [[1.0, 1.0, 1.0, 0.0, 0.0]])
     old = {k: v for k, v in s.to_dict().items() if k != "absent_value"}  # written before it
     assert InputScaler.from_dict(old).absent_value == -1.0
+
+
+def test_a_default_car_set_net_fills_empty_slots_and_takes_the_manual_backward():
+    from tram.agents.dqn.network import CarSetNet
+
+    net = CarSetNet(4, 2, 2)
+    assert net.empty_cars == "fill" and net.manual_backward
+    assert not CarSetNet(4, 2, 2, empty_cars="mask").manual_backward
