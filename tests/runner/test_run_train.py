@@ -1,6 +1,6 @@
-"""jobs.run_train in this process with a scripted trainable kind: where the checkpoint goes,
-what the kind is handed (progress callback, snapshot arguments only when it can resume), what
-the result records."""
+"""jobs.run_train and run_eval in this process with scripted kinds: where the checkpoint goes,
+what the kind is handed (progress callback, snapshot arguments only when it can resume, the env
+kind and the overridden params an agent is built for), what the result records."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 
 from tram.agents import registry
 from tram.agents.registry import TrainOutput
-from tram.runner import jobs
+from tram.runner import envs, jobs
 
 CONFIG = {
     "job": "train",
@@ -82,3 +82,34 @@ def test_only_a_resumable_kind_gets_snapshot_arguments(tmp_path, handed):
     assert seen[-1]["snapshot_path"] == tmp_path / "k3.resume.pt"
     assert seen[-1]["snapshot_every"] == 1
     assert not (tmp_path / "k3.resume.pt").exists()  # a finished job leaves no snapshot
+
+
+def test_run_eval_builds_the_agent_for_the_env_kind_and_the_overridden_params(monkeypatch):
+    base = registry.AGENT_KINDS["always_yield"]
+    built = []
+
+    def build(*args, **kw):
+        built.append(kw)
+        return base.build(*args, **kw)
+
+    monkeypatch.setitem(
+        registry.AGENT_KINDS,
+        "yield_seen",
+        dataclasses.replace(base, name="yield_seen", build=build),
+    )
+    paper_d = envs.env_kinds()["paperD"]
+    params = paper_d.resolve({"n_cars": 1})
+    config = {
+        "job": "eval",
+        "agent": {"kind": "yield_seen", "params": {}},
+        "env": {"kind": "paperD", "params": params},
+        "episode_seed": 5,
+        "episodes": 2,
+        "eval_overrides": {"ood_speed": 15.0},
+    }
+    out = jobs.run_eval(config, None, eval_batch=2)
+    (kw,) = built
+    assert kw["env"] is paper_d and kw["episode_seed"] == 5
+    assert kw["env_params"] == paper_d.apply_overrides(params, {"ood_speed": 15.0})
+    assert kw["env_params"] != params  # the override, not the scenario's own speeds
+    assert out["summary"]["episodes"] == 2 and out["episodes"]["seed"] == 5
