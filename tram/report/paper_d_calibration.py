@@ -1,6 +1,7 @@
 """Calibration of the Paper D intersection (issue 9): candidate rule sets beside the thesis.
 
-`tram sweep calibrate-paperD` evaluates every candidate rule set (scenarios named
+`tram sweep calibrate-paperD` (round 3 at a converged budget: `calibrate-paperD-converged`,
+`tram report --figure Dcal -x calibrate-paperD-converged`) evaluates every candidate rule set (scenarios named
 `cal-<candidate>-<n>car[s]`, each at 1 and 4 cars) with the scripted agents and small-budget
 DQNs; this report (`tram report --figure cal`, id Dcal) sets each candidate beside the figures the
 thesis states for the agents it can compare:
@@ -278,7 +279,7 @@ def _build(ctx: ReportContext) -> FigureReport:
         raise TramError(
             f"experiment {ctx.experiment!r} has no calibration scenarios "
             "(cal-<candidate>-<n>car[s])",
-            "pass --experiment calibrate-paperD",
+            "pass --experiment calibrate-paperD (or calibrate-paperD-converged, round 3)",
         )
     detail = calibration_detail(ctx)
     if detail.empty:
@@ -287,7 +288,9 @@ def _build(ctx: ReportContext) -> FigureReport:
             f"run `tram sweep {ctx.experiment}` first",
         )
     frame = calibration_frame(detail)
-    output = ctx.output or Path("results") / "figures" / "paperD-calibration.png"
+    # another calibration experiment (round 3: calibrate-paperD-converged) gets its own file
+    stem = "calibration" + ctx.experiment.removeprefix("calibrate-paperD")
+    output = ctx.output or Path("results") / "figures" / f"paperD-{stem}.png"
     path = figure_calibration(frame, detail, output)
     detail.to_csv(Path(path).with_name(Path(path).stem + "-detail.csv"), index=False)
     extra = {"shown": SHOWN} if "shown" in getattr(FigureReport, "__dataclass_fields__", {}) else {}
