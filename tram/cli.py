@@ -152,11 +152,18 @@ def sweep(
         file = load_experiments(experiments)  # validated before the database is touched
         jobs = plan(file, name, profile)
         prof = file.profile(profile or file.experiment(name).profile)
-        store = _open_store(db, create=True)
+        if dry_run:  # reads the database if there is one; never creates it
+            from tram.store.db import database_exists, default_url
+
+            exists = database_exists(db or default_url())
+            store = _open_store(db, create=False) if exists else None
+        else:
+            store = _open_store(db, create=True)
     except TramError as exc:
         _fail(exc)
     if dry_run:
-        _print_plan(jobs, store.statuses(j.key for j in jobs), name, prof.name)
+        statuses = store.statuses(j.key for j in jobs) if store else {}
+        _print_plan(jobs, statuses, name, prof.name)
         return
     _record_and_run(
         store,
@@ -1073,16 +1080,13 @@ def db_upgrade(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> 
 
     Every command also does this when it opens an older database."""
     from tram.store import schema
-    from tram.store.db import _engine, default_url
+    from tram.store.db import default_url, upgrade_database
 
     url = db or default_url()
-    engine = _engine(url)
     try:
-        before, after = schema.upgrade(engine, url, create=True)
+        before, after = upgrade_database(url)
     except TramError as exc:
         _fail(exc)
-    finally:
-        engine.dispose()
     if before == after:
         console.print(
             f"{url}: schema version {schema.schema_version_of(after)}, up to date", highlight=False
@@ -1099,17 +1103,13 @@ def db_upgrade(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> 
 def db_current(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> None:
     """Print the database's schema version and this tram's, without changing anything."""
     from tram.store import schema
-    from tram.store.db import _engine, default_url
+    from tram.store.db import default_url, read_revision
 
     url = db or default_url()
-    engine = _engine(url)
     try:
-        with engine.connect() as conn:
-            rev = schema.database_revision(conn, url)
+        rev = read_revision(url)  # a missing file is an error, never created
     except TramError as exc:
         _fail(exc)
-    finally:
-        engine.dispose()
     head = schema.schema_version_of(schema.head_revision())
     have = "none (empty)" if rev is None else schema.schema_version_of(rev)
     console.print(f"{url}: schema version {have}; this tram writes version {head}", highlight=False)

@@ -71,7 +71,7 @@ def test_foreign_database_is_refused(tmp_path):
 
 
 def test_report_does_not_create_a_database(tmp_path):
-    with pytest.raises(StoreError, match="empty"):
+    with pytest.raises(StoreError, match="no database at"):
         open_store(f"sqlite:///{tmp_path / 'none.db'}", create=False)
 
 

@@ -21,7 +21,7 @@ from typing import Any
 
 from sqlalchemy import create_engine, event, select, update
 from sqlalchemy.engine import Engine
-from sqlalchemy.exc import ArgumentError, OperationalError
+from sqlalchemy.exc import ArgumentError, DatabaseError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 from tram.errors import StoreError, TramError
@@ -56,10 +56,37 @@ def _sqlite_pragmas(dbapi_conn, _record) -> None:
     cur.close()
 
 
-def _engine(url: str) -> Engine:
+def sqlite_path(url: str) -> Path | None:
+    """The file of an SQLite URL; None for other databases and in-memory SQLite."""
+    if url.startswith("sqlite:///") and url != "sqlite:///:memory:":
+        return Path(url.removeprefix("sqlite:///"))
+    return None
+
+
+def no_database(url: str) -> StoreError | None:
+    """The refusal for an SQLite file that does not exist (a server database is asked)."""
+    path = sqlite_path(url)
+    if path is None or path.exists():
+        return None
+    return StoreError(
+        f"no database at {path}",
+        "run `tram sweep NAME` to create one there, or pass --db / TRAM_DB of an existing one",
+    )
+
+
+def database_exists(url: str) -> bool:
+    """False for an SQLite file that is missing or empty (nothing to read); True otherwise."""
+    path = sqlite_path(url)
+    return path is None or (path.exists() and (path.is_dir() or path.stat().st_size > 0))
+
+
+def _engine(url: str, create: bool = False) -> Engine:
+    """An engine on `url`; with `create`, the SQLite file's folder is made (connecting then
+    creates the file): only commands that may create a database pass it."""
     try:
-        if url.startswith("sqlite:///") and url != "sqlite:///:memory:":
-            Path(url.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
+        path = sqlite_path(url)
+        if create and path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
         engine = create_engine(url, future=True)
     except (ArgumentError, ImportError) as exc:
         raise StoreError(
@@ -381,23 +408,57 @@ def open_store(url: str | None = None, create: bool = True) -> Store:
     A database of an unknown or newer schema is refused and left untouched.
     """
     url = url or default_url()
-    if (
-        not create
-        and url.startswith("sqlite:///")
-        and url != "sqlite:///:memory:"
-        and not Path(url.removeprefix("sqlite:///")).exists()
-    ):
-        raise StoreError(f"database {url} is empty (no such file)", "run `tram sweep NAME` first")
-    engine = _engine(url)
+    if not create and not database_exists(url):  # and no connection writes a header into it
+        raise no_database(url) or StoreError(
+            f"database {url} is empty", "run `tram sweep NAME` first"
+        )
+    engine = _engine(url, create=create)
     try:
         schema.upgrade(engine, url, create=create)
-    except OperationalError as exc:
+    except DatabaseError as exc:
         engine.dispose()
-        raise StoreError(
-            f"cannot open database {url}: {exc.orig}",
-            "check the path or URL passed with --db / TRAM_DB",
-        ) from None
+        raise _unopenable(url, exc) from None
     except StoreError:
         engine.dispose()
         raise
     return Store(engine, url)
+
+
+def _unopenable(url: str, exc: DatabaseError) -> StoreError:
+    if not isinstance(exc, OperationalError) and "not a database" in str(exc.orig):
+        return StoreError(
+            f"{url} is not an SQLite database file ({exc.orig})",
+            "point --db / TRAM_DB at a tram database or a path where none exists yet",
+        )
+    return StoreError(
+        f"cannot open database {url}: {exc.orig}",
+        "check the path or URL passed with --db / TRAM_DB",
+    )
+
+
+def read_revision(url: str | None = None) -> str | None:
+    """The schema revision of an existing database, read without writing anything (None:
+    empty). `tram db current`."""
+    url = url or default_url()
+    if missing := no_database(url):
+        raise missing
+    engine = _engine(url)
+    try:
+        with engine.connect() as conn:
+            return schema.database_revision(conn, url)
+    except DatabaseError as exc:
+        raise _unopenable(url, exc) from None
+    finally:
+        engine.dispose()
+
+
+def upgrade_database(url: str | None = None) -> tuple[str | None, str]:
+    """Create or migrate the database to the head revision (`tram db upgrade`)."""
+    url = url or default_url()
+    engine = _engine(url, create=True)
+    try:
+        return schema.upgrade(engine, url, create=True)
+    except DatabaseError as exc:
+        raise _unopenable(url, exc) from None
+    finally:
+        engine.dispose()

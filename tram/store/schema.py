@@ -94,8 +94,15 @@ def database_revision(conn: Connection, url: str) -> str | None:
     if revision is None:
         revision = PRE_ALEMBIC.get(found)
     known = known_revisions()
+    newest = schema_version_of(known[-1])
+    if revision is not None and revision not in known and not _newer(found, newest):
+        # e.g. a branch's migration: the revision, not meta's number, says what it holds
+        raise StoreError(
+            f"database {url} has schema revision {revision!r}, which this tram does not know "
+            f"(it reads revisions {known[0]} to {known[-1]})",
+            "open it with the tram version whose migrations wrote it, or use a new --db file",
+        )
     if revision not in known or found != schema_version_of(revision):
-        newest = schema_version_of(known[-1])
         raise StoreError(
             f"database {url} has schema version {found}, this tram reads versions 1 to {newest}",
             "use a new --db file, or the tram version that wrote it",
@@ -103,15 +110,22 @@ def database_revision(conn: Connection, url: str) -> str | None:
     return revision
 
 
+def _newer(found: str, newest: str) -> bool:
+    return found.isdigit() and int(found) > int(newest)
+
+
 def upgrade(engine: Engine, url: str, create: bool = True) -> tuple[str | None, str]:
     """Bring the database to the head revision; returns (revision before, revision after)."""
     head = head_revision()
-    try:  # a read-only look first: most opens need no lock
+    try:  # a read-only look first: most opens need no lock (nor its file)
         with engine.connect() as conn:
-            if database_revision(conn, url) == head:
-                return head, head
+            first = database_revision(conn, url)
     except StoreError:
-        pass  # perhaps another process is creating or migrating it: look again under the lock
+        first = "unsettled"  # perhaps another process is creating or migrating it
+    if first == head:
+        return head, head
+    if first is None and not create:
+        raise StoreError(f"database {url} is empty", "run `tram sweep NAME` first")
     with schema_lock(engine), engine.connect() as conn:
         before = database_revision(conn, url)  # settled now: raises for a foreign database
         if before == head:
