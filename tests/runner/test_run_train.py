@@ -113,3 +113,5 @@ def test_run_eval_builds_the_agent_for_the_env_kind_and_the_overridden_params(mo
     assert kw["env_params"] == paper_d.apply_overrides(params, {"ood_speed": 15.0})
     assert kw["env_params"] != params  # the override, not the scenario's own speeds
     assert out["summary"]["episodes"] == 2 and out["episodes"]["seed"] == 5
+    summary = out["summary"]
+    assert summary["env_steps_per_s"] == pytest.approx(summary["env_steps"] / out["wall_time_s"])
