@@ -155,9 +155,9 @@ def test_forget_by_experiment(tmp_path, sql):
     url = f"sqlite:///{tmp_path / 'tram.db'}"
     for name in ("paperD", "other"):
         assert tram("sweep", name, "-e", exp, "--db", url, "--workers", "0").exit_code == 0
-    assert "0 runs match" in tram("forget", "--experiment", "nope", "--db", url).output
+    assert "no run matches" in tram("forget", "--experiment", "nope", "--db", url).output
     r = tram("forget", "--experiment", "other", "--db", url, "--yes")
-    assert r.exit_code == 0 and "forgot 1 runs" in r.output
+    assert r.exit_code == 0 and "forgot 1 run and" in r.output
     assert sql(url, "select count(*) from runs where seed = 7") == [(0,)]
     assert sql(url, "select count(*) from runs")[0][0] == 6
 

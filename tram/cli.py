@@ -19,10 +19,12 @@ from rich.table import Table
 
 from tram.errors import TramError
 
+# Markdown help: a docstring paragraph reflows at any width (rich mode keeps its line breaks).
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode="markdown",
     help="tram: learning when to drive in uncertain intersection scenarios.",
 )
 console = Console()
@@ -70,8 +72,31 @@ def _one_line_errors(what: str):
 _OPEN_STORES: list = []
 
 
+def _print_version(value: bool) -> None:
+    if not value:
+        return
+    import tram
+    from tram.runner.provenance import code_version
+
+    sha, dirty = code_version()
+    console.print(
+        f"tram {tram.__version__} (code version {sha[:12]}{'+dirty' if dirty else ''})",
+        highlight=False,
+    )
+    raise typer.Exit()
+
+
 @app.callback()
-def _main(ctx: typer.Context) -> None:
+def _main(
+    ctx: typer.Context,
+    version: bool = typer.Option(
+        False,
+        "--version",
+        callback=_print_version,
+        is_eager=True,
+        help="Print the package version and the code version runs record, and exit",
+    ),
+) -> None:
     ctx.call_on_close(_close_stores)  # runs when the command ends, error or not
 
 
@@ -198,6 +223,10 @@ def _record_and_run(
     130 if interrupted, 1 if a job failed."""
     from tram.runner.provenance import code_version
 
+    try:  # a job whose checkpoint is gone could only fail: refuse before claiming any
+        store.require_checkpoints([d for j in jobs for d in j.dep_rows()], name)
+    except TramError as exc:
+        _fail(exc)
     sha = hashlib.sha256(experiments.read_bytes()).hexdigest()
     store.add_sweep(
         name,
@@ -268,7 +297,7 @@ def _run_with_progress(
                 if name == "done" and not progress.console.is_terminal:
                     j = data["job"]  # logs get a line per job; terminals have the bar
                     progress.console.print(
-                        f"done {j.kind} {j.agent} / {j.scenario} seed {j.seed}"
+                        f"done {j.kind} {j.agent} / {j.scenario} seed {j.seed}{_job_axes(j, data)}"
                         f" ({data['result'].get('wall_time_s', 0):.1f} s)",
                         highlight=False,
                     )
@@ -310,6 +339,18 @@ def _run_with_progress(
             snapshot_every=snapshot_every,
             events=events,
         )
+
+
+def _job_axes(job, data: dict) -> str:
+    """` c_v<0.2, ood_speed=20`: what tells a job's progress line from its siblings'."""
+    from tram.report.labels import threshold_label
+
+    over = (getattr(job, "config", None) or {}).get("eval_overrides") or {}
+    words = [
+        threshold_label(job.thresholds, _resolved(data.get("result")), short=True),
+        *(f"{k}={v:g}" for k, v in sorted(over.items())),
+    ]
+    return "".join(f", {w}" for w in words if w).replace(", ", " ", 1)
 
 
 def _duration(seconds: float) -> str:
@@ -369,6 +410,10 @@ class Status(str, Enum):
     running = "running"
     done = "done"
     failed = "failed"
+
+
+# The choices in the help text, not the metavar: a narrow metavar column cut them mid-word.
+STATUS_HELP = "Only runs of this status: " + ", ".join(s.value for s in Status)
 
 
 class Fmt(str, Enum):
@@ -558,6 +603,7 @@ def _emit_table(result, ctx, fmt, output, wide: bool = False) -> None:
 def _values_table(result):
     """Extra per-episode values (Episode.values) of the rows, where the env or agent reports
     any: mean ±sd over seeds, and for 0/1 values the share with its Wilson interval."""
+    from tram.report.labels import threshold_label
     from tram.report.render import compact_table
 
     rows = [(r, name, v) for r in result.rows for name, v in sorted(r.values.items())]
@@ -577,16 +623,16 @@ def _values_table(result):
             if v.share is not None
             else ""
         )
-        thr = ", ".join(f"{k}={x:g}" for k, x in r.thresholds.items())
+        thr = threshold_label(r.thresholds, r.resolved, short=True)
         t.add_row(r.agent, thr, name, f"{v.mean:.4g}{sd}", share, str(v.n))
     return t
 
 
-def _terminal_text(renderable, wide: bool = False) -> str:
+def _terminal_text(renderable, wide: bool = False, width: int | None = None) -> str:
     """`-f terminal -o FILE`: the text the terminal shows, plain (wide: unwrapped)."""
     from tram.report.render import to_text
 
-    return to_text(renderable, 1000 if wide else console.width)
+    return to_text(renderable, width or (1000 if wide else console.width))
 
 
 def _write_or_print(text: str, output: Path | None) -> None:
@@ -774,7 +820,10 @@ def eval_cmd(
     """Evaluate trained agents out of distribution, e.g. `tram eval --ood-speed 20`.
 
     Paper C Fig. 7: outcome rates and fallback use per agent, speed and threshold, each with
-    its Wilson interval. Evaluations are stored runs: a second call recomputes nothing."""
+    its Wilson interval. Evaluations are stored runs: a second call recomputes nothing.
+
+    Paper D's `--ood-speed` sets the other cars' desired speed only: they start at 2-7 m/s and
+    accelerate at 0.73 m/s^2, so even 20 barely changes outcomes (docs/assumptions.md)."""
     from tram.config import load_experiments
     from tram.report import eval_table as E
     from tram.runner import evaluate_plan as P
@@ -878,7 +927,7 @@ def _filter_runs(
 def runs(
     agent: Optional[str] = typer.Option(None, help="Filter by agent name"),
     scenario: Optional[str] = typer.Option(None, help="Filter by scenario"),
-    status: Optional[Status] = typer.Option(None, help="Filter by status"),
+    status: Optional[Status] = typer.Option(None, metavar="STATUS", help=STATUS_HELP),
     kind: Optional[str] = typer.Option(None, help="train or eval"),
     experiment: Optional[str] = typer.Option(None, help="Filter by the sweep that planned it"),
     limit: int = typer.Option(50, help="Show at most this many runs"),
@@ -895,6 +944,7 @@ def runs(
     from tram.store.models import Run
 
     try:
+        _check_kind(kind)
         store = _open_store(db, create=False)
     except TramError as exc:
         _fail(exc)
@@ -909,12 +959,25 @@ def runs(
     q = q.order_by(Run.ended_at.desc().nulls_last(), Run.key).limit(limit)
     with store.session() as s:
         found = list(s.scalars(q))
-    console.print(_runs_table(found, store.url, wide))
+    t = _runs_table(found, store.url, wide)
+    # --wide: every cell whole (only thresholds wrap), past the terminal's width if need be
+    need = console.measure(t, options=console.options.update_width(10_000)).minimum
+    if wide and need > console.width:  # console.print caps at the terminal's width
+        sys.stdout.write(_terminal_text(t, width=need))
+        return
+    console.print(t)
+
+
+def _resolved(summary) -> dict:
+    """A run's auto thresholds as resolved (its summary): name -> [value]."""
+    got = (summary or {}).get("resolved_thresholds") or {}
+    return {k: [float(v)] for k, v in got.items()}
 
 
 def _runs_table(found, url: str, wide: bool) -> Table:
     """Default: what fits 80 columns whole (8-character keys, which `tram show` and
     `--key` accept as prefixes); wide: every column."""
+    from tram.report.labels import threshold_label
     from tram.report.render import compact_table
 
     t = compact_table(title=f"runs ({url})", show_lines=False)
@@ -924,7 +987,8 @@ def _runs_table(found, url: str, wide: bool) -> Table:
     for c in cols:
         t.add_column(
             c,
-            no_wrap=c in ("key", "agent", "scenario", "ended"),
+            no_wrap=c != "thresholds" if wide else c in ("key", "agent", "scenario", "ended"),
+            overflow="fold" if c == "thresholds" else "ellipsis",
             justify="right" if c in ("seed", "episodes", "wall s") else "left",
         )
     for r in found:
@@ -934,7 +998,7 @@ def _runs_table(found, url: str, wide: bool) -> Table:
             cells.append(
                 json.dumps(thr)
                 if wide and thr
-                else ", ".join(f"{k.removesuffix('_threshold')}={v:g}" for k, v in thr.items())
+                else threshold_label(thr, _resolved(r.summary), short=True)
             )
         if wide:
             cells += [
@@ -951,7 +1015,7 @@ def forget(
     agent: Optional[str] = typer.Option(None, help="Only runs of this agent"),
     scenario: Optional[str] = typer.Option(None, help="Only runs on this scenario"),
     kind: Optional[str] = typer.Option(None, help="train or eval"),
-    status: Optional[Status] = typer.Option(None, help="Only runs of this status"),
+    status: Optional[Status] = typer.Option(None, metavar="STATUS", help=STATUS_HELP),
     key: Optional[str] = typer.Option(None, help="Only the run with this key prefix"),
     experiment: Optional[str] = typer.Option(
         None, help="Only runs planned by this experiment's sweeps"
@@ -972,6 +1036,7 @@ def forget(
                 "forget needs at least one filter",
                 "pass --agent, --scenario, --kind, --status, --key or --experiment",
             )
+        _check_kind(kind)
         store = _open_store(db, create=False)
     except TramError as exc:
         _fail(exc)
@@ -986,16 +1051,37 @@ def forget(
     )
     with store.session() as s:
         keys = list(s.scalars(q))
-    if not yes:
-        console.print(f"{len(keys)} runs match; rerun with --yes to delete them")
+    if not keys:
+        console.print(f"no run matches those filters in {store.url}; nothing to forget")
         return
-    files = store.forget(keys)
+    # Evaluations of forgotten weights go too, or the next sweep would retrain and keep them.
+    dependents = store.dependents(keys)
+    also = f" and {_n(len(dependents), 'run')} that depend on them" if dependents else ""
+    if not yes:
+        console.print(
+            f"{_n(len(keys), 'run')} match{'es' if len(keys) == 1 else ''}{also}; "
+            "rerun with --yes to delete them"
+        )
+        return
+    files = store.forget(keys + dependents)
     for f in files:
         Path(f).unlink(missing_ok=True)
     console.print(
-        f"forgot {len(keys)} runs and {len(files)} checkpoint files; the next sweep "
-        "that plans them runs them again"
+        f"forgot {_n(len(keys), 'run')}{also} and {_n(len(files), 'checkpoint file')}; "
+        "the next sweep that plans them runs them again"
     )
+
+
+def _n(count: int, noun: str) -> str:
+    return f"{count} {noun}{'' if count == 1 else 's'}"
+
+
+RUN_KINDS = ("train", "eval")
+
+
+def _check_kind(kind: str | None) -> None:
+    if kind is not None and kind not in RUN_KINDS:
+        raise TramError(f"unknown run kind {kind!r}", f"valid: {', '.join(RUN_KINDS)}")
 
 
 @app.command()
@@ -1070,7 +1156,9 @@ def show(
         console.print(r.error, highlight=False, markup=False)
 
 
-db_app = typer.Typer(no_args_is_help=True, help="The results database's schema.")
+db_app = typer.Typer(
+    no_args_is_help=True, rich_markup_mode="markdown", help="The results database's schema."
+)
 app.add_typer(db_app, name="db")
 
 

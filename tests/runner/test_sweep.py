@@ -66,7 +66,7 @@ def test_dry_run_prints_plan_without_running(sql, tmp_path, db_url):
     r = tram("sweep", "e", "-e", exp, "--db", db_url, "--dry-run")
     assert r.exit_code == 0
     assert "6 jobs" in r.output and "yield" in r.output
-    assert sql(db_url, "select count(*) from runs")[0][0] == 0
+    assert not Path(db_url.removeprefix("sqlite:///")).parent.exists()  # nor its folder
 
 
 def _settled(path: Path) -> bool:

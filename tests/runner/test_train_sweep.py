@@ -80,7 +80,7 @@ def test_train_then_eval_then_figures(sql, tmp_path, db_url):
     assert lines[0].startswith("n_cars,") and len(lines) == 3  # header + 1 and 2 cars
 
 
-def test_missing_checkpoint_fails_the_eval_job_with_a_clear_error(sql, tmp_path, db_url):
+def test_missing_checkpoint_is_refused_before_any_job_is_claimed(sql, tmp_path, db_url):
     exp = tmp_path / "experiments.toml"
     exp.write_text(
         TOML.replace('scenarios = ["paperD-1car", "paperD-2cars"]', 'scenarios = ["paperD-1car"]')
@@ -92,9 +92,15 @@ def test_missing_checkpoint_fails_the_eval_job_with_a_clear_error(sql, tmp_path,
     (Path(db_url.removeprefix("sqlite:///")).parent / "checkpoints" / path).unlink()
     # A new evaluation budget makes a new eval job that needs the (now missing) checkpoint.
     exp.write_text(exp.read_text().replace("eval_episodes = 12", "eval_episodes = 10", 1))
+    before = sql(db_url, "select key, status from runs order by key")
     r = run(app, ["sweep", "density", "-e", str(exp), "--db", db_url, "--workers", "0"])
-    assert r.exit_code == 1
-    assert "checkpoint" in r.output and "missing" in r.output
+    assert r.exit_code == 2, r.output
+    (key,) = sql(db_url, "select run_key from checkpoints")[0]
+    line = " ".join(r.output.split())  # the terminal may wrap the one line
+    assert f"checkpoint of train run {key[:12]}" in line and "missing: " in line
+    assert f"tram forget --key {key[:12]} --yes" in line and "tram sweep density" in line
+    assert sql(db_url, "select key, status from runs order by key") == before  # no job claimed
+    assert sql(db_url, "select count(*) from sweeps") == [(1,)]  # not even the sweep recorded
 
 
 BELIEF_TOML = """

@@ -308,6 +308,24 @@ class Store:
                 },
             )
 
+    def dependents(self, keys: Iterable[str]) -> list[str]:
+        """Runs that depend on any of `keys`, directly or through others (run_deps), in key
+        order, `keys` themselves excluded: an evaluation of forgotten weights must go too."""
+        seen = set(keys)
+        frontier = list(seen)
+        found: set[str] = set()
+        with self.sessions() as s:
+            while frontier:
+                nxt: list[str] = []
+                for chunk in _chunks(frontier, 500):
+                    nxt += s.scalars(
+                        select(RunDependency.run_key).where(RunDependency.dep_key.in_(chunk))
+                    )
+                frontier = [k for k in dict.fromkeys(nxt) if k not in seen]
+                seen.update(frontier)
+                found.update(frontier)
+        return sorted(found)
+
     def forget(self, keys: list[str]) -> list[Path]:
         """Delete runs with their episodes, metrics and checkpoint rows, in one transaction.
 
@@ -355,6 +373,31 @@ class Store:
         """The absolute path of a run's latest checkpoint, or None if it recorded none."""
         ck = self.checkpoint_of(key)
         return self.artifact_path(ck.path) if ck else None
+
+    def require_checkpoints(self, deps: Iterable[tuple[str, str, str]], experiment: str) -> None:
+        """Refuse, before any job is claimed, to run a job whose dependency is a done run whose
+        recorded checkpoint file is gone: the job could only fail (and be recorded so).
+
+        `deps` are (run_key, dep_key, role) rows, as for add_sweep; done runs are not rerun.
+        """
+        deps = list(deps)
+        done = {k for k, st in self.statuses({r for r, _, _ in deps}).items() if st == "done"}
+        needed = sorted({d for r, d, _ in deps if r not in done})
+        dep_done = {k for k, st in self.statuses(needed).items() if st == "done"}
+        gone = [(k, f) for k in needed if k in dep_done and (f := self.checkpoint_file(k))]
+        gone = [(k, f) for k, f in gone if not f.exists()]
+        if not gone:
+            return
+        key, path = gone[0]
+        with self.sessions() as s:
+            run = s.get(Run, key)
+        more = f" (and {len(gone) - 1} more)" if len(gone) > 1 else ""
+        raise StoreError(
+            f"checkpoint of {run.kind} run {key[:12]} ({run.agent} / {run.scenario} seed "
+            f"{run.seed}) is missing: {path}{more}",
+            f"restore it, or `tram forget --key {key[:12]} --yes` (its evaluations go with it) "
+            f"then `tram sweep {experiment}` retrains it",
+        )
 
     def close(self) -> None:
         """Settle the file on disk (fold the WAL into the database) and close connections."""
