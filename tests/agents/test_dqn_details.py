@@ -261,3 +261,16 @@ def test_a_default_car_set_net_fills_empty_slots_and_takes_the_manual_backward()
     net = CarSetNet(4, 2, 2)
     assert net.empty_cars == "fill" and net.manual_backward
     assert not CarSetNet(4, 2, 2, empty_cars="mask").manual_backward
+
+
+def test_flat_adam_refuses_a_state_with_moments_for_only_some_parameters():
+    from tram.agents.dqn.flat_adam import FlatAdam
+
+    a, b = torch.nn.Parameter(torch.ones(2)), torch.nn.Parameter(torch.ones(3))
+    ref = torch.optim.Adam([a, b], lr=0.1)
+    a.grad = torch.ones(2)
+    ref.step()  # b has no gradient: torch keeps moments for a only
+    opt = FlatAdam([torch.nn.Parameter(torch.ones(2)), torch.nn.Parameter(torch.ones(3))], lr=0.1)
+    with pytest.raises(ValueError) as err:
+        opt.load_state_dict(ref.state_dict())
+    assert str(err.value) == "FlatAdam: the state holds moments for only some parameters"

@@ -168,3 +168,9 @@ def test_a_batch_larger_than_the_buffer_keeps_its_newest_and_the_ring_goes_on():
     nxt = buf.add_batch(z[:1], np.array([7]), np.zeros(1), z[:1], np.zeros(1))
     np.testing.assert_array_equal(nxt, [2])  # overwrites the oldest kept (action 2)
     np.testing.assert_array_equal(buf.action, [5, 6, 7, 3, 4])
+
+
+def test_a_snapshot_goes_into_new_nested_folders(tmp_path):
+    snap = Snapshot(tmp_path / "a" / "b" / "s.pt", every=1)
+    snap.save({"id": 1}, {"x": 2})
+    assert snap.load({"id": 1})["x"] == 2 and snap.load({"id": 2}) is None

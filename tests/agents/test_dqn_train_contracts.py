@@ -218,3 +218,19 @@ def test_stage_timings_add_up_on_a_clock_that_ticks_once_per_reading(tmp_path, m
     assert sum(res.timing.values()) <= res.wall_time_s
     walls = [v for _, n, v in res.metrics if n == "wall_time_s"]
     assert walls == sorted(walls) and walls[-1] <= res.wall_time_s
+
+
+def test_q_masking_learns_from_the_stored_next_masks(tmp_path, monkeypatch):
+    sampled = []
+
+    class Recording(train_mod.ReplayBuffer):
+        def sample(self, batch_size, rng):
+            batch = super().sample(batch_size, rng)
+            sampled.append(batch.next_mask)
+            return batch
+
+    monkeypatch.setattr(train_mod, "ReplayBuffer", Recording)
+    cfg = DQNConfig.from_dict({**CFG.to_dict(), "q_masking": True})
+    _train(tmp_path, cfg, total=400, kind=_masked_kind(True))
+    assert sampled and all(m is not None for m in sampled)  # the targets are masked too
+    assert not all(m.all() for m in sampled)  # "go" is masked where c <= 0
