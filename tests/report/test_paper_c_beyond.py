@@ -174,7 +174,7 @@ def test_fig7_csv_and_the_tradeoff_figure(done):
     )
     assert r.exit_code == 0, r.output
     recs = list(csv.DictReader(open(out.with_suffix(".csv"))))
-    inf = [x for x in recs if x["label"] == "rpf, without criterion"]
+    inf = [x for x in recs if x["label"] == "rpf, no criterion"]
     assert inf and all(0.0 <= float(x["cv_auroc"]) <= 1.0 for x in inf)
     auto = [x for x in recs if "auto" in x["label"]]
     assert auto and all(x["c_v_safe_resolved"] for x in auto)
@@ -201,9 +201,9 @@ def test_fig7_csv_and_the_tradeoff_figure(done):
     recs = list(csv.DictReader(open(out.with_suffix(".csv"))))
     cells = {(x["condition"], x["label"]) for x in recs}
     for cond in ("in distribution", "20 m/s"):
-        assert (cond, "rpf, without criterion") in cells
-        assert (cond, "rpf, c_v_safe = auto (p99)") in cells
-    assert ("in distribution", "rpf, c_v_safe = 0.2") in cells  # the plan's own axis
+        assert (cond, "rpf, no criterion") in cells
+        assert (cond, "rpf, auto p99") in cells
+    assert ("in distribution", "rpf, c_v<0.2") in cells  # the plan's own axis
     for x in recs:
         for o in ("collision", "timeout"):
             assert float(x[f"{o}_lo"]) <= float(x[f"{o}_pct"]) <= float(x[f"{o}_hi"])

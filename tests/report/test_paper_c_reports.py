@@ -67,7 +67,7 @@ def test_table_1_rows_per_threshold_with_value_summaries(swept, sql):
     assert r.exit_code == 0, r.output
     recs = list(csv.DictReader(io.StringIO(r.output)))
     by = {(x["agent"], x["thresholds"]): x for x in recs}
-    assert set(by) == {("rpf", "c_v_safe=0.2"), ("rpf", "c_v_safe=inf"), ("dqn-c", "—")}
+    assert set(by) == {("rpf", "c_v_safe=0.2"), ("rpf", "c_v_safe=inf"), ("dqn-c", "")}
     for x in recs:
         assert {"goal_pct", "collision_pct", "timeout_pct"} <= set(x)  # Paper C's outcomes
         assert "safe_stop_pct" not in x
@@ -78,9 +78,9 @@ def test_table_1_rows_per_threshold_with_value_summaries(swept, sql):
     assert float(no_crit["fallback_used_share_pct"]) == 0.0  # inf never falls back
     assert 0.0 <= float(crit["fallback_used_share_pct"]) <= 100.0
     assert float(crit["cv_max_mean"]) >= float(crit["cv_mean_mean"]) > 0
-    assert by[("dqn-c", "—")]["fallback_used_mean"] == ""  # the baseline reports no c_v
+    assert by[("dqn-c", "")]["fallback_used_mean"] == ""  # the baseline reports no c_v
     r = _report(swept, "--table", "1")
-    assert r.exit_code == 0 and "c_v_safe=inf" in r.output and "fallback_used" in r.output
+    assert r.exit_code == 0 and "no criterion" in r.output and "fallback_used" in r.output
 
 
 def test_learning_and_cv_figures(swept):
@@ -111,7 +111,7 @@ def test_ood_figure_and_episode_figures(swept):
         recs = list(csv.DictReader(f))
     assert {float(x["ood_speed"]) for x in recs} == {15.0, 20.0}
     labels = {x["label"] for x in recs}
-    assert labels == {"rpf, without criterion", "rpf, c_v_safe = 0.2", "dqn-c"}
+    assert labels == {"rpf, no criterion", "rpf, c_v<0.2", "dqn-c"}
     for x in recs:
         assert int(x["episodes"]) == 32 and int(x["seeds"]) == 2
         fb = x["fallback_pct"]

@@ -174,7 +174,7 @@ def test_threshold_values_replace_the_axis_and_inf_is_stored(tmp_path, db_url, f
     assert r.exit_code == 0, r.output
     assert "3 jobs: 0 already done, 3 ran" in r.stderr  # go once, thr at 0.7 and inf
     thr = sorted(line.split(",")[2] for line in r.stdout.splitlines()[1:])
-    assert thr == ["zeta_threshold=0.7", "zeta_threshold=inf", "—"]
+    assert thr == ["", "zeta_threshold=0.7", "zeta_threshold=inf"]  # CSV: empty, not "—"
     again = tram(*args)
     assert "3 already done, 0 ran" in again.stderr and again.stdout == r.stdout
 

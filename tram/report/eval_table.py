@@ -19,9 +19,16 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
+from tram.report.labels import threshold_label
 from tram.report.render import _tex, compact_table
 from tram.report.stats import seed_spread, wilson_interval
-from tram.report.tables import Rate, TableSpec, _episode_values, build_outcome_table
+from tram.report.tables import (
+    Rate,
+    TableSpec,
+    _episode_values,
+    build_outcome_table,
+    resolved_thresholds,
+)
 from tram.runner.envs import env_kinds
 
 REFERENCE = (
@@ -165,20 +172,10 @@ def build_eval_table(store, plan) -> EvalTable:
 
 def _with_run_data(row: EvalRow, store, configs: dict[str, dict]) -> EvalRow:
     """The row's resolved thresholds (from its runs' summaries) and its c_v AUROC."""
-    from sqlalchemy import select
-
     from tram.report import paper_c_auroc as A
-    from tram.store.models import Run
 
-    with store.session() as s:
-        summaries = dict(
-            s.execute(select(Run.key, Run.summary).where(Run.key.in_(row.run_keys))).all()
-        )
     seed = {k: (configs.get(k) or {}).get("seed", 0) for k in row.run_keys}
-    for key in sorted(row.run_keys, key=lambda k: seed[k]):  # per run, by seed
-        for name, v in ((summaries.get(key) or {}).get("resolved_thresholds") or {}).items():
-            if name in ("c_v_safe",):
-                row.resolved.setdefault(name, []).append(float(v))
+    row.resolved = resolved_thresholds(store, seed)  # per run, by seed
     if row.overrides:
         got = A.run_aurocs(store, {k: configs[k] for k in row.run_keys if k in configs})
         if got:
@@ -216,31 +213,8 @@ def _over(r: EvalRow) -> str:
     return ", ".join(f"{v:g}" for _, v in sorted(r.overrides.items())) or "—"
 
 
-def _thr(r: EvalRow, short: bool = False) -> str:
-    name = (lambda k: k.removesuffix("_threshold")) if short else (lambda k: k)
-    sep = "\n" if short else " "  # the terminal's cell is narrow: the values on a line of their own
-    return ", ".join(threshold_words(r.thresholds, r.resolved, name, sep)) or "—"
-
-
-def threshold_words(
-    thresholds: dict, resolved: dict | None = None, name=lambda k: k, sep: str = " "
-) -> list:
-    """`c_v_safe=0.2`, and an auto threshold as `c_v_safe=auto p99 (n=500) -> 0.17/0.21`
-    (what it resolved to, per run) instead of its two canonical axes."""
-    from tram.agents.ensemble.calibration import AUTO_AXIS, AUTO_EPISODES
-
-    out = []
-    for k, v in thresholds.items():
-        if k == AUTO_EPISODES:
-            continue
-        if k == AUTO_AXIS:
-            n = thresholds.get(AUTO_EPISODES)
-            word = f"c_v_safe=auto p{v:g}" + (f" (n={n:g})" if n is not None else "")
-            got = (resolved or {}).get("c_v_safe")
-            out.append(word + (f"{sep}→ " + "/".join(f"{x:.3g}" for x in got) if got else ""))
-        else:
-            out.append(f"{name(k)}={v:g}")
-    return out
+def _thr(r: EvalRow, short: bool = False, empty: str = "—") -> str:
+    return threshold_label(r.thresholds, r.resolved, short=short, empty=empty)
 
 
 def _head(label: str) -> str:
@@ -271,19 +245,21 @@ def to_rich(table: EvalTable, wide: bool = False):
         legend += "; 'mean': over episodes, ±sd over seeds"
     if hidden:
         legend += f"; --wide adds the mean of {', '.join(hidden)}"
-    t = compact_table(title=table.title, caption="\n".join([legend, *table.notes]))
-    t.add_column("Agent")
+    # One space between columns and intervals never wrapped: Paper C's five rates and the
+    # AUROC fit 80 columns whole; the agent's cell (thresholds) wraps, never ellipsized.
+    t = compact_table(title=table.title, caption="\n".join([legend, *table.notes]), padding=(0, 0))
+    t.add_column("Agent", overflow="fold")
     t.add_column(
         "\n".join(n.replace("_", "\n") for n in table.override_names) or "override", justify="right"
     )
     for o in table.outcomes:
-        t.add_column(f"{_head(o)}\n%", justify="right")
+        t.add_column(f"{_head(o)}\n%", justify="right", no_wrap=True)
     for v in shown:
         unit = ">0 %" if v in table.share_values else "mean"
-        t.add_column(f"{v.replace('_', chr(10))}\n{unit}", justify="right")
+        t.add_column(f"{v.replace('_', chr(10))}\n{unit}", justify="right", no_wrap=True)
     with_auroc = any(r.auroc for r in table.rows)
     if with_auroc:
-        t.add_column("c_v\nAUROC", justify="right")
+        t.add_column("c_v\nAUROC", justify="right", no_wrap=True)
     for r in table.rows:
         seeds = f"{r.seeds} seed" + "s" * (r.seeds != 1)
         first = [
@@ -405,7 +381,7 @@ def to_frame(table: EvalTable) -> pd.DataFrame:
         rec = {
             "scenario": r.scenario,
             "agent": r.agent,
-            "thresholds": _thr(r),
+            "thresholds": threshold_label(r.thresholds, r.resolved, ascii=True),  # "": none
             **{n: r.overrides.get(n) for n in table.override_names},
             "seeds": r.seeds,
             "episodes": r.episodes,

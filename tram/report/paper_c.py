@@ -66,15 +66,11 @@ def _output(ctx: ReportContext, number: str) -> Path:
 
 
 def _label(agent: str, thresholds: dict) -> str:
-    from tram.agents.ensemble.calibration import AUTO_AXIS
+    """`rpf, c_v<0.2`, `rpf, no criterion`, `rpf, auto p99`: the tables' short threshold
+    label (`tram.report.labels`); an auto threshold's resolved values have their own column."""
+    from tram.report.labels import threshold_label
 
-    if AUTO_AXIS in thresholds:  # per checkpoint: the resolved values are in their own column
-        return f"{agent}, c_v_safe = auto (p{thresholds[AUTO_AXIS]:g})"
-    cv = thresholds.get("c_v_safe")
-    if cv is None:
-        return agent
-    crit = "without criterion" if math.isinf(cv) else f"c_v_safe = {cv:g}"
-    return f"{agent}, {crit}"
+    return ", ".join(x for x in (agent, threshold_label(thresholds, short=True)) if x)
 
 
 def _no_runs(ctx: ReportContext, what: str, number: str, fix: str | None = None) -> TramError:

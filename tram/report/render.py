@@ -11,6 +11,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
+from tram.report.labels import threshold_label
 from tram.report.tables import OutcomeTable, Row
 
 HEAD = {
@@ -31,8 +32,8 @@ def _rate_cell(r) -> str:
     return s + ("" if math.isnan(r.seed_sd) else f" ±{r.seed_sd:.1f}")
 
 
-def _thr(row: Row) -> str:
-    return ", ".join(f"{k}={v:g}" for k, v in row.thresholds.items()) or "—"
+def _thr(row: Row, empty: str = "—") -> str:
+    return threshold_label(row.thresholds, row.resolved, empty=empty)
 
 
 def display_rows(table: OutcomeTable) -> tuple[list[str], list[tuple[str, list[str]]]]:
@@ -141,7 +142,7 @@ def _terminal_outcomes(table: OutcomeTable) -> tuple[str, ...]:
 
 def _short_thr(row: Row) -> str:
     # "zeta=0.9" rather than "zeta_threshold=0.9": the name alone would not fit 80 columns.
-    return ", ".join(f"{k.removesuffix('_threshold')}={v:g}" for k, v in row.thresholds.items())
+    return threshold_label(row.thresholds, row.resolved, short=True)
 
 
 def to_rich(table: OutcomeTable, wide: bool = False) -> Table:
@@ -274,7 +275,7 @@ def to_frame(table: OutcomeTable) -> pd.DataFrame:
             "source": "ours",
             "agent": r.agent,
             "profile": r.profile,
-            "thresholds": _thr(r),
+            "thresholds": threshold_label(r.thresholds, r.resolved, ascii=True),  # "": none
             "scenario": table.scenario,
             "seeds": r.seeds,
             "episodes": r.episodes,
@@ -320,7 +321,11 @@ def to_frame(table: OutcomeTable) -> pd.DataFrame:
             }
             p.update({f"{o}_pct": r.paper.get(o) for o in _outcomes(table)})
             recs.append(p)
-    return pd.DataFrame.from_records(recs)
+    df = pd.DataFrame.from_records(recs)
+    for col in ("seeds", "episodes"):  # counts stay integers where the paper's rows have none
+        if col in df:
+            df[col] = df[col].astype("Int64")
+    return df
 
 
 def to_csv(table: OutcomeTable) -> str:

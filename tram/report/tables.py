@@ -76,6 +76,8 @@ class Row:
     paper: dict[str, Any] | None = None
     paper_label: str | None = None
     values: dict[str, ValueSummary] = field(default_factory=dict)
+    #: thresholds resolved when the runs ran (c_v_safe = "auto"): name -> one value per run
+    resolved: dict[str, list[float]] = field(default_factory=dict)
 
 
 @dataclass
@@ -211,6 +213,22 @@ def _episode_values(store: Store, keys: list[str]) -> pd.DataFrame:
     return pd.DataFrame(recs, columns=["key", "name", "value"], dtype=object)
 
 
+def resolved_thresholds(store: Store, seed_of: dict[str, int]) -> dict[str, list[float]]:
+    """What the runs' auto thresholds resolved to (their summaries), one value per run in seed
+    order: name -> values (empty for runs with fixed thresholds)."""
+    with store.session() as s:
+        summaries = dict(
+            r
+            for chunk in _chunks(sorted(seed_of))
+            for r in s.execute(select(Run.key, Run.summary).where(Run.key.in_(chunk))).all()
+        )
+    out: dict[str, list[float]] = {}
+    for key in sorted(seed_of, key=lambda k: (seed_of[k], k)):
+        for name, v in ((summaries.get(key) or {}).get("resolved_thresholds") or {}).items():
+            out.setdefault(name, []).append(float(v))
+    return out
+
+
 def value_summaries(frame: pd.DataFrame) -> dict[str, ValueSummary]:
     """Per value name: the mean over episodes (NaN excluded), its sd over runs, and for a 0/1
     value the share of episodes where it is 1 with its Wilson interval and sd over runs."""
@@ -325,6 +343,11 @@ def build_outcome_table(
                 paper=paper,
                 paper_label=label,
                 values=value_summaries(values[values["key"].isin(keys)]),
+                resolved=resolved_thresholds(
+                    store, dict(zip(g["key"], g["seed"].astype(int), strict=False))
+                )
+                if thr != "{}"
+                else {},
             )
         )
     table.rows.sort(key=lambda r: (r.agent, r.profile, sorted(r.thresholds.items())))
