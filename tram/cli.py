@@ -134,6 +134,7 @@ def sweep(
         None,
         "--workers",
         "-w",
+        min=0,
         help="Worker processes (default: one per core; 0 = run in this process)",
     ),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
@@ -792,6 +793,7 @@ def eval_cmd(
         None,
         "--workers",
         "-w",
+        min=0,
         help="Worker processes (default: one per core; 0 = run in this process)",
     ),
     eval_batch: Optional[int] = typer.Option(

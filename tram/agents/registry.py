@@ -42,6 +42,9 @@ class AgentKind:
     #: names of the env kinds it can act in; experiments.toml pairing it with another fails
     env_kinds: tuple[str, ...]
     thresholds: tuple[str, ...] = ()
+    #: axis -> (lowest, highest) value it accepts, inclusive; experiments.toml is checked
+    #: against it when loaded, so a value out of range is never planned
+    threshold_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
     #: (params, train, env=EnvKind, env_params=, seed=, total_env_steps=, checkpoint_path=,
     #: on_progress=) -> TrainOutput
     train: Callable[..., TrainOutput] | None = None
@@ -289,6 +292,7 @@ def _belief_kind(
     trainable: bool,
     thresholds: tuple = (),
     uses_weights_from: bool = False,
+    threshold_ranges: dict | None = None,
 ) -> AgentKind:
     def resolve(params: dict, train: dict) -> tuple[dict, dict]:
         return _belief()._resolver(trainable)(params, train)
@@ -309,6 +313,7 @@ def _belief_kind(
         observation=lambda params: "observed",
         env_kinds=("paperD",),
         thresholds=thresholds,
+        threshold_ranges=threshold_ranges or {},
         train=train_fn if trainable else None,
         uses_weights_from=uses_weights_from,
         train_family="dqn" if trainable else None,
@@ -356,6 +361,7 @@ AGENT_KINDS: dict[str, AgentKind] = {
             observation=lambda params: params.get("observation", "observed"),
             env_kinds=("paperC",),
             thresholds=("c_v_safe", "cv_mean_floor"),
+            threshold_ranges={"c_v_safe": (0.0, float("inf"))},  # inf: no criterion
             train=_rpf("train"),
             episode_values=("fallback_used", "cv_mean", "cv_max"),
             train_family="rpf",
@@ -381,6 +387,7 @@ AGENT_KINDS: dict[str, AgentKind] = {
             "QMDP-IE: Oracle DQN weights on the thresholded intention estimate (D.21)",
             trainable=False,
             thresholds=("zeta_threshold",),
+            threshold_ranges={"zeta_threshold": (0.0, 1.0)},  # a probability (eq. D.21)
             uses_weights_from=True,
         ),
     )

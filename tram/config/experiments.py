@@ -356,6 +356,12 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
                 f"{path}: '{where}.seeds' must be a non-empty array of "
                 f"non-negative integers, got {table['seeds']!r}"
             )
+        repeated = sorted({s for s in table["seeds"] if table["seeds"].count(s) > 1})
+        if repeated:  # a repeated seed would be one run, not the replicate it looks like
+            raise ConfigError(
+                f"{path}: '{where}.seeds' repeats {', '.join(map(str, repeated))}",
+                "list each seed once",
+            )
         profile = table.get("profile", "quick")
         if profile not in profiles:
             raise ConfigError(
@@ -385,6 +391,7 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
                     f"their threshold axes: {', '.join(sorted(known_axes)) or '(none)'}",
                 )
             _check_threshold_words(path, where, axis, values, [agents[a] for a in table["agents"]])
+            _check_threshold_range(path, where, axis, values, [agents[a] for a in table["agents"]])
         experiments[name] = ExperimentSpec(
             name=name,
             agents=list(table["agents"]),
@@ -412,6 +419,25 @@ def load_experiments(path: str | Path) -> ExperimentsFile:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}", "fix the syntax at that line") from None
     return parse_experiments(data, path)
+
+
+def _check_threshold_range(path, where: str, axis: str, values: list, agents: list) -> None:
+    """Numbers on a threshold axis lie in the range its agent kinds declare (qmdp_ie's
+    zeta_threshold is a probability), so no evaluation of an impossible value is planned."""
+    from tram.agents.registry import agent_kinds
+
+    for a in agents:
+        kind = agent_kinds()[a.kind]
+        if axis not in kind.thresholds or axis not in kind.threshold_ranges:
+            continue
+        lo, hi = kind.threshold_ranges[axis]
+        for v in values:
+            if not isinstance(v, str) and not lo <= v <= hi:
+                raise ConfigError(
+                    f"{path}: '{where}.thresholds.{axis}' value {v!r} is outside "
+                    f"[{lo:g}, {hi:g}], the range agent kind '{a.kind}' accepts",
+                    f"write values from {lo:g} to {hi:g}",
+                )
 
 
 def _check_threshold_words(path, where: str, axis: str, values: list, agents: list) -> None:

@@ -19,6 +19,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from tram.sim.params import check_field_types
+
 GIVE_WAY_ZONES = ("next", "first")
 SLOT_ORDERS = ("fixed", "distance")
 OOD_SPEED_RANGE = (10.0, 20.0)  # m/s, Paper C Sect. 4.2 / Fig. 7
@@ -86,6 +88,7 @@ class PaperCParams:
     r_collision: float = -1.0
 
     def __post_init__(self) -> None:
+        check_field_types(self)
         object.__setattr__(self, "substep_pattern", tuple(int(n) for n in self.substep_pattern))
         if not self.substep_pattern or min(self.substep_pattern) < 1:
             raise ValueError("substep_pattern must be a non-empty list of positive integers")
