@@ -261,3 +261,103 @@ def test_command_lists_show_whole_one_line_summaries(group):
         summary = " ".join(parts)
         assert summary.endswith((".", ")")), summary
         assert not re.search(r"\. [A-Z]", summary), summary  # no second sentence run on
+
+
+def _commands(group=None, path=()):
+    """Every command path of the CLI, groups included (`()` is `tram` itself)."""
+    import typer.main
+
+    group = group or typer.main.get_command(app)
+    yield path
+    for name, cmd in getattr(group, "commands", {}).items():
+        yield from _commands(cmd, (*path, name))
+
+
+def _help_paragraphs(text: str) -> list[list[str]]:
+    """The description's paragraphs (between the usage line and the first panel), as lines."""
+    body = text[text.index("Usage:") :].split("╭")[0].splitlines()[1:]
+    paragraphs, cur = [], []
+    for line in body:
+        if line.strip():
+            cur.append(line.strip())
+        elif cur:
+            paragraphs.append(cur)
+            cur = []
+    return paragraphs + ([cur] if cur else [])
+
+
+@pytest.mark.parametrize("columns", [80, 120])
+def test_every_help_text_reflows_its_paragraphs(columns):
+    """A paragraph's line ends only where the next word would not fit: never at the
+    docstring's own line breaks (`--table 3 is Paper D's` / `Table 3`)."""
+    paths = list(_commands())
+    assert {("report",), ("eval",), ("runs",), ("db", "upgrade")} <= set(paths)
+    for path in paths:
+        out = tram(*path, "--help", columns=columns).output
+        assert max(map(len, out.splitlines())) <= columns, (path, out)
+        paragraphs = _help_paragraphs(out)
+        assert paragraphs, (path, out)
+        for lines in paragraphs:
+            for line, nxt in zip(lines, lines[1:]):
+                # 1 space of margin each side; the next word would have overflowed the line
+                assert len(line) + 1 + len(nxt.split()[0]) > columns - 2, (path, line, nxt)
+
+
+def test_help_reflow_catches_a_docstring_break():
+    """The check above fails on rich markup mode, which keeps a paragraph's line breaks."""
+    from tram import cli
+
+    old = cli.app.rich_markup_mode
+    cli.app.rich_markup_mode = "rich"
+    try:
+        out = tram("report", "--help").output
+    finally:
+        cli.app.rich_markup_mode = old
+    lines = next(p for p in _help_paragraphs(out) if any("Table 3" in x for x in p))
+    assert any(len(a) + 1 + len(b.split()[0]) <= 78 for a, b in zip(lines, lines[1:])), lines
+
+
+@pytest.mark.parametrize("command", ["runs", "forget"])
+def test_status_choices_are_shown_whole(command):
+    out = tram(command, "--help").output
+    words = re.findall(r"[a-z]+", out)
+    for status in ("pending", "running", "done", "failed"):
+        assert status in words, (status, out)
+    assert "faile" not in words
+
+
+def test_runs_wide_at_80_columns_truncates_nothing(swept, sql):
+    _, url = swept
+    r = tram("runs", "--db", url, "--wide")
+    assert r.exit_code == 0 and "…" not in r.output, r.output
+    words = r.output.split()
+    for w in ("eval", "done", "episodes", "ended"):
+        assert w in words, w
+    for key, seed in sql(url, "select key, seed from runs"):
+        line = next(ln for ln in r.output.splitlines() if ln.startswith(key[:12]))
+        assert f" {seed} " in line  # the seed column, whole
+
+
+def test_report_csv_counts_are_integers_and_empty_cells_empty(swept):
+    exp, url = swept
+    r = tram("report", "--table", "3", "-e", exp, "--db", url, "-f", "csv")
+    assert r.exit_code == 0, r.output
+    import csv
+    import io
+
+    recs = list(csv.DictReader(io.StringIO(r.stdout)))
+    assert {x["source"] for x in recs} == {"ours", "paper"}  # the paper's rows have no seeds
+    assert r.stdout.isascii(), r.stdout
+    for x in recs:
+        assert re.fullmatch(r"\d*", x["seeds"]) and re.fullmatch(r"\d+", x["episodes"]), x
+        assert x["thresholds"] == ""  # no threshold axis in this experiment: empty, not "—"
+    assert {x["seeds"] for x in recs if x["source"] == "ours"} == {"2"}
+
+
+def test_version_names_the_package_and_the_code_version():
+    import tram as pkg
+    from tram.runner.provenance import code_version
+
+    r = tram("--version")
+    assert r.exit_code == 0
+    assert r.output.startswith(f"tram {pkg.__version__} (code version {code_version()[0][:12]}")

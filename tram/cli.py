@@ -499,6 +499,8 @@ def report(
             "table" if table is not None else "figure",
             table if table is not None else figure,
         )
+        if spec.kind == "figure" and output is not None:
+            _check_figure_suffix(output)
         ctx = _report_context(
             experiments,
             experiment or spec.experiment,
@@ -509,6 +511,12 @@ def report(
             episode=episode,
             output=output,
         )
+        planned = ctx.experiments.experiment(ctx.experiment).agents
+        if agent is not None and agent not in planned:
+            raise TramError(
+                f"experiment {ctx.experiment!r} has no agent {agent!r}",
+                f"pass --agent one of {', '.join(planned)}, or another --experiment",
+            )
         result = spec.build(ctx)
     except TramError as exc:
         _fail(exc)
@@ -553,16 +561,39 @@ def _print_report_list() -> None:
         t.add_row(r.id, option, r.title, r.experiment)
     t.add_section()
     t.add_row("[bold]other[/]", "", "", "")
-    t.add_row("", "--curves RUN...", "learning curves of train runs (metrics table)", "")
+    t.add_row("", "--curves A --curves B", "learning curves of train runs (metrics table)", "")
     t.add_row(
         "", "--belief", "particle-filter intention accuracy by time since first seen", "paperD"
     )
     console.print(t)
 
 
+FIGURE_SUFFIXES = (".png", ".pdf")
+
+
+def _check_figure_suffix(output: Path) -> None:
+    if output.suffix.lower() not in FIGURE_SUFFIXES:
+        raise TramError(
+            f"--output {output}: a figure is written as {' or '.join(FIGURE_SUFFIXES)}",
+            f"end the path in {' or '.join(FIGURE_SUFFIXES)}; the numbers go to a .csv beside it",
+        )
+
+
 def _emit_table(result, ctx, fmt, output, wide: bool = False) -> None:
     from tram.report.render import to_csv, to_latex, to_markdown, to_rich
 
+    scenarios = ctx.experiments.experiment(ctx.experiment).scenarios
+    if not result.rows and result.scenario not in scenarios:
+        having = sorted(
+            n for n, e in ctx.experiments.experiments.items() if result.scenario in e.scenarios
+        )
+        raise TramError(
+            f"experiment {ctx.experiment!r} has no scenario {result.scenario!r} "
+            f"(its scenarios: {', '.join(scenarios)})",
+            f"pass --experiment {' or '.join(having)}"
+            if having
+            else "add that scenario to an experiment of experiments.toml",
+        )
     if not result.rows:
         err_console.print(
             f"no finished evaluation runs of experiment {ctx.experiment!r} "
@@ -687,6 +718,8 @@ def _report_curves(curves, output, db) -> None:
     from tram.report import figures as F
 
     try:
+        if output is not None:
+            _check_figure_suffix(output)
         store = _open_store(db, create=False)
         df = F.curves_frame(store, curves)
         if df.empty:
@@ -962,8 +995,8 @@ def runs(
     with store.session() as s:
         found = list(s.scalars(q))
     t = _runs_table(found, store.url, wide)
-    # --wide: every cell whole (only thresholds wrap), past the terminal's width if need be
-    need = console.measure(t, options=console.options.update_width(10_000)).minimum
+    # --wide: every cell whole on one line, past the terminal's width if need be
+    need = console.measure(t, options=console.options.update_width(10_000)).maximum
     if wide and need > console.width:  # console.print caps at the terminal's width
         sys.stdout.write(_terminal_text(t, width=need))
         return
@@ -989,8 +1022,7 @@ def _runs_table(found, url: str, wide: bool) -> Table:
     for c in cols:
         t.add_column(
             c,
-            no_wrap=c != "thresholds" if wide else c in ("key", "agent", "scenario", "ended"),
-            overflow="fold" if c == "thresholds" else "ellipsis",
+            no_wrap=wide or c in ("key", "agent", "scenario", "ended"),
             justify="right" if c in ("seed", "episodes", "wall s") else "left",
         )
     for r in found:
