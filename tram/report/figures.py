@@ -145,7 +145,12 @@ def figure_outcomes(
 
 
 def figure_episode(
-    store: Store, agent: str, output: Path, episode: int = 0, scenario: str = "paperD-4cars"
+    store: Store,
+    agent: str,
+    output: Path,
+    episode: int = 0,
+    scenario: str = "paperD-4cars",
+    experiment: str = "paperD",
 ) -> Path:
     """Paper D Fig. 6: one evaluation episode of a belief agent, with its intention bars."""
     from tram.agents.registry import agent_kinds
@@ -167,7 +172,7 @@ def figure_episode(
     if run is None:
         raise TramError(
             f"no finished evaluation of agent {agent!r} on {scenario!r}",
-            "run `tram sweep paperD` first, or pass --agent",
+            f"run `tram sweep {experiment}` first, or pass --agent",
         )
     cfg = run.config
     kind = agent_kinds()[cfg["agent"]["kind"]]

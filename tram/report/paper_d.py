@@ -102,6 +102,7 @@ def _fig6(ctx: ReportContext) -> FigureReport:
         _output(ctx, "6"),
         episode=ctx.episode,
         scenario=_scenario(ctx, "paperD-4cars"),
+        experiment=ctx.experiment,
     )
     return FigureReport(Path(path))
 
