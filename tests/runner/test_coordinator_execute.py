@@ -4,6 +4,7 @@ error shapes), the heartbeat thread's kind, and what the coordinator counts and 
 from __future__ import annotations
 
 import dataclasses
+import os
 
 from test_coordinator_events import _run, _setup
 
@@ -111,3 +112,36 @@ def test_a_sweep_with_nothing_running_still_estimates_before_it_stops(tmp_path, 
     assert [j.key for j in summary.blocked] == [waits.key]
     (estimate,) = [d for n, d in seen if n == "estimate"]
     assert estimate["seconds"] >= 0
+
+
+def test_a_job_another_coordinator_finishes_is_counted_done_elsewhere(tmp_path, db_url):
+    store, jobs = _setup(tmp_path, db_url)
+    mine, theirs = jobs
+    assert store.claim(theirs.key, "other:1:x", "other")  # running under another live lease
+    result = {"wall_time_s": 1.0, "summary": {}, "episodes": None}
+
+    def events(name, data):
+        seen.append((name, data))
+        if name == "done" and data["job"].key == mine.key:  # meanwhile, the other one ends
+            store.record_result(theirs.key, result, PROV, owner="other:1:x")
+
+    seen = []
+    summary = coordinator.run_jobs(store, jobs, workers=0, eval_batch=2, events=events)
+    assert summary.ran == 1 and summary.done_elsewhere == 1 and summary.ok
+    assert ("done_elsewhere", {"job": theirs}) in seen
+
+
+def test_single_thread_sets_every_thread_count_to_one(monkeypatch):
+    import torch
+
+    names = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")
+    for var in names:
+        monkeypatch.setenv(var, "4")  # restored after the test
+    old = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        job_exec.single_thread()
+        assert [os.environ[v] for v in names] == ["1"] * 4
+        assert torch.get_num_threads() == 1  # torch is loaded here: set at once
+    finally:
+        torch.set_num_threads(old)
