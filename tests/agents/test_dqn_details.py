@@ -274,3 +274,40 @@ def test_flat_adam_refuses_a_state_with_moments_for_only_some_parameters():
     with pytest.raises(ValueError) as err:
         opt.load_state_dict(ref.state_dict())
     assert str(err.value) == "FlatAdam: the state holds moments for only some parameters"
+
+
+def test_an_agents_default_seed_is_zero_and_act_threads_are_set_and_restored():
+    from tram.agents.dqn.agent import _threads
+
+    net = build_network(DQNConfig(ego_hidden=(4,), car_hidden=(4,), joint_hidden=(4,)), 4, 2, 2)
+    obs = np.zeros((64, 8), np.float32)
+    default = DQNAgent(net, DQNConfig(), epsilon=0.5).act(obs, {})
+    np.testing.assert_array_equal(
+        default, DQNAgent(net, DQNConfig(), epsilon=0.5, seed=0).act(obs, {})
+    )
+    old = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        with _threads(1):
+            assert torch.get_num_threads() == 1
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(old)
+
+
+def test_the_input_scaler_takes_any_leading_shape():
+    from tram.agents.dqn import InputScaler
+
+    s = InputScaler((2.0,), (4.0, 8.0), 2)
+    one = np.array([2.0, 4.0, 8.0, -1.0, -1.0], np.float32)
+    np.testing.assert_array_equal(s(one), [1.0, 1.0, 1.0, -1.0, -1.0])  # a single observation
+    two = np.array([4.0, 8.0, 16.0, -1.0, -1.0], np.float32)
+    stack = np.stack([np.stack([one, two])] * 3)  # (K, E, D) = (3, 2, 5)
+    assert s(stack).shape == (3, 2, 5)
+    np.testing.assert_array_equal(s(stack)[:, 1], [[2.0, 2.0, 2.0, -1.0, -1.0]] * 3)
+
+
+def test_an_empty_batch_returns_integer_slots():
+    buf = ReplayBuffer(4, 2)
+    idx = buf.add_batch(np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros((0, 2)), np.zeros(0))
+    assert idx.dtype == np.int64 and buf.action[idx].size == 0  # usable as an index

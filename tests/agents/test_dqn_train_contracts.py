@@ -234,3 +234,12 @@ def test_q_masking_learns_from_the_stored_next_masks(tmp_path, monkeypatch):
     _train(tmp_path, cfg, total=400, kind=_masked_kind(True))
     assert sampled and all(m is not None for m in sampled)  # the targets are masked too
     assert not all(m.all() for m in sampled)  # "go" is masked where c <= 0
+
+
+def test_train_every_n_batches_takes_n_batches_worth_of_gradient_steps(tmp_path):
+    """grad_steps_per_env_step = 0.25 over 16 envs is 4 steps per batch; learning every 2nd
+    batch step takes 8 at a time. From 128 env steps (batch 8) to 800 (batch 50) the even
+    batches are 8, 10, ..., 50: 22 of them, 176 gradient steps."""
+    cfg = DQNConfig.from_dict({**CFG.to_dict(), "train_every": 2})
+    assert (cfg.num_envs, cfg.grad_steps_per_env_step, cfg.learning_starts) == (16, 0.25, 128)
+    assert _train(tmp_path, cfg, total=800).grad_steps == 22 * 8
