@@ -95,3 +95,28 @@ def test_the_schema_lock_is_made_only_to_create_or_migrate(tmp_path):
     open_store(f"sqlite:///{path}", create=False).close()
     assert tram("db", "current", "--db", f"sqlite:///{path}").exit_code == 0
     assert not lock.exists()
+
+
+@pytest.mark.parametrize("args", [["runs"], ["db", "current"], ["db", "upgrade"]])
+def test_a_foreign_sqlite_file_is_refused_byte_identical(tmp_path, args):
+    """No connection switches its journal mode (that writes the header): WAL is set once,
+    when tram creates or migrates its own schema."""
+    path = tmp_path / "other.db"
+    con = sqlite3.connect(path)
+    con.execute("create table stuff (x int)")
+    con.commit()
+    con.close()
+    before = path.read_bytes()
+    out = tram(*args, "--db", f"sqlite:///{path}")
+    assert out.exit_code == 2 and "is not a tram database" in out.output
+    assert path.read_bytes() == before
+
+
+def test_a_new_database_is_in_wal_mode(tmp_path):
+    path = tmp_path / "t.db"
+    open_store(f"sqlite:///{path}").close()
+    con = sqlite3.connect(path)
+    try:
+        assert con.execute("pragma journal_mode").fetchone() == ("wal",)
+    finally:
+        con.close()

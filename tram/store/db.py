@@ -48,8 +48,9 @@ class LeaseLost(TramError):
 
 
 def _sqlite_pragmas(dbapi_conn, _record) -> None:
+    # No journal_mode here: setting it writes the file's header, and a file that is not
+    # tram's must stay byte-identical. WAL is persistent: schema.upgrade sets it once.
     cur = dbapi_conn.cursor()
-    cur.execute("PRAGMA journal_mode=WAL")
     cur.execute("PRAGMA busy_timeout=30000")
     cur.execute("PRAGMA foreign_keys=ON")
     cur.execute("PRAGMA synchronous=NORMAL")

@@ -143,4 +143,6 @@ def upgrade(engine: Engine, url: str, create: bool = True) -> tuple[str | None, 
         conn.commit()
         if engine.dialect.name == "sqlite":
             conn.exec_driver_sql("PRAGMA foreign_keys=ON")
+            # persistent in the file: readers (reports) never block the sweep's writer
+            conn.exec_driver_sql("PRAGMA journal_mode=WAL")
     return before, head
