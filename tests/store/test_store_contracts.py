@@ -55,8 +55,8 @@ def test_refusals_name_the_problem_and_the_fix(tmp_path):
     with pytest.raises(StoreError) as err:
         open_store(missing, create=False)
     assert (err.value.problem, err.value.fix) == (
-        f"database {missing} is empty (no such file)",
-        "run `tram sweep NAME` first",
+        f"no database at {tmp_path / 'none.db'}",
+        "run `tram sweep NAME` to create one there, or pass --db / TRAM_DB of an existing one",
     )
     with pytest.raises(StoreError) as err:
         open_store("sqlite:///:memory:", create=False)  # no file to look for: empty all the same
