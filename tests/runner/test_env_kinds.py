@@ -191,3 +191,25 @@ def test_an_env_kind_registers_once():
     assert envs.register_env_kind(kind) is kind  # idempotent for the same object
     with pytest.raises(ValueError, match="already registered"):
         envs.register_env_kind(dataclasses.replace(kind))
+
+
+def test_rollout_runs_256_envs_by_default_and_times_the_rollout(monkeypatch):
+    import tram.runner.rollout as rollout
+
+    ticks = iter(range(10**6))
+
+    class Clock:  # one tick per reading: no wall-clock assertion
+        @staticmethod
+        def perf_counter():
+            return float(next(ticks))
+
+    monkeypatch.setattr(rollout, "time", Clock)
+    sizes = []
+
+    def factory(n):
+        sizes.append(n)
+        return CountdownEnv(n)
+
+    res = evaluate(ToyAgent(), factory, n_episodes=300)
+    assert sizes == [256] and len(res) == 300
+    assert res.wall_time_s == 1.0  # read once at the start and once at the end

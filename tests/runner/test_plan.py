@@ -171,3 +171,15 @@ def test_profile_train_must_name_a_family(tmp_path):
     }
     with pytest.raises(ConfigError, match=r"profiles.p.train.eval_every.*families: dqn"):
         parse_experiments(doc, tmp_path / "x.toml")
+
+
+def test_an_eval_jobs_config_names_its_job_seed_and_episodes(tmp_path, fake_trainable):
+    from tram.runner.plan import eval_seed
+
+    f = parse_experiments(DOC, tmp_path / "x.toml")
+    evals = [j for j in plan(f, "e") if j.kind == "eval"]
+    assert {j.seed for j in evals} == {0, 1, 2}
+    for j in evals:
+        c = j.config
+        assert (c["job"], c["seed"], c["episode_seed"]) == ("eval", j.seed, eval_seed(j.seed))
+        assert c["episodes"] == 5
