@@ -127,3 +127,24 @@ def test_a_pid_this_process_may_not_signal_is_alive(monkeypatch):
 
     monkeypatch.setattr(db.os, "kill", kill)
     assert _pid_alive(1)
+
+
+def test_an_empty_file_is_an_empty_database_to_read(tmp_path):
+    (tmp_path / "t.db").write_bytes(b"")
+    url = f"sqlite:///{tmp_path / 't.db'}"
+    with pytest.raises(StoreError) as err:
+        open_store(url, create=False)
+    assert (err.value.problem, err.value.fix) == (
+        f"database {url} is empty",
+        "run `tram sweep NAME` first",
+    )
+    assert (tmp_path / "t.db").read_bytes() == b""  # nothing written into it
+
+
+def test_the_head_is_the_last_revision_however_many_there_are(monkeypatch):
+    from tram.store import schema
+
+    real = known_revisions()
+    assert schema.head_revision() == real[-1]
+    monkeypatch.setattr(schema, "known_revisions", lambda: [*real, "0777"])
+    assert schema.head_revision() == "0777"
