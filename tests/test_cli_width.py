@@ -361,3 +361,24 @@ def test_version_names_the_package_and_the_code_version():
     r = tram("--version")
     assert r.exit_code == 0
     assert r.output.startswith(f"tram {pkg.__version__} (code version {code_version()[0][:12]}")
+
+
+@pytest.mark.parametrize("seeds, words", [(1, "n=40, 1 seed"), (3, "n=40, 3 seeds")])
+def test_a_row_counts_its_seeds_in_the_singular_and_the_plural(seeds, words):
+    n = 40
+    row = Row(
+        agent="always-yield",
+        profile="smoke",
+        thresholds={},
+        seeds=seeds,
+        episodes=n,
+        rates={o: _rate(0, n, 0.0) for o in ("goal", "safe_stop", "collision", "deadlock")},
+        success_time=math.nan,
+        success_time_sd=math.nan,
+        training_time_h=None,
+        run_keys=[],
+        code_versions=[],
+    )
+    spec = TableSpec("3", "Paper D Table 3", "paperD-4cars", {}, training_time=False)
+    text = to_text(to_rich(OutcomeTable(spec=spec, scenario="paperD-4cars", rows=[row])), 80)
+    assert words in text and "1 seeds" not in text

@@ -167,7 +167,12 @@ def to_rich(table: OutcomeTable, wide: bool = False) -> Table:
     if table.spec.training_time:
         t.add_column("Train\nh", justify="right")
     for r in table.rows:
-        first = [r.agent, f"({r.profile})", _short_thr(r), f"n={r.episodes}, {r.seeds} seeds"]
+        first = [
+            r.agent,
+            f"({r.profile})",
+            _short_thr(r),
+            f"n={r.episodes}, {r.seeds} seed{'' if r.seeds == 1 else 's'}",
+        ]
         cells = ["\n".join(x for x in first if x)]
         for o in shown:
             q = r.rates[o]
