@@ -92,6 +92,14 @@ def threshold_frame(
     return df.sort_values(axis).reset_index(drop=True) if not df.empty else df
 
 
+def wilson_err(df, name: str) -> list:
+    """Matplotlib's [below, above] error of column `<name>_pct` from its `_lo` / `_hi` bounds,
+    clipped at 0: matplotlib refuses negative errors, and a bound computed apart from the
+    estimate may sit a rounding error on the wrong side of it."""
+    pct = df[f"{name}_pct"]
+    return [(pct - df[f"{name}_lo"]).clip(lower=0), (df[f"{name}_hi"] - pct).clip(lower=0)]
+
+
 def figure_outcomes(
     df: pd.DataFrame,
     x: str,
@@ -108,16 +116,10 @@ def figure_outcomes(
     for o in labels:
         if f"{o}_pct" not in df or (df[f"{o}_pct"] == 0).all():
             continue
-        # Clipped: matplotlib refuses negative errors, and a bound computed apart from the
-        # estimate may sit a rounding error on the wrong side of it.
-        err = [
-            (df[f"{o}_pct"] - df[f"{o}_lo"]).clip(lower=0),
-            (df[f"{o}_hi"] - df[f"{o}_pct"]).clip(lower=0),
-        ]
         ax1.errorbar(
             df[x],
             df[f"{o}_pct"],
-            yerr=err,
+            yerr=wilson_err(df, o),
             marker="o",
             capsize=3,
             label=o.replace("_", " "),

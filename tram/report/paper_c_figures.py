@@ -12,6 +12,8 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Rectangle
 
+from tram.report.figures import wilson_err
+
 #: Paper C's actions (Sect. 3.2) and a_safe (Sect. 3.3), in the env's index order.
 ACTION_NAMES = ("take_way", "give_way", "follow_1", "follow_2", "follow_3", "follow_4")
 ACTION_COLORS = {
@@ -147,28 +149,20 @@ def figure_ood(df: pd.DataFrame, output: Path, title: str) -> Path:
     for i, (label, g) in enumerate(df.groupby("label", sort=False)):
         g = g.sort_values("ood_speed")
         c = f"C{i}"
-        err = [
-            (g["collision_pct"] - g["collision_lo"]).clip(lower=0),
-            (g["collision_hi"] - g["collision_pct"]).clip(lower=0),
-        ]
         ax1.errorbar(
             g["ood_speed"],
             g["collision_pct"],
-            yerr=err,
+            yerr=wilson_err(g, "collision"),
             marker="o",
             capsize=3,
             color=c,
             label=label,
         )
         if g["fallback_pct"].notna().any():
-            err = [
-                (g["fallback_pct"] - g["fallback_lo"]).clip(lower=0),
-                (g["fallback_hi"] - g["fallback_pct"]).clip(lower=0),
-            ]
             ax2.errorbar(
                 g["ood_speed"],
                 g["fallback_pct"],
-                yerr=err,
+                yerr=wilson_err(g, "fallback"),
                 marker="s",
                 capsize=3,
                 color=c,
@@ -297,14 +291,8 @@ def figure_tradeoff(df: pd.DataFrame, output: Path, title: str) -> Path:
             ax.errorbar(
                 part["timeout_pct"],
                 part["collision_pct"],
-                xerr=[
-                    (part["timeout_pct"] - part["timeout_lo"]).clip(lower=0),
-                    (part["timeout_hi"] - part["timeout_pct"]).clip(lower=0),
-                ],
-                yerr=[
-                    (part["collision_pct"] - part["collision_lo"]).clip(lower=0),
-                    (part["collision_hi"] - part["collision_pct"]).clip(lower=0),
-                ],
+                xerr=wilson_err(part, "timeout"),
+                yerr=wilson_err(part, "collision"),
                 marker=marker,
                 markersize=12 if marker == "*" else 5,
                 linestyle="-" if marker == "o" else "none",
