@@ -219,6 +219,15 @@ class DQNLearner:
             loss = member_loss.sum()
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        self._apply_gradients()
+        if self.members is None:
+            return float(loss.detach())
+        return member_loss.detach().cpu().numpy()
+
+    def _apply_gradients(self) -> None:
+        """Clip (per member in a group), step the optimiser, count the step and copy the
+        target network every `target_update` steps: the end of both update paths."""
+        cfg = self.config
         if cfg.max_grad_norm > 0:
             if self.members is None:
                 nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
@@ -228,9 +237,6 @@ class DQNLearner:
         self.grad_steps += 1
         if self.grad_steps % cfg.target_update == 0:
             self.sync_target()
-        if self.members is None:
-            return float(loss.detach())
-        return member_loss.detach().cpu().numpy()
 
     @torch.no_grad()
     def _update_by_hand(self, obs, next_obs, action, reward, terminated, next_mask):
@@ -258,15 +264,7 @@ class DQNLearner:
         member_loss = each.mean(-1)
         dq = torch.zeros_like(q_all).scatter_(-1, act, g.unsqueeze(-1))  # dL/dQ(s, .)
         self.online.backward_cached(cache, dq)
-        if cfg.max_grad_norm > 0:
-            if self.members is None:
-                nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
-            else:
-                clip_grad_norm_per_member_(self.params, cfg.max_grad_norm)
-        self.optimizer.step()
-        self.grad_steps += 1
-        if self.grad_steps % cfg.target_update == 0:
-            self.sync_target()
+        self._apply_gradients()
         if self.members is None:
             return float(member_loss)
         return member_loss.cpu().numpy()
