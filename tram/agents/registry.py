@@ -70,6 +70,18 @@ class AgentKind:
     #: in-distribution counterpart, the AUROC's negatives
     stores_scores: Callable[[dict], bool] | None = None
 
+    def out_of_range(self, axis: str, values) -> tuple[float, float, float] | None:
+        """(value, lowest, highest) of the first number on `axis` outside the range this kind
+        declares for it (words such as "auto" are not numbers; NaN is never in range), else
+        None: the one check of experiments.toml's thresholds and `tram eval`'s."""
+        if axis not in self.thresholds or axis not in self.threshold_ranges:
+            return None
+        lo, hi = self.threshold_ranges[axis]
+        for v in values:
+            if not isinstance(v, str) and not lo <= v <= hi:
+                return v, lo, hi
+        return None
+
 
 def _kwargs_resolver(cls_path: str) -> Callable[[dict, dict], tuple[dict, dict]]:
     """Resolve keyword params of a scripted agent against its constructor's defaults."""

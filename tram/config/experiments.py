@@ -427,17 +427,14 @@ def _check_threshold_range(path, where: str, axis: str, values: list, agents: li
     from tram.agents.registry import agent_kinds
 
     for a in agents:
-        kind = agent_kinds()[a.kind]
-        if axis not in kind.thresholds or axis not in kind.threshold_ranges:
-            continue
-        lo, hi = kind.threshold_ranges[axis]
-        for v in values:
-            if not isinstance(v, str) and not lo <= v <= hi:
-                raise ConfigError(
-                    f"{path}: '{where}.thresholds.{axis}' value {v!r} is outside "
-                    f"[{lo:g}, {hi:g}], the range agent kind '{a.kind}' accepts",
-                    f"write values from {lo:g} to {hi:g}",
-                )
+        bad = agent_kinds()[a.kind].out_of_range(axis, values)
+        if bad is not None:
+            v, lo, hi = bad
+            raise ConfigError(
+                f"{path}: '{where}.thresholds.{axis}' value {v!r} is outside "
+                f"[{lo:g}, {hi:g}], the range agent kind '{a.kind}' accepts",
+                f"write values from {lo:g} to {hi:g}",
+            )
 
 
 def _check_threshold_words(path, where: str, axis: str, values: list, agents: list) -> None:

@@ -168,7 +168,7 @@ def plan_eval(file: ExperimentsFile, request: EvalRequest) -> EvalPlan:
             raise TramError(f"threshold axis '{axis}' has no values")
         for word in (v for v in values if isinstance(v, str)):
             _check_word(file, agents, axis, word)
-        _check_range(file, agents, axis, [v for v in values if not isinstance(v, str)])
+        _check_range(file, agents, axis, values)
     if request.episodes is not None and request.episodes <= 0:
         raise TramError(f"--episodes must be positive, got {request.episodes}")
     for name, values in request.overrides.items():
@@ -233,16 +233,14 @@ def _check_range(file: ExperimentsFile, agents: Sequence[str], axis: str, values
     the axis (qmdp_ie's zeta_threshold is a probability) is refused before anything runs."""
     for a in agents:
         kind = agent_kinds()[file.agents[a].kind]
-        if axis not in kind.thresholds or axis not in kind.threshold_ranges:
-            continue
-        lo, hi = kind.threshold_ranges[axis]
-        for v in values:
-            if not lo <= v <= hi:  # NaN fails both comparisons
-                raise TramError(
-                    f"threshold {axis} = {v:g} is outside [{lo:g}, {hi:g}], the range agent "
-                    f"'{a}' (kind {kind.name}) accepts",
-                    f"give {axis} values from {lo:g} to {hi:g}",
-                )
+        bad = kind.out_of_range(axis, values)
+        if bad is not None:
+            v, lo, hi = bad
+            raise TramError(
+                f"threshold {axis} = {v:g} is outside [{lo:g}, {hi:g}], the range agent "
+                f"'{a}' (kind {kind.name}) accepts",
+                f"give {axis} values from {lo:g} to {hi:g}",
+            )
 
 
 def _check_word(file: ExperimentsFile, agents: Sequence[str], axis: str, word: str) -> None:
