@@ -199,3 +199,28 @@ def test_provenance_names_the_host_and_package_versions():
     assert p["packages"]["python"] == platform.python_version()
     assert p["packages"]["numpy"] == np.__version__
     assert isinstance(p["code_dirty"], bool) and p["code_version"]
+
+
+def test_an_eval_job_hands_its_thresholds_to_the_agent_and_reports_progress(monkeypatch):
+    import dataclasses
+
+    from tram.agents import registry
+
+    kind = registry.AGENT_KINDS["always_yield"]
+    seen = []
+
+    def build(params, layout, checkpoint=None, thresholds=None, **kw):
+        seen.append(thresholds)
+        return kind.build(params, layout, checkpoint, thresholds, **kw)
+
+    monkeypatch.setitem(
+        registry.AGENT_KINDS, "always_yield", dataclasses.replace(kind, build=build)
+    )
+    config = {**_eval_config(episodes=4), "thresholds": {"zeta_threshold": 0.7}}
+    done = []
+    jobs.run_eval(config, None, eval_batch=2, on_progress=done.append)
+    assert seen == [{"zeta_threshold": 0.7}]
+    assert sum(done) == 4 and all(n > 0 for n in done)  # finished episodes, as they finish
+    del config["thresholds"]
+    jobs.run_eval(config, None, eval_batch=2)
+    assert seen[-1] == {}  # a config without thresholds gives the agent an empty table

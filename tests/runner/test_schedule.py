@@ -1,7 +1,7 @@
 """Longest jobs first, costs from recorded wall times, and the remaining-time estimate."""
 
 from tram.runner.plan import Job
-from tram.runner.schedule import CostModel, cost_model, priorities, remaining_seconds
+from tram.runner.schedule import CostModel, cost_model, priorities, remaining_seconds, units
 from tram.store import open_store
 
 PROV = {"code_version": "c", "code_dirty": False, "packages": {}, "host": "h"}
@@ -90,3 +90,9 @@ def test_remaining_time_spreads_work_over_slots_and_counts_running_jobs():
     assert remaining_seconds(pending, running, model, slots=2, now=20.0) == 80.0
     assert remaining_seconds(pending, running, model, slots=1, now=20.0) == 120.0
     assert remaining_seconds([], [], model, slots=2, now=0.0) == 0.0
+
+
+def test_units_are_env_steps_or_episodes_and_zero_when_the_config_lacks_them():
+    assert units("train", {"total_env_steps": 100_000, "episodes": 5}) == 100_000.0
+    assert units("eval", {"total_env_steps": 100_000, "episodes": 500}) == 500.0
+    assert units("train", {}) == 0.0 and units("eval", {}) == 0.0
