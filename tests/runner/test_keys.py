@@ -112,3 +112,40 @@ def test_seeds_and_agents_never_share_a_key(tmp_path):
 def test_max_seeds_keeps_the_first_seeds(tmp_path):
     train, evals = _jobs(tmp_path, "a", a={**BASE, "max_seeds": 1})
     assert set(train) == {("d", 0), ("e", 0)} and set(evals) == {("d", 0), ("e", 0), ("y", 0)}
+
+
+def test_env_steps_in_a_family_or_agent_table_sets_that_trainings_budget(tmp_path):
+    """`env_steps` in train.<family> / agent_train.<agent> replaces train_env_steps for those
+    trainings only; it is a budget, so it reaches total_env_steps and never the train table."""
+    plain, _ = _jobs(tmp_path, "a", a=BASE)
+    fam, _ = _jobs(tmp_path, "a", a={**BASE, "train": {"dqn": {"env_steps": 3000}}})
+    one, evals = _jobs(
+        tmp_path,
+        "a",
+        a={**BASE, "train": {"dqn": {"env_steps": 3000}}, "agent_train": {"e": {"env_steps": 7}}},
+    )
+    assert {k: j.config["total_env_steps"] for k, j in fam.items()} == {
+        ("d", 0): 3000,
+        ("d", 1): 3000,
+        ("e", 0): 3000,
+        ("e", 1): 3000,
+    }
+    assert one["d", 0].config["total_env_steps"] == 3000  # the family value
+    assert one["e", 0].config["total_env_steps"] == 7  # the agent's wins over its family's
+    for jobs in (fam, one):
+        for job in jobs.values():
+            assert "env_steps" not in job.config["agent"]["train"]
+    # the same budget written as train_env_steps gives the same run keys
+    same, _ = _jobs(tmp_path, "a", a={**BASE, "train_env_steps": 3000})
+    assert {k: j.key for k, j in same.items()} == {k: j.key for k, j in fam.items()}
+    assert all(plain[k].key != fam[k].key for k in plain)
+    assert evals["e", 0].config["weights"] == one["e", 0].key
+    assert "env_steps" not in evals["d", 0].config["agent"]["train"]
+
+
+@pytest.mark.parametrize("bad", [0, -5, 2.5, "many", True])
+def test_env_steps_must_be_a_positive_integer(tmp_path, bad):
+    from tram.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="env_steps must be a positive integer"):
+        _jobs(tmp_path, "a", a={**BASE, "agent_train": {"d": {"env_steps": bad}}})

@@ -82,7 +82,15 @@ def _resolved_env(s: ScenarioSpec) -> dict[str, Any]:
     return {"kind": s.env, "params": env_kinds()[s.env].resolve(s.params)}
 
 
-def _resolved_agent(a: AgentSpec, profile: ProfileSpec) -> dict[str, Any]:
+#: Key of a profile's `train.<family>` / `agent_train.<agent>` tables that sets that training's
+#: env steps instead of the profile's train_env_steps (one profile can give Paper D's DQNs and
+#: Paper C's ensemble different budgets). It is a budget, not a hyperparameter: it reaches the
+#: run key as total_env_steps, never the train table.
+ENV_STEPS_KEY = "env_steps"
+
+
+def _resolved_agent(a: AgentSpec, profile: ProfileSpec) -> tuple[dict[str, Any], int]:
+    """The agent's resolved config under the profile, and its training env steps."""
     kind = agent_kinds()[a.kind]
     family = profile.train.get(kind.train_family, {}) if kind.train_family else {}
     train = (
@@ -90,11 +98,18 @@ def _resolved_agent(a: AgentSpec, profile: ProfileSpec) -> dict[str, Any]:
         if kind.trainable
         else dict(a.train)
     )
+    env_steps = train.pop(ENV_STEPS_KEY, profile.train_env_steps)
+    if isinstance(env_steps, bool) or not isinstance(env_steps, int) or env_steps <= 0:
+        raise ConfigError(
+            f"agent '{a.name}' with profile '{profile.name}': {ENV_STEPS_KEY} must be a "
+            f"positive integer, got {env_steps!r}",
+            f"e.g. {ENV_STEPS_KEY} = {profile.train_env_steps}",
+        )
     try:
         params, train = kind.resolve(a.params, train)
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"agent '{a.name}' with profile '{profile.name}': {exc}") from None
-    return {"name": a.name, "kind": a.kind, "params": params, "train": train}
+    return {"name": a.name, "kind": a.kind, "params": params, "train": train}, env_steps
 
 
 def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> list[Job]:
@@ -107,13 +122,13 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
 
     def train_job(agent: AgentSpec, scenario: ScenarioSpec, seed: int) -> Job:
         source = file.scenarios[scenario.trained_on] if scenario.trained_on else scenario
-        resolved = _resolved_agent(agent, prof)
+        resolved, env_steps = _resolved_agent(agent, prof)
         config = {
             "job": "train",
             "agent": resolved,
             "env": _resolved_env(source),
             "seed": seed,
-            "total_env_steps": prof.train_env_steps,
+            "total_env_steps": env_steps,
         }
         group = config_key({**config, "seed": None})
         job = Job(
@@ -147,7 +162,7 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
                 thresholds = kind.plan_thresholds(thresholds, prof.eval_episodes)
             config = {
                 "job": "eval",
-                "agent": _resolved_agent(agent, prof),
+                "agent": _resolved_agent(agent, prof)[0],
                 "env": _resolved_env(scenario),
                 "seed": seed,
                 "episode_seed": eval_seed(seed),
