@@ -178,5 +178,6 @@ FIG_8 = register_report(
     )
 )
 
-# Issue 9's calibration report (Dcal: candidate rule sets against the thesis) registers itself.
-from tram.report import paper_d_calibration  # noqa: E402,F401
+# Issue 9's calibration reports (Dcal: candidate rule sets against the thesis; Dbounds: their
+# foresight bounds) register themselves.
+from tram.report import paper_d_bounds, paper_d_calibration  # noqa: E402,F401

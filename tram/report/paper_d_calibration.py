@@ -213,65 +213,90 @@ SHOWN = (
 )
 
 
-def figure_calibration(frame: pd.DataFrame, detail: pd.DataFrame, output: Path) -> Path:
-    """Outcome shares of each compared agent per candidate beside the thesis, and distances."""
+COLORS = {
+    "goal": "tab:green",
+    "safe_stop": "tab:blue",
+    "collision": "tab:red",
+    "deadlock": "tab:orange",
+    "timeout": "tab:gray",
+}
+
+
+def draw_share_panel(ax, shares_by_label: list[tuple[str, dict[str, float] | None]], title: str):
+    """One panel of stacked outcome bars, a row per label (None: no bar)."""
+    for y, (_, shares) in enumerate(shares_by_label):
+        if shares is None:
+            continue
+        left = 0.0
+        for o in OUTCOMES:
+            w = shares.get(o, 0.0)
+            ax.barh(y, w, left=left, color=COLORS[o], label=o.replace("_", " ") if y == 0 else None)
+            left += w
+    ax.set(title=title, xlabel="outcome %", xlim=(0, 100))
+    ax.title.set_fontsize(8)
+
+
+def figure_panels(
+    labels: list[str],
+    panels: list[tuple[str, list[dict[str, float] | None]]],
+    distance: tuple[str, list[float]],
+    output: Path,
+) -> Path:
+    """Panels of stacked outcome bars (one row per label) and a last panel of distances."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colors = {
-        "goal": "tab:green",
-        "safe_stop": "tab:blue",
-        "collision": "tab:red",
-        "deadlock": "tab:orange",
-        "timeout": "tab:gray",
-    }
-    order = [c for c in frame["candidate"] if c != "thesis"]
-    rules_of = dict(zip(frame["candidate"], frame.get("rules", frame["candidate"])))
-    n = len(TARGETS) + 1
+    n = len(panels) + 1
     fig, axes = plt.subplots(
-        1, n, figsize=(4 * n, 0.45 * len(order) + 2.5), layout="constrained", sharey=True
+        1, n, figsize=(4 * n, 0.45 * len(labels) + 2.5), layout="constrained", sharey=True
     )
-    labels = order + ["thesis"]
-    for ax, t in zip(axes, TARGETS):
-        for y, cand in enumerate(labels):
-            if cand == "thesis":
-                shares = t.shares
-            else:
-                no_int = {v: a for a, v in NO_INTENTION.items()}.get(cand.rsplit("/", 1)[-1])
-                hit = detail[
-                    (detail["candidate"] == rules_of[cand])
-                    & (detail["agent"] == _agent(t, no_int or "dqn-true"))
-                    & (detail["n_cars"] == t.n_cars)
-                ]
-                if hit.empty:
-                    continue
-                shares = {o: float(hit.iloc[0].get(f"{o}_pct", 0.0)) for o in OUTCOMES}
-            left = 0.0
-            for o in OUTCOMES:
-                w = shares.get(o, 0.0)
-                label = o.replace("_", " ") if y == 0 else None
-                ax.barh(y, w, left=left, color=colors[o], label=label)
-                left += w
-        who = "Oracle DQN" if t.agent == ORACLE else "DQN without intention"
-        ax.set(
-            title=f"{who}, {t.n_cars} car{'s' if t.n_cars > 1 else ''}\n({t.source})",
-            xlabel="outcome %",
-            xlim=(0, 100),
-        )
-        ax.title.set_fontsize(8)
+    for ax, (title, shares) in zip(axes, panels):
+        draw_share_panel(ax, list(zip(labels, shares)), title)
     axes[0].set_yticks(range(len(labels)), labels)
-    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=5, fontsize=8)
-    d = frame.set_index("candidate")["distance_pp"]
-    axes[-1].barh(range(len(labels)), [d.get(c, math.nan) for c in labels], color="tab:purple")
-    axes[-1].set(title="distance to the thesis\n(mean total variation, pp)", xlabel="pp")
+    handles = next((ax.get_legend_handles_labels() for ax in axes if ax.patches), ([], []))
+    fig.legend(*handles, loc="outside lower center", ncol=5, fontsize=8)
+    axes[-1].barh(range(len(labels)), distance[1], color="tab:purple")
+    axes[-1].set(title=distance[0], xlabel="pp")
     axes[-1].title.set_fontsize(8)
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(output, dpi=120)
     plt.close(fig)
     return output
+
+
+def figure_calibration(frame: pd.DataFrame, detail: pd.DataFrame, output: Path) -> Path:
+    """Outcome shares of each compared agent per candidate beside the thesis, and distances."""
+    order = [c for c in frame["candidate"] if c != "thesis"]
+    rules_of = dict(zip(frame["candidate"], frame.get("rules", frame["candidate"])))
+    labels = order + ["thesis"]
+    panels = []
+    for t in TARGETS:
+        column: list[dict[str, float] | None] = []
+        for cand in labels:
+            if cand == "thesis":
+                column.append(t.shares)
+                continue
+            no_int = {v: a for a, v in NO_INTENTION.items()}.get(cand.rsplit("/", 1)[-1])
+            hit = detail[
+                (detail["candidate"] == rules_of[cand])
+                & (detail["agent"] == _agent(t, no_int or "dqn-true"))
+                & (detail["n_cars"] == t.n_cars)
+            ]
+            column.append(
+                None
+                if hit.empty
+                else {o: float(hit.iloc[0].get(f"{o}_pct", 0.0)) for o in OUTCOMES}
+            )
+        who = "Oracle DQN" if t.agent == ORACLE else "DQN without intention"
+        title = f"{who}, {t.n_cars} car{'s' if t.n_cars > 1 else ''}\n({t.source})"
+        panels.append((title, column))
+    d = frame.set_index("candidate")["distance_pp"]
+    distances = [d.get(c, math.nan) for c in labels]
+    title = "distance to the thesis\n(mean total variation, pp)"
+    return figure_panels(labels, panels, (title, distances), output)
 
 
 def _build(ctx: ReportContext) -> FigureReport:
