@@ -6,6 +6,7 @@ import pytest
 from tram.sim import IntersectionParams, Outcome
 from tram.sim.dynamics import car_accelerations, collisions
 from tram.sim.idm import idm
+from tram.sim.params import CLR_ALL_RULES
 
 P = IntersectionParams()
 
@@ -121,7 +122,7 @@ def test_overtake_flag_changes_conflict_car_dynamics(make_state):
 
 def test_respawn_after_passing(step_fn, make_state):
     step = step_fn
-    prm = IntersectionParams(n_cars=2)
+    prm = IntersectionParams(n_cars=2, **CLR_ALL_RULES)  # re-entry at p_lim after a delay
     s = make_state(
         prm, ego_p=60.0, ego_v=0.0, cars=[dict(p=-6.0, v=6.0, vdes=6.0), dict(p=30.0, v=2.0)]
     )

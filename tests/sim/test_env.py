@@ -19,6 +19,7 @@ from tram.sim import (
     ReferenceVecEnv,
     split_observation,
 )
+from tram.sim.params import CLR_ALL_RULES
 
 P = IntersectionParams()
 
@@ -153,13 +154,15 @@ def test_vectorised_equals_reference(seed, overrides, all_backends):
 
 
 #: The rules before issue 9 (scenario preset paperD-easy): yielders wait until ego cleared.
-EASY = IntersectionParams(yield_release="ego_cleared", deadlock_rule="any_yielder")
+# the deadlock rules compared on the clr-all traffic (3.5 m zone, half the cars yield)
+CLR = IntersectionParams(**CLR_ALL_RULES)
+EASY = IntersectionParams(**CLR_ALL_RULES, yield_release="ego_cleared", deadlock_rule="any_yielder")
 
 
 def test_always_yield_never_collides(backend):
     E = 64
     shares = {}
-    for name, prm in (("default", P), ("easy", EASY)):
+    for name, prm in (("default", CLR), ("easy", EASY)):
         env = IntersectionVecEnv(prm, E, seed=0, backend=backend)
         agent = AlwaysYield(env.layout)
         finished, _ = run(env, lambda o, i: agent.act(o, i), 40)  # noqa: B023
@@ -185,7 +188,7 @@ def test_timeout_is_truncation():
 
 
 def test_respawned_cars_get_new_ids_and_enter_at_p_lim():
-    env = IntersectionVecEnv(P, 8, seed=2)
+    env = IntersectionVecEnv(CLR, 8, seed=2)  # respawn_position = "p_lim"
     agent = AlwaysYield(env.layout)
     obs, info = env.reset()
     known = {}
@@ -199,7 +202,7 @@ def test_respawned_cars_get_new_ids_and_enter_at_p_lim():
                 cid = int(info["car_id"][i, n])
                 if cid not in ids_before and (cid & 0xFFFF) > 0:  # a respawned generation
                     new_cars += 1
-                    assert P.p_lim - 2 * P.dt_decision * 7.0 < cars[i, n, 0] <= P.p_lim
+                    assert CLR.p_lim - 2 * CLR.dt_decision * 7.0 < cars[i, n, 0] <= CLR.p_lim
                 known[cid] = int(info["intention"][i, n])
     assert new_cars > 0
     assert len(set(known)) == len(known)

@@ -59,7 +59,13 @@ def test_invalid_params_are_refused_naming_the_field(overrides, message):
     [
         {"n_cars": 1},
         {"n_cars": 15, "n_obs_cars": 15, "p_lim": 500.0},
-        {"v0_min": 7.0, "v_desired_min": 7.0, "alpha_b_min": 4.0, "respawn_delay_min": 4.0},
+        {
+            "v0_min": 7.0,
+            "v_desired_min": 7.0,
+            "alpha_b_min": 4.0,
+            "respawn_delay_min": 4.0,
+            "respawn_delay_max": 4.0,
+        },
         {"p_lim": 28.0, "p_spawn_min": 10.0},  # exactly 3 gaps of 6 m
         {"p_spawn_min": 50.0, "n_cars": 1},
         {"yield_release_time": 0.0, "yield_release_distance": 0.0, "deadlock_distance": 0.0},

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from tram.sim import IntersectionParams, IntersectionSim, Outcome
+from tram.sim.params import CLR_ALL_RULES
 
-ONE = {"dt_decision": 0.25, "dt_physics": 0.25}  # one physics substep per step
+# one physics substep per step; numbers worked out for the clr-all geometry and respawn
+ONE = {"dt_decision": 0.25, "dt_physics": 0.25, **CLR_ALL_RULES}
 HOLD = {"yield_release": "stand_time", "yield_release_time": 30.0}  # yielders keep waiting
 
 
@@ -72,7 +74,7 @@ def test_near_yielder_counts_a_yielder_exactly_at_the_distance(p, expected, back
 def test_first_in_queue_respawn_uses_each_environments_own_room(backend):
     # both envs have slot 1 ready (v0 = 2: needs 50 - (p_last + 4) >= 5, p_last <= 41);
     # env 0's last car stands at 20 m (room), env 1's at 44 m (none)
-    prm = IntersectionParams(n_cars=2, respawn_queue="first", **ONE, **HOLD)
+    prm = IntersectionParams(**{**ONE, **HOLD, "n_cars": 2, "respawn_queue": "first"})
     envs = [
         {"ego_p": 60.0, "ego_v": 0.0, "cars": [_yielder(p)], "timer": 0.0} for p in (20.0, 44.0)
     ]
@@ -87,7 +89,7 @@ def test_uniform_respawn_keeps_a_safe_gap_to_a_moving_car_behind(behind, spawns,
     # entry at x = 25 m; a take-way car behind drives at v = v_des = 2 m/s, about 0.5 m per
     # substep: it must keep p_b - (x + L) >= d0 + v_b * T_gap = 2 + 3 = 5. From 36.5 it is at
     # ~36.0 (gap ~7: room); from 32.5 at ~32.0 (gap ~3: none; without the v_b term 3 >= 2).
-    prm = IntersectionParams(n_cars=3, respawn_position="uniform", **ONE, **HOLD)
+    prm = IntersectionParams(**{**ONE, **HOLD, "n_cars": 3, "respawn_position": "uniform"})
     env = {
         "ego_p": 60.0,
         "ego_v": 0.0,

@@ -11,9 +11,11 @@ import numpy as np
 import pytest
 
 from tram.sim import IntersectionParams, IntersectionSim, Outcome
+from tram.sim.params import CLR_ALL_RULES
 
-# One physics substep per decision, so one `step` is one substep of dt = 0.25 s.
-ONE = IntersectionParams(n_cars=2, dt_decision=0.25, dt_physics=0.25)
+# One physics substep per decision, so one `step` is one substep of dt = 0.25 s; the numbers
+# below were worked out for the clr-all geometry and respawn (3.5 m zone, re-entry at p_lim).
+ONE = IntersectionParams(n_cars=2, dt_decision=0.25, dt_physics=0.25, **CLR_ALL_RULES)
 
 
 def _sim(

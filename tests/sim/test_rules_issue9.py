@@ -11,10 +11,11 @@ import pytest
 
 from tram.sim import IntersectionParams, IntersectionSim, IntersectionVecEnv, Outcome
 from tram.sim.dynamics import car_accelerations
-from tram.sim.params import LEGACY_RULES
+from tram.sim.params import CLR_ALL_RULES, LEGACY_RULES
 
-# One physics substep per decision: one `step` is one substep of dt = 0.25 s.
-ONE = {"n_cars": 2, "dt_decision": 0.25, "dt_physics": 0.25}
+# One physics substep per decision: one `step` is one substep of dt = 0.25 s; the numbers below
+# were worked out for the clr-all geometry and respawn (3.5 m zone, re-entry at p_lim).
+ONE = {"n_cars": 2, "dt_decision": 0.25, "dt_physics": 0.25, **CLR_ALL_RULES}
 
 
 def _prm(**kw) -> IntersectionParams:
@@ -351,3 +352,23 @@ def test_new_rules_enter_the_resolved_config():
     assert IntersectionParams.from_dict(r).deadlock_rule == "near_yielder"
     # scenario params that name a few keys take the defaults for the rest
     assert IntersectionParams.from_dict({"n_cars": 2}) == IntersectionParams(n_cars=2)
+
+
+def test_the_defaults_are_round_5s_choice_and_the_old_rules_keep_their_names():
+    """Round 5 chose candidate w35y12 (a constant flow, one car in eight yields); the rules of
+    rounds 1-4 stay reachable as scenario paperD-clr-all, with the run keys they had."""
+    from tram.config import load_experiments
+    from tram.sim.kind import resolve
+    from tram.sim.params import CLR_ALL_RULES
+
+    scen = load_experiments("experiments.toml").scenarios
+    assert resolve(scen["cal-w35y12-4cars"].params) == resolve({"n_cars": 4})
+    assert resolve(scen["paperD-4cars"].params) == resolve({"n_cars": 4})
+    clr = resolve(scen["paperD-clr-all"].params)
+    assert clr == resolve({"n_cars": 4, **CLR_ALL_RULES})
+    assert IntersectionParams.from_dict(clr) == IntersectionParams(n_cars=4, **CLR_ALL_RULES)
+    # the round-4 calibration scenario named for these rules resolves to them too (same keys)
+    assert resolve(scen["cal-clr-all-4cars"].params) == clr
+    d = IntersectionParams()
+    assert (d.p_yield, d.respawn_delay_max, d.respawn_position) == (0.125, 0.0, "uniform")
+    assert (d.respawn_queue, d.respawn_gap, d.lane_width) == ("any", "d0", 3.5)

@@ -111,6 +111,20 @@ LEGACY_RULES: dict[str, Any] = {
 }
 
 
+#: The rules of issue 9's calibration rounds 1-4 (candidate `clr-all`, scenario preset
+#: `paperD-clr-all`): a 3.5 m conflict zone, half the cars yield, and a passed car re-enters at
+#: p_lim after U(0, 4) s with a safe gap. Round 5 replaced them (docs/results/paperD-calibration.md).
+CLR_ALL_RULES: dict[str, Any] = {
+    "p_yield": 0.5,
+    "lane_width": 3.5,
+    "respawn_delay_min": 0.0,
+    "respawn_delay_max": 4.0,
+    "respawn_gap": "safe",
+    "respawn_queue": "first",
+    "respawn_position": "p_lim",
+}
+
+
 @dataclass(frozen=True)
 class IntersectionParams:
     """Frozen simulator parameters (thesis defaults; units in comments)."""
@@ -131,9 +145,13 @@ class IntersectionParams:
     v_desired_max: float = 7.0  # m/s
     alpha_b_min: float = 0.5  # m/s^2, IDM comfortable deceleration range, per car (Table 2)
     alpha_b_max: float = 4.0  # m/s^2
-    p_yield: float = 0.5  # probability that a spawned car has intention "yield" (choice)
-    respawn_delay_min: float = 0.0  # s, delay before a passed car re-enters at p_lim (choice)
-    respawn_delay_max: float = 4.0  # s
+    #: probability that a spawned car has intention "yield" (choice, calibrated: issue 9 round 5;
+    #: one car in eight; 0.5 before)
+    p_yield: float = 0.125
+    #: s, delay before a passed car re-enters (choice; calibrated, issue 9 round 5: at once,
+    #: so the lane keeps its n_cars, sec. 4.1; U(0, 4) s before)
+    respawn_delay_min: float = 0.0
+    respawn_delay_max: float = 0.0
     #: when a yielding car drives on (choice, sec. 3.1): see YIELD_RELEASES. Defaults from the
     #: calibration of issue 9 (docs/results/paperD-calibration.md); the rules before it are
     #: LEGACY_RULES (scenario preset `paperD-easy`)
@@ -144,13 +162,13 @@ class IntersectionParams:
     deadlock_rule: str = "all_standing"
     deadlock_distance: float = 5.0  # m, "near_yielder": a yielder this close to its line counts
     #: bumper gap a respawned car needs to the car ahead (choice, sec. 4.1): see RESPAWN_GAPS
-    respawn_gap: str = "safe"
+    respawn_gap: str = "d0"
     #: which ready slot may respawn in a substep: "first" ready slot only, or "any" (the first
     #: ready slot that has room); at most one car enters per substep either way (choice)
-    respawn_queue: str = "first"
+    respawn_queue: str = "any"
     #: where a respawned car enters: "p_lim" (the lane start) or "uniform" (a new p_n^0,
     #: uniform in [p_spawn_min, p_lim], where it has room) (choice, sec. 4.1)
-    respawn_position: str = "p_lim"
+    respawn_position: str = "uniform"
     overtake: bool = False  # sec. 5.6: the conflict car uses only the free-road term D.10
     #: probability per decision step that a car flips its intention (Table 2's xi = 5 % is the
     #: filter's; here the simulated cars, choice, default 0 = cars keep their intention). Only
