@@ -96,3 +96,27 @@ def test_units_are_env_steps_or_episodes_and_zero_when_the_config_lacks_them():
     assert units("train", {"total_env_steps": 100_000, "episodes": 5}) == 100_000.0
     assert units("eval", {"total_env_steps": 100_000, "episodes": 500}) == 500.0
     assert units("train", {}) == 0.0 and units("eval", {}) == 0.0
+
+
+def test_a_fresh_database_starts_the_costliest_trainings_first():
+    """Before any run is recorded the agent kinds' own estimates rank the trainings: QPF (a
+    network over 100 particles a belief) before QID and the Oracle DQN at the same budget,
+    however few gradient steps it takes; its estimate grows with them."""
+
+    def train(key, agent_kind, ratio=1.0):
+        agent = {"train": {"grad_steps_per_env_step": ratio}}
+        return job(key, "train", agent_kind, total_env_steps=1000, agent=agent)
+
+    model = CostModel()
+    qpf, qid, dqn = train("q", "qpf", 0.1), train("i", "qid"), train("d", "dqn")
+    rank = priorities([dqn, qid, qpf], model)
+    assert [k[0] for k in sorted(rank, key=lambda k: -rank[k])] == ["q", "d", "i"]
+    assert model.seconds(qpf) == 1000 * (0.4e-3 + 0.1 * 19e-3)
+    assert model.seconds(train("q", "qpf", 1.0)) == 1000 * (0.4e-3 + 19e-3)
+    assert model.seconds(dqn) == 1000 * (0.3e-3 + 0.7e-3)
+    assert model.seconds(train("d", "dqn", 0.5)) < model.seconds(dqn)
+    # a kind without its own estimate (scripted agents never train) takes the job default
+    assert model.seconds(job("y", "train", "always_yield", total_env_steps=800)) == 1.0
+    # once the kind has a recorded rate, that rate wins
+    recorded = CostModel(rate={("qpf", "train"): 1e-4})
+    assert recorded.seconds(qpf) == 1000 * 1e-4

@@ -69,6 +69,10 @@ class AgentKind:
     #: without the criterion: metric "cv_chosen"); `tram eval` then also runs its
     #: in-distribution counterpart, the AUROC's negatives
     stores_scores: Callable[[dict], bool] | None = None
+    #: resolved train table -> seconds per training env step on one core: the scheduler's
+    #: estimate before any run of the kind is recorded (tram/runner/schedule.py), so that a
+    #: fresh database still starts its longest trainings first
+    train_step_cost: Callable[[dict], float] | None = None
 
     def out_of_range(self, axis: str, values) -> tuple[float, float, float] | None:
         """(value, lowest, highest) of the first number on `axis` outside the range this kind
@@ -292,6 +296,13 @@ def _rpf_stores_scores(thresholds: dict) -> bool:
 # so validating experiments.toml stays fast.
 
 
+def _dqn_step_cost(env_s: float, grad_s: float) -> Callable[[dict], float]:
+    """Seconds per env step of a DQN-family training: acting and simulating, plus one gradient
+    step's cost per grad_steps_per_env_step (measured on the quick profile, 2 shared cores;
+    docs/results/throughput.md)."""
+    return lambda train: env_s + grad_s * float(train.get("grad_steps_per_env_step", 1.0))
+
+
 def _belief():
     import tram.agents.belief_agents as belief
 
@@ -305,6 +316,7 @@ def _belief_kind(
     thresholds: tuple = (),
     uses_weights_from: bool = False,
     threshold_ranges: dict | None = None,
+    train_step_cost: Callable[[dict], float] | None = None,
 ) -> AgentKind:
     def resolve(params: dict, train: dict) -> tuple[dict, dict]:
         return _belief()._resolver(trainable)(params, train)
@@ -329,6 +341,7 @@ def _belief_kind(
         train=train_fn if trainable else None,
         uses_weights_from=uses_weights_from,
         train_family="dqn" if trainable else None,
+        train_step_cost=train_step_cost,
     )
 
 
@@ -362,6 +375,7 @@ AGENT_KINDS: dict[str, AgentKind] = {
             train_group=_dqn_train_group,
             train_family="dqn",
             resumable=True,
+            train_step_cost=_dqn_step_cost(0.3e-3, 0.7e-3),
         ),
         AgentKind(
             name="rpf",
@@ -377,6 +391,7 @@ AGENT_KINDS: dict[str, AgentKind] = {
             train=_rpf("train"),
             episode_values=("fallback_used", "cv_mean", "cv_max"),
             train_family="rpf",
+            train_step_cost=_dqn_step_cost(0.5e-3, 23e-3),  # K = 10 members a step
             plan_thresholds=_rpf_plan_thresholds,
             stores_scores=_rpf_stores_scores,
         ),
@@ -384,9 +399,13 @@ AGENT_KINDS: dict[str, AgentKind] = {
             "qpf",
             "QPF: DQN over the whole particle set, mean layer (Paper D Fig. 3)",
             trainable=True,
+            train_step_cost=_dqn_step_cost(0.4e-3, 19e-3),  # 100 particles a belief
         ),
         _belief_kind(
-            "qid", "QID: DQN on the observation plus the intention marginal (D.19)", trainable=True
+            "qid",
+            "QID: DQN on the observation plus the intention marginal (D.19)",
+            trainable=True,
+            train_step_cost=_dqn_step_cost(0.3e-3, 0.6e-3),
         ),
         _belief_kind(
             "qmdp",

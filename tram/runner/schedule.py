@@ -4,7 +4,8 @@ Longest first (the LPT rule), so that no core sits idle at the end of a sweep wh
 training runs alone. A job's cost is estimated per unit of work (an env step of training, an
 episode of evaluation) from the recorded wall times of earlier runs of the same agent kind: the
 run of the same budget when there is one, the median rate over that kind's runs otherwise, and
-a per-job-kind default before anything was recorded. A train job is ranked with the largest of
+the agent kind's own estimate before anything of that kind was recorded (`train_step_cost`,
+from its gradient steps per env step), and a per-job-kind default otherwise. A train job is ranked with the largest of
 its dependents' costs added, so the trainings that unlock long evaluations go first.
 """
 
@@ -44,8 +45,21 @@ class CostModel:
         known = self.exact.get((job.agent_kind, job.kind, n))
         if known is not None:
             return known
-        rate = self.rate.get((job.agent_kind, job.kind), DEFAULT_SECONDS_PER_UNIT[job.kind])
+        rate = self.rate.get((job.agent_kind, job.kind))
+        if rate is None:
+            rate = _prior_rate(job)
         return rate * n
+
+
+def _prior_rate(job: Job) -> float:
+    """Seconds per unit before any run of the job's agent kind was recorded."""
+    from tram.agents.registry import agent_kinds
+
+    kind = agent_kinds().get(job.agent_kind)
+    if job.kind == "train" and kind is not None and kind.train_step_cost is not None:
+        train = (job.config.get("agent") or {}).get("train") or {}
+        return kind.train_step_cost(train)
+    return DEFAULT_SECONDS_PER_UNIT[job.kind]
 
 
 def cost_model(store: Store) -> CostModel:
