@@ -260,3 +260,21 @@ def test_draw_noise_takes_keys_as_any_integer_array():
     np.testing.assert_array_equal(a.flip_u, b.flip_u)
     np.testing.assert_array_equal(a.accel, b.accel)
     np.testing.assert_array_equal(a.resample_u, b.resample_u)
+
+
+@pytest.mark.parametrize("backend", ["auto", "numpy"])
+@pytest.mark.parametrize("p_yield, yielders", [(0.125, 13), (0.5, 50), (0.0, 0), (1.0, 100)])
+def test_a_new_cars_particles_start_at_the_scenarios_share_of_yielders(backend, p_yield, yielders):
+    """Alg. 3 starts a car at 50/50 for an even mix; the filter's prior is the scenario's
+    p_yield (12.5 of 100 particles round to 13 yielding: halves go to yield)."""
+    from tram.sim.params import IntersectionParams
+
+    env = IntersectionParams(p_yield=p_yield)
+    prm = FilterParams.from_env(env, resample_threshold=0.0, backend=backend)
+    assert prm.prior_yield == p_yield and prm.n_take_way == 100 - yielders
+    pf = ParticleFilter(prm, 1, 1, seed=2)
+    s = pf.update(np.array([[[20.0, 3.0]]]), np.array([[5]]), np.array([[True]]), EGO_FAR)
+    assert int(s.yld[0, :, 0].sum()) == yielders
+    assert FilterParams.from_env(None).prior_yield == 0.5  # Algorithm 3 without a scenario
+    with pytest.raises(ValueError, match="prior_yield must be in"):
+        FilterParams(prior_yield=1.5)

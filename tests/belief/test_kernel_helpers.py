@@ -10,7 +10,12 @@ kn = pytest.importorskip("tram.belief.kernel_numba")
 
 
 @pytest.mark.parametrize("M, levels", [(100, None), (100, 7), (31, 3), (2, 1), (9, None)])
-def test_upper_half_is_the_stable_argsort_split(M, levels):
+@pytest.mark.parametrize("share", [0.5, 0.125, 0.0, 1.0])  # prior_yield
+def test_upper_half_is_the_stable_argsort_split(M, levels, share):
+    """The h = n_take_way lowest ranks take way, the rest yield; h = M // 2 at an even prior."""
+    h = M - int(M * share + 0.5)
+    if share == 0.5:
+        assert h == M // 2
     rng = np.random.default_rng(M)
     for _ in range(20):
         u = (
@@ -18,11 +23,11 @@ def test_upper_half_is_the_stable_argsort_split(M, levels):
         )  # ties when levels
         order = np.argsort(u, kind="stable")
         expect = np.empty(M, bool)
-        expect[order] = np.arange(M) >= M // 2
+        expect[order] = np.arange(M) >= h
         out = np.empty(M, bool)
-        kn._upper_half(u, np.empty(M), out)
+        kn._upper_half(u, h, np.empty(M), out)
         np.testing.assert_array_equal(out, expect)
-        assert out.sum() == M - M // 2
+        assert out.sum() == M - h
 
 
 def test_exp_many_is_exp_to_rounding():

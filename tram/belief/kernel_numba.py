@@ -346,11 +346,14 @@ def _kth_smallest(a, k):
 
 
 @numba.njit(**_JIT)
-def _upper_half(u, scratch, out):
-    """out[m] = (rank of u[m] in a stable ascending sort) >= M // 2, without sorting: the
-    particles Algorithm 3 makes yield (same split as np.argsort(u, kind="stable"))."""
+def _upper_half(u, h, scratch, out):
+    """out[m] = (rank of u[m] in a stable ascending sort) >= h, without sorting: the particles
+    Algorithm 3 makes yield, the h lowest take way (same split as np.argsort(u, kind="stable"))."""
     M = u.size
-    h = M // 2
+    if h <= 0 or h >= M:
+        for m in range(M):
+            out[m] = h <= 0
+        return
     for m in range(M):
         scratch[m] = u[m]
     t = _kth_smallest(scratch, h)
@@ -400,6 +403,7 @@ def _update_kernel(
     resample_new,
     sampled,
     release,
+    n_take_way,
 ):
     # fp: xi, sigma_a, sigma_p, sigma_v, dt, a_max, delta, d0, T_gap, L, b_max, eps, M_thr,
     #     vd_min, vd_max, ab_min, ab_max, vd_nom, ab_nom
@@ -556,7 +560,7 @@ def _update_kernel(
                 continue
             z = init[k_new]
             k_new += 1
-            _upper_half(z[:, 4], scratch, half)
+            _upper_half(z[:, 4], n_take_way, scratch, half)
             for m in range(M):
                 y_o[e, m, n] = half[m]
             for m in range(M):
@@ -656,5 +660,6 @@ def update_numba(
         prm.resample_on_new_car,
         prm.car_params == "sampled",
         prm.yield_release == "ego_cleared",
+        prm.n_take_way,
     )
     return o

@@ -24,6 +24,9 @@ YIELD_RELEASE = ("ego_cleared", "never")
 ENV_RELEASE = {"stand_time": "ego_cleared", "ego_stopped_or_far": "ego_cleared"}
 BACKENDS = ("auto", "numpy", "numba")
 
+#: IntersectionParams fields the filter copies in `from_env` under another name: a new car's
+#: particles start with the traffic's share of yielders (Alg. 3's 50/50 for an even mix).
+ENV_RENAMED = {"p_yield": "prior_yield"}
 #: IntersectionParams fields the filter copies in `from_env` (same name in both dataclasses).
 ENV_FIELDS = (
     "dt_decision",
@@ -59,6 +62,9 @@ class FilterParams:
         0.1  # m/s^2, std of the acceleration noise N(0, sigma_a^2) (Table 2, Alg. 4 l. 9)
     )
     xi: float = 0.05  # intention switch probability per decision step (Table 2, Alg. 4 l. 7)
+    #: share of a new car's particles that yield (Alg. 3: 50 %; `from_env` copies the
+    #: scenario's p_yield, the traffic's base rate, so the prior is the model's own; choice)
+    prior_yield: float = 0.5
     carry_weights: bool = (
         True  # w <- w * likelihood between resamplings (choice; Alg. 4 l. 14 literal: False)
     )
@@ -100,6 +106,8 @@ class FilterParams:
             raise ValueError("resample_threshold must be in [0, n_particles]")
         if not 0.0 <= self.xi <= 1.0:
             raise ValueError("xi must be in [0, 1]")
+        if not 0.0 <= self.prior_yield <= 1.0:
+            raise ValueError("prior_yield must be in [0, 1]")
         if self.sigma_a < 0 or self.sigma_p <= 0 or self.sigma_v <= 0:
             raise ValueError("sigma_a must be >= 0 and sigma_p, sigma_v > 0")
         physics_substeps(self.dt_decision, self.dt_physics)
@@ -170,7 +178,17 @@ class FilterParams:
                 value = get(name, None)
                 if value is not None:
                     base[name] = ENV_RELEASE.get(value, value) if name == "yield_release" else value
+            for name, ours in ENV_RENAMED.items():
+                value = get(name, None)
+                if value is not None:
+                    base[ours] = value
         return cls.from_dict({**base, **overrides})
+
+    @property
+    def n_take_way(self) -> int:
+        """Particles of a new car that take way: M - round(M prior_yield), halves rounded
+        toward yield, so 0.5 gives Alg. 3's M // 2 for every M."""
+        return self.n_particles - int(self.n_particles * self.prior_yield + 0.5)
 
     def replace(self, **changes: Any) -> FilterParams:
         return self.from_dict({**self.to_dict(), **changes})

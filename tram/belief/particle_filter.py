@@ -300,21 +300,20 @@ def init_new_cars(
     s: BeliefState, new: np.ndarray, p_hat, v_hat, car_id, init: np.ndarray, prm: FilterParams
 ) -> None:
     """Algorithm 3 for every new car, in place: p ~ N(p_hat, sigma_p^2), v ~ N(v_hat, sigma_v^2)
-    (floored at 0), half of the particles take way and half yield; desired speed and alpha_b
-    drawn from their Table 2 ranges (or nominal).
+    (floored at 0), M - n_take_way of the particles yield (prior_yield; Alg. 3's half at 0.5);
+    desired speed and alpha_b drawn from their Table 2 ranges (or nominal).
 
     Alg. 3 gives particles m <= M/2 take way. Applied to several cars that appear together (every
     episode start) that would put all of them in the same intention in each joint particle, so
-    the M/2 take-way particles of each car are a random half (the rank of u_order), independent
-    between cars; each car still starts at exactly 50/50."""
+    the take-way particles of each car are a random subset (the rank of u_order), independent
+    between cars; each car still starts at exactly its prior."""
     e, n = np.nonzero(new)
     if e.size == 0:
         return
-    M = s.p.shape[1]
     s.p[e, :, n] = p_hat[e, n][:, None] + prm.sigma_p * init[:, :, 0]
     s.v[e, :, n] = np.maximum(v_hat[e, n][:, None] + prm.sigma_v * init[:, :, 1], 0.0)
     rank = np.argsort(np.argsort(init[:, :, 4], axis=1, kind="stable"), axis=1, kind="stable")
-    s.yld[e, :, n] = rank >= M // 2
+    s.yld[e, :, n] = rank >= prm.n_take_way
     if prm.car_params == "sampled":
         vdes = prm.v_desired_min + (prm.v_desired_max - prm.v_desired_min) * init[:, :, 2]
         ab = prm.alpha_b_min + (prm.alpha_b_max - prm.alpha_b_min) * init[:, :, 3]

@@ -139,7 +139,7 @@ def update_reference(
                 for m in range(M):
                     P[m, n] = p_hat[e, n] + prm.sigma_p * z[m, 0]
                     V[m, n] = max(v_hat[e, n] + prm.sigma_v * z[m, 1], 0.0)
-                    Y[m, n] = rank[m] >= M // 2  # half take way, half yield (Alg. 3)
+                    Y[m, n] = rank[m] >= prm.n_take_way  # the prior's share yields (Alg. 3)
                     if prm.car_params == "sampled":
                         vd = prm.v_desired_min + (prm.v_desired_max - prm.v_desired_min) * z[m, 2]
                         ab = prm.alpha_b_min + (prm.alpha_b_max - prm.alpha_b_min) * z[m, 3]
