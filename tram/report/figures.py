@@ -235,7 +235,7 @@ def figure_curves(df: pd.DataFrame, output: Path) -> Path:
     cols = min(3, max(1, len(names)))
     rows = math.ceil(len(names) / cols) if names else 1
     fig, axes = plt.subplots(
-        rows, cols, figsize=(4.5 * cols, 3.2 * rows), squeeze=False, constrained_layout=True
+        rows, cols, figsize=(4.5 * cols, 3.2 * rows), squeeze=False, layout="constrained"
     )
     for ax, name in zip(axes.flat, names):
         for label, g in df[df["name"] == name].groupby("label"):
@@ -244,8 +244,11 @@ def figure_curves(df: pd.DataFrame, output: Path) -> Path:
         ax.set(title=name, xlabel="environment steps")
     for ax in list(axes.flat)[len(names) :]:
         ax.axis("off")
-    if names:
-        axes.flat[0].legend(fontsize="small")
+    if names:  # outside the panels: with many runs an inside legend hides the first curves
+        handles, labels = axes.flat[0].get_legend_handles_labels()
+        fig.legend(
+            handles, labels, loc="outside lower center", ncol=min(5, len(labels)), fontsize="small"
+        )
     output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(output, dpi=110)
     plt.close(fig)
