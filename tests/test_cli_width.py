@@ -2,9 +2,11 @@
 intervals whole; `--wide`, `--status` choices, `-f terminal -o FILE`, `forget --experiment`;
 report failures end in one error line, never a traceback."""
 
+import functools
 import math
 import re
 
+import cli_helpers
 import pytest
 from typer.testing import CliRunner
 
@@ -48,20 +50,12 @@ AGENTS = ("always-take-way", "always-yield", "time-gap")
 runner = CliRunner()
 
 
-def tram(*args, columns=80):
-    return runner.invoke(
-        app, [str(a) for a in args], env={"COLUMNS": str(columns)}, catch_exceptions=False
-    )
+tram = functools.partial(cli_helpers.tram, columns=80)  # a narrow terminal unless a test says
 
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("width")
-    exp = tmp / "experiments.toml"
-    exp.write_text(TOML)
-    url = f"sqlite:///{tmp / 'tram.db'}"
-    r = tram("sweep", "paperD", "-e", exp, "--db", url, "--workers", "0")
-    assert r.exit_code == 0, r.output
+    exp, url, _ = cli_helpers.sweep_once(tmp_path_factory.mktemp("width"), TOML, "paperD", 80)
     return exp, url
 
 

@@ -6,14 +6,14 @@ no threshold, counts as integers."""
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 
+import cli_helpers
 import pytest
-from typer.testing import CliRunner
 
 from tests.conftest import sql_rows
-from tram.cli import app
 from tram.report.labels import threshold_label
 
 TOML = """
@@ -37,24 +37,12 @@ seeds = [0]
 profile = "tiny"
 thresholds = { c_v_safe = [0.2, inf, "auto"] }
 """
-runner = CliRunner()
-
-
-def tram(*args, columns=80):
-    return runner.invoke(
-        app, [str(a) for a in args], env={"COLUMNS": str(columns)}, catch_exceptions=False
-    )
+tram = functools.partial(cli_helpers.tram, columns=80)  # a narrow terminal unless a test says
 
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("labels")
-    exp = tmp / "experiments.toml"
-    exp.write_text(TOML)
-    db = f"sqlite:///{tmp / 'tram.db'}"
-    r = tram("sweep", "paperC", "-e", exp, "--db", db, "--workers", "0")
-    assert r.exit_code == 0, r.output
-    return exp, db, r.output
+    return cli_helpers.sweep_once(tmp_path_factory.mktemp("labels"), TOML, "paperC", 80)
 
 
 @pytest.fixture(scope="module")

@@ -7,11 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
+from cli_helpers import tram
 
 from tram.agents import registry
 from tram.agents.scripted import AlwaysYield
-from tram.cli import app
 from tram.config.experiments import load_experiments
 from tram.errors import TramError
 from tram.report.stats import wilson_interval
@@ -44,12 +43,6 @@ scenarios = ["s"]
 seeds = [0]
 profile = "tiny"
 """
-
-runner = CliRunner()
-
-
-def tram(*args):
-    return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
 
 
 def write(tmp_path, text=TOML):

@@ -7,24 +7,12 @@ import sys
 import time
 
 import pytest
-from typer.testing import CliRunner
+from cli_helpers import tram
+from store_rows import PROV, RUN_ROW
 
-from tram.cli import app
 from tram.store import LeaseLost, open_store
 
-ROW = {
-    "key": "k" * 64,
-    "kind": "eval",
-    "experiment": "e",
-    "agent": "a",
-    "agent_kind": "always_yield",
-    "scenario": "s",
-    "seed": 0,
-    "thresholds": {},
-    "config": {"x": 1},
-    "depends_on": None,
-}
-PROV = {"code_version": "abc", "code_dirty": False, "packages": {}, "host": "h"}
+ROW = {"key": "k" * 64, **RUN_ROW}
 RESULT = {
     "wall_time_s": 1.0,
     "episodes": {
@@ -76,10 +64,6 @@ def write(tmp_path, episodes=8, seeds="[0, 1]"):
     p = tmp_path / "experiments.toml"
     p.write_text(TOML.format(episodes=episodes, seeds=seeds))
     return p
-
-
-def tram(*args):
-    return CliRunner().invoke(app, [str(a) for a in args], catch_exceptions=False)
 
 
 # --- the store's claim and lease rules --------------------------------------------------

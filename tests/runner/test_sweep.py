@@ -8,9 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from typer.testing import CliRunner
-
-from tram.cli import app
+from cli_helpers import tram
 
 SWEEP_TOML = """
 [profiles.tiny]
@@ -32,17 +30,11 @@ seeds = {seeds}
 profile = "tiny"
 """
 
-runner = CliRunner()
-
 
 def write(tmp_path, episodes=8, seeds="[0, 1]"):
     p = tmp_path / "experiments.toml"
     p.write_text(SWEEP_TOML.format(episodes=episodes, seeds=seeds))
     return p
-
-
-def tram(*args):
-    return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
 
 
 def test_sweep_runs_then_reruns_nothing(sql, tmp_path, db_url):

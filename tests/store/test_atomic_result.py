@@ -9,23 +9,14 @@ from __future__ import annotations
 
 import pytest
 from sqlalchemy import event
+from store_rows import PROV, RUN_ROW
 
 from tram.store import open_store
 
 KEY = "a" * 64
 OTHER = "b" * 64
-ROW = {
-    "kind": "eval",
-    "experiment": "e",
-    "agent": "a",
-    "agent_kind": "always_yield",
-    "scenario": "s",
-    "seed": 0,
-    "thresholds": {},
-    "config": {"x": 1},
-    "depends_on": None,
-}
-PROV = {"code_version": "abc", "code_dirty": False, "packages": {"numpy": "2"}, "host": "h"}
+ROW = RUN_ROW
+PROV = {**PROV, "packages": {"numpy": "2"}}
 
 
 def _result(n: int = 3) -> dict:

@@ -7,19 +7,12 @@ commands never create one, nor its folder), and the schema lock only where a sch
 import sqlite3
 
 import pytest
-from typer.testing import CliRunner
+from cli_helpers import tram
 
 from tests.conftest import ROOT
-from tram.cli import app
 from tram.errors import StoreError
 from tram.store import open_store
 from tram.store.schema import known_revisions
-
-runner = CliRunner()
-
-
-def tram(*args):
-    return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
 
 
 @pytest.mark.parametrize(

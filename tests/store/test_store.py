@@ -4,24 +4,14 @@ import sqlite3
 
 import pytest
 from sqlalchemy import func, select
+from store_rows import PROV, RUN_ROW
 
 from tram.errors import StoreError
 from tram.store import SCHEMA_VERSION, open_store
 from tram.store.models import Episode, Meta, Run
 
-ROW = {
-    "key": "k" * 64,
-    "kind": "eval",
-    "experiment": "e",
-    "agent": "a",
-    "agent_kind": "always_yield",
-    "scenario": "s",
-    "seed": 0,
-    "thresholds": {},
-    "config": {"x": 1},
-    "depends_on": None,
-}
-PROV = {"code_version": "abc", "code_dirty": False, "packages": {"numpy": "2"}, "host": "h"}
+ROW = {"key": "k" * 64, **RUN_ROW}
+PROV = {**PROV, "packages": {"numpy": "2"}}
 
 
 def result(n=3):

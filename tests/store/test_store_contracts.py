@@ -9,6 +9,7 @@ import time
 from datetime import UTC, datetime
 
 import pytest
+from store_rows import PROV, RUN_ROW
 
 from tram.errors import StoreError
 from tram.store import LeaseLost, open_store, schema
@@ -16,18 +17,7 @@ from tram.store.db import now
 from tram.store.schema import known_revisions, schema_version_of
 
 KEY, DEP = "k" * 64, "d" * 64
-ROW = {
-    "kind": "eval",
-    "experiment": "e",
-    "agent": "a",
-    "agent_kind": "always_yield",
-    "scenario": "s",
-    "seed": 0,
-    "thresholds": {},
-    "config": {"x": 1},
-    "depends_on": None,
-}
-PROV = {"code_version": "abc", "code_dirty": False, "packages": {}, "host": "h"}
+ROW = RUN_ROW
 
 
 def _eps(success=None, values=None):

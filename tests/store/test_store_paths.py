@@ -10,24 +10,14 @@ import subprocess
 import sys
 
 import pytest
+from store_rows import PROV, RUN_ROW
 
 from tram.errors import StoreError
 from tram.store import open_store
 from tram.store.db import _pid_alive, database_exists, read_revision, upgrade_database
 from tram.store.schema import known_revisions
 
-ROW = {
-    "kind": "eval",
-    "experiment": "e",
-    "agent": "a",
-    "agent_kind": "always_yield",
-    "scenario": "s",
-    "seed": 0,
-    "thresholds": {},
-    "config": {"x": 1},
-    "depends_on": None,
-}
-PROV = {"code_version": "abc", "code_dirty": False, "packages": {}, "host": "h"}
+ROW = RUN_ROW
 
 
 def _key(i: int, tag: str = "k") -> str:
