@@ -111,10 +111,11 @@ def test_profile_agent_train_overrides_one_agent(tmp_path, fake_trainable):
     }
     doc["experiments"] = {"e": {**DOC["experiments"]["e"], "agents": ["t", "u"]}}
     # fake_trained resolves like a scripted agent, which rejects any train table: the
-    # override must reach agent t only.
-    f = parse_experiments(doc, tmp_path / "x.toml")
-    with pytest.raises(Exception, match="agent 't'"):
-        plan(f, "e")
+    # override must reach agent t only, and is refused when the file loads (not when planned)
+    from tram.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"'profiles\.smoke\.agent_train\.t': scripted"):
+        parse_experiments(doc, tmp_path / "x.toml")
 
 
 def test_profile_agent_train_unknown_agent(tmp_path):

@@ -231,6 +231,92 @@ def _check_pairing(
             )
 
 
+def _refusing_table(name: str, table: dict) -> str:
+    """The key path of the agent's table that does not resolve: its `train` table where its
+    params resolve without it, else the agent's."""
+    from tram.agents.registry import validate_agent
+
+    if table.get("train"):
+        try:
+            validate_agent(table["kind"], table.get("params", {}), {})
+        except (ValueError, TypeError):
+            return f"agents.{name}"
+        return f"agents.{name}.train"
+    return f"agents.{name}"
+
+
+#: Key of a profile's `train.<family>` / `agent_train.<agent>` tables that sets that training's
+#: env steps instead of the profile's train_env_steps (one profile can give Paper D's DQNs and
+#: Paper C's ensemble different budgets). It is a budget, not a hyperparameter: it reaches the
+#: run key as total_env_steps, never the train table.
+ENV_STEPS_KEY = "env_steps"
+
+
+def train_layers(a: AgentSpec, profile: ProfileSpec) -> list[tuple[str, dict[str, Any]]]:
+    """(key path, table) of every table an agent's train table is merged from under a
+    profile, lowest precedence first: its own `train`, then (trainable kinds only) the
+    profile's `train.<family>` of its kind's family and the profile's `agent_train.<agent>`."""
+    from tram.agents.registry import agent_kinds
+
+    kind = agent_kinds()[a.kind]
+    layers = [(f"agents.{a.name}.train", a.train)]
+    if kind.trainable:
+        if kind.train_family and kind.train_family in profile.train:
+            family = kind.train_family
+            layers.append((f"profiles.{profile.name}.train.{family}", profile.train[family]))
+        if a.name in profile.agent_train:
+            layers.append(
+                (f"profiles.{profile.name}.agent_train.{a.name}", profile.agent_train[a.name])
+            )
+    return layers
+
+
+def merged_train(
+    layers: list[tuple[str, dict[str, Any]]], profile: ProfileSpec
+) -> tuple[dict[str, Any], Any]:
+    """The train table `layers` merge into (a later layer's key wins), less ENV_STEPS_KEY,
+    and the training's env steps: the last layer's ENV_STEPS_KEY, else the profile's
+    train_env_steps (unchecked: see `check_env_steps`)."""
+    train = {k: v for _, table in layers for k, v in table.items()}
+    return train, train.pop(ENV_STEPS_KEY, profile.train_env_steps)
+
+
+def check_env_steps(env_steps: Any, profile: ProfileSpec) -> None:
+    if isinstance(env_steps, bool) or not isinstance(env_steps, int) or env_steps <= 0:
+        raise ValueError(
+            f"{ENV_STEPS_KEY} must be a positive integer, got {env_steps!r} "
+            f"(e.g. {ENV_STEPS_KEY} = {profile.train_env_steps})"
+        )
+
+
+def _check_profile_train(path: Path, a: AgentSpec, profile: ProfileSpec) -> None:
+    """The train table the profile gives agent `a` resolves, as planning will resolve it (the
+    same merge: `train_layers`, `merged_train`); the error names the first override table
+    (family, then agent) whose merge fails. The agent's own table was checked alone."""
+    from tram.agents.registry import agent_kinds
+
+    layers = train_layers(a, profile)
+    kind = agent_kinds()[a.kind]
+
+    def problem(n: int) -> str | None:  # why the merge of the first n layers fails, if it does
+        train, env_steps = merged_train(layers[:n], profile)
+        try:
+            check_env_steps(env_steps, profile)
+            kind.resolve(a.params, train)
+        except (ValueError, TypeError) as exc:
+            return str(exc)
+        return None
+
+    if len(layers) == 1 or problem(len(layers)) is None:
+        return
+    for n in range(2, len(layers) + 1):
+        exc = problem(n)
+        if exc is not None:
+            where = layers[n - 1][0]
+            applied = "" if ".agent_train." in where else f", applied to agent '{a.name}'"
+            raise ConfigError(f"{path}: '{where}'{applied}: {exc}")
+
+
 def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
     """Validate a parsed TOML document; raise ConfigError on the first problem."""
     from tram.agents.registry import agent_kinds, validate_agent
@@ -299,7 +385,7 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
                 table["kind"], table.get("params", {}), table.get("train", {})
             )
         except (ValueError, TypeError) as exc:
-            raise ConfigError(f"{path}: 'agents.{name}': {exc}") from None
+            raise ConfigError(f"{path}: '{_refusing_table(name, table)}': {exc}") from None
         observes[name] = agent_kinds()[table["kind"]].observation(resolved)
         agents[name] = AgentSpec(
             name=name,
@@ -335,6 +421,9 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
                 )
             if not isinstance(table, dict):
                 raise ConfigError(f"{path}: '{where}' must be a table")
+    for prof in profiles.values():
+        for a in agents.values():
+            _check_profile_train(path, a, prof)
 
     experiments: dict[str, ExperimentSpec] = {}
     for name, table in data.get("experiments", {}).items():
@@ -414,8 +503,19 @@ def load_experiments(path: str | Path) -> ExperimentsFile:
         raise ConfigError(
             f"{path}: file not found", "run from the tram checkout or pass --experiments PATH"
         )
+    if not path.is_file():
+        raise ConfigError(f"{path}: is a folder, not a file", "pass --experiments the TOML file")
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:  # TOML is UTF-8 (TOML 1.0, "Spec")
+        raise ConfigError(
+            f"{path}: not UTF-8 text (byte {exc.start} is {exc.object[exc.start]:#04x})",
+            "save the file as UTF-8",
+        ) from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}", "fix the syntax at that line") from None
     return parse_experiments(data, path)

@@ -14,7 +14,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tram.agents.registry import agent_kinds
-from tram.config.experiments import AgentSpec, ExperimentsFile, ProfileSpec, ScenarioSpec
+from tram.config.experiments import (  # noqa: F401 (ENV_STEPS_KEY: planning's name for it)
+    ENV_STEPS_KEY,
+    AgentSpec,
+    ExperimentsFile,
+    ProfileSpec,
+    ScenarioSpec,
+    check_env_steps,
+    merged_train,
+    train_layers,
+)
 from tram.errors import ConfigError
 from tram.runner.envs import env_kinds
 
@@ -82,30 +91,13 @@ def _resolved_env(s: ScenarioSpec) -> dict[str, Any]:
     return {"kind": s.env, "params": env_kinds()[s.env].resolve(s.params)}
 
 
-#: Key of a profile's `train.<family>` / `agent_train.<agent>` tables that sets that training's
-#: env steps instead of the profile's train_env_steps (one profile can give Paper D's DQNs and
-#: Paper C's ensemble different budgets). It is a budget, not a hyperparameter: it reaches the
-#: run key as total_env_steps, never the train table.
-ENV_STEPS_KEY = "env_steps"
-
-
 def _resolved_agent(a: AgentSpec, profile: ProfileSpec) -> tuple[dict[str, Any], int]:
-    """The agent's resolved config under the profile, and its training env steps."""
+    """The agent's resolved config under the profile, and its training env steps (the merge
+    experiments.toml's loading checks too: `train_layers`, `merged_train`)."""
     kind = agent_kinds()[a.kind]
-    family = profile.train.get(kind.train_family, {}) if kind.train_family else {}
-    train = (
-        {**a.train, **family, **profile.agent_train.get(a.name, {})}
-        if kind.trainable
-        else dict(a.train)
-    )
-    env_steps = train.pop(ENV_STEPS_KEY, profile.train_env_steps)
-    if isinstance(env_steps, bool) or not isinstance(env_steps, int) or env_steps <= 0:
-        raise ConfigError(
-            f"agent '{a.name}' with profile '{profile.name}': {ENV_STEPS_KEY} must be a "
-            f"positive integer, got {env_steps!r}",
-            f"e.g. {ENV_STEPS_KEY} = {profile.train_env_steps}",
-        )
+    train, env_steps = merged_train(train_layers(a, profile), profile)
     try:
+        check_env_steps(env_steps, profile)
         params, train = kind.resolve(a.params, train)
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"agent '{a.name}' with profile '{profile.name}': {exc}") from None

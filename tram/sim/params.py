@@ -13,63 +13,13 @@ length `car_length` occupies the zone while ``-(lane_width + car_length) < p < 0
 from __future__ import annotations
 
 import dataclasses
-import json
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
-_TYPE_WORDS = {"float": "a number", "int": "an integer", "bool": "true or false", "str": "a string"}
-
-
-def _fits(value: Any, t: str) -> bool:
-    if t.endswith(" | None"):
-        return value is None or _fits(value, t.removesuffix(" | None"))
-    if t.startswith("tuple[") and t.endswith(", ...]"):
-        inner = t[len("tuple[") : -len(", ...]")]
-        return isinstance(value, (list, tuple)) and all(_fits(v, inner) for v in value)
-    if t == "bool":
-        return isinstance(value, (bool, np.bool_))
-    if isinstance(value, (bool, np.bool_)):
-        return False  # true is no number
-    if t == "int":  # 4.0 from a float override is an integer all the same
-        return isinstance(value, numbers.Integral) or (
-            isinstance(value, numbers.Real) and float(value).is_integer()
-        )
-    if t == "float":
-        return isinstance(value, numbers.Real)
-    if t == "str":
-        return isinstance(value, str)
-    return True  # a type this check does not know: the dataclass's own checks decide
-
-
-def _type_word(t: str) -> str:
-    if t.endswith(" | None"):
-        return _type_word(t.removesuffix(" | None")) + " (or absent)"
-    if t.startswith("tuple[") and t.endswith(", ...]"):
-        return f"a list of {_type_word(t[len('tuple[') : -len(', ...]')]).split(' ', 1)[1]}s"
-    return _TYPE_WORDS.get(t, t)
-
-
-def check_field_types(params: Any) -> None:
-    """Every field of a params dataclass holds a value of its annotated type, else ValueError
-    naming the field, the type, the value and the default: done once, generically, from the
-    field types (`n_cars = "four"` would otherwise fail later as an unrelated comparison)."""
-    for f in dataclasses.fields(params):
-        value = getattr(params, f.name)
-        t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
-        if not _fits(value, t):
-            default = f.default if f.default is not dataclasses.MISSING else None
-            if isinstance(default, tuple):
-                default = list(default)
-            fix = (
-                f"e.g. {f.name} = {json.dumps(default)}, its default"
-                if default is not None
-                else "or leave it out"
-            )
-            raise ValueError(f"{f.name} must be {_type_word(t)}, got {value!r} ({fix})")
+# The generic type check lives in tram.validation (the agents' training tables use it too);
+# re-exported here, where the simulators' params and older imports find it.
+from tram.validation import _TYPE_WORDS, _fits, _type_word, check_field_types  # noqa: F401
 
 
 def physics_substeps(dt_decision: float, dt_physics: float) -> int:

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any
+
+from tram.validation import check_field_types, check_types, example
 
 CAR_REDUCE = ("flatten", "max", "mean")
 EMPTY_CARS = ("fill", "mask")
@@ -71,6 +75,9 @@ class DQNConfig:
     drop_truncated: bool = False
 
     def __post_init__(self) -> None:
+        # types first (a TOML table's `learning_rate = "fast"`), sizes integers exactly: a
+        # replay of 2e4 transitions would fail only once training allocates it
+        check_field_types(self, exact_ints=True)
         for name in ("ego_hidden", "car_hidden", "joint_hidden"):
             object.__setattr__(self, name, tuple(int(w) for w in getattr(self, name)))
         if self.car_reduce not in CAR_REDUCE:
@@ -83,6 +90,7 @@ class DQNConfig:
             raise ValueError("batch_size, replay_size, num_envs and train_every must be >= 1")
         if self.target_update < 1:
             raise ValueError("target_update must be >= 1")
+        check_ranges({f.name: getattr(self, f.name) for f in fields(self)})
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> DQNConfig:
@@ -99,6 +107,60 @@ class DQNConfig:
             if out[name] == _DEFAULTS[name]:
                 del out[name]
         return out
+
+
+def _positive(v: float) -> bool:
+    return 0 < v < math.inf
+
+
+def _unit(v: float) -> bool:
+    return 0 <= v <= 1
+
+
+#: Ranges of the numeric fields the checks above leave open, so a training table's
+#: `gamma = 7.0` or `learning_starts = -256` is refused when experiments.toml loads, not
+#: trained silently (NaN is in no range). gamma = 1 (undiscounted) is allowed: the episodes
+#: are finite (docs/assumptions.md, "Training tables"). 0 is allowed where it means
+#: something: learning_starts = 0 learns from the first batch, eps_decay_steps = 0 holds
+#: eps_end from the start (LinearSchedule), max_grad_norm = 0 disables clipping. eval_every
+#: = 0 would evaluate after every batch step, so evaluations need eval_every >= 1.
+RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "learning_rate": (_positive, "a finite number > 0"),
+    "gamma": (_unit, "in [0, 1]"),
+    "huber_delta": (_positive, "a finite number > 0"),
+    "max_grad_norm": (lambda v: v >= 0, ">= 0 (0 disables clipping)"),
+    "eps_start": (_unit, "in [0, 1] (a probability)"),
+    "eps_end": (_unit, "in [0, 1] (a probability)"),
+    "eps_decay_steps": (lambda v: v >= 0, ">= 0 (0: eps_end from the start)"),
+    "grad_steps_per_env_step": (_positive, "a finite number > 0"),
+    "learning_starts": (lambda v: v >= 0, ">= 0"),
+    "eval_every": (lambda v: v >= 1, ">= 1"),
+    "eval_episodes": (lambda v: v >= 1, ">= 1"),
+    "eval_seed": (lambda v: v >= 0, ">= 0"),
+    "eval_batch": (lambda v: v >= 1, ">= 1"),
+    "torch_threads": (lambda v: v >= 1, ">= 1"),
+    "ego_hidden": (lambda ws: all(w >= 1 for w in ws), "a list of widths >= 1"),
+    "car_hidden": (lambda ws: all(w >= 1 for w in ws), "a list of widths >= 1"),
+    "joint_hidden": (lambda ws: all(w >= 1 for w in ws), "a list of widths >= 1"),
+}
+
+
+def check_ranges(values: Mapping[str, Any], defaults: Mapping[str, Any] | None = None) -> None:
+    """ValueError naming the first of `values` (DQNConfig keys of the right types) outside its
+    range, the range and a valid value (`defaults`: the table's own defaults, else DQNConfig's)."""
+    for name, (ok, words) in RANGES.items():
+        if name in values and not ok(values[name]):
+            value = values[name]
+            shown = list(value) if isinstance(value, tuple) else value  # as TOML writes it
+            default = (defaults or _DEFAULTS)[name]
+            raise ValueError(f"{name} must be {words}, got {shown!r} ({example(name, default)})")
+
+
+def check_values(values: Mapping[str, Any], defaults: Mapping[str, Any]) -> None:
+    """Types and ranges of DQNConfig keys in a table whose defaults are not DQNConfig's (rpf's
+    Paper C values), so every message's example is the table's own default."""
+    check_types(DQNConfig, values, defaults=defaults, exact_ints=True)
+    check_ranges(values, defaults)
 
 
 #: Fields added after run keys existed: left out of `to_dict()` (hence of run keys) at their

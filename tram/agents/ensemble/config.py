@@ -12,7 +12,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
-from tram.agents.dqn.config import DQNConfig
+from tram.agents.dqn.config import DQNConfig, check_values
+from tram.validation import check_field_types
 
 #: DQNConfig keys Ensemble RPF has no use for: it explores by Thompson sampling (Alg. 2 l. 7).
 UNUSED_DQN_KEYS = ("eps_start", "eps_end", "eps_decay_steps", "dropout")
@@ -25,6 +26,9 @@ class LoopConfig:
     #: §3.5: drop the last transition of a timed-out episode (True), or store it as a
     #: truncation that bootstraps (False, what the DQN loop does)
     drop_truncated: bool = True
+
+    def __post_init__(self) -> None:
+        check_field_types(self)
 
 
 def _rpf_defaults() -> dict[str, Any]:
@@ -63,12 +67,10 @@ def split(train: dict[str, Any]):
     merged = {**full, **train}
     rpf_keys = {f.name for f in fields(RPFConfig)}
     loop_keys = {f.name for f in fields(LoopConfig)}
-    dqn = DQNConfig.from_dict(
-        {
-            **paper_c_dqn_defaults(),
-            **{k: v for k, v in merged.items() if k not in rpf_keys | loop_keys},
-        }
-    )
+    learner = {k: v for k, v in merged.items() if k not in rpf_keys | loop_keys}
+    # types and ranges first, so a refused value's example is Paper C's value, not Paper D's
+    check_values(learner, defaults=full)
+    dqn = DQNConfig.from_dict({**paper_c_dqn_defaults(), **learner})
     rpf = RPFConfig(**{k: merged[k] for k in rpf_keys})
     loop = LoopConfig(**{k: merged[k] for k in loop_keys})
     return dqn, rpf, loop

@@ -13,6 +13,7 @@ Acting (Algorithm 2 lines 7-9): each episode draws one member nu ~ U{1..K} and f
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -23,6 +24,7 @@ from torch import nn
 from tram.agents.dqn.config import DQNConfig
 from tram.agents.dqn.network import build_network
 from tram.agents.grouped.members import build_group
+from tram.validation import check_field_types
 
 
 @dataclass(frozen=True)
@@ -34,10 +36,19 @@ class RPFConfig:
     p_add: float = 0.5  # probability that a new experience joins a member's replay m_k
 
     def __post_init__(self) -> None:
+        check_field_types(self, exact_ints=True)  # `members = "ten"` in a train table
+        # K >= 1 members; beta >= 0 (0: no prior, plain bootstrapped DQN ensemble; a negative
+        # beta is the same prior mirrored, never what Table 2 means); p_add a probability that
+        # a member admits an experience, 0 excluded (a member would never learn)
         if self.members < 1:
-            raise ValueError(f"members must be >= 1, got {self.members}")
+            raise ValueError(f"members must be >= 1, got {self.members} (e.g. members = 10)")
+        if not 0.0 <= self.prior_scale < math.inf:
+            raise ValueError(
+                f"prior_scale must be a finite number >= 0, got {self.prior_scale!r} "
+                "(e.g. prior_scale = 1.0, its default)"
+            )
         if not 0.0 < self.p_add <= 1.0:
-            raise ValueError(f"p_add must be in (0, 1], got {self.p_add}")
+            raise ValueError(f"p_add must be in (0, 1], got {self.p_add} (e.g. p_add = 0.5)")
 
 
 def paper_c_config(**overrides) -> DQNConfig:
