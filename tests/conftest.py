@@ -6,6 +6,7 @@ import shutil  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
+from pg_server import pg_server, pg_url  # noqa: E402, F401  (a PostgreSQL server)
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,6 +6,7 @@ import functools
 import hashlib
 import json
 import os
+import re
 import sys
 import time
 from enum import Enum
@@ -31,12 +32,36 @@ console = Console()
 err_console = Console(stderr=True)
 
 DB_HELP = "SQLAlchemy URL of the results database (default: $TRAM_DB or sqlite:///results/tram.db)"
+ARTIFACTS_HELP = (
+    "Artifact root (checkpoints) a database created now records; a server database needs one "
+    "(default: $TRAM_ARTIFACTS; an SQLite file: checkpoints/ beside it)"
+)
 EXP_HELP = "Path of experiments.toml"
 
 
 def _fail(exc: TramError) -> None:
     err_console.print(f"[bold red]error:[/] {exc.line()}", highlight=False, soft_wrap=True)
     raise typer.Exit(exc.exit_code)
+
+
+def _machine_faults(fn):
+    """Every command: an ordinary fault of the machine (a read-only database, a full disk)
+    is one line naming the problem and the fix, exit 2, never a traceback."""
+
+    @functools.wraps(fn)
+    def command(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:
+            from tram.store.db import default_url
+            from tram.store.faults import fault_error
+
+            known = fault_error(exc, kwargs.get("db") or default_url())
+            if known is None or os.environ.get("TRAM_TRACEBACK"):
+                raise
+            _fail(known)
+
+    return command
 
 
 def _one_line_errors(what: str):
@@ -53,6 +78,11 @@ def _one_line_errors(what: str):
             except (typer.Exit, typer.Abort, typer.BadParameter):
                 raise
             except Exception as exc:  # everything else: the point of the wrapper
+                from tram.store.db import default_url
+                from tram.store.faults import fault_error
+
+                if (known := fault_error(exc, kwargs.get("db") or default_url())) is not None:
+                    _fail(known)
                 if os.environ.get("TRAM_TRACEBACK"):
                     raise
                 first = (str(exc).strip().splitlines() or [""])[0]
@@ -100,12 +130,12 @@ def _main(
     ctx.call_on_close(_close_stores)  # runs when the command ends, error or not
 
 
-def _open_store(db: str | None, create: bool = False):
+def _open_store(db: str | None, create: bool = False, artifacts: Path | None = None):
     """Open the results database; it is closed when the command ends, so its file is settled
     on disk (WAL checkpointed) then rather than whenever the garbage collector gets to it."""
     from tram.store import open_store
 
-    store = open_store(db, create=create)
+    store = open_store(db, create=create, artifacts=artifacts)
     _OPEN_STORES.append(store)
     return store
 
@@ -123,6 +153,7 @@ def _cpu_count() -> int:
 
 
 @app.command()
+@_machine_faults
 def sweep(
     name: str = typer.Argument(
         ..., help="Experiment name in experiments.toml (e.g. smoke, paperD)"
@@ -138,6 +169,7 @@ def sweep(
         help="Worker processes (default: one per core; 0 = run in this process)",
     ),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
+    artifacts: Optional[Path] = typer.Option(None, "--artifacts", help=ARTIFACTS_HELP),
     experiments: Path = typer.Option(
         Path("experiments.toml"), "--experiments", "-e", help=EXP_HELP
     ),
@@ -179,12 +211,16 @@ def sweep(
         jobs = plan(file, name, profile)
         prof = file.profile(profile or file.experiment(name).profile)
         if dry_run:  # reads the database if there is one; never creates it
+            from tram.errors import EmptyDatabase
             from tram.store.db import database_exists, default_url
 
-            exists = database_exists(db or default_url())
-            store = _open_store(db, create=False) if exists else None
+            try:
+                exists = database_exists(db or default_url())
+                store = _open_store(db, create=False) if exists else None
+            except EmptyDatabase:  # a server database with no tables yet: nothing done either
+                store = None
         else:
-            store = _open_store(db, create=True)
+            store = _open_store(db, create=True, artifacts=artifacts)
     except TramError as exc:
         _fail(exc)
     if dry_run:
@@ -221,7 +257,7 @@ def _record_and_run(
 ):
     """Record the sweep (experiment, profile, file hash, code version, its jobs and their
     dependencies), run what is not done with a progress bar and a summary on `out`, and exit
-    130 if interrupted, 1 if a job failed."""
+    130 if interrupted by Ctrl-C, 143 by SIGTERM, 1 if a job failed."""
     from tram.runner.provenance import code_version
 
     try:  # a job whose checkpoint is gone could only fail: refuse before claiming any
@@ -242,8 +278,8 @@ def _record_and_run(
         store, jobs, n_workers, eval_batch, retry_failed, lease_timeout, out=out, **run_options
     )
     _print_summary(summary, store.url, out=out)
-    if summary.interrupted:
-        raise typer.Exit(130)
+    if summary.interrupted:  # 128 + the signal's number, as a shell reports it
+        raise typer.Exit(143 if summary.signal == "SIGTERM" else 130)
     if not summary.ok:
         raise typer.Exit(1)
 
@@ -323,8 +359,9 @@ def _run_with_progress(
             elif name == "estimate":
                 state["eta"] = data["seconds"]
             elif name == "interrupted":
+                by = " by SIGTERM" if data.get("signal") == "SIGTERM" else ""
                 progress.console.print(
-                    "[yellow]interrupted: unfinished jobs stay pending; "
+                    f"[yellow]interrupted{by}: unfinished jobs stay pending; "
                     "rerun the same command to resume[/]"
                 )
             refresh()
@@ -425,6 +462,7 @@ class Fmt(str, Enum):
 
 
 @app.command()
+@_machine_faults
 @_one_line_errors("report")
 def report(
     table: Optional[str] = typer.Option(
@@ -780,6 +818,7 @@ def _emit_figure(spec, result, fmt) -> None:
 
 
 @app.command("eval")
+@_machine_faults
 @_one_line_errors("evaluation")
 def eval_cmd(
     ood_speed: Optional[list[str]] = typer.Option(
@@ -929,6 +968,17 @@ def eval_cmd(
     _write_or_print(render(table), output)
 
 
+def _key_prefix(key: str) -> str:
+    """A run key prefix is lower-case hex: anything else (`_`, `%`) would match as a pattern."""
+    prefix = key.strip().lower()
+    if not re.fullmatch(r"[0-9a-f]{1,64}", prefix):
+        raise TramError(
+            f"{key!r} is not a run key prefix (run keys are hexadecimal sha256 digests)",
+            "pass the first characters of a key as `tram runs` lists them, e.g. 3f9a1c2e",
+        )
+    return prefix
+
+
 def _filter_runs(
     q, *, agent=None, scenario=None, status=None, kind=None, key=None, experiment=None
 ):
@@ -946,7 +996,7 @@ def _filter_runs(
         if val is not None:
             q = q.where(col == val)
     if key:
-        q = q.where(Run.key.like(f"{key}%"))
+        q = q.where(Run.key.startswith(_key_prefix(key), autoescape=True))
     if experiment:
         q = q.where(
             Run.key.in_(
@@ -959,6 +1009,7 @@ def _filter_runs(
 
 
 @app.command()
+@_machine_faults
 def runs(
     agent: Optional[str] = typer.Option(None, help="Filter by agent name"),
     scenario: Optional[str] = typer.Option(None, help="Filter by scenario"),
@@ -1045,6 +1096,7 @@ def _runs_table(found, url: str, wide: bool) -> Table:
 
 
 @app.command()
+@_machine_faults
 def forget(
     agent: Optional[str] = typer.Option(None, help="Only runs of this agent"),
     scenario: Optional[str] = typer.Option(None, help="Only runs on this scenario"),
@@ -1071,6 +1123,8 @@ def forget(
                 "pass --agent, --scenario, --kind, --status, --key or --experiment",
             )
         _check_kind(kind)
+        if key is not None:
+            _key_prefix(key)
         store = _open_store(db, create=False)
     except TramError as exc:
         _fail(exc)
@@ -1092,6 +1146,7 @@ def forget(
     dependents = store.dependents(keys)
     also = f" and {_n(len(dependents), 'run')} that depend on them" if dependents else ""
     if not yes:
+        console.print(_forget_preview(store, keys + dependents))
         console.print(
             f"{_n(len(keys), 'run')} match{'es' if len(keys) == 1 else ''}{also}; "
             "rerun with --yes to delete them"
@@ -1104,6 +1159,54 @@ def forget(
         f"forgot {_n(len(keys), 'run')}{also} and {_n(len(files), 'checkpoint file')}; "
         "the next sweep that plans them runs them again"
     )
+
+
+def _forget_preview(store, keys: list[str]) -> Table:
+    """What `forget --yes` would delete: runs per experiment, agent, kind and status, with
+    their episodes and checkpoint files."""
+    from sqlalchemy import func, select
+
+    from tram.report.render import compact_table
+    from tram.store.models import Checkpoint, Episode, Run, Sweep, SweepRun
+
+    groups: dict[tuple, list[int]] = {}
+    with store.session() as s:
+        for chunk in (keys[i : i + 500] for i in range(0, len(keys), 500)):
+            planned: dict[str, set[str]] = {}
+            for k, name in s.execute(
+                select(SweepRun.run_key, Sweep.name)
+                .join(Sweep, Sweep.id == SweepRun.sweep_id)
+                .where(SweepRun.run_key.in_(chunk))
+            ):
+                planned.setdefault(k, set()).add(name)
+            episodes = dict(
+                s.execute(
+                    select(Episode.run_key, func.count())
+                    .where(Episode.run_key.in_(chunk))
+                    .group_by(Episode.run_key)
+                ).all()
+            )
+            files = dict(
+                s.execute(
+                    select(Checkpoint.run_key, func.count())
+                    .where(Checkpoint.run_key.in_(chunk))
+                    .group_by(Checkpoint.run_key)
+                ).all()
+            )
+            for r in s.execute(
+                select(Run.key, Run.agent, Run.kind, Run.status).where(Run.key.in_(chunk))
+            ):
+                exps = ", ".join(sorted(planned.get(r.key, ()))) or "(none)"
+                g = groups.setdefault((exps, r.agent, r.kind, r.status), [0, 0, 0])
+                g[0] += 1
+                g[1] += episodes.get(r.key, 0)
+                g[2] += files.get(r.key, 0)
+    t = compact_table(title=f"would forget ({store.url})", show_lines=False)
+    for c in ("experiments", "agent", "kind", "status", "runs", "episodes", "checkpoints"):
+        t.add_column(c, justify="right" if c in ("runs", "episodes", "checkpoints") else "left")
+    for (exps, agent, kind, status), (n, eps, cks) in sorted(groups.items()):
+        t.add_row(exps, agent, kind, status, str(n), str(eps), str(cks))
+    return t
 
 
 def _n(count: int, noun: str) -> str:
@@ -1119,6 +1222,7 @@ def _check_kind(kind: str | None) -> None:
 
 
 @app.command()
+@_machine_faults
 def show(
     run: str = typer.Argument(..., help="Run key or a unique prefix of it"),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
@@ -1129,9 +1233,12 @@ def show(
     from tram.store.models import Checkpoint, Episode, Metric, Run
 
     try:
+        prefix = _key_prefix(run)
         store = _open_store(db, create=False)
         with store.session() as s:
-            found = s.scalars(select(Run).where(Run.key.like(f"{run}%")).limit(2)).all()
+            found = s.scalars(
+                select(Run).where(Run.key.startswith(prefix, autoescape=True)).limit(2)
+            ).all()
             if len(found) != 1:
                 raise TramError(
                     f"{'no run' if not found else 'more than one run'} matches {run!r}",
@@ -1197,8 +1304,12 @@ app.add_typer(db_app, name="db")
 
 
 @db_app.command("upgrade")
-def db_upgrade(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> None:
-    """Migrate the database to this tram's schema, keeping every row.
+@_machine_faults
+def db_upgrade(
+    db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
+    artifacts: Optional[Path] = typer.Option(None, "--artifacts", help=ARTIFACTS_HELP),
+) -> None:
+    """Migrate the database to this tram's schema, keeping every row (or create it).
 
     Every command also does this when it opens an older database."""
     from tram.store import schema
@@ -1206,7 +1317,7 @@ def db_upgrade(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> 
 
     url = db or default_url()
     try:
-        before, after = upgrade_database(url)
+        before, after = upgrade_database(url, artifacts)
     except TramError as exc:
         _fail(exc)
     if before == after:
@@ -1221,7 +1332,37 @@ def db_upgrade(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> 
         )
 
 
+@db_app.command("artifacts")
+@_machine_faults
+def db_artifacts(
+    path: Optional[Path] = typer.Argument(
+        None, help="Folder that holds the checkpoints (absolute, or made absolute)"
+    ),
+    db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
+) -> None:
+    """Print the artifact root where the database's checkpoints are looked for, or record a
+    new absolute one (after moving the checkpoints, or for a server database whose root was
+    recorded relative)."""
+    try:
+        store = _open_store(db, create=False)
+        if path is not None:
+            if not path.is_dir():
+                raise TramError(
+                    f"{path} is not a folder", "pass the folder that holds the checkpoints"
+                )
+            store.set_artifact_root(path)
+    except TramError as exc:
+        _fail(exc)
+    root = store.artifact_root
+    state = "" if root.is_dir() else " (does not exist here)"
+    console.print(
+        f"{store.url}: artifact root {root}{state}; recorded {store.recorded_artifact_root!r}",
+        highlight=False,
+    )
+
+
 @db_app.command("current")
+@_machine_faults
 def db_current(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> None:
     """Print the database's schema version and this tram's, without changing anything."""
     from tram.store import schema

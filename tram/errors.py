@@ -21,3 +21,7 @@ class ConfigError(TramError):
 
 class StoreError(TramError):
     """The results database cannot be used (wrong schema version, unreachable URL)."""
+
+
+class EmptyDatabase(StoreError):
+    """The database holds no tables yet: nothing to read (a sweep creates them)."""

@@ -29,14 +29,14 @@ def test_execute_reports_progress_in_each_jobs_unit_and_wraps_its_result(monkeyp
         on_progress(1)
         return {"r": "eval"}
 
-    def run_train(config, key, root, on_progress=None, snapshot_every=0):
-        calls.append((config, key, root, snapshot_every))
+    def run_train(config, key, root, on_progress=None, snapshot_every=0, attempt=None):
+        calls.append((config, key, root, snapshot_every, attempt))
         on_progress(10, 30)
         on_progress(30, 30)
         return {"r": "train"}
 
-    def run_train_group(configs, keys, root, on_progress=None, snapshot_every=0):
-        calls.append((configs, keys, root, snapshot_every))
+    def run_train_group(configs, keys, root, on_progress=None, snapshot_every=0, attempt=None):
+        calls.append((configs, keys, root, snapshot_every, attempt))
         on_progress(8, 16)
         return {k: {"r": k} for k in keys}
 
@@ -57,13 +57,14 @@ def test_execute_reports_progress_in_each_jobs_unit_and_wraps_its_result(monkeyp
         "key": "k",
         "artifact_root": "/a",
         "snapshot_every": 5,
+        "attempt": "n0nce",
     }
     # env steps arrive as totals so far; the report carries the increments
     assert _execute(tr) == (
         {"ok": True, "result": {"r": "train"}},
         [("env_steps", 10), ("env_steps", 20)],
     )
-    assert calls[-1] == ({"c": 2}, "k", "/a", 5)
+    assert calls[-1] == ({"c": 2}, "k", "/a", 5, "n0nce")  # the attempt names its own file
 
     members = [{"config": {"s": 0}, "key": "a"}, {"config": {"s": 1}, "key": "b"}]
     group = {"kind": "train_group", "members": members, "artifact_root": "/a"}
@@ -74,6 +75,7 @@ def test_execute_reports_progress_in_each_jobs_unit_and_wraps_its_result(monkeyp
         ["a", "b"],
         "/a",
         0,
+        None,
     )
 
 

@@ -10,6 +10,7 @@ import pytest
 from cli_helpers import tram
 from store_rows import PROV, RUN_ROW
 
+from tests.conftest import sql_rows
 from tram.store import LeaseLost, open_store
 
 ROW = {"key": "k" * 64, **RUN_ROW}
@@ -89,25 +90,48 @@ def test_recording_under_a_lost_lease_writes_nothing(db_url, sql):
     assert sql(db_url, "select status, lease_owner from runs") == [("done", None)]
 
 
-def test_only_a_lease_older_than_the_timeout_is_released(db_url):
+def test_only_an_expired_lease_is_released(db_url):
     store = open_store(db_url)
     store.add_sweep("e", "p", "sha", "abc", [ROW])
-    # Another host's coordinator: its pid means nothing here, only its heartbeat counts.
-    assert store.claim(ROW["key"], "elsewhere:1:a", "elsewhere")
-    assert store.release_stale(60, host="here") == 0
-    time.sleep(1.2)
-    assert store.heartbeat("elsewhere:1:a") == 1  # a live owner keeps its lease
-    assert store.release_stale(1.0, host="here") == 0
-    time.sleep(1.2)
-    assert store.release_stale(1.0, host="here") == 1  # no heartbeat for > 1 s
+    # Another host's coordinator: its pid means nothing here, only its lease's expiry counts.
+    assert store.claim(ROW["key"], "elsewhere:1:a", "elsewhere", lease_timeout_s=1.0)
+    assert store.release_stale(host="here") == 0
+    time.sleep(0.7)
+    assert store.heartbeat("elsewhere:1:a", lease_timeout_s=1.0) == 1  # a live owner keeps it
+    time.sleep(0.7)
+    assert store.release_stale(host="here") == 0  # 1.4 s after the claim, 0.7 s after the beat
+    time.sleep(0.5)
+    assert store.release_stale(host="here") == 1  # no heartbeat for > 1 s
     assert store.statuses([ROW["key"]]) == {ROW["key"]: "pending"}
+    assert sql_rows(db_url, "select lease_owner, lease_expires_at from runs") == [(None, None)]
+
+
+def test_a_lease_keeps_the_timeout_its_owner_gave_it(db_url):
+    """Issue 21: a sweep started with `--lease-timeout 5` beside a healthy one with 120 s took
+    over its running jobs. The lease's expiry is its owner's, whoever looks at it."""
+    store = open_store(db_url)
+    store.add_sweep("e", "p", "sha", "abc", [ROW])
+    assert store.claim(ROW["key"], "elsewhere:1:a", "elsewhere", lease_timeout_s=120)
+    time.sleep(1.2)
+    # a coordinator whose own timeout is 1 s looks: the 120-s lease is 1.2 s old, still live
+    assert store.release_stale(host="here") == 0
+    assert not store.claim(ROW["key"], "here:2:b", "here", lease_timeout_s=1.0)
+    (expiry,) = sql_rows(db_url, "select lease_expires_at from runs")[0]
+    (beat,) = sql_rows(db_url, "select heartbeat_at from runs")[0]
+    assert _seconds(expiry) - _seconds(beat) == pytest.approx(120, abs=1e-3)
+
+
+def _seconds(stamp) -> float:
+    from datetime import datetime
+
+    return (stamp if isinstance(stamp, datetime) else datetime.fromisoformat(stamp)).timestamp()
 
 
 def test_a_live_coordinator_on_this_host_keeps_its_lease(db_url):
     store = open_store(db_url)
     store.add_sweep("e", "p", "sha", "abc", [ROW])
-    assert store.claim(ROW["key"], f"h:{os.getpid()}:a", "h")
-    assert store.release_stale(3600, host="h") == 0
+    assert store.claim(ROW["key"], f"h:{os.getpid()}:a", "h", lease_timeout_s=3600)
+    assert store.release_stale(host="h") == 0
 
 
 # --- sweeps ------------------------------------------------------------------------------

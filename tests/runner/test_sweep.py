@@ -87,7 +87,7 @@ def test_bad_input_exit_2_and_database_intact(sql, tmp_path, db_url):
     assert "warp_drive" in r.output and "valid:" in r.output
     r = tram("sweep", "nope", "-e", exp, "--db", db_url)
     assert r.exit_code == 2 and "unknown experiment 'nope'" in r.output
-    r = tram("show", "no-such-run", "--db", db_url)  # rejected after opening the database
+    r = tram("show", "0123abcd", "--db", db_url)  # rejected after opening the database
     assert r.exit_code == 2 and "no run matches" in r.output
     gc.collect()  # finalize anything the rejected commands left open, as a later run would
     assert _settled(path)

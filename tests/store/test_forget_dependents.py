@@ -10,7 +10,7 @@ from tram.cli import app
 from tram.errors import StoreError
 from tram.store import open_store
 
-TRAIN, EVAL, EVAL2, FIG, OTHER = "t" * 64, "e" * 64, "f" * 64, "g" * 64, "o" * 64
+TRAIN, EVAL, EVAL2, FIG, OTHER = "7" * 64, "e" * 64, "f" * 64, "9" * 64, "0" * 64
 PROV = {"code_version": "abc", "code_dirty": False, "packages": {}, "host": "h"}
 
 

@@ -161,3 +161,36 @@ def test_many_processes_create_one_new_database_at_once(tmp_path):
     assert rows(tmp_path / "new.db", "select value from meta where key = 'schema_version'") == [
         (SCHEMA_VERSION,)
     ]
+
+
+def test_version_2_running_jobs_keep_the_lease_they_had(tmp_path):
+    """Revision 0003 gives a version-2 job running at the upgrade the expiry a version-2
+    coordinator gave it (heartbeat + the 120-s default); other rows get none."""
+    from alembic import command
+    from sqlalchemy import create_engine
+
+    from tram.store.schema import alembic_config
+
+    path = tmp_path / "v2.db"
+    engine = create_engine(f"sqlite:///{path}")
+    with engine.connect() as conn:
+        command.upgrade(alembic_config(conn), "0002")
+        conn.commit()
+    engine.dispose()
+    con = sqlite3.connect(path)
+    for key, status in (("a" * 64, "running"), ("b" * 64, "pending")):
+        con.execute(
+            "insert into runs (key, kind, status, experiment, agent, agent_kind, scenario, seed,"
+            " thresholds, config, attempts, lease_owner, heartbeat_at) values"
+            " (?, 'eval', ?, 'e', 'a', 'k', 's', 0, '{}', '{}', 1, 'h:1:x',"
+            " '2026-01-02 03:04:05.000000')",
+            (key, status),
+        )
+    con.commit()
+    con.close()
+    open_store(f"sqlite:///{path}").close()
+    assert rows(path, "select key, lease_expires_at from runs order by key") == [
+        ("a" * 64, "2026-01-02 03:06:05.000000"),
+        ("b" * 64, None),
+    ]
+    assert rows(path, "select value from meta where key = 'schema_version'") == [("3",)]

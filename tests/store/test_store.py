@@ -95,6 +95,6 @@ def test_release_stale_running(db_url):
     store = open_store(db_url)
     store.add_sweep("e", "smoke", "sha", "abc", [ROW])
     # A coordinator on this host whose process is gone: released at once.
-    assert store.claim(ROW["key"], f"h:{2**22 + 12345}:a", "h")
-    assert store.release_stale(3600, host="h") == 1
+    assert store.claim(ROW["key"], f"h:{2**22 + 12345}:a", "h", lease_timeout_s=3600)
+    assert store.release_stale(host="h") == 1
     assert store.statuses([ROW["key"]]) == {ROW["key"]: "pending"}

@@ -181,8 +181,8 @@ def test_a_result_under_a_lost_lease_names_the_problem_and_the_fix(db_url, sql):
 def test_a_path_that_cannot_be_opened_names_the_fix(tmp_path):
     with pytest.raises(StoreError) as err:
         open_store(f"sqlite:///{tmp_path}")  # a folder, not a database file
-    assert err.value.problem.startswith(f"cannot open database sqlite:///{tmp_path}: ")
-    assert err.value.fix == "check the path or URL passed with --db / TRAM_DB"
+    assert err.value.problem == f"database path {tmp_path} is a folder"
+    assert err.value.fix == "pass --db the path of a file"
 
 
 def test_foreign_keys_hold_on_every_connection_after_creating_the_schema(tmp_path):

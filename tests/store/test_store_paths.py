@@ -91,6 +91,7 @@ def test_missing_checkpoints_are_refused_naming_the_first_and_how_many_more(db_u
     rows += [{**ROW, "key": k} for k in evals]
     deps = [(e, t, "weights") for e, t in zip(evals, trains, strict=True)]
     store.add_sweep("e", "p", "sha", "c", rows, deps=deps)
+    store.artifact_root.mkdir(parents=True)  # the root is there, its files are not
     for t in trains:
         ck = [{"path": f"{t}.pt", "sha256": "f" * 64, "bytes": 1}]  # never written
         store.record_result(t, {"wall_time_s": 1.0, "summary": {}, "checkpoints": ck}, PROV)

@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
+from tram.agents.checkpoint import load_checkpoint
 from tram.agents.dqn.agent import CHECKPOINT_FORMAT, DQNAgent
 from tram.agents.dqn.config import DQNConfig
 from tram.belief.metrics import IntentionScorer
@@ -204,7 +204,7 @@ class QPFAgent(BeliefAgent):
 def load_qpf_dqn(path: str | Path, device: str = "cpu") -> DQNAgent:
     """A QPF checkpoint (written by DQNAgent.save during training) as a DQNAgent whose network
     is a ParticleSetNet and whose scaler is a ParticleScaler."""
-    ckpt = torch.load(Path(path), map_location=device, weights_only=True)
+    ckpt = load_checkpoint(path, device)
     if ckpt.get("format") != CHECKPOINT_FORMAT or ckpt.get("scaler", {}).get("kind") != "particles":
         raise ValueError(
             f"{path}: not a QPF ({CHECKPOINT_FORMAT} with a particle scaler) checkpoint"

@@ -211,7 +211,7 @@ def curves_frame(store: Store, run_keys: list[str]) -> pd.DataFrame:
     with store.session() as s:
         runs = {}
         for prefix in run_keys:
-            found = s.scalars(select(Run).where(Run.key.like(f"{prefix}%"))).all()
+            found = s.scalars(select(Run).where(Run.key.startswith(prefix, autoescape=True))).all()
             if len(found) != 1:
                 from tram.errors import TramError
 

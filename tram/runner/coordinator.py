@@ -12,7 +12,9 @@ or recomputed and no job stays `running`.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import socket
 import threading
 import time
@@ -22,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from tram.errors import TramError
 from tram.runner import jobs as job_exec
 from tram.runner.executors import Executor, Finished, InProcessExecutor, LocalProcessExecutor
 from tram.runner.plan import Job
@@ -41,6 +44,8 @@ class SweepSummary:
     #: Jobs another coordinator finished while this one waited for them.
     done_elsewhere: int = 0
     interrupted: bool = False
+    #: What interrupted the sweep: "SIGINT" (Ctrl-C) or "SIGTERM" (a scheduler, docker stop).
+    signal: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -70,6 +75,7 @@ def execute(job: dict[str, Any], report: Callable[[str, int], None]) -> dict[str
             report("env_steps", done - last[0])
             last[0] = done
 
+        job_exec.verify_checkpoints(job.get("checkpoints", {}), job.get("checkpoint_sha256", {}))
         if job["kind"] == "train_group":
             results = job_exec.run_train_group(
                 [m["config"] for m in job["members"]],
@@ -77,6 +83,7 @@ def execute(job: dict[str, Any], report: Callable[[str, int], None]) -> dict[str
                 job["artifact_root"],
                 on_progress=progress,
                 snapshot_every=job.get("snapshot_every", 0),
+                attempt=job.get("attempt"),
             )
             return {"ok": True, "results": results}
         if job["kind"] == "train":
@@ -86,6 +93,7 @@ def execute(job: dict[str, Any], report: Callable[[str, int], None]) -> dict[str
                 job["artifact_root"],
                 on_progress=progress,
                 snapshot_every=job.get("snapshot_every", 0),
+                attempt=job.get("attempt"),
             )
         else:
             result = job_exec.run_eval(
@@ -95,6 +103,8 @@ def execute(job: dict[str, Any], report: Callable[[str, int], None]) -> dict[str
                 on_progress=lambda n: report("episodes", n),
             )
         return {"ok": True, "result": result}
+    except TramError as exc:  # a fault with a known cause and fix: its one line says it all
+        return {"ok": False, "error": exc.line()}
     except Exception as exc:  # noqa: BLE001 - every failure is recorded, the sweep goes on
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"}
 
@@ -104,18 +114,51 @@ def lease_owner_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a cluster scheduler, `docker stop`, systemd): handled as Ctrl-C is."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the clean-up
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """While a sweep runs, SIGTERM stops it as Ctrl-C does: no more submissions, workers
+    ended, leases released, a non-zero exit. Only the main thread may set handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@dataclass(frozen=True)
+class _Lease:
+    """Who claims jobs, and for how long each heartbeat extends their leases."""
+
+    owner: str
+    host: str
+    timeout_s: float
+
+
 class _Heartbeat(threading.Thread):
     """Refreshes this coordinator's leases while jobs compute (also in-process ones)."""
 
-    def __init__(self, store: Store, owner: str, interval_s: float):
+    def __init__(self, store: Store, owner: str, lease_timeout_s: float):
         super().__init__(daemon=True, name="tram-heartbeat")
-        self.store, self.owner, self.interval_s = store, owner, interval_s
+        self.store, self.owner, self.lease_timeout_s = store, owner, lease_timeout_s
+        self.interval_s = max(lease_timeout_s / 4, 0.05)  # three beats may be missed
         self.stopped = threading.Event()
 
     def run(self) -> None:
         while not self.stopped.wait(self.interval_s):
             try:
-                self.store.heartbeat(self.owner)
+                self.store.heartbeat(self.owner, self.lease_timeout_s)
             except Exception:  # noqa: BLE001 - a busy database: the next beat retries
                 continue
 
@@ -152,7 +195,7 @@ def run_jobs(
     emit = events or (lambda name, data: None)
     owner, host = lease_owner_id(), socket.gethostname()
     prov = provenance()
-    store.release_stale(lease_timeout_s, host=host)
+    store.release_stale(host=host)
     status = store.statuses(j.key for j in jobs)
     summary = SweepSummary(total=len(jobs))
     pending: list[Job] = []
@@ -173,70 +216,75 @@ def run_jobs(
     pending.sort(key=lambda j: -rank[j.key])
 
     executor = executor or make_executor(workers)
-    settings = {"eval_batch": eval_batch, "snapshot_every": snapshot_every}  # to every payload
-    heartbeat = _Heartbeat(store, owner, interval_s=max(lease_timeout_s / 4, 0.05))
+    settings = {  # to every payload
+        "eval_batch": eval_batch,
+        "snapshot_every": snapshot_every,
+        # this coordinator's attempts write checkpoints under names of their own
+        "attempt": owner.rsplit(":", 1)[-1],
+    }
+    lease = _Lease(owner, host, lease_timeout_s)
+    heartbeat = _Heartbeat(store, owner, lease_timeout_s)
     heartbeat.start()
     running: dict[str, list[Job]] = {}  # executor token -> the runs it computes
     started: dict[str, float] = {}
     last_release = last_estimate = time.monotonic()
-    try:
-        while pending or running:
-            pending, waiting = _submit_ready(
-                store,
-                executor,
-                pending,
-                running,
-                summary,
-                owner,
-                host,
-                retry_failed,
-                settings,
-                group_size,
-                emit,
-            )
-            t = time.monotonic()
-            started = {k: started.get(k, t) for k in running}
-            if t - last_estimate > 1.0 or not started:
-                emit(
-                    "estimate",
-                    {
-                        "seconds": remaining_seconds(
-                            pending,
-                            [(j, started[k]) for k, js in running.items() for j in js],
-                            model,
-                            executor.slots,
-                            t,
-                        )
-                    },
+    with _sigterm_as_interrupt():
+        try:
+            while pending or running:
+                pending, waiting = _submit_ready(
+                    store,
+                    executor,
+                    pending,
+                    running,
+                    summary,
+                    lease,
+                    retry_failed,
+                    settings,
+                    group_size,
+                    emit,
                 )
-                last_estimate = t
-            if not running and not waiting:
-                # Nothing in flight here or elsewhere and nothing submittable: what is left
-                # waits on dependencies that will not finish in this sweep.
-                summary.blocked.extend(pending)
-                break
-            if not running:
-                time.sleep(0.25)  # jobs run elsewhere: wait for them
-            if time.monotonic() - last_release > lease_timeout_s / 2:
-                store.release_stale(
-                    lease_timeout_s, host=host
-                )  # take over jobs of a dead coordinator
-                last_release = time.monotonic()
-            for ev in executor.poll(timeout=0.25):
-                if not isinstance(ev, Finished):
-                    emit(ev.name, {"n": ev.n})
-                    continue
-                members = running.pop(ev.token)
-                for j, outcome in _member_outcomes(members, ev.outcome):
-                    _record(store, j, outcome, prov, owner, summary, emit, len(running))
-    except KeyboardInterrupt:
-        summary.interrupted = True
-        emit("interrupted", {})
-    finally:
-        heartbeat.stop()
-        executor.shutdown(kill=summary.interrupted or bool(running))
-        # Unfinished runs (a whole group's, when a group is interrupted) go back to pending.
-        store.release([j.key for js in running.values() for j in js], owner)
+                t = time.monotonic()
+                started = {k: started.get(k, t) for k in running}
+                if t - last_estimate > 1.0 or not started:
+                    emit(
+                        "estimate",
+                        {
+                            "seconds": remaining_seconds(
+                                pending,
+                                [(j, started[k]) for k, js in running.items() for j in js],
+                                model,
+                                executor.slots,
+                                t,
+                            )
+                        },
+                    )
+                    last_estimate = t
+                if not running and not waiting:
+                    # Nothing in flight here or elsewhere and nothing submittable: what is left
+                    # waits on dependencies that will not finish in this sweep.
+                    summary.blocked.extend(pending)
+                    break
+                if not running:
+                    time.sleep(0.25)  # jobs run elsewhere: wait for them
+                if time.monotonic() - last_release > min(lease_timeout_s / 2, 30.0):
+                    store.release_stale(host=host)  # take over jobs of a dead coordinator
+                    last_release = time.monotonic()
+                for ev in executor.poll(timeout=0.25):
+                    if not isinstance(ev, Finished):
+                        emit(ev.name, {"n": ev.n})
+                        continue
+                    members = running.pop(ev.token)
+                    for j, outcome in _member_outcomes(members, ev.outcome):
+                        _record(store, j, outcome, prov, owner, summary, emit, len(running))
+        except KeyboardInterrupt as exc:
+            summary.interrupted = True
+            summary.signal = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+            emit("interrupted", {"signal": summary.signal})
+        finally:
+            heartbeat.stop()
+            executor.shutdown(kill=summary.interrupted or bool(running))
+            # Unfinished runs (a whole group's, when a group is interrupted) go back to pending.
+            store.release([j.key for js in running.values() for j in js], owner)
     return summary
 
 
@@ -253,8 +301,7 @@ def _submit_ready(
     pending,
     running,
     summary,
-    owner,
-    host,
+    lease: _Lease,
     retry_failed,
     settings,
     group_size,
@@ -300,7 +347,11 @@ def _submit_ready(
         members = [j] + (
             _group_mates(j, pending, taken, ready, group_size) if group_size > 1 else []
         )
-        claimed = [m for m in members if store.claim(m.key, owner, host, retry_failed)]
+        claimed = [
+            m
+            for m in members
+            if store.claim(m.key, lease.owner, lease.host, retry_failed, lease.timeout_s)
+        ]
         taken.update(m.key for m in members)
         lost = [m for m in members if m not in claimed]
         waiting += len(lost)  # taken by another coordinator just now
@@ -337,7 +388,8 @@ def _payload(store: Store, members: list[Job], settings: dict[str, Any]) -> dict
             **settings,
         }
     (j,) = members
-    checkpoints = {role: store.checkpoint_file(dep) for role, dep in j.deps}
+    recorded = {role: store.checkpoint_of(dep) for role, dep in j.deps}
+    checkpoints = {r: store.artifact_path(ck.path) if ck else None for r, ck in recorded.items()}
     weights = checkpoints.get("weights")
     return {
         "key": j.key,
@@ -346,6 +398,7 @@ def _payload(store: Store, members: list[Job], settings: dict[str, Any]) -> dict
         **settings,
         "artifact_root": str(store.artifact_root),
         "checkpoints": {r: str(p) if p else None for r, p in checkpoints.items()},
+        "checkpoint_sha256": {r: ck.sha256 for r, ck in recorded.items() if ck},
         "checkpoint": str(weights) if weights else None,
     }
 

@@ -92,7 +92,10 @@ def _die_with_parent() -> None:
 
 def _worker_main(conn: Connection, fn: JobFunction, init: Callable[[], None] | None) -> None:
     _die_with_parent()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the coordinator's to handle
+    # Ctrl-C and SIGTERM (which systemd sends to the whole group) are the coordinator's to
+    # handle: it ends its workers itself, after releasing their jobs' leases
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     if init is not None:
         init()
     while True:

@@ -31,6 +31,31 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def verify_checkpoints(paths: dict[str, str | None], sha256s: dict[str, str]) -> None:
+    """Every checkpoint a job loads must be the file its run recorded: a swapped or damaged
+    file fails the job with both hashes named, instead of being evaluated silently."""
+    for role, path in paths.items():
+        want = sha256s.get(role)
+        if path is None or want is None or not Path(path).exists():
+            continue  # a missing file is the job's own, clearer error
+        got = file_sha256(Path(path))
+        if got != want:
+            run = Path(path).name.split(".")[0][:12]  # checkpoints are named <run key>.pt
+            raise TramError(
+                f"checkpoint {path} ({role}) is not the file run {run} recorded: "
+                f"sha256 {got} on disk, {want} recorded",
+                f"restore the file that run wrote, or `tram forget --key {run} --yes` and "
+                "sweep again to retrain it",
+            )
+
+
+def staged_name(key: str, attempt: str | None) -> str:
+    """An attempt's own checkpoint file: the coordinator moves it to `<key>.pt` only while it
+    records the result under the job's lease, so an attempt whose lease was taken over never
+    replaces the file the new owner recorded."""
+    return f"{key}.pt" if attempt is None else f"{key}.{attempt}.pt"
+
+
 def _snapshot_kwargs(kind, root: Path, key: str, snapshot_every: int) -> dict:
     """Where a resumable kind keeps the state it resumes from after a kill."""
     if not kind.resumable or snapshot_every <= 0:
@@ -44,8 +69,10 @@ def run_train(
     artifact_root: str | Path,
     on_progress=None,
     snapshot_every: int = 0,
+    attempt: str | None = None,
 ) -> dict:
-    """Train; the checkpoint goes to `<artifact_root>/<key>.pt`, recorded relative to the root.
+    """Train; the checkpoint goes to `<artifact_root>/<key>.pt`, recorded relative to the root
+    (with `attempt`, to the attempt's own file first: `staged_name`).
 
     A resumable kind saves its state every `snapshot_every` env steps to `<key>.resume.pt` and
     goes on from there when the job is run again after a kill; the file goes when the job ends.
@@ -54,8 +81,8 @@ def run_train(
     kind = agent_kinds()[agent["kind"]]
     root = Path(artifact_root)
     root.mkdir(parents=True, exist_ok=True)
-    final = root / f"{key}.pt"
-    partial = root / f"{key}.pt.partial"
+    final = root / staged_name(key, attempt)
+    partial = final.with_name(final.name + ".partial")
     snap = _snapshot_kwargs(kind, root, key, snapshot_every)
     out = kind.train(
         agent["params"],
@@ -71,7 +98,7 @@ def run_train(
     os.replace(partial, final)  # atomic: a checkpoint file is either whole or absent
     if snap:
         snap["snapshot_path"].unlink(missing_ok=True)
-    return _train_result(out, final)
+    return _train_result(out, final, key)
 
 
 def run_train_group(
@@ -80,6 +107,7 @@ def run_train_group(
     artifact_root: str | Path,
     on_progress=None,
     snapshot_every: int = 0,
+    attempt: str | None = None,
 ) -> dict[str, dict]:
     """Train runs that differ only in seed in one execution (the kind's `train_group`): one
     learner over a member axis. Returns each run's result, as run_train would."""
@@ -88,7 +116,8 @@ def run_train_group(
     kind = agent_kinds()[agent["kind"]]
     root = Path(artifact_root)
     root.mkdir(parents=True, exist_ok=True)
-    partials = [root / f"{k}.pt.partial" for k in keys]
+    finals = [root / staged_name(k, attempt) for k in keys]
+    partials = [f.with_name(f.name + ".partial") for f in finals]
     # A group resumes only as the same group: its snapshot is named after its first member
     # and records every member's seed.
     snap = _snapshot_kwargs(kind, root, keys[0], snapshot_every)
@@ -104,10 +133,9 @@ def run_train_group(
         **snap,
     )
     results = {}
-    for key, partial, out in zip(keys, partials, outs, strict=True):
-        final = root / f"{key}.pt"
+    for key, partial, final, out in zip(keys, partials, finals, outs, strict=True):
         os.replace(partial, final)
-        results[key] = _train_result(out, final)
+        results[key] = _train_result(out, final, key)
         # Provenance: trained beside len(keys) - 1 other seeds (equal up to float roundoff).
         results[key]["summary"]["seed_group"] = len(keys)
     if snap:
@@ -115,13 +143,14 @@ def run_train_group(
     return results
 
 
-def _train_result(out, final: Path) -> dict:
+def _train_result(out, final: Path, key: str) -> dict:
+    ck = {"path": f"{key}.pt", "sha256": file_sha256(final), "bytes": final.stat().st_size}
+    if final.name != ck["path"]:
+        ck["staged"] = final.name  # moved into place when the result is recorded
     return {
         "wall_time_s": out.wall_time_s,
         "metrics": out.metrics,
-        "checkpoints": [
-            {"path": final.name, "sha256": file_sha256(final), "bytes": final.stat().st_size}
-        ],
+        "checkpoints": [ck],
         "summary": {
             "env_steps": out.env_steps,
             "grad_steps": out.grad_steps,

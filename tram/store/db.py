@@ -3,10 +3,11 @@
 SQLite is the embedded default (WAL mode so readers such as `tram report` never block the
 sweep's writer, plus a busy timeout); any SQLAlchemy URL works. Only sweep coordinators
 write. A coordinator claims a job atomically (pending -> running under its lease) and keeps the
-lease alive by heartbeats; only a lease whose heartbeat is older than the lease timeout is
-released, so two sweeps on one database never run the same job. Each finished job's episodes,
-metrics, checkpoints and `done` status are committed in one transaction, and only while the
-coordinator still holds the job's lease, so a killed sweep never leaves half a result.
+lease alive by heartbeats, each of which sets the lease's expiry from the owner's own timeout;
+only an expired lease is released, so two sweeps on one database never run the same job. Each
+finished job's episodes, metrics, checkpoints and `done` status are committed in one
+transaction, and only while the coordinator still holds the job's lease, so a killed sweep
+never leaves half a result and a sweep whose lease was taken over replaces no file.
 """
 
 from __future__ import annotations
@@ -19,13 +20,15 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import create_engine, event, select, update
+from sqlalchemy import create_engine, event, insert, select, update
+from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.engine import Engine
-from sqlalchemy.exc import ArgumentError, DatabaseError, OperationalError
+from sqlalchemy.exc import ArgumentError, DatabaseError, IntegrityError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
-from tram.errors import StoreError, TramError
+from tram.errors import EmptyDatabase, StoreError, TramError
 from tram.store import schema
+from tram.store.faults import fault_error
 from tram.store.models import Checkpoint, Episode, Meta, Metric, Run, RunDependency, Sweep, SweepRun
 
 DEFAULT_DB_PATH = Path("results") / "tram.db"
@@ -84,11 +87,19 @@ def database_exists(url: str) -> bool:
 def _engine(url: str, create: bool = False) -> Engine:
     """An engine on `url`; with `create`, the SQLite file's folder is made (connecting then
     creates the file): only commands that may create a database pass it."""
-    try:
-        path = sqlite_path(url)
-        if create and path is not None:
+    path = sqlite_path(url)
+    if create and path is not None:
+        try:
             path.parent.mkdir(parents=True, exist_ok=True)
-        engine = create_engine(url, future=True)
+        except OSError as exc:  # a file where a folder should be, no permission, ...
+            raise StoreError(
+                f"cannot create the folder {path.parent} of database {url}: {exc.strerror or exc}",
+                "pass --db a path whose folder exists or can be created",
+            ) from None
+    if path is not None and path.is_dir():
+        raise StoreError(f"database path {path} is a folder", "pass --db the path of a file")
+    try:
+        engine = create_engine(_read_only_url(url, path) if not create else url, future=True)
     except (ArgumentError, ImportError) as exc:
         raise StoreError(
             f"cannot use database URL {url!r}: {exc}",
@@ -97,6 +108,15 @@ def _engine(url: str, create: bool = False) -> Engine:
     if engine.dialect.name == "sqlite":
         event.listen(engine, "connect", _sqlite_pragmas)
     return engine
+
+
+def _read_only_url(url: str, path: Path | None) -> str:
+    """For commands that only read: an SQLite file in a folder this user may not write is
+    opened immutable, since a WAL database can otherwise not be read there (its -shm file
+    cannot be made). Nobody can write a file there, so nothing changes under the reader."""
+    if path is None or not path.exists() or os.access(path.parent, os.W_OK):
+        return url
+    return f"sqlite:///file:{path.resolve()}?mode=ro&immutable=1&uri=true"
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -114,24 +134,59 @@ class Store:
 
     # --- artifacts ------------------------------------------------------------------
     @property
+    def recorded_artifact_root(self) -> str:
+        """meta.artifact_root as the database holds it."""
+        with self.sessions() as s:
+            row = s.get(Meta, "artifact_root")
+        return row.value if row else "checkpoints"
+
+    @property
     def artifact_root(self) -> Path:
-        """Where checkpoints live. meta.artifact_root is relative to the SQLite file's folder
-        (so a moved results folder keeps working); $TRAM_ARTIFACTS overrides it."""
+        """Where checkpoints live. A relative meta.artifact_root is relative to the SQLite
+        file's folder (so a moved results folder keeps working); a server database records
+        an absolute one; $TRAM_ARTIFACTS overrides it."""
         override = os.environ.get("TRAM_ARTIFACTS")
         if override:
             return Path(override).resolve()
-        with self.sessions() as s:
-            row = s.get(Meta, "artifact_root")
-        root = Path(row.value if row else "checkpoints")
+        root = Path(self.recorded_artifact_root)
         if root.is_absolute():
             return root
-        db = self.engine.url.database
+        db = sqlite_path(self.url)
         base = (
-            Path(db).resolve().parent
-            if self.engine.dialect.name == "sqlite" and db and db != ":memory:"
-            else Path("results").resolve()
+            db.resolve().parent
+            if db is not None
+            else Path("results").resolve()  # a server database recorded relative: missing_root
         )
         return base / root
+
+    def set_artifact_root(self, path: str | Path) -> Path:
+        """Record an absolute artifact root (`tram db artifacts PATH`)."""
+        root = Path(path).expanduser().resolve()
+        with self.sessions.begin() as s:
+            row = s.get(Meta, "artifact_root")
+            if row is None:
+                s.add(Meta(key="artifact_root", value=str(root)))
+            else:
+                row.value = str(root)
+        return root
+
+    def missing_root(self) -> StoreError | None:
+        """The refusal for an artifact root that does not exist where it is looked for: its
+        checkpoints are elsewhere (another working directory, an unmounted share), not lost,
+        so the fix is to point tram at them, never to forget runs."""
+        root = self.artifact_root
+        if root.is_dir():
+            return None
+        how = (
+            f"$TRAM_ARTIFACTS = {os.environ['TRAM_ARTIFACTS']}"
+            if os.environ.get("TRAM_ARTIFACTS")
+            else f"meta.artifact_root = {self.recorded_artifact_root!r}"
+        )
+        return StoreError(
+            f"the artifact root of {self.url} is {root} ({how}), which does not exist here",
+            "point tram at the folder that holds its checkpoints: set TRAM_ARTIFACTS=PATH, or "
+            "record it once with `tram db artifacts PATH`",
+        )
 
     def artifact_path(self, relative: str) -> Path:
         return self.artifact_root / relative
@@ -148,34 +203,49 @@ class Store:
     ) -> int:
         """Record a sweep and insert its runs as pending where they are not yet known.
 
-        `deps` are (run_key, dep_key, role) rows of the run_deps link table.
+        `deps` are (run_key, dep_key, role) rows of the run_deps link table. A known run is
+        left as it is (its dependencies are part of its key, so its run_deps rows are these).
+        Sweeps may add the same runs at once: a run another sweep inserts meanwhile is skipped,
+        never an error, so each run is inserted once.
         """
-        with self.sessions.begin() as s:
-            sweep = Sweep(
-                name=name,
-                profile=profile,
-                experiments_sha256=experiments_sha256,
-                created_at=now(),
-                code_version=code_version,
+        runs: dict[str, dict[str, Any]] = {}
+        for row in run_rows:
+            runs.setdefault(row["key"], {**row, "status": "pending", "attempts": 0})
+        links: dict[tuple[str, str], dict[str, str]] = {}
+        for run_key, dep_key, role in deps:
+            links.setdefault(
+                (run_key, dep_key), {"run_key": run_key, "dep_key": dep_key, "role": role}
             )
-            s.add(sweep)
-            s.flush()
-            keys = [r["key"] for r in run_rows]
-            known = set()
-            for chunk in _chunks(keys, 500):
-                known |= set(s.scalars(select(Run.key).where(Run.key.in_(chunk))))
-            new = set()
-            for row in run_rows:
-                if row["key"] not in known:
-                    s.add(Run(status="pending", attempts=0, **row))
-                    known.add(row["key"])
-                    new.add(row["key"])
-                s.add(SweepRun(sweep_id=sweep.id, run_key=row["key"]))
-            s.flush()
-            for run_key, dep_key, role in dict.fromkeys(deps):
-                if run_key in new:  # a known run's dependencies are part of its key already
-                    s.add(RunDependency(run_key=run_key, dep_key=dep_key, role=role))
-            return sweep.id
+        # Every sweep inserts in key order: concurrent inserts of one key wait for each other
+        # (ON CONFLICT DO NOTHING waits for the other transaction), they never deadlock.
+        keys = sorted(runs)
+        tries = 0
+        while True:
+            tries += 1
+            try:
+                with self.sessions.begin() as s:
+                    sweep = Sweep(
+                        name=name,
+                        profile=profile,
+                        experiments_sha256=experiments_sha256,
+                        created_at=now(),
+                        code_version=code_version,
+                    )
+                    s.add(sweep)
+                    s.flush()
+                    _insert_new(s, Run, [runs[k] for k in keys])
+                    for chunk in _chunks(keys, 500):
+                        s.execute(
+                            insert(SweepRun), [{"sweep_id": sweep.id, "run_key": k} for k in chunk]
+                        )
+                    _insert_new(s, RunDependency, [links[k] for k in sorted(links)])
+                    return sweep.id
+            except IntegrityError:
+                # Only where inserts cannot skip conflicts: another sweep inserted one of these
+                # runs between _insert_new's look and its insert; the next try sees it.
+                skipping = self.engine.dialect.name in _CONFLICT_SKIPPING_INSERTS
+                if skipping or tries == _ADD_SWEEP_TRIES:
+                    raise
 
     def statuses(self, keys: Iterable[str]) -> dict[str, str]:
         out: dict[str, str] = {}
@@ -185,9 +255,17 @@ class Store:
         return out
 
     # --- leases -----------------------------------------------------------------------
-    def claim(self, key: str, owner: str, host: str, retry_failed: bool = False) -> bool:
+    def claim(
+        self,
+        key: str,
+        owner: str,
+        host: str,
+        retry_failed: bool = False,
+        lease_timeout_s: float = DEFAULT_LEASE_TIMEOUT_S,
+    ) -> bool:
         """Take a job atomically: True only if it was pending (or failed, when retrying) and
-        is now running under `owner`'s lease."""
+        is now running under `owner`'s lease, which expires `lease_timeout_s` after each of
+        the owner's heartbeats."""
         claimable = ("pending", "failed") if retry_failed else ("pending",)
         t = now()
         with self.sessions.begin() as s:
@@ -198,6 +276,7 @@ class Store:
                     status="running",
                     lease_owner=owner,
                     heartbeat_at=t,
+                    lease_expires_at=t + timedelta(seconds=lease_timeout_s),
                     host=host,
                     started_at=t,
                     attempts=Run.attempts + 1,
@@ -205,38 +284,42 @@ class Store:
             )
             return res.rowcount == 1
 
-    def heartbeat(self, owner: str) -> int:
-        """Refresh every lease `owner` holds; returns how many."""
+    def heartbeat(self, owner: str, lease_timeout_s: float = DEFAULT_LEASE_TIMEOUT_S) -> int:
+        """Refresh every lease `owner` holds for another `lease_timeout_s`; returns how many."""
+        t = now()
         with self.sessions.begin() as s:
             return s.execute(
                 update(Run)
                 .where(Run.lease_owner == owner, Run.status == "running")
-                .values(heartbeat_at=now())
+                .values(heartbeat_at=t, lease_expires_at=t + timedelta(seconds=lease_timeout_s))
             ).rowcount
 
-    def release_stale(
-        self, timeout_s: float = DEFAULT_LEASE_TIMEOUT_S, host: str | None = None
-    ) -> int:
-        """Jobs whose lease was not refreshed for `timeout_s` go back to pending.
+    def release_stale(self, host: str | None = None) -> int:
+        """Jobs whose lease has expired go back to pending.
 
-        With `host`, leases of coordinators on that host whose process is gone are released
-        at once (lease owners are "host:pid:nonce"): a sweep rerun after kill -9 need not wait.
+        The expiry belongs to the lease: its owner set it from its own lease timeout, so a
+        coordinator with a short timeout never takes over a live lease of one with a long
+        timeout. With `host`, leases of coordinators on that host whose process is gone are
+        released at once (lease owners are "host:pid:nonce"): a sweep rerun after kill -9
+        need not wait.
         """
-        cutoff = now() - timedelta(seconds=timeout_s)
         with self.sessions.begin() as s:
-            stale = (Run.heartbeat_at.is_(None)) | (Run.heartbeat_at < cutoff)
+            stale = Run.lease_expires_at.is_(None) | (Run.lease_expires_at < now())
             if host is not None:
                 owners = s.scalars(
                     select(Run.lease_owner)
                     .distinct()
-                    .where(Run.status == "running", Run.lease_owner.like(f"{host}:%"))
+                    .where(
+                        Run.status == "running",
+                        Run.lease_owner.startswith(f"{host}:", autoescape=True),
+                    )
                 ).all()
                 dead = [o for o in owners if not _pid_alive(int(o.split(":")[1]))]
                 stale = stale | Run.lease_owner.in_(dead)
             return s.execute(
                 update(Run)
                 .where(Run.status == "running", stale)
-                .values(status="pending", lease_owner=None)
+                .values(status="pending", lease_owner=None, lease_expires_at=None)
             ).rowcount
 
     def release(self, keys: Iterable[str], owner: str | None = None) -> None:
@@ -246,13 +329,14 @@ class Store:
                 q = update(Run).where(Run.key.in_(chunk), Run.status == "running")
                 if owner is not None:
                     q = q.where(Run.lease_owner == owner)
-                s.execute(q.values(status="pending", lease_owner=None))
+                s.execute(q.values(status="pending", lease_owner=None, lease_expires_at=None))
 
     def _finish(self, s: Session, key: str, owner: str | None, values: dict[str, Any]) -> None:
         q = update(Run).where(Run.key == key)
         if owner is not None:
             q = q.where(Run.lease_owner == owner, Run.status == "running")
-        if s.execute(q.values(lease_owner=None, ended_at=now(), **values)).rowcount != 1:
+        done = q.values(lease_owner=None, lease_expires_at=None, ended_at=now(), **values)
+        if s.execute(done).rowcount != 1:
             raise LeaseLost(
                 f"run {key[:12]} is no longer leased by this coordinator",
                 "another sweep took it over after a missed heartbeat; it will record that run",
@@ -270,44 +354,58 @@ class Store:
         """Commit a job's episodes, metrics, checkpoint and done status in one transaction.
 
         With `owner`, the job must still be running under that lease, or nothing is written
-        (LeaseLost).
+        (LeaseLost). An attempt's staged checkpoint file (`staged`) is moved to its recorded
+        path inside that transaction, after the lease check, which is the transaction's last
+        statement: the row lock it takes keeps any other owner from recording (or moving its
+        file) until this one commits. Staged
+        files that are not moved are removed.
         """
-        with self.sessions.begin() as s:
-            # A retried job replaces whatever a failed attempt may have left.
-            for model in (Episode, Metric, Checkpoint):
-                s.query(model).filter(model.run_key == key).delete()
-            eps = result.get("episodes")
-            if eps is not None:
-                s.bulk_insert_mappings(Episode, list(_episode_rows(key, eps)))
-            s.bulk_insert_mappings(
-                Metric,
-                [
-                    {"run_key": key, "step": int(st), "name": n, "value": _finite_or_none(v)}
-                    for st, n, v in result.get("metrics", [])
-                ],
-            )
-            for ck in result.get("checkpoints", []):
-                s.add(
-                    Checkpoint(
-                        run_key=key,
-                        path=ck["path"],
-                        sha256=ck["sha256"],
-                        bytes=ck["bytes"],
-                        created_at=now(),
-                    )
+        checkpoints = result.get("checkpoints", [])
+        try:
+            with self.sessions.begin() as s:
+                # A retried job replaces whatever a failed attempt may have left.
+                for model in (Episode, Metric, Checkpoint):
+                    s.query(model).filter(model.run_key == key).delete()
+                eps = result.get("episodes")
+                if eps is not None:
+                    s.bulk_insert_mappings(Episode, list(_episode_rows(key, eps)))
+                s.bulk_insert_mappings(
+                    Metric,
+                    [
+                        {"run_key": key, "step": int(st), "name": n, "value": _finite_or_none(v)}
+                        for st, n, v in result.get("metrics", [])
+                    ],
                 )
-            self._finish(
-                s,
-                key,
-                owner,
-                {
-                    "status": "done",
-                    "error": None,
-                    "wall_time_s": result.get("wall_time_s"),
-                    "summary": result.get("summary"),
-                    **provenance,
-                },
-            )
+                for ck in checkpoints:
+                    s.add(
+                        Checkpoint(
+                            run_key=key,
+                            path=ck["path"],
+                            sha256=ck["sha256"],
+                            bytes=ck["bytes"],
+                            created_at=now(),
+                        )
+                    )
+                self._finish(
+                    s,
+                    key,
+                    owner,
+                    {
+                        "status": "done",
+                        "error": None,
+                        "wall_time_s": result.get("wall_time_s"),
+                        "summary": result.get("summary"),
+                        **provenance,
+                    },
+                )
+                s.flush()  # the database's refusals come now, before any file moves
+                for ck in checkpoints:
+                    if ck.get("staged"):
+                        os.replace(self.artifact_path(ck["staged"]), self.artifact_path(ck["path"]))
+        finally:
+            for ck in checkpoints:
+                if ck.get("staged"):
+                    self.artifact_path(ck["staged"]).unlink(missing_ok=True)
 
     def dependents(self, keys: Iterable[str]) -> list[str]:
         """Runs that depend on any of `keys`, directly or through others (run_deps), in key
@@ -389,6 +487,8 @@ class Store:
         gone = [(k, f) for k, f in gone if not f.exists()]
         if not gone:
             return
+        if problem := self.missing_root():  # the files are elsewhere, not lost
+            raise problem
         key, path = gone[0]
         with self.sessions() as s:
             run = s.get(Run, key)
@@ -445,20 +545,60 @@ def _chunks(items: list, n: int):
         yield items[i : i + n]
 
 
-def open_store(url: str | None = None, create: bool = True) -> Store:
+#: INSERTs that skip a row whose primary key is taken (ON CONFLICT DO NOTHING), by dialect.
+_CONFLICT_SKIPPING_INSERTS = {"postgresql": postgresql.insert, "sqlite": sqlite.insert}
+#: add_sweep's transactions on a database without them, before a key conflict is an error.
+_ADD_SWEEP_TRIES = 5
+
+
+def _insert_new(s: Session, model: type, rows: list[dict[str, Any]]) -> None:
+    """Insert the rows whose primary key the table does not hold, 500 at a time.
+
+    PostgreSQL and SQLite skip a row that is there or that another transaction inserts
+    meanwhile. Other databases leave out the rows found by a look first; a row inserted
+    between the look and the insert is a key conflict (add_sweep tries again).
+    """
+    dialect = s.get_bind().dialect.name
+    pk = list(model.__table__.primary_key.columns)
+    for chunk in _chunks(rows, 500):
+        if dialect in _CONFLICT_SKIPPING_INSERTS:
+            s.execute(_CONFLICT_SKIPPING_INSERTS[dialect](model).on_conflict_do_nothing(), chunk)
+            continue
+        look = select(*pk).where(pk[0].in_({r[pk[0].key] for r in chunk}))
+        found = set(s.execute(look).tuples())
+        fresh = [r for r in chunk if tuple(r[c.key] for c in pk) not in found]
+        if fresh:
+            s.execute(insert(model), fresh)
+
+
+def creation_artifact_root(url: str, artifacts: str | Path | None) -> str | None:
+    """The absolute artifact root a database created now records: `artifacts` (--artifacts),
+    else for a server database $TRAM_ARTIFACTS; None keeps an SQLite file's `checkpoints`
+    beside it."""
+    if artifacts is None and not url.startswith("sqlite"):
+        artifacts = os.environ.get("TRAM_ARTIFACTS") or None
+    return str(Path(artifacts).expanduser().resolve()) if artifacts is not None else None
+
+
+def open_store(
+    url: str | None = None, create: bool = True, artifacts: str | Path | None = None
+) -> Store:
     """Open a results database, creating it or migrating an older schema forward.
 
     With create=False an empty or missing database is an error (reports never create one).
-    A database of an unknown or newer schema is refused and left untouched.
+    A database of an unknown or newer schema is refused and left untouched. A database created
+    here records `artifacts` as its artifact root (`creation_artifact_root`).
     """
     url = url or default_url()
     if not create and not database_exists(url):  # and no connection writes a header into it
-        raise no_database(url) or StoreError(
+        raise no_database(url) or EmptyDatabase(
             f"database {url} is empty", "run `tram sweep NAME` first"
         )
     engine = _engine(url, create=create)
     try:
-        schema.upgrade(engine, url, create=create)
+        schema.upgrade(
+            engine, url, create=create, artifact_root=creation_artifact_root(url, artifacts)
+        )
     except DatabaseError as exc:
         engine.dispose()
         raise _unopenable(url, exc) from None
@@ -469,6 +609,8 @@ def open_store(url: str | None = None, create: bool = True) -> Store:
 
 
 def _unopenable(url: str, exc: DatabaseError) -> StoreError:
+    if (fault := fault_error(exc, url)) is not None:  # read-only, disk full, ...
+        return fault
     if not isinstance(exc, OperationalError) and "not a database" in str(exc.orig):
         return StoreError(
             f"{url} is not an SQLite database file ({exc.orig})",
@@ -496,12 +638,16 @@ def read_revision(url: str | None = None) -> str | None:
         engine.dispose()
 
 
-def upgrade_database(url: str | None = None) -> tuple[str | None, str]:
+def upgrade_database(
+    url: str | None = None, artifacts: str | Path | None = None
+) -> tuple[str | None, str]:
     """Create or migrate the database to the head revision (`tram db upgrade`)."""
     url = url or default_url()
     engine = _engine(url, create=True)
     try:
-        return schema.upgrade(engine, url, create=True)
+        return schema.upgrade(
+            engine, url, create=True, artifact_root=creation_artifact_root(url, artifacts)
+        )
     except DatabaseError as exc:
         raise _unopenable(url, exc) from None
     finally:

@@ -62,10 +62,12 @@ class Run(Base):
     code_dirty: Mapped[bool | None] = mapped_column(nullable=True)
     packages: Mapped[dict[str, str] | None] = mapped_column(JSON, nullable=True)
     host: Mapped[str | None] = mapped_column(String(256), nullable=True)
-    #: The coordinator holding the job's lease, refreshed by heartbeats; a lease whose
-    #: heartbeat is older than the lease timeout may be released by any coordinator.
+    #: The coordinator holding the job's lease, refreshed by heartbeats; a lease past its
+    #: expiry (set by its owner: heartbeat + the owner's lease timeout) may be released by any
+    #: coordinator.
     lease_owner: Mapped[str | None] = mapped_column(String(64), nullable=True)
     heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     started_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     ended_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)

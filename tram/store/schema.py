@@ -22,7 +22,7 @@ from alembic.script import ScriptDirectory
 from sqlalchemy import inspect, text
 from sqlalchemy.engine import Connection, Engine
 
-from tram.errors import StoreError
+from tram.errors import EmptyDatabase, StoreError
 
 MIGRATIONS = Path(__file__).resolve().parent / "migrations"
 #: Version-1 databases predate Alembic: they carry meta.schema_version = "1" only.
@@ -75,6 +75,15 @@ def schema_lock(engine: Engine) -> Iterator[None]:
         yield
 
 
+def _creation_may_be_under_way(engine: Engine) -> bool:
+    """Whether another process may be creating or migrating the database right now: for an
+    SQLite file, only one that holds (or held) the lock file beside it."""
+    db = engine.url.database
+    if engine.dialect.name == "sqlite" and db and db != ":memory:":
+        return Path(f"{db}.schema-lock").exists()
+    return True
+
+
 def database_revision(conn: Connection, url: str) -> str | None:
     """The schema revision a database holds; None for an empty database.
 
@@ -114,24 +123,39 @@ def _newer(found: str, newest: str) -> bool:
     return found.isdigit() and int(found) > int(newest)
 
 
-def upgrade(engine: Engine, url: str, create: bool = True) -> tuple[str | None, str]:
-    """Bring the database to the head revision; returns (revision before, revision after)."""
+def upgrade(
+    engine: Engine, url: str, create: bool = True, artifact_root: str | None = None
+) -> tuple[str | None, str]:
+    """Bring the database to the head revision; returns (revision before, revision after).
+
+    A database created here records `artifact_root` (an absolute path) as meta.artifact_root.
+    A database that is not a local SQLite file must have one: its checkpoints cannot live
+    "beside the file", and a relative root would depend on each command's working directory.
+    """
     head = head_revision()
     try:  # a read-only look first: most opens need no lock (nor its file)
         with engine.connect() as conn:
             first = database_revision(conn, url)
     except StoreError:
+        if not create and not _creation_may_be_under_way(engine):
+            raise  # a reader leaves no lock file beside a database it refuses
         first = "unsettled"  # perhaps another process is creating or migrating it
     if first == head:
         return head, head
     if first is None and not create:
-        raise StoreError(f"database {url} is empty", "run `tram sweep NAME` first")
+        raise EmptyDatabase(f"database {url} is empty", "run `tram sweep NAME` first")
     with schema_lock(engine), engine.connect() as conn:
         before = database_revision(conn, url)  # settled now: raises for a foreign database
         if before == head:
             return before, head
         if before is None and not create:
-            raise StoreError(f"database {url} is empty", "run `tram sweep NAME` first")
+            raise EmptyDatabase(f"database {url} is empty", "run `tram sweep NAME` first")
+        if before is None and artifact_root is None and engine.dialect.name != "sqlite":
+            raise StoreError(
+                f"a new {engine.dialect.name} database needs an absolute artifact root for "
+                "its checkpoints",
+                "set TRAM_ARTIFACTS=/shared/path (or pass --artifacts PATH) when creating it",
+            )
         # SQLite alters a table by copying it; foreign keys would refuse dropping the old one.
         if engine.dialect.name == "sqlite":
             conn.exec_driver_sql("PRAGMA foreign_keys=OFF")
@@ -140,6 +164,10 @@ def upgrade(engine: Engine, url: str, create: bool = True) -> tuple[str | None, 
         if before is not None and MigrationContext.configure(conn).get_current_revision() is None:
             command.stamp(cfg, before)  # a pre-Alembic database: record what it holds
         command.upgrade(cfg, "head")
+        if before is None and artifact_root is not None:
+            conn.execute(
+                text("UPDATE meta SET value = :v WHERE key = 'artifact_root'"), {"v": artifact_root}
+            )
         conn.commit()
         if engine.dialect.name == "sqlite":
             conn.exec_driver_sql("PRAGMA foreign_keys=ON")

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from tram.agents.checkpoint import load_checkpoint
 from tram.agents.dqn.config import DQNConfig
 from tram.agents.dqn.network import CarSetNet, InputScaler, build_network
 
@@ -104,7 +105,7 @@ class DQNAgent:
 
     @classmethod
     def load(cls, path: str | Path, device: str = "cpu", epsilon: float = 0.0) -> DQNAgent:
-        ckpt = torch.load(Path(path), map_location=device, weights_only=True)
+        ckpt = load_checkpoint(path, device)
         if ckpt.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: not a {CHECKPOINT_FORMAT} checkpoint")
         config = DQNConfig.from_dict({**ckpt["config"], "device": device})

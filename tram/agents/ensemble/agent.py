@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from tram.agents.checkpoint import load_checkpoint
 from tram.agents.dqn.agent import _threads
 from tram.agents.dqn.config import DQNConfig
 from tram.agents.dqn.network import InputScaler
@@ -205,7 +206,7 @@ class RPFAgent:
     @classmethod
     def load(cls, path: str | Path, device: str = "cpu", **kwargs) -> RPFAgent:
         """An agent from a checkpoint; kwargs (c_v_safe, cv_mean_floor, trace, ...) as __init__."""
-        ckpt = torch.load(Path(path), map_location=device, weights_only=True)
+        ckpt = load_checkpoint(path, device)
         if ckpt.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: not a {CHECKPOINT_FORMAT} checkpoint")
         config = DQNConfig.from_dict({**ckpt["config"], "device": device})
