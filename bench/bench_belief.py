@@ -27,8 +27,8 @@ import numpy as np
 from tram.belief import FilterParams, ParticleFilter, associate, draw_noise
 from tram.belief.reference import update_reference
 from tram.sim import rng as crng
-from tram.sim.observation import split_observation
-from tram.sim.vector_env import IntersectionVecEnv
+from tram.sim.layout import split_observation
+from tram.sim.paper_d.vector_env import IntersectionVecEnv
 
 TARGET = 100_000  # belief updates/s per core at E = 1024 (issue 10)
 clock: Callable[[], float] = time.process_time

@@ -4,7 +4,7 @@
 
 1. gradient steps/s at batch 128 (synthetic replay, Paper D network, observed and oracle widths);
 2. training throughput on the real environment (env steps/s, grad steps/s) with the
-   simulate / act / learn split, if tram.sim.vector_env is importable;
+   simulate / act / learn split, if tram.sim.paper_d.vector_env is importable;
 3. wall time until the Oracle DQN's greedy evaluation first reaches a goal rate (default the
    paper's 84.5 %, Table 3) with collisions at most the paper's 1.05 %.
 Prints medians over repeats (gradient steps per CPU second of this process: the machine is
@@ -112,7 +112,7 @@ def main() -> None:
     )
 
     try:
-        from tram.sim.params import IntersectionParams
+        from tram.sim.paper_d.params import IntersectionParams
     except ImportError:
         print("tram.sim not available: skipping training throughput")
         return

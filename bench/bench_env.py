@@ -3,7 +3,7 @@
 One env step = one decision step (dt_decision = 2 s) of one environment, all physics substeps,
 observation noise, sorting, info arrays and same-step autoresets included. Compares the
 vectorised IntersectionVecEnv (numba kernel and pure numpy backends) with the per-environment
-Python reference (tram.sim.reference) in the same process; median of several repeats.
+Python reference (tram.sim.paper_d.reference) in the same process; median of several repeats.
 
     python bench/bench_env.py [--sizes 1 256 4096] [--repeats 5] [--seconds 0.5]
                               [--dt-physics 0.25]
@@ -31,7 +31,7 @@ def main() -> None:
     envbench.compare(
         f"dt_decision {prm.dt_decision} s, dt_physics {prm.dt_physics} s "
         f"({prm.n_substeps} substeps), n_cars {prm.n_cars}",
-        "tram.sim.kernel_numba",
+        "tram.sim.paper_d.kernel_numba",
         lambda E: ReferenceVecEnv(prm, E, seed=0),
         lambda E, b: IntersectionVecEnv(prm, E, seed=0, backend=b),
         actions_for,

@@ -71,7 +71,7 @@ def compare(
     """Print the machine and `setting`, then one row per batch size E: the reference's rate,
     each backend's (numba where `kernel` imports), and each one's ratio to the reference.
     `reference(E)` and `vectorised(E, backend)` build the envs (seed 0)."""
-    from tram.sim.core import resolve_backend
+    from tram.sim.backend import resolve_backend
 
     backends = ["numpy"] + (["numba"] if resolve_backend("auto", kernel=kernel) == "numba" else [])
     print(

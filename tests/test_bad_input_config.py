@@ -11,7 +11,7 @@ from tram.cli import app
 from tram.config import load_experiments
 from tram.errors import ConfigError
 from tram.sim.paper_c.params import PaperCParams
-from tram.sim.params import IntersectionParams
+from tram.sim.paper_d.params import IntersectionParams
 
 SOURCE = (ROOT / "experiments.toml").read_text()
 SMOKE_THRESHOLDS = "thresholds = { zeta_threshold = [0.5, 0.9] }"

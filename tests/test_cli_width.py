@@ -158,7 +158,8 @@ def test_forget_by_experiment(tmp_path, sql):
 
 def test_report_failure_is_one_line_exit_2(swept, monkeypatch):
     exp, url = swept
-    from tram.report import figures, render
+    from tram.report import render
+    from tram.report.paper_d import figures
 
     def broken(*a, **k):
         raise ValueError("'yerr' must not contain negative values\nsecond line")

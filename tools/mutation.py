@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Mutation testing of one tram module with mutmut, outside the working tree.
 
-    python tools/mutation.py sim                      # every mutant of tram/sim (Paper D)
+    python tools/mutation.py sim                      # every mutant of tram/sim (Paper D + shared)
     python tools/mutation.py runner --sample 300      # a random sample, fixed seed
     python tools/mutation.py report sim belief dqn    # kill rates of finished runs
     python tools/mutation.py survivors sim            # diffs of the surviving mutants

@@ -715,7 +715,7 @@ def _write_or_print(text: str, output: Path | None) -> None:
 
 
 def _report_belief(scenario: str, fmt, output, db, experiments, experiment, profile) -> None:
-    from tram.report.belief import belief_quality_frame
+    from tram.report.paper_d.belief import belief_quality_frame
     from tram.report.render import compact_table
 
     try:
@@ -753,13 +753,13 @@ def _report_belief(scenario: str, fmt, output, db, experiments, experiment, prof
 
 
 def _report_curves(curves, output, db) -> None:
-    from tram.report import figures as F
+    from tram.report import curves as C
 
     try:
         if output is not None:
             _check_figure_suffix(output)
         store = _open_store(db, create=False)
-        df = F.curves_frame(store, curves)
+        df = C.curves_frame(store, curves)
         if df.empty:
             raise TramError(
                 "those runs have no metrics",
@@ -767,7 +767,7 @@ def _report_curves(curves, output, db) -> None:
             )
     except TramError as exc:
         _fail(exc)
-    path = F.figure_curves(df, output or Path("results") / "figures" / "curves.png")
+    path = C.figure_curves(df, output or Path("results") / "figures" / "curves.png")
     console.print(f"wrote {path}")
 
 

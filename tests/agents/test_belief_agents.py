@@ -12,10 +12,10 @@ from tram.agents.registry import agent_kinds
 from tram.belief.params import FilterParams
 from tram.belief.particle_filter import BeliefState
 from tram.runner.rollout import evaluate
-from tram.sim.kind import PAPER_D, scaler
-from tram.sim.observation import ObservationLayout
-from tram.sim.params import IntersectionParams
-from tram.sim.vector_env import IntersectionVecEnv
+from tram.sim.layout import ObservationLayout
+from tram.sim.paper_d.kind import PAPER_D, scaler
+from tram.sim.paper_d.params import IntersectionParams
+from tram.sim.paper_d.vector_env import IntersectionVecEnv
 
 OBSERVED = ObservationLayout.for_mode("observed", 4)
 ORACLE = ObservationLayout.for_mode("oracle", 4)

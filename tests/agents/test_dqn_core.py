@@ -325,13 +325,6 @@ def test_dueling_head_has_mean_zero_advantage():
     torch.testing.assert_close(q.mean(-1, keepdim=True), net.head.value(h))
 
 
-def test_input_scaler_keeps_absent_slots_at_minus_one():
-    s = InputScaler((10.0, 2.0), (50.0, 5.0), 2)
-    obs = np.array([[5.0, 1.0, 25.0, 5.0, -1.0, -1.0]], np.float32)
-    np.testing.assert_allclose(s(obs), [[0.5, 0.5, 0.5, 1.0, -1.0, -1.0]])
-    assert InputScaler.from_dict(s.to_dict()) == s
-
-
 # --- agent / checkpoint -----------------------------------------------------------------------
 
 

@@ -243,18 +243,6 @@ def test_epsilon_greedy_explores_only_on_draws_below_epsilon():
     np.testing.assert_array_equal(epsilon_greedy(q, 0.5, Draws([0.49, 0.5, 0.5])), [1, 0, 0])
 
 
-def test_input_scaler_round_trips_its_absent_value():
-    from tram.agents.dqn import InputScaler
-
-    s = InputScaler((2.0,), (4.0, 8.0), 2, absent_value=0.0)
-    back = InputScaler.from_dict(s.to_dict())
-    assert back == s
-    obs = np.array([[2.0, 4.0, 8.0, 0.0, 0.0]], np.float32)  # car 2 absent (all 0.0)
-    np.testing.assert_array_equal(back(obs), [[1.0, 1.0, 1.0, 0.0, 0.0]])
-    old = {k: v for k, v in s.to_dict().items() if k != "absent_value"}  # written before it
-    assert InputScaler.from_dict(old).absent_value == -1.0
-
-
 def test_a_default_car_set_net_fills_empty_slots_and_takes_the_manual_backward():
     from tram.agents.dqn.network import CarSetNet
 
@@ -293,18 +281,6 @@ def test_an_agents_default_seed_is_zero_and_act_threads_are_set_and_restored():
         assert torch.get_num_threads() == 2
     finally:
         torch.set_num_threads(old)
-
-
-def test_the_input_scaler_takes_any_leading_shape():
-    from tram.agents.dqn import InputScaler
-
-    s = InputScaler((2.0,), (4.0, 8.0), 2)
-    one = np.array([2.0, 4.0, 8.0, -1.0, -1.0], np.float32)
-    np.testing.assert_array_equal(s(one), [1.0, 1.0, 1.0, -1.0, -1.0])  # a single observation
-    two = np.array([4.0, 8.0, 16.0, -1.0, -1.0], np.float32)
-    stack = np.stack([np.stack([one, two])] * 3)  # (K, E, D) = (3, 2, 5)
-    assert s(stack).shape == (3, 2, 5)
-    np.testing.assert_array_equal(s(stack)[:, 1], [[2.0, 2.0, 2.0, -1.0, -1.0]] * 3)
 
 
 def test_an_empty_batch_returns_integer_slots():

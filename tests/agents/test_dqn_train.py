@@ -15,7 +15,7 @@ import tram.agents.dqn.train as train_mod
 from tram.agents.dqn import DQNAgent, DQNConfig
 from tram.agents.dqn.train import train
 from tram.runner.envs import EnvKind, OutcomeSpec
-from tram.sim.kind import OUTCOMES as PAPER_D_OUTCOMES
+from tram.sim.paper_d.kind import OUTCOMES as PAPER_D_OUTCOMES
 
 GOAL, COLLISION, TIMEOUT = 1, 2, 5
 
@@ -248,14 +248,14 @@ def test_truncation_bootstraps_and_next_obs_is_the_final_observation(tmp_path, m
     # o' of a truncated step is the final observation (k = 3), never the next episode's first (k = 0)
 
 
-HAS_SIM = importlib.util.find_spec("tram.sim.vector_env") is not None
+HAS_SIM = importlib.util.find_spec("tram.sim.paper_d.vector_env") is not None
 
 
-@pytest.mark.skipif(not HAS_SIM, reason="tram.sim.vector_env not available")
+@pytest.mark.skipif(not HAS_SIM, reason="tram.sim.paper_d.vector_env not available")
 @pytest.mark.parametrize("observation", ["observed", "oracle"])
 def test_short_run_on_the_intersection_env(tmp_path, observation):
     from tram.runner.envs import env_kinds
-    from tram.sim.params import IntersectionParams
+    from tram.sim.paper_d.params import IntersectionParams
 
     params = IntersectionParams(n_cars=1)
     cfg = DQNConfig(

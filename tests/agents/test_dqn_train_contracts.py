@@ -130,7 +130,7 @@ def test_a_snapshot_is_resumed_only_by_the_same_training(tmp_path):
 
 
 def test_network_has_a_slot_per_observed_car(tmp_path):
-    from tram.sim.kind import PAPER_D
+    from tram.sim.paper_d.kind import PAPER_D
 
     cfg = DQNConfig.from_dict(
         {

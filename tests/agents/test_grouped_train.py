@@ -16,7 +16,7 @@ import torch
 from tram.agents.dqn import DQNConfig
 from tram.agents.dqn.train import train, train_group
 
-HAS_SIM = importlib.util.find_spec("tram.sim.vector_env") is not None
+HAS_SIM = importlib.util.find_spec("tram.sim.paper_d.vector_env") is not None
 GROUP = (5, 2, 9, 4, 7)
 CFG = DQNConfig(
     num_envs=8,
@@ -38,10 +38,10 @@ def _learned(metrics):
     return [(s, n, v) for s, n, v in metrics if n != "wall_time_s"]  # clocks differ
 
 
-@pytest.mark.skipif(not HAS_SIM, reason="tram.sim.vector_env not available")
+@pytest.mark.skipif(not HAS_SIM, reason="tram.sim.paper_d.vector_env not available")
 def test_a_seed_alone_and_inside_a_group_of_five_learn_the_same(tmp_path):
     from tram.runner.envs import env_kinds
-    from tram.sim.params import IntersectionParams
+    from tram.sim.paper_d.params import IntersectionParams
 
     kind, params = env_kinds()["paperD"], IntersectionParams(n_cars=2).to_dict()
     alone = train(

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from tram.agents.belief_agents import QMDPIEAgent
-from tram.report.episode_strip import collect_episode, render_episode
-from tram.sim.observation import ObservationLayout
+from tram.report.paper_d.episode_strip import collect_episode, render_episode
+from tram.sim.layout import ObservationLayout
 
 
 class _ConstQ:

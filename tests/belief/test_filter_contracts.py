@@ -267,7 +267,7 @@ def test_draw_noise_takes_keys_as_any_integer_array():
 def test_a_new_cars_particles_start_at_the_scenarios_share_of_yielders(backend, p_yield, yielders):
     """Alg. 3 starts a car at 50/50 for an even mix; the filter's prior is the scenario's
     p_yield (12.5 of 100 particles round to 13 yielding: halves go to yield)."""
-    from tram.sim.params import IntersectionParams
+    from tram.sim.paper_d.params import IntersectionParams
 
     env = IntersectionParams(p_yield=p_yield)
     prm = FilterParams.from_env(env, resample_threshold=0.0, backend=backend)

@@ -11,8 +11,8 @@ from tram.belief import FilterParams, associate, draw_noise, update_numpy
 from tram.belief.particle_filter import BeliefState
 from tram.belief.reference import update_reference
 from tram.sim import rng as crng
-from tram.sim.observation import split_observation
-from tram.sim.vector_env import IntersectionVecEnv
+from tram.sim.layout import split_observation
+from tram.sim.paper_d.vector_env import IntersectionVecEnv
 
 try:
     from tram.belief.kernel_numba import update_numba

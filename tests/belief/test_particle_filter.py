@@ -17,8 +17,8 @@ from tram.belief import (
 from tram.belief.particle_filter import BeliefState, predict, systematic_indices
 from tram.belief.reference import update_reference
 from tram.sim import rng as crng
-from tram.sim.observation import split_observation
-from tram.sim.vector_env import IntersectionVecEnv
+from tram.sim.layout import split_observation
+from tram.sim.paper_d.vector_env import IntersectionVecEnv
 
 try:
     from tram.belief.kernel_numba import update_numba
@@ -285,7 +285,7 @@ def test_numba_matches_numpy_at_scale():
 
 
 def test_filter_params_validation_and_env_copy():
-    from tram.sim.params import IntersectionParams
+    from tram.sim.paper_d.params import IntersectionParams
 
     with pytest.raises(ValueError, match="bogus"):
         FilterParams.from_dict({"bogus": 1})

@@ -7,7 +7,7 @@ from test_tables import PROV, write_experiments
 from typer.testing import CliRunner
 
 from tram.cli import app
-from tram.report.paper_d_calibration import TARGETS, total_variation
+from tram.report.paper_d.calibration import TARGETS, total_variation
 from tram.store import open_store
 
 CAL_TOML = """

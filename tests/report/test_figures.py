@@ -8,7 +8,7 @@ import pytest
 from tram.report.figures import _record, figure_outcomes
 from tram.report.stats import wilson_interval
 from tram.report.tables import Rate, Row
-from tram.sim.kind import OUTCOMES as PAPER_D
+from tram.sim.paper_d.kind import OUTCOMES as PAPER_D
 
 OUTCOMES = PAPER_D.labels
 

@@ -14,7 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 from tram.cli import app
-from tram.report.paper_c_auroc import auroc
+from tram.report.auroc import auroc
 
 TOML = """
 [profiles.tiny]

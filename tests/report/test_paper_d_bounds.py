@@ -9,11 +9,11 @@ from test_tables import write_experiments
 from typer.testing import CliRunner
 
 from tram.cli import app
-from tram.report import paper_d_bounds
-from tram.report.paper_d_calibration import OUTCOMES, TARGETS, total_variation
+from tram.report.paper_d import bounds
+from tram.report.paper_d.calibration import OUTCOMES, TARGETS, total_variation
 from tram.runner.plan import eval_seed
-from tram.sim.foresight import outcome_shares, play
-from tram.sim.params import IntersectionParams
+from tram.sim.paper_d.foresight import outcome_shares, play
+from tram.sim.paper_d.params import IntersectionParams
 from tram.store import open_store
 
 TOML = """
@@ -42,7 +42,7 @@ profile = "cal"
 
 
 def _report(db_url, tmp_path, monkeypatch):
-    monkeypatch.setattr(paper_d_bounds, "EPISODES", 60)
+    monkeypatch.setattr(bounds, "EPISODES", 60)
     exp = write_experiments(tmp_path, TOML)
     open_store(db_url).close()  # the report reads no runs, but the database must exist
     out = tmp_path / "bounds.png"

@@ -6,7 +6,7 @@ import pytest
 from typer.testing import CliRunner
 
 from tram.cli import app
-from tram.report.paper_d import TABLE_3
+from tram.report.paper_d.reports import TABLE_3
 from tram.report.render import to_csv, to_latex, to_markdown
 from tram.report.stats import wilson_interval
 from tram.report.tables import build_outcome_table

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from tram.sim import IntersectionParams
-from tram.sim.state import SimState
+from tram.sim.paper_d.state import SimState
 
 
 def _make_state(
@@ -69,9 +69,9 @@ def step_fn(backend):
 
 def _decision_step(backend: str):
     if backend == "numba":
-        from tram.sim.kernel_numba import decision_step_numba
+        from tram.sim.paper_d.kernel_numba import decision_step_numba
 
         return decision_step_numba
-    from tram.sim.dynamics import decision_step
+    from tram.sim.paper_d.dynamics import decision_step
 
     return decision_step

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tram.sim import IntersectionParams, IntersectionSim
-from tram.sim.core import resolve_backend
+from tram.sim.backend import resolve_backend
 
 P = IntersectionParams(n_cars=2)
 MISSING = "tram.no_such_kernel_module"

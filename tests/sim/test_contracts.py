@@ -23,7 +23,7 @@ P = IntersectionParams(n_cars=2)
 
 
 def test_default_backend_calls_the_kernels_and_numpy_does_not(monkeypatch):
-    kn = pytest.importorskip("tram.sim.kernel_numba")
+    kn = pytest.importorskip("tram.sim.paper_d.kernel_numba")
     calls = []
     for name in ("decision_step_numba", "reset_slots_numba", "observe_numba"):
         fn = getattr(kn, name)
@@ -43,7 +43,7 @@ def test_default_backend_calls_the_kernels_and_numpy_does_not(monkeypatch):
 
 
 def test_kernel_step_returns_a_bool_spawn_mask_and_keeps_the_input_unless_inplace():
-    kn = pytest.importorskip("tram.sim.kernel_numba")
+    kn = pytest.importorskip("tram.sim.paper_d.kernel_numba")
     sim = IntersectionSim(P, 3, seed=2)
     sim.reset_slots([0, 1, 2], [0, 1, 2])
     before = sim.state.copy()
@@ -57,7 +57,7 @@ def test_kernel_step_returns_a_bool_spawn_mask_and_keeps_the_input_unless_inplac
 
 def test_oracle_mode_returns_two_arrays_not_one():
     # the default backend copies; the numpy path returns one array twice (no caller writes it)
-    pytest.importorskip("tram.sim.kernel_numba")
+    pytest.importorskip("tram.sim.paper_d.kernel_numba")
     sim = IntersectionSim(P, 2, observation="oracle")
     sim.reset_slots([0, 1], [0, 1])
     obs, oracle, *_ = sim.observe()
@@ -84,7 +84,7 @@ def test_register_adds_every_id_with_its_entry_points(monkeypatch):
 
 
 def test_lazy_names_resolve_and_unknown_names_raise(monkeypatch):
-    from tram.sim import core
+    from tram.sim.paper_d import core
 
     monkeypatch.delitem(tram.sim.__dict__, "IntersectionSim", raising=False)
     assert tram.sim.IntersectionSim is core.IntersectionSim

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from tram.sim import IntersectionParams, Outcome
-from tram.sim.dynamics import car_accelerations, collisions
 from tram.sim.idm import idm
-from tram.sim.params import CLR_ALL_RULES
+from tram.sim.paper_d.dynamics import car_accelerations, collisions
+from tram.sim.paper_d.params import CLR_ALL_RULES
 
 P = IntersectionParams()
 

@@ -19,7 +19,7 @@ from tram.sim import (
     ReferenceVecEnv,
     split_observation,
 )
-from tram.sim.params import CLR_ALL_RULES
+from tram.sim.paper_d.params import CLR_ALL_RULES
 
 P = IntersectionParams()
 
@@ -90,7 +90,7 @@ def test_single_env_episode_equals_vector_episode():
         assert info["episode_index"] == k
 
 
-#: The rule options of issue 9 (tram/sim/params.py), beside the defaults, in the equivalence tests.
+#: The rule options of issue 9 (tram/sim/paper_d/params.py), beside the defaults, in the equivalence tests.
 RULE_OPTIONS = [
     {"yield_release": "stand_time", "yield_release_time": 2.0, "deadlock_rule": "all_standing"},
     {
@@ -366,8 +366,8 @@ def test_numba_observations_bit_identical_to_numpy(observation, overrides, all_b
 def test_numba_noise_matches_numpy_noise():
     """Float64 noisy positions and speeds of the numba path equal observation.noisy_cars."""
     pytest.importorskip("numba")
-    from tram.sim import kernel_numba as kn
-    from tram.sim.observation import noisy_cars
+    from tram.sim.paper_d import kernel_numba as kn
+    from tram.sim.paper_d.observation import noisy_cars
 
     env = IntersectionVecEnv(P, 256, seed=2, backend="numba")
     env.reset()

@@ -1,4 +1,4 @@
-"""The foresight and pessimist bounds (tram/sim/foresight.py): hand-built conflicts decide
+"""The foresight and pessimist bounds (tram/sim/paper_d/foresight.py): hand-built conflicts decide
 as the definitions say, neither bound ever collides under deterministic rules, and the
 episodes they play are the ones every agent meets at that seed."""
 
@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tram.sim.core import IntersectionSim
-from tram.sim.foresight import (
+from tram.sim.paper_d.core import IntersectionSim
+from tram.sim.paper_d.foresight import (
     FORESIGHT,
     PESSIMIST,
     TAKE_WAY,
@@ -18,9 +18,9 @@ from tram.sim.foresight import (
     outcome_shares,
     play,
 )
-from tram.sim.outcomes import Outcome
-from tram.sim.params import IntersectionParams
-from tram.sim.state import SimState
+from tram.sim.paper_d.outcomes import Outcome
+from tram.sim.paper_d.params import IntersectionParams
+from tram.sim.paper_d.state import SimState
 
 ONE = IntersectionParams(n_cars=1)
 

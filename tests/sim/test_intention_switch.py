@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tram.sim import IntersectionParams, IntersectionSim, rng
-from tram.sim.kind import resolve
+from tram.sim.paper_d.kind import resolve
 
 # One physics substep per decision: one `step` is one substep of dt = 0.25 s.
 ONE = {"n_cars": 2, "dt_decision": 0.25, "dt_physics": 0.25}

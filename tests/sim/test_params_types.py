@@ -8,7 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from tram.sim.params import IntersectionParams, check_field_types
+from tram.sim.paper_d.params import IntersectionParams
+from tram.validation import check_field_types
 
 
 @dataclass

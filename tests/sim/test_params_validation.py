@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from tram.sim import IntersectionParams
-from tram.sim.params import physics_substeps
+from tram.sim.paper_d.params import physics_substeps
 
 
 @pytest.mark.parametrize(

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tram.sim import IntersectionParams, IntersectionSim, Outcome
-from tram.sim.params import CLR_ALL_RULES
+from tram.sim.paper_d.params import CLR_ALL_RULES
 
 # one physics substep per step; numbers worked out for the clr-all geometry and respawn
 ONE = {"dt_decision": 0.25, "dt_physics": 0.25, **CLR_ALL_RULES}

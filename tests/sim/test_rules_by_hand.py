@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from tram.sim import IntersectionParams, IntersectionSim, Outcome
-from tram.sim.params import CLR_ALL_RULES
+from tram.sim.paper_d.params import CLR_ALL_RULES
 
 # One physics substep per decision, so one `step` is one substep of dt = 0.25 s; the numbers
 # below were worked out for the clr-all geometry and respawn (3.5 m zone, re-entry at p_lim).

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from tram.sim import IntersectionParams, IntersectionSim, IntersectionVecEnv, Outcome
-from tram.sim.dynamics import car_accelerations
-from tram.sim.params import CLR_ALL_RULES, LEGACY_RULES
+from tram.sim.paper_d.dynamics import car_accelerations
+from tram.sim.paper_d.params import CLR_ALL_RULES, LEGACY_RULES
 
 # One physics substep per decision: one `step` is one substep of dt = 0.25 s; the numbers below
 # were worked out for the clr-all geometry and respawn (3.5 m zone, re-entry at p_lim).
@@ -334,7 +334,7 @@ BEFORE_ISSUE_9 = {
 
 def test_paperD_easy_resolves_to_the_config_before_issue_9():
     from tram.config import load_experiments
-    from tram.sim.kind import resolve
+    from tram.sim.paper_d.kind import resolve
 
     easy = load_experiments("experiments.toml").scenarios["paperD-easy"]
     assert resolve(easy.params) == BEFORE_ISSUE_9
@@ -345,7 +345,7 @@ def test_paperD_easy_resolves_to_the_config_before_issue_9():
 
 
 def test_new_rules_enter_the_resolved_config():
-    from tram.sim.kind import resolve
+    from tram.sim.paper_d.kind import resolve
 
     r = resolve({"n_cars": 4, "deadlock_rule": "near_yielder", "respawn_gap": "d0"})
     assert r["deadlock_rule"] == "near_yielder" and r["respawn_gap"] == "d0"
@@ -358,8 +358,8 @@ def test_the_defaults_are_round_5s_choice_and_the_old_rules_keep_their_names():
     """Round 5 chose candidate w35y12 (a constant flow, one car in eight yields); the rules of
     rounds 1-4 stay reachable as scenario paperD-clr-all, with the run keys they had."""
     from tram.config import load_experiments
-    from tram.sim.kind import resolve
-    from tram.sim.params import CLR_ALL_RULES
+    from tram.sim.paper_d.kind import resolve
+    from tram.sim.paper_d.params import CLR_ALL_RULES
 
     scen = load_experiments("experiments.toml").scenarios
     assert resolve(scen["cal-w35y12-4cars"].params) == resolve({"n_cars": 4})

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from tram.sim import IntersectionEnv, IntersectionParams, ObservationLayout, Outcome
-from tram.sim import kind as paper_d
-from tram.sim.observation import split_observation
+from tram.sim.layout import split_observation
+from tram.sim.paper_d import kind as paper_d
 
 FAST = {"n_cars": 1, "time_limit": 4.0}  # two decisions of 2 s, then a timeout
 

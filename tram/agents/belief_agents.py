@@ -31,7 +31,7 @@ from tram.belief.networks import ParticleScaler, build_particle_network
 from tram.belief.observations import estimate_observation, particle_observations, qpf_observation
 from tram.belief.params import FilterParams
 from tram.belief.particle_filter import BeliefState, ParticleFilter, episode_of
-from tram.sim.observation import ObservationLayout, split_observation
+from tram.sim.layout import ObservationLayout, split_observation
 
 TAKE_WAY, YIELD = 0, 1
 DEFAULT_ZETA_THRESHOLD = 0.8  # Table 2

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from tram.sim.observation import ObservationLayout, split_observation
+from tram.sim.layout import ObservationLayout, split_observation
 
 TAKE_WAY, YIELD = 0, 1
 

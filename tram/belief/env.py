@@ -26,8 +26,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from tram.sim.observation import split_observation
-from tram.sim.vector_env import OBS_BOUND, IntersectionVecEnv
+from tram.sim.layout import split_observation
+from tram.sim.paper_d.vector_env import OBS_BOUND, IntersectionVecEnv
 
 from .networks import ParticleScaler, build_particle_network
 from .observations import ParticleLayout, estimate_observation, qid_layout, qpf_observation
@@ -114,8 +114,8 @@ class BeliefVecEnv(gym.vector.VectorEnv):
     def make_scaler(self, env_params, normalize: bool):
         if self.mode != "qpf":
             return None
-        from tram.agents.dqn.network import InputScaler
-        from tram.sim.kind import scaler
+        from tram.sim.paper_d.kind import scaler
+        from tram.sim.scaling import InputScaler
 
         pl = self.layout.particle_layout
         if normalize:

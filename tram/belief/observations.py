@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tram.sim.observation import EGO_FEATURES, ObservationLayout
+from tram.sim.layout import ObservationLayout
+from tram.sim.paper_d.observation import EGO_FEATURES
 
 from .particle_filter import ABSENT, BeliefState, particle_states
 

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from tram.sim.params import physics_substeps
+from tram.sim.paper_d.params import physics_substeps
 
 CAR_PARAMS = ("sampled", "nominal")
 YIELD_RELEASE = ("ego_cleared", "never")

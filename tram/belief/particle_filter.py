@@ -39,8 +39,8 @@ from typing import Any
 import numpy as np
 
 from tram.sim import rng
-from tram.sim.dynamics import leaders
 from tram.sim.idm import idm_free_pre, idm_interaction_pre
+from tram.sim.paper_d.dynamics import leaders
 
 from .params import FilterParams
 
@@ -408,7 +408,7 @@ def particle_states(s: BeliefState, sort: bool = True) -> np.ndarray:
 def _resolve_backend(backend: str, delta: float = 4.0) -> str:
     """The simulator's rule, except that "auto" keeps numpy unless delta = 4 (the kernel's
     exponent)."""
-    from tram.sim.core import resolve_backend
+    from tram.sim.backend import resolve_backend
 
     if backend == "auto" and delta != 4.0:
         return "numpy"
@@ -523,7 +523,7 @@ class ParticleFilter:
     def update_from(self, obs: np.ndarray, info: dict[str, Any], layout) -> BeliefState:
         """Update from a flat observed observation (D.12) and the environment's info (car ids,
         mask and, where given, the episode indices)."""
-        from tram.sim.observation import split_observation
+        from tram.sim.layout import split_observation
 
         ego, cars = split_observation(np.asarray(obs), layout)
         return self.update(cars[..., :2], info["car_id"], info["car_mask"], ego, episode_of(info))

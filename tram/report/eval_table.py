@@ -21,7 +21,7 @@ import pandas as pd
 
 from tram.report.labels import threshold_label
 from tram.report.render import _tex, compact_table
-from tram.report.stats import seed_spread, wilson_interval
+from tram.report.stats import mean_and_spread, seed_spread, wilson_interval
 from tram.report.tables import (
     Rate,
     TableSpec,
@@ -172,14 +172,14 @@ def build_eval_table(store, plan) -> EvalTable:
 
 def _with_run_data(row: EvalRow, store, configs: dict[str, dict]) -> EvalRow:
     """The row's resolved thresholds (from its runs' summaries) and its c_v AUROC."""
-    from tram.report import paper_c_auroc as A
+    from tram.report import auroc as A
 
     seed = {k: (configs.get(k) or {}).get("seed", 0) for k in row.run_keys}
     row.resolved = resolved_thresholds(store, seed)  # per run, by seed
     if row.overrides:
         got = A.run_aurocs(store, {k: configs[k] for k in row.run_keys if k in configs})
         if got:
-            mean, sd = A.over_seeds([a for a, _, _ in got.values()])
+            mean, sd = mean_and_spread([a for a, _, _ in got.values()])
             row.auroc = (mean, sd, len(got))
     return row
 

@@ -58,3 +58,10 @@ def threshold_label(
 ) -> str:
     """The words joined by ", ", or `empty` for a row without thresholds."""
     return ", ".join(threshold_words(thresholds, resolved, short=short, ascii=ascii)) or empty
+
+
+def agent_label(agent: str, thresholds: Mapping[str, float] | None) -> str:
+    """`rpf, c_v<0.2`, `rpf, no criterion`, `rpf, auto p99`, `dqn-c`: an agent and the short
+    form of its thresholds, the label of a figure's curve (an auto threshold's resolved values
+    have their own column)."""
+    return ", ".join(x for x in (agent, threshold_label(thresholds, short=True)) if x)

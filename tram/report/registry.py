@@ -21,7 +21,7 @@ import pandas as pd
 from tram.errors import TramError
 
 #: Modules that register reports when imported.
-PROVIDERS = ("tram.report.paper_d", "tram.report.paper_c")
+PROVIDERS = ("tram.report.paper_d.reports", "tram.report.paper_c.reports")
 KINDS = ("table", "figure")
 
 

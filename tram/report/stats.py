@@ -32,3 +32,11 @@ def seed_spread(values: list[float] | np.ndarray) -> float:
     """Sample standard deviation over seeds (NaN with fewer than two seeds)."""
     v = np.asarray([x for x in values if not math.isnan(x)], dtype=float)
     return float(v.std(ddof=1)) if v.size >= 2 else math.nan
+
+
+def mean_and_spread(values: list[float]) -> tuple[float, float]:
+    """(mean over seeds, `seed_spread`) of the values that are not NaN; (NaN, NaN) for none."""
+    v = [x for x in values if not math.isnan(x)]
+    if not v:
+        return math.nan, math.nan
+    return float(np.mean(v)), seed_spread(v)

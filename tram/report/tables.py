@@ -41,6 +41,10 @@ class TableSpec:
     training_time: bool
 
 
+#: The spec of tables that are a figure's points (or any frame's rows): no paper values.
+POINTS = TableSpec("", "figure points", "", {}, training_time=False)
+
+
 @dataclass
 class Rate:
     value: float  # percent
@@ -97,6 +101,17 @@ class OutcomeTable:
             f"unknown outcome {label!r}: {n} episodes (in the totals, in no column)"
             for label, n in sorted(self.unknown.items())
         ]
+
+
+def rate_columns(rates: dict[str, Rate], seed_sd: bool = False) -> dict[str, float]:
+    """A frame's columns of outcome rates, in the rates' order: `<label>_pct`, `<label>_lo`,
+    `<label>_hi` (the Wilson interval) and, with `seed_sd`, `<label>_seed_sd`."""
+    out: dict[str, float] = {}
+    for o, r in rates.items():
+        out.update({f"{o}_pct": r.value, f"{o}_lo": r.lo, f"{o}_hi": r.hi})
+        if seed_sd:
+            out[f"{o}_seed_sd"] = r.seed_sd
+    return out
 
 
 def _chunks(items: list, n: int = 500):

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 #: Modules that register the built-in env kinds when imported.
-PROVIDERS = ("tram.sim.kind", "tram.sim.paper_c.kind")
+PROVIDERS = ("tram.sim.paper_d.kind", "tram.sim.paper_c.kind")
 
 
 @dataclass(frozen=True)

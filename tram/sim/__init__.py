@@ -1,8 +1,12 @@
-"""Paper D intersection simulator, vectorised over a batch of environments.
+"""The simulators, vectorised over a batch of environments: Paper D's in tram/sim/paper_d/,
+Paper C's in tram/sim/paper_c/, the parts they share here (counter RNG, IDM terms, kinematics,
+array state, observation layout and scaling, backend choice, gymnasium wrappers, the
+reference-loop driver).
 
-Public API: IntersectionParams, Outcome, IntersectionVecEnv (native gymnasium VectorEnv),
-IntersectionEnv (single env), ObservationLayout / split_observation, IntersectionSim (the
-array core), ReferenceVecEnv (per-env Python loop, for tests and benchmarks).
+Public API (Paper D's simulator, and the shared layout): IntersectionParams, Outcome,
+IntersectionVecEnv (native gymnasium VectorEnv), IntersectionEnv (single env),
+ObservationLayout / split_observation, IntersectionSim (the array core), ReferenceVecEnv
+(per-env Python loop, for tests and benchmarks).
 The gymnasium ids ("tram/PaperD-Intersection-v0", ...) are registered by `import tram`
 (tram/sim/registration.py). Names load on first use, so that importing tram.sim.registration
 (as `import tram` does) runs no simulator module.
@@ -15,14 +19,14 @@ import importlib
 from .registration import INTERSECTION_ID, OVERTAKE_ID, register
 
 _LAZY = {
-    "IntersectionSim": ".core",
-    "IntersectionEnv": ".env",
-    "ObservationLayout": ".observation",
-    "split_observation": ".observation",
-    "Outcome": ".outcomes",
-    "IntersectionParams": ".params",
-    "ReferenceVecEnv": ".reference",
-    "IntersectionVecEnv": ".vector_env",
+    "IntersectionSim": ".paper_d.core",
+    "IntersectionEnv": ".paper_d.env",
+    "ObservationLayout": ".layout",
+    "split_observation": ".layout",
+    "Outcome": ".paper_d.outcomes",
+    "IntersectionParams": ".paper_d.params",
+    "ReferenceVecEnv": ".paper_d.reference",
+    "IntersectionVecEnv": ".paper_d.vector_env",
 }
 
 

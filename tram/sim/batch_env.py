@@ -33,7 +33,7 @@ class EpisodeState(Protocol):
 
 
 class BatchSim(Protocol):
-    """A batch of E environments as arrays (tram.sim.core.IntersectionSim, PaperCSim)."""
+    """A batch of E environments as arrays (tram.sim.paper_d.core.IntersectionSim, PaperCSim)."""
 
     params: Any  # frozen parameters with dt_physics, to_dict and from_dict
     num_envs: int

@@ -27,7 +27,10 @@ class EnvId:
     kwargs: dict[str, Any] = field(default_factory=dict)
 
 
-_PAPER_D = ("tram.sim.env:IntersectionEnv", "tram.sim.vector_env:IntersectionVecEnv")
+_PAPER_D = (
+    "tram.sim.paper_d.env:IntersectionEnv",
+    "tram.sim.paper_d.vector_env:IntersectionVecEnv",
+)
 _PAPER_C = ("tram.sim.paper_c.env:PaperCEnv", "tram.sim.paper_c.vector_env:PaperCVecEnv")
 
 ENV_IDS: tuple[EnvId, ...] = (

@@ -164,7 +164,7 @@ class RPFAgent:
     def metrics(self) -> list[tuple[int, str, float]]:
         """Run data for the metrics table (`tram.runner.jobs.run_eval`): with `record_steps`,
         the chosen action's c_v at every decision as ("cv_chosen", step = its episode index),
-        the sample behind the out-of-distribution AUROC (`tram.report.paper_c_auroc`)."""
+        the sample behind the out-of-distribution AUROC (`tram.report.auroc`)."""
         if not (self.record_steps and self.step_cv):
             return []
         cv, ep = np.concatenate(self.step_cv), np.concatenate(self.step_episode)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tram.sim.core import resolve_backend
+from tram.sim.backend import resolve_backend
 
 from . import spawn
 from .dynamics import FOLLOW_FIRST, decision_step

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tram.sim.dynamics import integrate, zone_interval
 from tram.sim.idm import idm_free_pre, idm_interaction_pre, inv_two_sqrt_ab
+from tram.sim.kinematics import integrate, zone_interval
 
 from .geometry import (
     entry_position,
@@ -36,7 +36,7 @@ _MOVING = ("ego_p", "ego_v", "ego_a", "substep", "p", "v", "a", "stop", "gen")
 
 def lane_leaders(p: np.ndarray, alive: np.ndarray, lane: np.ndarray):
     """Each car's leader: the nearest alive car ahead in its own lane, cars ordered by
-    (p, slot) as in tram.sim.dynamics.leaders (one sort per env instead of the pairwise
+    (p, slot) as in tram.sim.paper_d.dynamics.leaders (one sort per env instead of the pairwise
     comparison; same result). Returns (lead (E, C) int, has_lead (E, C) bool)."""
     E, C = p.shape
     group = np.where(alive, lane, 2)  # absent cars sort into a group of their own

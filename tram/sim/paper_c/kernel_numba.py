@@ -3,8 +3,9 @@ physics steps and cars instead of a few hundred small array operations per decis
 
 Same semantics and the same floating-point operations, in the same order, as
 dynamics.decision_step (numpy) and reference.PaperCRefEnv, so the backends give bit-identical
-states (tested). The IDM terms and the swept zone interval are Paper D's compiled ones. Random
-draws stay outside (the moved-back cars' next intentions are drawn by the caller, as for numpy).
+states (tested). The IDM terms and the swept zone interval are the shared compiled ones
+(tram/sim/kernel_common.py). Random draws stay outside (the moved-back cars' next intentions
+are drawn by the caller, as for numpy).
 Importing this module raises ImportError without numba; the simulator then uses numpy.
 """
 
@@ -13,7 +14,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from tram.sim.kernel_numba import _free, _inter, _interval
+from tram.sim.kernel_common import idm_free, idm_inter, zone_interval
 
 from .geometry import entry_position, road_end
 from .outcomes import PaperCOutcome
@@ -87,28 +88,28 @@ def _kernel(
                     if ahead and (lead < 0 or p[e, j] >= p[e, lead]):
                         lead = j
                 vi = v[e, i]
-                a_free = _free(vi, 1.0 / vdes[e, i], ia, delta)
+                a_free = idm_free(vi, 1.0 / vdes[e, i], ia, delta)
                 a_lead = 0.0
                 if lead >= 0:
                     gap = max(p[e, i] - p[e, lead] - L, eps)
-                    a_lead = _inter(vi, vi - v[e, lead], gap, ia, k, d0, T)
+                    a_lead = idm_inter(vi, vi - v[e, lead], gap, ia, k, d0, T)
                 a_int = a_lead
                 if stop[e, i] and p[e, i] > 0.0:
-                    a_int = min(_inter(vi, vi, max(p[e, i], eps), ia, k, d0, T), a_lead)
+                    a_int = min(idm_inter(vi, vi, max(p[e, i], eps), ia, k, d0, T), a_lead)
                 acc[i] = max(a_free + a_int, -b_max)
             # ego: the action as an IDM target, limited in acceleration and jerk
             ve = ego_v[e]
-            a_idm = _free(ve, ego_inv, ia, delta)
+            a_idm = idm_free(ve, ego_inv, ia, delta)
             if follow:
                 d = ego_p[e] + lane[e, tgt] * W - p[e, tgt]
                 if d < 0.0:
                     d = t_follow * ve
-                a_idm = a_idm + _inter(ve, ve - v[e, tgt], max(d, eps), ia, k, d0, T)
+                a_idm = a_idm + idm_inter(ve, ve - v[e, tgt], max(d, eps), ia, k, d0, T)
             elif gw:
                 d = ego_p[e]
                 if give_next and ego_p[e] <= 0.0 and bidir[e]:
                     d = ego_p[e] + W
-                a_idm = a_idm + _inter(ve, ve - 0.0, max(d, eps), ia, k, d0, T)
+                a_idm = a_idm + idm_inter(ve, ve - 0.0, max(d, eps), ia, k, d0, T)
             a_e = min(max(a_idm, -lim), lim)
             if not safe:
                 dj = j_max * dt
@@ -124,8 +125,8 @@ def _kernel(
                 v1[i] = max(v[e, i] + acc[i] * dt, 0.0)
                 p1[i] = p[e, i] - 0.5 * (v[e, i] + v1[i]) * dt
                 off = lane[e, i] * W
-                elo, ehi = _interval(ego_p[e] + off, ep1 + off, ex)
-                clo, chi = _interval(p[e, i], p1[i], ex)
+                elo, ehi = zone_interval(ego_p[e] + off, ep1 + off, ex)
+                clo, chi = zone_interval(p[e, i], p1[i], ex)
                 if max(clo, elo) < min(chi, ehi):
                     hit = True
             # constant flow: cars at the end of their road re-enter at its start

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tram.sim.observation import ObservationLayout
+from tram.sim.layout import ObservationLayout
 
 from .geometry import goal_position, to_crossing_point, zone_offset
 from .params import PaperCParams

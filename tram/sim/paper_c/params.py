@@ -19,7 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from tram.sim.params import check_field_types
+from tram.validation import check_field_types
 
 GIVE_WAY_ZONES = ("next", "first")
 SLOT_ORDERS = ("fixed", "distance")

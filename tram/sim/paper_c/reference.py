@@ -14,12 +14,12 @@ import math
 import numpy as np
 
 from tram.sim import rng
-from tram.sim.reference import (
-    _interval,
+from tram.sim.reference_idm import (
     idm_free,
     idm_interaction,
     lead_car,
     lead_interaction,
+    zone_interval,
 )
 from tram.sim.reference_loop import ReferenceLoop, ScalarEnv
 
@@ -143,8 +143,8 @@ class PaperCRefEnv(ScalarEnv):
             v1 = max(car.v + a * dt, 0.0)
             p1 = car.p - 0.5 * (car.v + v1) * dt
             off = car.lane * W
-            elo, ehi = _interval(self.ego_p + off, ep1 + off, ex)
-            clo, chi = _interval(car.p, p1, ex)
+            elo, ehi = zone_interval(self.ego_p + off, ep1 + off, ex)
+            clo, chi = zone_interval(car.p, p1, ex)
             hit = hit or max(clo, elo) < min(chi, ehi)
             new.append((p1, v1))
         end, entry = -(prm.road_exit + 0.5 * W), prm.entry_distance - 0.5 * W

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tram.sim.state import ArrayState
+from tram.sim.array_state import ArrayState
 
 
 @dataclass

@@ -14,7 +14,7 @@
 
 Fig. 7's numbers also carry, for Ensemble RPF without the criterion, the AUROC of the chosen
 action's c_v as a detector of each set speed against in distribution
-(`tram.report.paper_c_auroc`), and every auto threshold its resolved values per seed.
+(`tram.report.auroc`), and every auto threshold its resolved values per seed.
 
 All are built from the runs of the `paperC` experiment's plan (or `--experiment`'s).
 """
@@ -27,19 +27,22 @@ from pathlib import Path
 import pandas as pd
 
 from tram.errors import TramError
+from tram.report.builders import figure_path, plan_table, scenario_of
+from tram.report.curves import metrics_frame, over_seeds, train_jobs
+from tram.report.labels import agent_label
 from tram.report.registry import (
     FigureReport,
     ReportContext,
     ReportSpec,
     register_report,
 )
-from tram.report.tables import TableSpec, build_outcome_table
+from tram.report.stats import mean_and_spread
+from tram.report.tables import POINTS, TableSpec, build_outcome_table, rate_columns
 
 SCENARIO = "paperC"
 RPF, DQN = "rpf", "dqn-c"
 CV_SAFE = 0.2  # the criterion the figures compare against (Paper C §4.1)
 OOD_SPEED = 20.0  # Fig. 8's set speed
-_POINTS = TableSpec("", "figure points", "", {}, training_time=False)
 
 TABLE_1 = TableSpec(
     "1",
@@ -52,25 +55,11 @@ TABLE_1 = TableSpec(
 
 
 def _scenario(ctx: ReportContext) -> str:
-    scenario = ctx.scenario or SCENARIO
-    if scenario not in ctx.experiments.scenarios:
-        raise TramError(
-            f"unknown scenario {scenario!r}",
-            f"valid: {', '.join(sorted(ctx.experiments.scenarios))}",
-        )
-    return scenario
+    return scenario_of(ctx, SCENARIO)
 
 
 def _output(ctx: ReportContext, number: str) -> Path:
-    return ctx.output or Path("results") / "figures" / f"paperC-fig{number}.png"
-
-
-def _label(agent: str, thresholds: dict) -> str:
-    """`rpf, c_v<0.2`, `rpf, no criterion`, `rpf, auto p99`: the tables' short threshold
-    label (`tram.report.labels`); an auto threshold's resolved values have their own column."""
-    from tram.report.labels import threshold_label
-
-    return ", ".join(x for x in (agent, threshold_label(thresholds, short=True)) if x)
+    return figure_path(ctx, f"paperC-fig{number}")
 
 
 def _no_runs(ctx: ReportContext, what: str, number: str, fix: str | None = None) -> TramError:
@@ -81,20 +70,6 @@ def _no_runs(ctx: ReportContext, what: str, number: str, fix: str | None = None)
     )
 
 
-def _table_1(ctx: ReportContext):
-    scenario = _scenario(ctx)
-    return build_outcome_table(
-        ctx.store,
-        TABLE_1,
-        scenario=scenario,
-        profile=ctx.profile,
-        paper_labels=ctx.paper_labels,
-        run_keys=ctx.eval_keys(scenario),
-        outcomes=ctx.env_kind(scenario).outcomes,
-        experiment=ctx.experiment,
-    )
-
-
 # --- learning curves (Figs. 4-5) ---------------------------------------------------------
 
 LEARNING = ("goal_rate", "mean_return", "collision_rate")
@@ -102,15 +77,14 @@ CV_STATS = ("cv_mean", "cv_p01", "cv_p10", "cv_p50", "cv_p90", "cv_p99")
 
 
 def _fig4(ctx: ReportContext) -> FigureReport:
-    from tram.report import paper_c_data as D
-    from tram.report.paper_c_figures import figure_learning
+    from tram.report.paper_c.figures import figure_learning
 
     agents = [ctx.agent] if ctx.agent else None
-    jobs = D.train_jobs(ctx, _scenario(ctx), agents)
-    raw = D.metrics_frame(ctx.store, jobs, LEARNING)
+    jobs = train_jobs(ctx, _scenario(ctx), agents)
+    raw = metrics_frame(ctx.store, jobs, LEARNING)
     if raw.empty:
         raise _no_runs(ctx, "finished training runs with learning curves", "4")
-    df = D.over_seeds(raw, LEARNING)
+    df = over_seeds(raw, LEARNING)
     path = figure_learning(df, _output(ctx, "4"), FIG_4.title)
     return FigureReport(
         path,
@@ -128,14 +102,13 @@ def _fig4(ctx: ReportContext) -> FigureReport:
 
 
 def _fig5(ctx: ReportContext) -> FigureReport:
-    from tram.report import paper_c_data as D
-    from tram.report.paper_c_figures import figure_cv
+    from tram.report.paper_c.figures import figure_cv
 
-    jobs = D.train_jobs(ctx, _scenario(ctx), [ctx.agent or RPF])
-    raw = D.metrics_frame(ctx.store, jobs, CV_STATS)
+    jobs = train_jobs(ctx, _scenario(ctx), [ctx.agent or RPF])
+    raw = metrics_frame(ctx.store, jobs, CV_STATS)
     if raw.empty:
         raise _no_runs(ctx, f"finished training runs of {ctx.agent or RPF!r} with c_v metrics", "5")
-    df = D.over_seeds(raw, CV_STATS)
+    df = over_seeds(raw, CV_STATS)
     path = figure_cv(df, _output(ctx, "5"), FIG_5.title)
     return FigureReport(
         path,
@@ -172,7 +145,7 @@ def _without_criterion(runs) -> list:
 
 def _collision(ctx: ReportContext, runs, number: str):
     """The --episode-th collision (0 = the first) of the runs, as (run, episode index)."""
-    from tram.report import paper_c_data as D
+    from tram.report.paper_c import data as D
 
     by_key = {r.key: r for r in runs}
     hits = D.episodes_with(ctx.store, sorted(by_key), "collision")
@@ -188,14 +161,14 @@ def _collision(ctx: ReportContext, runs, number: str):
 
 
 def _fig6(ctx: ReportContext) -> FigureReport:
-    from tram.report import paper_c_data as D
-    from tram.report.paper_c_figures import ACTION_NAMES, figure_trace
+    from tram.report.paper_c import data as D
+    from tram.report.paper_c.figures import ACTION_NAMES, figure_trace
 
     scenario, agent = _scenario(ctx), ctx.agent or RPF
     plan_evals = {
         j.key for j in ctx.jobs if j.kind == "eval" and j.agent == agent and j.scenario == scenario
     }
-    trains = set(D.train_jobs(ctx, scenario, [agent]))
+    trains = set(train_jobs(ctx, scenario, [agent]))
     runs = [r for r in D.eval_runs(ctx.store, scenario, trains) if r.key in plan_evals]
     runs = _without_criterion(runs)
     if not runs:
@@ -236,12 +209,12 @@ def _fig6(ctx: ReportContext) -> FigureReport:
 
 
 def _fig8(ctx: ReportContext) -> FigureReport:
-    from tram.report import paper_c_data as D
-    from tram.report.paper_c_figures import ACTION_NAMES, figure_ood_episode
+    from tram.report.paper_c import data as D
+    from tram.report.paper_c.figures import ACTION_NAMES, figure_ood_episode
 
     scenario, agent = _scenario(ctx), ctx.agent or RPF
     env_kind = ctx.env_kind(scenario)
-    trains = D.train_jobs(ctx, scenario, [agent])
+    trains = train_jobs(ctx, scenario, [agent])
     done = ctx.store.statuses(list(trains))
     trains = {k: j for k, j in trains.items() if done.get(k) == "done"}
     if not trains:
@@ -292,9 +265,9 @@ def _fig8(ctx: ReportContext) -> FigureReport:
 def ood_frame(ctx: ReportContext, scenario: str, agents: list[str] | None = None) -> pd.DataFrame:
     """Per set speed, agent and thresholds: outcome shares and a_safe use with Wilson
     intervals, from the OOD evaluations of the plan's trained checkpoints."""
-    from tram.report import paper_c_data as D
+    from tram.report.paper_c import data as D
 
-    trains = set(D.train_jobs(ctx, scenario, agents))
+    trains = set(train_jobs(ctx, scenario, agents))
     runs = D.one_per_cell(
         [r for r in D.eval_runs(ctx.store, scenario, trains) if "ood_speed" in r.overrides]
     )
@@ -304,10 +277,9 @@ def ood_frame(ctx: ReportContext, scenario: str, agents: list[str] | None = None
 def _outcome_frame(ctx: ReportContext, scenario: str, runs, speed_of) -> pd.DataFrame:
     """Rows per speed (speed_of(run); NaN: in distribution), agent and thresholds."""
     from tram.agents.ensemble.calibration import AUTO_AXIS
-    from tram.report import paper_c_auroc as A
+    from tram.report import auroc as A
 
     configs = {r.key: r.config for r in runs}
-    resolved = _resolved(ctx, [r.key for r in runs])
     recs = []
     # in distribution (NaN) first; NaN != NaN, so runs are matched by a key of their own
     cell = {r.key: ("in", 0.0) if math.isnan(speed_of(r)) else ("ood", speed_of(r)) for r in runs}
@@ -316,25 +288,24 @@ def _outcome_frame(ctx: ReportContext, scenario: str, runs, speed_of) -> pd.Data
         speed = math.nan if where == "in" else speed
         table = build_outcome_table(
             ctx.store,
-            _POINTS,
+            POINTS,
             scenario=scenario,
             profile=ctx.profile,
             run_keys=keys,
             outcomes=ctx.env_kind(scenario).outcomes,
         )
         for row in table.rows:
-            got = [resolved[k] for k in sorted(row.run_keys, key=lambda k: configs[k]["seed"])]
-            got = [v for v in got if v is not None]
+            got = row.resolved.get("c_v_safe", [])  # in seed order
             aurocs = (
                 A.run_aurocs(ctx.store, {k: configs[k] for k in row.run_keys})
                 if not math.isnan(speed)
                 else {}
             )
-            auroc_mean, auroc_sd = A.over_seeds([a for a, _, _ in aurocs.values()])
+            auroc_mean, auroc_sd = mean_and_spread([a for a, _, _ in aurocs.values()])
             rec = {
                 "ood_speed": speed,
                 "agent": row.agent,
-                "label": _label(row.agent, row.thresholds),
+                "label": agent_label(row.agent, row.thresholds),
                 "c_v_safe": row.thresholds.get("c_v_safe", math.nan),
                 "c_v_safe_auto": row.thresholds.get(AUTO_AXIS, math.nan),
                 "c_v_safe_resolved": " ".join(f"{v:.4g}" for v in got),
@@ -345,15 +316,7 @@ def _outcome_frame(ctx: ReportContext, scenario: str, runs, speed_of) -> pd.Data
                 "episodes": row.episodes,
                 "seeds": row.seeds,
             }
-            for o, r in row.rates.items():
-                rec.update(
-                    {
-                        f"{o}_pct": r.value,
-                        f"{o}_lo": r.lo,
-                        f"{o}_hi": r.hi,
-                        f"{o}_seed_sd": r.seed_sd,
-                    }
-                )
+            rec.update(rate_columns(row.rates, seed_sd=True))
             fb = row.values.get("fallback_used")
             share = fb.share if fb is not None else None
             rec.update(
@@ -378,7 +341,7 @@ def _outcome_frame(ctx: ReportContext, scenario: str, runs, speed_of) -> pd.Data
 
 
 def _fig7(ctx: ReportContext) -> FigureReport:
-    from tram.report.paper_c_figures import figure_ood
+    from tram.report.paper_c.figures import figure_ood
 
     scenario = _scenario(ctx)
     df = ood_frame(ctx, scenario, [ctx.agent] if ctx.agent else None)
@@ -406,32 +369,15 @@ def _fig7(ctx: ReportContext) -> FigureReport:
     )
 
 
-def _resolved(ctx: ReportContext, keys: list[str]) -> dict[str, float | None]:
-    """Per run: the c_v_safe an auto threshold resolved to (its summary), else None."""
-    from sqlalchemy import select
-
-    from tram.store.models import Run
-
-    out: dict[str, float | None] = {}
-    with ctx.store.session() as s:
-        for i in range(0, len(keys), 500):
-            for k, summary in s.execute(
-                select(Run.key, Run.summary).where(Run.key.in_(keys[i : i + 500]))
-            ).all():
-                v = ((summary or {}).get("resolved_thresholds") or {}).get("c_v_safe")
-                out[k] = None if v is None else float(v)
-    return out
-
-
 # --- the collision / timeout trade-off over c_v_safe (beyond the paper) ----------------------
 
 
 def tradeoff_frame(ctx: ReportContext, scenario: str, agent: str = RPF) -> pd.DataFrame:
     """Ensemble RPF at every c_v_safe of the plan (and of `tram eval --cv-safe`), in
     distribution (ood_speed NaN: the plan's evaluations) and at every evaluated set speed."""
-    from tram.report import paper_c_data as D
+    from tram.report.paper_c import data as D
 
-    trains = set(D.train_jobs(ctx, scenario, [agent]))
+    trains = set(train_jobs(ctx, scenario, [agent]))
     plan_evals = ctx.eval_keys(scenario, agent)
     runs = D.one_per_cell(
         [
@@ -446,7 +392,7 @@ def tradeoff_frame(ctx: ReportContext, scenario: str, agent: str = RPF) -> pd.Da
 
 
 def _tradeoff(ctx: ReportContext) -> FigureReport:
-    from tram.report.paper_c_figures import figure_tradeoff
+    from tram.report.paper_c.figures import figure_tradeoff
 
     scenario = _scenario(ctx)
     df = tradeoff_frame(ctx, scenario, ctx.agent or RPF)
@@ -467,7 +413,7 @@ def _condition(speed: float) -> str:
 
 
 C1 = register_report(
-    ReportSpec("C", "1", "table", TABLE_1.title, "paperC", _table_1, scenario=SCENARIO)
+    ReportSpec("C", "1", "table", TABLE_1.title, "paperC", plan_table(TABLE_1), scenario=SCENARIO)
 )
 FIG_4 = register_report(
     ReportSpec(

@@ -1,4 +1,5 @@
-"""Paper C's figures drawn from their frames (tram.report.paper_c_data): PNG or PDF by suffix."""
+"""Paper C's figures drawn from their frames (tram.report.paper_c.reports, .data): PNG or PDF
+by suffix."""
 
 from __future__ import annotations
 

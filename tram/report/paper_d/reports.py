@@ -1,4 +1,5 @@
-"""Paper D's tables and figures, registered as D3, D4 (tables) and D5, D6, D8 (figures).
+"""Paper D's tables and figures, registered as D3, D4 (tables) and D5, D6, D8 (figures); the
+calibration reports Dcal and Dbounds (`calibration`, `bounds`) register on import of this module.
 
 Each is built from the evaluation runs of its experiment's plan (`paperD` for Tables 3-4 and
 Figs. 6 and 8, `density` for Fig. 5), the thesis's values beside ours where the thesis has them.
@@ -9,9 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from tram.errors import TramError
-from tram.report.paper_values import PAPER_D_TABLE_3, PAPER_D_TABLE_4
+from tram.report.builders import figure_path, plan_table, scenario_of
+from tram.report.paper_d.paper_values import PAPER_D_TABLE_3, PAPER_D_TABLE_4
 from tram.report.registry import FigureReport, ReportContext, ReportSpec, register_report
-from tram.report.tables import TableSpec, build_outcome_table
+from tram.report.tables import TableSpec
 
 TABLE_3 = TableSpec(
     "3",
@@ -29,33 +31,6 @@ TABLE_4 = TableSpec(
 )
 
 
-def _scenario(ctx: ReportContext, default: str) -> str:
-    scenario = ctx.scenario or default
-    if scenario not in ctx.experiments.scenarios:
-        raise TramError(
-            f"unknown scenario {scenario!r}",
-            f"valid: {', '.join(sorted(ctx.experiments.scenarios))}",
-        )
-    return scenario
-
-
-def _table(spec: TableSpec):
-    def build(ctx: ReportContext):
-        scenario = _scenario(ctx, spec.scenario)
-        return build_outcome_table(
-            ctx.store,
-            spec,
-            scenario=scenario,
-            profile=ctx.profile,
-            paper_labels=ctx.paper_labels,
-            run_keys=ctx.eval_keys(scenario),
-            outcomes=ctx.env_kind(scenario).outcomes,
-            experiment=ctx.experiment,
-        )
-
-    return build
-
-
 def _no_runs(ctx: ReportContext, agent: str, number: str) -> TramError:
     return TramError(
         f"no finished evaluation runs of agent {agent!r} in the plan of experiment "
@@ -65,15 +40,16 @@ def _no_runs(ctx: ReportContext, agent: str, number: str) -> TramError:
 
 
 def _output(ctx: ReportContext, number: str) -> Path:
-    return ctx.output or Path("results") / "figures" / f"paperD-fig{number}.png"
+    return figure_path(ctx, f"paperD-fig{number}")
 
 
 def _fig5(ctx: ReportContext) -> FigureReport:
     from tram.report import figures as F
+    from tram.report.paper_d import figures as PD
 
     agent = ctx.agent or "dqn"
-    scenarios = {n: s for n, s in F.DENSITY_SCENARIOS.items() if s in ctx.experiments.scenarios}
-    df = F.density_frame(
+    scenarios = {n: s for n, s in PD.DENSITY_SCENARIOS.items() if s in ctx.experiments.scenarios}
+    df = PD.density_frame(
         ctx.store,
         agent,
         scenarios=scenarios,
@@ -94,14 +70,14 @@ def _fig5(ctx: ReportContext) -> FigureReport:
 
 
 def _fig6(ctx: ReportContext) -> FigureReport:
-    from tram.report import figures as F
+    from tram.report.paper_d import figures as PD
 
-    path = F.figure_episode(
+    path = PD.figure_episode(
         ctx.store,
         ctx.agent or "qmdp",
         _output(ctx, "6"),
         episode=ctx.episode,
-        scenario=_scenario(ctx, "paperD-4cars"),
+        scenario=scenario_of(ctx, "paperD-4cars"),
         experiment=ctx.experiment,
     )
     return FigureReport(Path(path))
@@ -111,7 +87,7 @@ def _fig8(ctx: ReportContext) -> FigureReport:
     from tram.report import figures as F
 
     agent = ctx.agent or "qmdp-ie"
-    scenario = _scenario(ctx, "paperD-4cars")
+    scenario = scenario_of(ctx, "paperD-4cars")
     df = F.threshold_frame(
         ctx.store,
         agent,
@@ -134,12 +110,12 @@ def _fig8(ctx: ReportContext) -> FigureReport:
 
 D3 = register_report(
     ReportSpec(
-        "D", "3", "table", TABLE_3.title, "paperD", _table(TABLE_3), scenario=TABLE_3.scenario
+        "D", "3", "table", TABLE_3.title, "paperD", plan_table(TABLE_3), scenario=TABLE_3.scenario
     )
 )
 D4 = register_report(
     ReportSpec(
-        "D", "4", "table", TABLE_4.title, "paperD", _table(TABLE_4), scenario=TABLE_4.scenario
+        "D", "4", "table", TABLE_4.title, "paperD", plan_table(TABLE_4), scenario=TABLE_4.scenario
     )
 )
 FIG_5 = register_report(
@@ -180,4 +156,4 @@ FIG_8 = register_report(
 
 # Issue 9's calibration reports (Dcal: candidate rule sets against the thesis; Dbounds: their
 # foresight bounds) register themselves.
-from tram.report import paper_d_bounds, paper_d_calibration  # noqa: E402,F401
+from tram.report.paper_d import bounds, calibration  # noqa: E402,F401

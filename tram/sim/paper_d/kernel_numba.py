@@ -16,7 +16,9 @@ import math
 import numba
 import numpy as np
 
-from . import rng as _rng
+from tram.sim import rng as _rng
+from tram.sim.kernel_common import idm_free, idm_inter, zone_interval
+
 from .dynamics import accel_noise, reward_table, switch_intentions
 from .outcomes import Outcome
 from .params import IntersectionParams
@@ -85,36 +87,6 @@ _COLLISION, _GOAL, _SAFE_STOP, _DEADLOCK, _TIMEOUT = (
     int(Outcome.DEADLOCK),
     int(Outcome.TIMEOUT),
 )
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _pow_delta(x, delta):
-    if delta == 4.0:
-        x2 = x * x
-        return x2 * x2
-    return x**delta
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _free(v, inv_vdes, a_max, delta):  # eq. D.10, inv_vdes = 1 / v_des
-    return a_max * (1.0 - _pow_delta(v * inv_vdes, delta))
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _inter(v, dv, d, a_max, k, d0, T_gap):  # eq. D.9, k = 1 / (2 sqrt(a_max alpha_b))
-    dyn = v * T_gap + v * dv * k
-    q = (d0 + max(dyn, 0.0)) / d
-    return -a_max * (q * q)
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _interval(p0, p1, ex):
-    dp = p0 - p1
-    if dp > 0.0:
-        return max(p0 / dp, 0.0), min((p0 - ex) / dp, 1.0)
-    if p0 > ex and p0 < 0.0:
-        return 0.0, 1.0
-    return 1.0, 0.0
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -240,15 +212,15 @@ def _kernel(
                 if not cov[i]:
                     prev = i
                 vi = cv[i]
-                a_free = _free(vi, inv_vd[i], a_max, delta)
+                a_free = idm_free(vi, inv_vd[i], a_max, delta)
                 a_lead = 0.0
                 if lead >= 0:
                     gap = max(cp[i] - cp[lead] - L, eps)
-                    a_lead = _inter(vi, vi - cv[lead], gap, a_max, kab[i], d0, T_gap)
+                    a_lead = idm_inter(vi, vi - cv[lead], gap, a_max, kab[i], d0, T_gap)
                 if cov[i]:
                     a = a_free
                 elif cyl[i] and yielding_on and not crel[i]:
-                    a = _inter(vi, vi, max(cp[i], eps), a_max, kab[i], d0, T_gap)
+                    a = idm_inter(vi, vi, max(cp[i], eps), a_max, kab[i], d0, T_gap)
                     if lead >= 0:
                         a = min(a, a_lead)
                 else:
@@ -257,9 +229,9 @@ def _kernel(
                 if use_noise:
                     acc[i] += noise[e, i]
             if yield_action:
-                a_e = _inter(ev, ev, max(ep, eps), a_max, ego_k, d0, T_gap)
+                a_e = idm_inter(ev, ev, max(ep, eps), a_max, ego_k, d0, T_gap)
             else:
-                a_e = _free(ev, ego_inv_vd, a_max, delta)
+                a_e = idm_free(ev, ego_inv_vd, a_max, delta)
             a_e = max(a_e, -b_max)
             # integration (eq. D.7) and swept collision test
             ev1 = max(ev + a_e * dt, 0.0)
@@ -267,7 +239,7 @@ def _kernel(
             if ep1 >= 0.0 or ep <= ex:  # ego not in the zone during this substep
                 elo, ehi = 1.0, 0.0
             else:
-                elo, ehi = _interval(ep, ep1, ex)
+                elo, ehi = zone_interval(ep, ep1, ex)
             ego_in = elo < ehi
             hit = False
             for i in range(C):
@@ -276,7 +248,7 @@ def _kernel(
                     v1 = max(cv[i] + acc[i] * dt, 0.0)
                     p1 = cp[i] - 0.5 * (cv[i] + v1) * dt
                     if ego_in:
-                        clo, chi = _interval(cp[i], p1, ex)
+                        clo, chi = zone_interval(cp[i], p1, ex)
                         if max(clo, elo) < min(chi, ehi):
                             hit = True
                     cp[i] = p1

@@ -2,8 +2,8 @@
 Dbounds [-x EXPERIMENT]`.
 
 For every candidate rule set of an experiment (its `cal-<candidate>-<n>car[s]` scenarios) the
-two policies of tram/sim/foresight.py play the same episodes the learned agents are evaluated
-on (episode seed of the experiment's first seed), in seconds and without a database:
+two policies of tram/sim/paper_d/foresight.py play the same episodes the learned agents are
+evaluated on (episode seed of the experiment's first seed), in seconds and without a database:
 
 - foresight at 4 cars beside Table 3's Oracle row: the best any Oracle can do. A converged
   Oracle DQN lands near it (quick: 99.1 % goal against foresight's 99.2 %), so a rule set
@@ -21,7 +21,8 @@ from pathlib import Path
 import pandas as pd
 
 from tram.errors import TramError
-from tram.report.paper_d_calibration import (
+from tram.report.builders import figure_path
+from tram.report.paper_d.calibration import (
     OUTCOMES,
     TARGETS,
     candidates,
@@ -56,8 +57,8 @@ def bounds_frame(ctx: ReportContext, episodes: int) -> pd.DataFrame:
     """One row per candidate: each bound's outcome shares (%), foresight's distance to Table 3's
     Oracle row; then the thesis's row (its targets under the bound they are compared with)."""
     from tram.runner.plan import eval_seed
-    from tram.sim.foresight import outcome_shares, play
-    from tram.sim.params import IntersectionParams
+    from tram.sim.paper_d.foresight import outcome_shares, play
+    from tram.sim.paper_d.params import IntersectionParams
 
     seed = eval_seed(ctx.experiments.experiment(ctx.experiment).seeds[0])
     recs = []
@@ -112,7 +113,7 @@ def _build(ctx: ReportContext) -> FigureReport:
         )
     frame = bounds_frame(ctx, EPISODES)
     stem = "bounds" + ctx.experiment.removeprefix("calibrate-paperD").removeprefix("-bounds")
-    output = ctx.output or Path("results") / "figures" / f"paperD-{stem}.png"
+    output = figure_path(ctx, f"paperD-{stem}")
     path = figure_bounds(frame, output)
     return FigureReport(path, frame, "candidate", shown=SHOWN)
 

@@ -1,5 +1,6 @@
-"""Belief quality beyond the paper: how well the particle filter's intention marginal predicts
-the true intention, by time since a car was first observed (metrics of evaluation runs)."""
+"""Belief quality beyond Paper D (`tram report --belief`): how well the particle filter's
+intention marginal predicts the true intention, by time since a car was first observed
+(metrics of evaluation runs)."""
 
 from __future__ import annotations
 

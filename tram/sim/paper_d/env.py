@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from .batch_env import BatchOfOneEnv
+from tram.sim.batch_env import BatchOfOneEnv
+
 from .vector_env import IntersectionVecEnv
 
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import rng
+from tram.sim import rng
+
 from .params import IntersectionParams
 from .state import SimState
 

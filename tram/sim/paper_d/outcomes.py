@@ -1,6 +1,7 @@
 """Episode outcomes of the Paper D intersection (sections 3.1 and 4.2).
 
-The generic layers see these only through the env kind's `OutcomeSpec` (tram/sim/kind.py)."""
+The generic layers see these only through the env kind's `OutcomeSpec`
+(tram/sim/paper_d/kind.py)."""
 
 from __future__ import annotations
 

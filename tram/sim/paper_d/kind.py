@@ -1,9 +1,10 @@
 """The Paper D intersection as an env kind: its contract with the runner, store and reports.
 
-Outcomes come from `tram.sim.outcomes` (success = goal or safe stop, Paper D §5); observations
-are the noisy one (D.12) and the oracle's true state with intentions (D.11); the scaler brings
-every feature to about [-1, 1] from the scenario's ranges (Papers B, C); `ood_speed` fixes every
-surrounding car's desired speed for out-of-distribution evaluation (as Paper C §4 does).
+Outcomes come from `tram.sim.paper_d.outcomes` (success = goal or safe stop, Paper D §5);
+observations are the noisy one (D.12) and the oracle's true state with intentions (D.11); the
+scaler brings every feature to about [-1, 1] from the scenario's ranges (Papers B, C);
+`ood_speed` fixes every surrounding car's desired speed for out-of-distribution evaluation (as
+Paper C §4 does).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from tram.runner.envs import EnvKind, EvalOverride, OutcomeSpec, register_env_kind
-from tram.sim.outcomes import SUCCESS, TABLE_ORDER, TERMINAL, Outcome
+from tram.sim.paper_d.outcomes import SUCCESS, TABLE_ORDER, TERMINAL, Outcome
 
 OUTCOMES = OutcomeSpec(
     codes={int(o): o.label for o in Outcome if o is not Outcome.NONE},
@@ -39,7 +40,7 @@ OOD_SPEED_RANGE = (1.0, 20.0)
 
 
 def _params(params: Any):
-    from tram.sim.params import IntersectionParams
+    from tram.sim.paper_d.params import IntersectionParams
 
     return (
         params if isinstance(params, IntersectionParams) else IntersectionParams.from_dict(params)
@@ -53,7 +54,7 @@ def resolve(params: dict[str, Any]) -> dict[str, Any]:
 
 
 def make_vec(params: dict[str, Any], num_envs: int, seed: int, observation: str):
-    from tram.sim.vector_env import IntersectionVecEnv
+    from tram.sim.paper_d.vector_env import IntersectionVecEnv
 
     return IntersectionVecEnv(
         _params(params), num_envs=num_envs, seed=seed, observation=observation
@@ -61,15 +62,15 @@ def make_vec(params: dict[str, Any], num_envs: int, seed: int, observation: str)
 
 
 def layout(params: dict[str, Any], observation: str):
-    from tram.sim.observation import ObservationLayout
+    from tram.sim.paper_d.observation import layout_for_mode
 
-    return ObservationLayout.for_mode(observation, _params(params).n_obs_cars)
+    return layout_for_mode(observation, _params(params).n_obs_cars)
 
 
 def scaler(params: Any, layout):
     """Scales that bring every feature to about [-1, 1] (Papers B, C), from the scenario's
     ranges; `params` is a params dict or IntersectionParams (None: the thesis defaults)."""
-    from tram.agents.dqn.network import InputScaler
+    from tram.sim.scaling import InputScaler
 
     p = _params(params or {})
     v_cars = max(p.v_desired_max, p.v0_max)

@@ -17,9 +17,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-# The generic type check lives in tram.validation (the agents' training tables use it too);
-# re-exported here, where the simulators' params and older imports find it.
-from tram.validation import _TYPE_WORDS, _fits, _type_word, check_field_types  # noqa: F401
+# the generic type check of every params dataclass (Paper C's and the training tables' too)
+from tram.validation import check_field_types
 
 
 def physics_substeps(dt_decision: float, dt_physics: float) -> int:
@@ -47,7 +46,8 @@ RESPAWN_POSITIONS = ("p_lim", "uniform")
 
 #: The rules of the simulator before issue 9 (scenario preset `paperD-easy`): values of the
 #: parameters added by issue 9 that reproduce it. A resolved config omits these parameters
-#: while they hold these values, so run keys made before issue 9 stay valid (tram/sim/kind.py).
+#: while they hold these values, so run keys made before issue 9 stay valid
+#: (tram/sim/paper_d/kind.py).
 LEGACY_RULES: dict[str, Any] = {
     "yield_release_time": 4.0,
     "yield_release_distance": 30.0,

@@ -1,5 +1,6 @@
 """c_v as a detector of out-of-distribution states: its AUROC, in distribution against each
-out-of-distribution set speed (beyond Paper C; reported beside Fig. 7).
+out-of-distribution set speed (beyond Paper C; reported beside Fig. 7 and in the table of
+`tram eval`, `tram.report.eval_table`, for any override run that stored the scores).
 
 Scores: the c_v of the chosen action at every decision step (the run metric "cv_chosen" that
 Ensemble RPF records without the criterion, c_v_safe = inf, so that the states visited do not
@@ -8,9 +9,9 @@ evaluation at `ood_speed` = v; negatives: those of the in-distribution evaluatio
 checkpoint on the same episode seed (the run whose config is the OOD run's without
 `eval_overrides`). AUROC = P(score_ood > score_in) + P(equal) / 2 = U / (n_ood n_in), with U
 the Mann-Whitney statistic of the OOD sample (scipy.stats.mannwhitneyu). One AUROC per
-checkpoint (seed), then mean and sd over seeds. Every decision of an OOD episode counts as OOD,
-also the early ones before any fast car is near ego, so the per-decision AUROC is a lower bound
-on how well c_v separates the states that matter.
+checkpoint (seed), then mean and sd over seeds (`tram.report.stats.mean_and_spread`). Every
+decision of an OOD episode counts as OOD, also the early ones before any fast car is near ego,
+so the per-decision AUROC is a lower bound on how well c_v separates the states that matter.
 """
 
 from __future__ import annotations
@@ -83,11 +84,3 @@ def run_aurocs(store, runs: dict[str, dict]) -> dict[str, tuple[float, int, int]
         for k, r in refs.items()
         if k in got and r in got
     }
-
-
-def over_seeds(values: list[float]) -> tuple[float, float]:
-    """(mean, sd over seeds; NaN for one seed)."""
-    v = [x for x in values if not math.isnan(x)]
-    if not v:
-        return math.nan, math.nan
-    return float(np.mean(v)), float(np.std(v, ddof=1)) if len(v) > 1 else math.nan

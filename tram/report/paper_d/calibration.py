@@ -34,13 +34,14 @@ from pathlib import Path
 import pandas as pd
 
 from tram.errors import TramError
+from tram.report.builders import figure_path
 from tram.report.registry import (
     FigureReport,
     ReportContext,
     ReportSpec,
     register_report,
 )
-from tram.report.tables import TableSpec, build_outcome_table
+from tram.report.tables import POINTS, build_outcome_table, rate_columns
 
 #: Agent names of the compared agents in experiments.toml: the Oracle DQN and the DQN without
 #: intention, on the true state ("true", ch. 4.2) or on the noisy observation (D.12). A
@@ -89,7 +90,6 @@ TARGETS = (
 #: Table 3's success time of the Oracle DQN (s), beside ours.
 ORACLE_SUCCESS_TIME = 15.49
 
-_POINTS = TableSpec("", "calibration points", "", {}, training_time=False)
 _SHORT = {"goal": "goal", "safe_stop": "safe", "collision": "coll", "deadlock": "dead"}
 
 
@@ -116,7 +116,7 @@ def calibration_detail(ctx: ReportContext) -> pd.DataFrame:
         for n, scen in sorted(by_n.items()):
             table = build_outcome_table(
                 ctx.store,
-                _POINTS,
+                POINTS,
                 scenario=scen,
                 profile=ctx.profile,
                 run_keys=ctx.eval_keys(scen),
@@ -132,8 +132,7 @@ def calibration_detail(ctx: ReportContext) -> pd.DataFrame:
                     "seeds": row.seeds,
                     "success_time_s": row.success_time,
                 }
-                for o, r in row.rates.items():
-                    rec.update({f"{o}_pct": r.value, f"{o}_lo": r.lo, f"{o}_hi": r.hi})
+                rec.update(rate_columns(row.rates))
                 recs.append(rec)
     return pd.DataFrame.from_records(recs)
 
@@ -315,7 +314,7 @@ def _build(ctx: ReportContext) -> FigureReport:
     frame = calibration_frame(detail)
     # another calibration experiment (round 3: calibrate-paperD-converged) gets its own file
     stem = "calibration" + ctx.experiment.removeprefix("calibrate-paperD")
-    output = ctx.output or Path("results") / "figures" / f"paperD-{stem}.png"
+    output = figure_path(ctx, f"paperD-{stem}")
     path = figure_calibration(frame, detail, output)
     detail.to_csv(Path(path).with_name(Path(path).stem + "-detail.csv"), index=False)
     extra = {"shown": SHOWN} if "shown" in getattr(FigureReport, "__dataclass_fields__", {}) else {}

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import rng
-from .idm import idm_free_pre, idm_interaction_pre, inv_two_sqrt_ab
+from tram.sim import rng
+from tram.sim.idm import idm_free_pre, idm_interaction_pre, inv_two_sqrt_ab
+from tram.sim.kinematics import integrate, zone_interval
+
 from .outcomes import Outcome
 from .params import IntersectionParams
 from .state import SimState
@@ -107,25 +109,6 @@ def ego_acceleration(
         ego_v, ego_v, np.maximum(ego_p, prm.gap_eps), prm.a_max, k, prm.d0, prm.T_gap
     )
     return np.maximum(np.where(action == 1, a_yd, a_tw), -prm.b_max)
-
-
-def integrate(p: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float):
-    """Eq. D.7 over one substep (ballistic/trapezoidal): v' = max(v + a dt, 0),
-    p' = p - (v + v') dt / 2 (positions count down towards the intersection)."""
-    v1 = np.maximum(v + a * dt, 0.0)
-    return p - 0.5 * (v + v1) * dt, v1
-
-
-def zone_interval(p0: np.ndarray, p1: np.ndarray, exit_: float):
-    """Fraction [lo, hi) of a substep during which a vehicle moving linearly from p0 to p1
-    occupies the conflict zone, i.e. exit_ < p < 0. Empty when lo >= hi."""
-    dp = p0 - p1
-    moving = dp > 0.0
-    safe = np.where(moving, dp, 1.0)
-    inside0 = (p0 > exit_) & (p0 < 0.0)
-    s_in = np.where(moving, p0 / safe, np.where(inside0, 0.0, 1.0))
-    s_out = np.where(moving, (p0 - exit_) / safe, np.where(inside0, 1.0, 0.0))
-    return np.maximum(s_in, 0.0), np.minimum(s_out, 1.0)
 
 
 def collisions(ego_p0, ego_p1, p0, p1, alive, prm: IntersectionParams) -> np.ndarray:

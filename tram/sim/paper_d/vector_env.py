@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from .batch_env import BatchVecEnv
+from tram.sim.batch_env import BatchVecEnv
+from tram.sim.layout import ObservationLayout
+
 from .core import IntersectionSim
-from .observation import ObservationLayout
 from .outcomes import Outcome
 from .params import IntersectionParams
 

@@ -45,7 +45,7 @@ def collect_episode(
 ) -> tuple[list[Frame], int]:
     """Roll out episode `episode` of (seed, env_params) with a belief agent on one environment.
     Returns (frames, outcome code)."""
-    from tram.sim.vector_env import IntersectionVecEnv
+    from tram.sim.paper_d.vector_env import IntersectionVecEnv
 
     env = IntersectionVecEnv(env_params, 1, seed=seed, observation="observed")
     obs, info = env.reset(seed=seed, options={"episode_start": episode})
@@ -66,7 +66,7 @@ def collect_episode(
             cid = int(ids[n])
             labels.setdefault(cid, len(labels) + 1)
             j = int(np.nonzero(pf.state.ids[0] == cid)[0][0])  # the filter's slot of this car
-            # oracle_obs shares the observation's slot order (tram.sim.observation.observe)
+            # oracle_obs shares the observation's slot order (tram.sim.paper_d.observation.observe)
             fr.cars.append(
                 CarFrame(
                     labels[cid],

@@ -7,32 +7,15 @@ layers over it.
 
 from __future__ import annotations
 
-import importlib
-
 import numpy as np
+
+from tram.sim.backend import resolve_backend
 
 from . import spawn
 from .dynamics import decision_step as decision_step_numpy
-from .observation import ObservationLayout, observe
+from .observation import layout_for_mode, observe
 from .params import IntersectionParams
 from .state import SimState
-
-BACKENDS = ("auto", "numpy", "numba")
-
-
-def resolve_backend(backend: str, kernel: str = "tram.sim.kernel_numba") -> str:
-    """ "numba" when `kernel` imports (numba is optional), else "numpy"; "numba" insists."""
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if backend == "numpy":
-        return "numpy"
-    try:
-        importlib.import_module(kernel)
-    except ImportError:
-        if backend == "numba":
-            raise
-        return "numpy"
-    return "numba"
 
 
 class IntersectionSim:
@@ -52,8 +35,8 @@ class IntersectionSim:
         self.num_envs = int(num_envs)
         self.seed = int(seed)
         self.mode = observation
-        self.layout = ObservationLayout.for_mode(observation, params.n_obs_cars)
-        self.oracle_layout = ObservationLayout.for_mode("oracle", params.n_obs_cars)
+        self.layout = layout_for_mode(observation, params.n_obs_cars)
+        self.oracle_layout = layout_for_mode("oracle", params.n_obs_cars)
         self.backend = resolve_backend(backend)
         if self.backend == "numba":
             from . import kernel_numba as kn

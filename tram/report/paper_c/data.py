@@ -1,10 +1,11 @@
 """The numbers behind Paper C's figures, from the database and from replayed episodes.
 
 Learning curves (Figs. 4-5) are the metrics the training runs of an experiment's plan stored at
-each evaluation. Out-of-distribution results (Fig. 7) are the evaluation runs `tram eval
---ood-speed` planned for that plan's trained checkpoints. Per-step c_v traces (Figs. 6 and 8)
-are not stored: an episode is a function of (episode seed, episode index) only, and the trained
-agent acts deterministically, so the report replays the episode from the checkpoint.
+each evaluation (`tram.report.curves`). Out-of-distribution results (Fig. 7) are the evaluation
+runs `tram eval --ood-speed` planned for that plan's trained checkpoints. Per-step c_v traces
+(Figs. 6 and 8) are not stored: an episode is a function of (episode seed, episode index) only,
+and the trained agent acts deterministically, so the report replays the episode from the
+checkpoint.
 """
 
 from __future__ import annotations
@@ -19,59 +20,8 @@ import pandas as pd
 from sqlalchemy import select
 
 from tram.errors import TramError
-from tram.store.models import Episode, Metric, Run
-
-
-def _chunks(items: list, n: int = 500):
-    for i in range(0, len(items), n):
-        yield items[i : i + n]
-
-
-def train_jobs(ctx, scenario: str, agents: list[str] | None = None) -> dict[str, Any]:
-    """The plan's training jobs on `scenario` (key -> Job)."""
-    return {
-        j.key: j
-        for j in ctx.jobs
-        if j.kind == "train" and j.scenario == scenario and (agents is None or j.agent in agents)
-    }
-
-
-def metrics_frame(store, jobs: dict[str, Any], names: tuple[str, ...]) -> pd.DataFrame:
-    """(agent, seed, key, step, name, value) of finished training runs' metrics `names`."""
-    rows = []
-    with store.session() as s:
-        for chunk in _chunks(sorted(jobs)):
-            done = set(s.scalars(select(Run.key).where(Run.key.in_(chunk), Run.status == "done")))
-            rows += [
-                r
-                for r in s.execute(
-                    select(Metric.run_key, Metric.step, Metric.name, Metric.value).where(
-                        Metric.run_key.in_(sorted(done)), Metric.name.in_(names)
-                    )
-                ).all()
-            ]
-    df = pd.DataFrame(rows, columns=["key", "step", "name", "value"])
-    df["agent"] = df["key"].map(lambda k: jobs[k].agent)
-    df["seed"] = df["key"].map(lambda k: jobs[k].seed)
-    df["value"] = pd.to_numeric(df["value"], errors="coerce")  # NULL is NaN
-    return df
-
-
-def over_seeds(df: pd.DataFrame, names: tuple[str, ...]) -> pd.DataFrame:
-    """Per agent and step: mean and sd over seeds of each metric (the sd is NaN for one seed)."""
-    wide = df.pivot_table(
-        index=["agent", "seed", "step"], columns="name", values="value", aggfunc="mean"
-    ).reset_index()
-    out = []
-    for (agent, step), g in wide.groupby(["agent", "step"]):
-        rec = {"agent": agent, "step": int(step), "seeds": int(g["seed"].nunique())}
-        for n in names:
-            col = g[n].dropna() if n in g else pd.Series(dtype=float)
-            rec[f"{n}_mean"] = float(col.mean()) if len(col) else math.nan
-            rec[f"{n}_sd"] = float(col.std(ddof=1)) if len(col) > 1 else math.nan
-        out.append(rec)
-    return pd.DataFrame(out).sort_values(["agent", "step"]).reset_index(drop=True)
-
+from tram.report.tables import _chunks
+from tram.store.models import Episode, Run
 
 # --- evaluation runs ---------------------------------------------------------------------
 

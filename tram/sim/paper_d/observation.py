@@ -9,11 +9,11 @@ papers) and are reported in a mask.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from . import rng
+from tram.sim import rng
+from tram.sim.layout import ObservationLayout
+
 from .params import IntersectionParams
 from .state import SimState
 
@@ -30,42 +30,12 @@ _CAR_FEATURES = {
 }
 
 
-@dataclass(frozen=True)
-class ObservationLayout:
-    """Where each feature lives in the flat observation vector."""
-
-    ego_dim: int
-    n_cars: int
-    car_features: int
-    ego_names: tuple[str, ...]
-    car_names: tuple[str, ...]
-
-    @classmethod
-    def for_mode(cls, mode: str, n_cars: int = 4) -> ObservationLayout:
-        if mode not in MODES:
-            raise ValueError(f"observation must be one of {MODES}, got {mode!r}")
-        names = _CAR_FEATURES[mode]
-        return cls(len(EGO_FEATURES), n_cars, len(names), EGO_FEATURES, names)
-
-    @property
-    def dim(self) -> int:
-        return self.ego_dim + self.n_cars * self.car_features
-
-    @property
-    def feature_names(self) -> tuple[str, ...]:
-        cars = tuple(f"car{n}_{f}" for n in range(self.n_cars) for f in self.car_names)
-        return self.ego_names + cars
-
-    def index(self, name: str) -> int:
-        return self.feature_names.index(name)
-
-
-def split_observation(obs: np.ndarray, layout: ObservationLayout):
-    """(E, dim) -> ego (E, ego_dim), cars (E, n_cars, car_features) (views, no copy)."""
-    obs = np.asarray(obs)
-    ego = obs[..., : layout.ego_dim]
-    cars = obs[..., layout.ego_dim :].reshape(obs.shape[:-1] + (layout.n_cars, layout.car_features))
-    return ego, cars
+def layout_for_mode(mode: str, n_cars: int = 4) -> ObservationLayout:
+    """The layout of observation `mode` with n_cars car slots (ObservationLayout.for_mode)."""
+    if mode not in MODES:
+        raise ValueError(f"observation must be one of {MODES}, got {mode!r}")
+    names = _CAR_FEATURES[mode]
+    return ObservationLayout(len(EGO_FEATURES), n_cars, len(names), EGO_FEATURES, names)
 
 
 def ego_features(s: SimState, prm: IntersectionParams) -> np.ndarray:
