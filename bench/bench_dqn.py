@@ -117,7 +117,7 @@ def main() -> None:
         print("tram.sim not available: skipping training throughput")
         return
     from tram.agents.dqn.train import train
-    from tram.runner.envs import env_kinds
+    from tram.contract.envs import env_kinds
 
     paper_d = env_kinds()["paperD"]
     params = paper_d.resolve(IntersectionParams().to_dict())  # as a sweep hands them to train

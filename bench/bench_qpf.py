@@ -6,7 +6,7 @@ One DQNLearner.update (double-DQN target, MSE, Adam) at batch 128 over M = 100 p
 N = 4 cars, for three networks with the same weights and the same function, timed in
 interleaved blocks so that load from other processes hits every contender alike:
 
-    batched   tram.belief.networks.ParticleSetNet: one batched op over (batch x particles),
+    batched   tram.agents.paper_d.qpf_network.ParticleSetNet: one batched op over (batch x particles),
               the ego share and the Q head once per belief, s' forward apart from the gradient
     before    the previous forward (particle-expanded ego encoding concatenated to every
               particle, head per particle, one online pass over [s; s'])
@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from tram.agents.dqn import DQNConfig, DQNLearner, ReplayBuffer
-from tram.belief.networks import ParticleSetNet, build_particle_network, per_particle_q
+from tram.agents.paper_d.qpf_network import ParticleSetNet, build_particle_network, per_particle_q
 
 EGO, CARS, FEATURES = 5, 4, 4
 

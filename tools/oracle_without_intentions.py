@@ -21,9 +21,9 @@ from collections import Counter
 
 import numpy as np
 
-from tram.agents.registry import agent_kinds
-from tram.runner.envs import env_kinds
-from tram.runner.rollout import evaluate
+from tram.contract.agents import agent_kinds
+from tram.contract.envs import env_kinds
+from tram.contract.rollout import evaluate
 
 MODES = ("true", "all_tw", "all_tw_noisy")
 EGO_FEATURES, CAR_FEATURES = 4, 4  # the oracle observation: ego, then [p, v, tw, yd] per car

@@ -6,19 +6,19 @@ import numpy as np
 import pytest
 import torch
 
-from tram.agents.belief_agents import QMDPAgent, QMDPIEAgent, load_qpf_dqn
 from tram.agents.dqn import DQNAgent, DQNConfig, build_network
-from tram.agents.registry import agent_kinds
+from tram.agents.paper_d.belief_agents import QMDPAgent, QMDPIEAgent, load_qpf_dqn
 from tram.belief.params import FilterParams
 from tram.belief.particle_filter import BeliefState
-from tram.runner.rollout import evaluate
-from tram.sim.layout import ObservationLayout
+from tram.contract.agents import agent_kinds
+from tram.contract.rollout import evaluate
 from tram.sim.paper_d.kind import PAPER_D, scaler
+from tram.sim.paper_d.observation import layout_for_mode
 from tram.sim.paper_d.params import IntersectionParams
 from tram.sim.paper_d.vector_env import IntersectionVecEnv
 
-OBSERVED = ObservationLayout.for_mode("observed", 4)
-ORACLE = ObservationLayout.for_mode("oracle", 4)
+OBSERVED = layout_for_mode("observed", 4)
+ORACLE = layout_for_mode("oracle", 4)
 KINDS = {k: agent_kinds()[k] for k in ("qpf", "qid", "qmdp", "qmdp_ie")}
 SMALL = dict(
     num_envs=4,
@@ -151,7 +151,7 @@ def test_qid_qpf_train_save_load(kind, tmp_path):
 
 
 def test_qpf_depth_mean_equals_per_particle_mean():
-    from tram.belief.networks import build_particle_network
+    from tram.agents.paper_d.qpf_network import build_particle_network
 
     torch.manual_seed(0)
     cfg = DQNConfig()

@@ -352,7 +352,7 @@ def test_checkpoint_round_trip_gives_identical_q_values(tmp_path, options):
 
 
 def test_agent_protocol():
-    from tram.agents.base import Agent
+    from tram.contract.agent import Agent
 
     cfg = DQNConfig()
     agent = DQNAgent(build_network(cfg, 4, 2, 4), cfg)

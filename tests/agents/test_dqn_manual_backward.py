@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from tram.agents.dqn import DQNConfig, DQNLearner, ReplayBuffer, build_network
-from tram.agents.grouped.members import build_group
-from tram.belief.networks import build_particle_network
+from tram.agents.dqn.members import build_group
+from tram.agents.paper_d.qpf_network import build_particle_network
 
 
 def _learners(cfg: DQNConfig, K: int | None):

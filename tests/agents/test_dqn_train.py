@@ -14,7 +14,7 @@ import torch
 import tram.agents.dqn.train as train_mod
 from tram.agents.dqn import DQNAgent, DQNConfig
 from tram.agents.dqn.train import train
-from tram.runner.envs import EnvKind, OutcomeSpec
+from tram.contract.envs import EnvKind, OutcomeSpec
 from tram.sim.paper_d.kind import OUTCOMES as PAPER_D_OUTCOMES
 
 GOAL, COLLISION, TIMEOUT = 1, 2, 5
@@ -254,7 +254,7 @@ HAS_SIM = importlib.util.find_spec("tram.sim.paper_d.vector_env") is not None
 @pytest.mark.skipif(not HAS_SIM, reason="tram.sim.paper_d.vector_env not available")
 @pytest.mark.parametrize("observation", ["observed", "oracle"])
 def test_short_run_on_the_intersection_env(tmp_path, observation):
-    from tram.runner.envs import env_kinds
+    from tram.contract.envs import env_kinds
     from tram.sim.paper_d.params import IntersectionParams
 
     params = IntersectionParams(n_cars=1)
@@ -309,7 +309,7 @@ def test_learning_curve_rates_are_named_by_the_env_kinds_outcome_spec(tmp_path):
     assert not {"goal_rate", "safe_stop_rate"} & names  # no Paper D label in a toy's curves
     assert sum(_metric(res, f"{n}_rate") for n in ("win", "crash", "late")) == pytest.approx(1.0)
     # success time: the mean time of the spec's success outcomes only ("win", not "late")
-    from tram.runner.rollout import EpisodeResults
+    from tram.contract.rollout import EpisodeResults
 
     ep = EpisodeResults(
         index=np.arange(4),

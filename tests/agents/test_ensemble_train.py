@@ -11,7 +11,7 @@ import torch
 from tram.agents.ensemble.agent import RPFAgent
 from tram.agents.ensemble.config import LoopConfig, split
 from tram.agents.ensemble.train import train_rpf
-from tram.runner.envs import env_kinds
+from tram.contract.envs import env_kinds
 
 TRAIN = {
     "members": 3,

@@ -40,7 +40,7 @@ def _learned(metrics):
 
 @pytest.mark.skipif(not HAS_SIM, reason="tram.sim.paper_d.vector_env not available")
 def test_a_seed_alone_and_inside_a_group_of_five_learn_the_same(tmp_path):
-    from tram.runner.envs import env_kinds
+    from tram.contract.envs import env_kinds
     from tram.sim.paper_d.params import IntersectionParams
 
     kind, params = env_kinds()["paperD"], IntersectionParams(n_cars=2).to_dict()

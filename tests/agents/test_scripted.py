@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from tram.agents.base import Agent
-from tram.agents.scripted import AlwaysTakeWay, AlwaysYield, TimeGapRule
-from tram.sim import ObservationLayout
+from tram.agents.paper_d.scripted import AlwaysTakeWay, AlwaysYield, TimeGapRule
+from tram.contract.agent import Agent
+from tram.sim.paper_d.observation import layout_for_mode
 
-LAYOUT = ObservationLayout.for_mode("observed", 4)
+LAYOUT = layout_for_mode("observed", 4)
 
 
 def obs_row(p_int, v_ego, cars, t_stop=0.0):

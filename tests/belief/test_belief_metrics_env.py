@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tram.agents.paper_d.belief_env import BeliefVecEnv
 from tram.belief import FilterParams
-from tram.belief.env import BeliefVecEnv
 from tram.belief.metrics import IntentionScorer, score_intentions
 from tram.belief.observations import estimate_observation, intention_features
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from tram.agents.belief_agents import QMDPIEAgent
+from tram.agents.paper_d.belief_agents import QMDPIEAgent
 from tram.report.paper_d.episode_strip import collect_episode, render_episode
-from tram.sim.layout import ObservationLayout
+from tram.sim.paper_d.observation import layout_for_mode
 
 
 class _ConstQ:
@@ -17,7 +17,7 @@ class _ConstQ:
 
 
 def test_collect_and_render(tmp_path):
-    agent = QMDPIEAgent(_ConstQ(), ObservationLayout.for_mode("observed", 4), zeta_threshold=0.9)
+    agent = QMDPIEAgent(_ConstQ(), layout_for_mode("observed", 4), zeta_threshold=0.9)
     frames, outcome = collect_episode(agent, None, seed=3, episode=2, max_steps=30)
     assert frames and outcome != 0
     assert frames[0].t == 0.0 and all(abs(c.p_yield - 0.5) < 1e-9 for c in frames[0].cars)

@@ -11,10 +11,10 @@ import pytest
 import torch
 
 from tram.agents.dqn import DQNConfig
+from tram.agents.paper_d.belief_env import _FRESH_ID, BeliefVecEnv, reconstruct_ids
+from tram.agents.paper_d.qpf_network import ParticleScaler, build_particle_network
 from tram.belief import FilterParams, ParticleFilter
-from tram.belief.env import _FRESH_ID, BeliefVecEnv, reconstruct_ids
 from tram.belief.metrics import LOG_EPS, IntentionScorer, score_intentions
-from tram.belief.networks import ParticleScaler, build_particle_network
 from tram.belief.particle_filter import BeliefState, _resolve_backend, draw_noise
 from tram.sim import rng as crng
 

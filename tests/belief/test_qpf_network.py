@@ -10,7 +10,7 @@ import torch
 
 from tram.agents.dqn import DQNConfig, DQNLearner, ReplayBatch
 from tram.agents.grouped import build_group, member
-from tram.belief.networks import ParticleSetNet, build_particle_network, per_particle_q
+from tram.agents.paper_d.qpf_network import ParticleSetNet, build_particle_network, per_particle_q
 
 EGO, FEATS, CARS, M = 5, 4, 4, 7
 VARIANTS = {

@@ -67,8 +67,8 @@ def _pairwise(neg, pos) -> float:  # the definition, O(n m): the test's own comp
 def test_auto_resolves_per_checkpoint_and_is_stored(done, sql):
     from tram.agents.ensemble.agent import RPFAgent
     from tram.agents.ensemble.calibration import CALIBRATION_SEED_OFFSET, threshold_from_sample
+    from tram.contract.rollout import evaluate
     from tram.runner.plan import eval_seed
-    from tram.runner.rollout import evaluate
     from tram.sim.paper_c.kind import PAPER_C
 
     tmp, _exp, db, _out = done

@@ -247,7 +247,7 @@ def test_an_unknown_outcome_counts_in_the_totals_and_is_named(db_url):
 @pytest.fixture
 def paper_x(monkeypatch):
     """Another paper's env kind with outcomes of its own (as Papers A-C, E will have)."""
-    from tram.runner import envs
+    from tram.contract import envs
 
     spec = envs.OutcomeSpec(
         codes={1: "win", 2: "loss", 3: "late"},

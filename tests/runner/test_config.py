@@ -144,7 +144,7 @@ def test_the_weights_file_loads(tmp_path):
 @pytest.fixture
 def other_env(monkeypatch):
     """A second env kind, as Papers A-C and E will register theirs."""
-    from tram.runner import envs
+    from tram.contract import envs
 
     kind = dataclasses.replace(envs.env_kinds()["paperD"], name="paperX", resolve=dict)
     monkeypatch.setitem(envs.ENV_KINDS, "paperX", kind)

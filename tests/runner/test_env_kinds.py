@@ -5,11 +5,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tram.agents import registry as agents
-from tram.runner import envs
-from tram.runner.envs import EnvKind, EvalOverride, OutcomeSpec
+from tram.contract import agents, envs
+from tram.contract.envs import EnvKind, EvalOverride, OutcomeSpec
+from tram.contract.rollout import evaluate
 from tram.runner.jobs import run_eval
-from tram.runner.rollout import evaluate
 
 
 class CountdownEnv:
@@ -194,7 +193,7 @@ def test_an_env_kind_registers_once():
 
 
 def test_rollout_runs_256_envs_by_default_and_times_the_rollout(monkeypatch):
-    import tram.runner.rollout as rollout
+    import tram.contract.rollout as rollout
 
     ticks = iter(range(10**6))
 

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from cli_helpers import tram
 
-from tram.agents import registry
-from tram.agents.scripted import AlwaysYield
+from tram.agents.paper_d.scripted import AlwaysYield
 from tram.config.experiments import load_experiments
+from tram.contract import agents as registry
+from tram.contract import envs
 from tram.errors import TramError
 from tram.report.stats import wilson_interval
-from tram.runner import envs
 from tram.runner.evaluate_plan import EvalRequest, parse_values, plan_eval
 from tram.runner.plan import plan
 

@@ -4,8 +4,8 @@ import dataclasses
 
 import pytest
 
-from tram.agents import registry
 from tram.config.experiments import parse_experiments
+from tram.contract import agents as registry
 from tram.runner.plan import config_key, plan
 
 

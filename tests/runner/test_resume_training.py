@@ -91,7 +91,7 @@ def test_a_snapshot_of_another_training_is_not_resumed(tmp_path):
     from tram.agents.dqn.config import DQNConfig
     from tram.agents.dqn.snapshot import Snapshot
     from tram.agents.dqn.train import train
-    from tram.runner.envs import env_kinds
+    from tram.contract.envs import env_kinds
 
     kind = env_kinds()["paperD"]
     cfg = DQNConfig.from_dict(

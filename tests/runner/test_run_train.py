@@ -9,9 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from tram.agents import registry
-from tram.agents.registry import TrainOutput
-from tram.runner import envs, jobs
+from tram.contract import agents as registry
+from tram.contract import envs
+from tram.contract.agents import TrainOutput
+from tram.runner import jobs
 
 CONFIG = {
     "job": "train",

@@ -8,9 +8,9 @@ import shutil
 import numpy as np
 import pytest
 
+from tram.contract.envs import EnvKind, EvalOverride, OutcomeSpec, env_kinds
 from tram.errors import TramError
 from tram.runner import jobs
-from tram.runner.envs import EnvKind, EvalOverride, OutcomeSpec, env_kinds
 from tram.runner.evaluate_plan import MAX_VALUES, parse_assignment, parse_thresholds, parse_values
 
 CODES = {1: "goal", 2: "crash", 3: "timeout"}
@@ -204,7 +204,7 @@ def test_provenance_names_the_host_and_package_versions():
 def test_an_eval_job_hands_its_thresholds_to_the_agent_and_reports_progress(monkeypatch):
     import dataclasses
 
-    from tram.agents import registry
+    from tram.contract import agents as registry
 
     kind = registry.AGENT_KINDS["always_yield"]
     seen = []

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from tram.agents import registry
-from tram.agents.registry import TrainOutput
 from tram.config.experiments import parse_experiments
+from tram.contract import agents as registry
+from tram.contract.agents import TrainOutput
 from tram.runner.coordinator import run_jobs
 from tram.runner.plan import plan
 from tram.store import open_store

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import tram.sim
+from tram.plugins.paper_d import OVERTAKE_ID
 from tram.sim import (
     IntersectionEnv,
     IntersectionParams,
@@ -66,10 +67,10 @@ def test_oracle_mode_returns_two_arrays_not_one():
 
 
 def test_register_adds_every_id_with_its_entry_points(monkeypatch):
-    saved = {e.id: gym.registry.pop(e.id) for e in registration.ENV_IDS if e.id in gym.registry}
+    saved = {e.id: gym.registry.pop(e.id) for e in registration.env_ids() if e.id in gym.registry}
     try:
         registration.register()
-        for e in registration.ENV_IDS:
+        for e in registration.env_ids():
             spec = gym.registry[e.id]
             assert (spec.id, spec.entry_point, spec.vector_entry_point) == (
                 e.id,
@@ -77,7 +78,7 @@ def test_register_adds_every_id_with_its_entry_points(monkeypatch):
                 e.vector_entry_point,
             )
             assert spec.kwargs == e.kwargs and spec.kwargs is not e.kwargs  # a copy
-        assert gym.registry[registration.OVERTAKE_ID].kwargs == {"params": {"overtake": True}}
+        assert gym.registry[OVERTAKE_ID].kwargs == {"params": {"overtake": True}}
         registration.register()  # idempotent
     finally:
         gym.registry.update(saved)

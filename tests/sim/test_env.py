@@ -7,18 +7,18 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from tram.agents.scripted import AlwaysYield, TimeGapRule
+from tram.agents.paper_d.scripted import AlwaysYield, TimeGapRule
 from tram.sim import (
     INTERSECTION_ID,
     OVERTAKE_ID,
     IntersectionEnv,
     IntersectionParams,
     IntersectionVecEnv,
-    ObservationLayout,
     Outcome,
     ReferenceVecEnv,
     split_observation,
 )
+from tram.sim.paper_d.observation import layout_for_mode
 from tram.sim.paper_d.params import CLR_ALL_RULES
 
 P = IntersectionParams()
@@ -66,7 +66,7 @@ def test_one_outcome_per_episode_and_counter(backend):
 
 
 def test_seed_determinism_and_batch_size_independence():
-    layout = ObservationLayout.for_mode("observed")
+    layout = layout_for_mode("observed")
     agent = TimeGapRule(layout)
     pol = lambda o, i: agent.act(o, i)  # noqa: E731
     a, _ = run(IntersectionVecEnv(P, 7, seed=11, backend="numpy"), pol, 60)
@@ -196,7 +196,7 @@ def test_respawned_cars_get_new_ids_and_enter_at_p_lim():
     for _ in range(12):
         ids_before = set(info["car_id"][info["car_id"] >= 0].tolist())
         obs, _, _, _, info = env.step(agent.act(obs, info))
-        _, cars = split_observation(info["oracle_obs"], ObservationLayout.for_mode("oracle"))
+        _, cars = split_observation(info["oracle_obs"], layout_for_mode("oracle"))
         for i in np.nonzero(~info["new_episode"])[0]:
             for n in np.nonzero(info["car_mask"][i])[0]:
                 cid = int(info["car_id"][i, n])
@@ -241,7 +241,7 @@ def test_observation_layout_and_info_keys(backend):
         p = cars[i, mask[i], 0]
         assert np.all(np.diff(p) >= 0)
         assert mask[i].tolist() == sorted(mask[i].tolist(), reverse=True)
-    _, ocars = split_observation(info["oracle_obs"], ObservationLayout.for_mode("oracle"))
+    _, ocars = split_observation(info["oracle_obs"], layout_for_mode("oracle"))
     assert np.array_equal(ocars[..., 3][mask] == 1.0, info["intention"][mask] == 1)
     np.testing.assert_allclose(ego[:, 0] - ego[:, 1], P.lane_width + P.goal_distance, rtol=1e-5)
     assert layout.feature_names[:6] == (

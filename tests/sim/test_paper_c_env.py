@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from tram.runner.envs import env_kinds
+from tram.contract.envs import env_kinds
+from tram.plugins.paper_c import PAPER_C_ID
 from tram.sim.paper_c import (
     PaperCEnv,
     PaperCOutcome,
@@ -15,7 +16,6 @@ from tram.sim.paper_c import (
     PaperCVecEnv,
     layout,
 )
-from tram.sim.registration import PAPER_C_ID
 
 P = PaperCParams()
 FALLBACK = P.fallback_action

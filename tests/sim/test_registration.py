@@ -7,9 +7,9 @@ import sys
 
 import pytest
 
-from tram.sim.registration import ENV_IDS
+from tram.sim.registration import env_ids
 
-IDS = [e.id for e in ENV_IDS]
+IDS = [e.id for e in env_ids()]
 
 CHECK = """
 import json, sys
@@ -53,14 +53,24 @@ def test_import_tram_registers_without_torch_or_simulators():
     )
     modules, registered = json.loads(out)
     assert "torch" not in modules
-    assert modules == ["tram", "tram.sim", "tram.sim.registration"]
+    # the registration table and the plug-ins' declarations, no simulator, agent or report
+    assert {m.split(".")[1] for m in modules if "." in m} <= {
+        "sim",
+        "contract",
+        "plugins",
+        "errors",
+    }
+    assert not [
+        m for m in modules if m.startswith(("tram.sim.paper", "tram.agents", "tram.report"))
+    ]
     assert registered == sorted(IDS)
 
 
 def test_register_is_idempotent_and_keeps_kwargs():
     import gymnasium as gym
 
-    from tram.sim.registration import OVERTAKE_ID, register
+    from tram.plugins.paper_d import OVERTAKE_ID
+    from tram.sim.registration import register
 
     register()
     register()

@@ -6,9 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tram.sim import IntersectionEnv, IntersectionParams, ObservationLayout, Outcome
+from tram.sim import IntersectionEnv, IntersectionParams, Outcome
 from tram.sim.layout import split_observation
 from tram.sim.paper_d import kind as paper_d
+from tram.sim.paper_d.observation import layout_for_mode
 
 FAST = {"n_cars": 1, "time_limit": 4.0}  # two decisions of 2 s, then a timeout
 
@@ -56,7 +57,7 @@ def test_single_env_passes_its_backend_on():
 
 @pytest.mark.parametrize("lead", [(), (3,), (2, 3)])
 def test_split_observation_keeps_any_leading_axes(lead):
-    layout = ObservationLayout.for_mode("observed", 3)
+    layout = layout_for_mode("observed", 3)
     obs = np.arange(np.prod(lead, dtype=int) * layout.dim, dtype=np.float32).reshape(
         *lead, layout.dim
     )
@@ -68,7 +69,7 @@ def test_split_observation_keeps_any_leading_axes(lead):
 
 
 def test_layout_index_names_the_flat_position():
-    layout = ObservationLayout.for_mode("oracle", 2)
+    layout = layout_for_mode("oracle", 2)
     assert layout.index("v_ego") == 2
     assert layout.index("car1_zeta_yd") == 4 + 4 + 3
     assert layout.feature_names[layout.index("car0_p")] == "car0_p"
@@ -77,11 +78,11 @@ def test_layout_index_names_the_flat_position():
 def test_paper_d_scaler_ranges_by_hand():
     # defaults: ego_start_max 80, lane 3.5, goal 10 -> p_goal 93.5; p_int 80; v_ego 5; t_stop 10;
     # cars: p_lim 50, max(v_desired_max, v0_max) = 7; intentions stay as they are (1.0)
-    oracle = paper_d.scaler(None, ObservationLayout.for_mode("oracle", 3))
+    oracle = paper_d.scaler(None, layout_for_mode("oracle", 3))
     assert oracle.ego_scale == (93.5, 80.0, 5.0, 10.0)
     assert oracle.car_scale == (50.0, 7.0, 1.0, 1.0) and oracle.n_cars == 3
     prm = {"ego_v0": 6.0, "v0_max": 9.0, "p_lim": 60.0, "ego_start_max": 70.0}
-    observed = paper_d.scaler(prm, ObservationLayout.for_mode("observed", 4))
+    observed = paper_d.scaler(prm, layout_for_mode("observed", 4))
     assert observed.ego_scale == (83.5, 70.0, 6.0, 10.0)
     assert observed.car_scale == (60.0, 9.0) and observed.n_cars == 4
     x = observed(np.array([[83.5, 35.0, 3.0, 5.0, 30.0, 4.5] + [-1.0] * 6], np.float32))

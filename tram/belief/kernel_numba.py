@@ -17,7 +17,7 @@ import numpy as np
 from tram.sim import rng
 
 from .params import FilterParams
-from .particle_filter import BeliefState, StepNoise, noise_pairs
+from .state import BeliefState, StepNoise, noise_pairs
 
 # (selects `a if a > b else b` stand for max() throughout: numba's min/max builtins do not vectorise)
 _JIT = {"cache": True, "error_model": "numpy", "fastmath": True}

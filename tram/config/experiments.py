@@ -167,7 +167,7 @@ def _check_names(
 
 def _check_weights(path: Path, a: AgentSpec, agents: dict[str, AgentSpec]) -> None:
     """`weights_from` is set exactly on kinds that evaluate another agent's trained weights."""
-    from tram.agents.registry import agent_kinds
+    from tram.contract.agents import agent_kinds
 
     kinds = agent_kinds()
     users = ", ".join(k for k, v in kinds.items() if v.uses_weights_from) or "none"
@@ -208,8 +208,8 @@ def _check_pairing(
 ) -> None:
     """The agent (and the agent whose weights it uses) supports the scenario's env kind and
     consumes one of its observation variants."""
-    from tram.agents.registry import agent_kinds
-    from tram.runner.envs import env_kinds
+    from tram.contract.agents import agent_kinds
+    from tram.contract.envs import env_kinds
 
     env = env_kinds()[scenario.env]
     chain = [agent] + ([agents[agent.weights_from]] if agent.weights_from else [])
@@ -234,7 +234,7 @@ def _check_pairing(
 def _refusing_table(name: str, table: dict) -> str:
     """The key path of the agent's table that does not resolve: its `train` table where its
     params resolve without it, else the agent's."""
-    from tram.agents.registry import validate_agent
+    from tram.contract.agents import validate_agent
 
     if table.get("train"):
         try:
@@ -256,7 +256,7 @@ def train_layers(a: AgentSpec, profile: ProfileSpec) -> list[tuple[str, dict[str
     """(key path, table) of every table an agent's train table is merged from under a
     profile, lowest precedence first: its own `train`, then (trainable kinds only) the
     profile's `train.<family>` of its kind's family and the profile's `agent_train.<agent>`."""
-    from tram.agents.registry import agent_kinds
+    from tram.contract.agents import agent_kinds
 
     kind = agent_kinds()[a.kind]
     layers = [(f"agents.{a.name}.train", a.train)]
@@ -293,7 +293,7 @@ def _check_profile_train(path: Path, a: AgentSpec, profile: ProfileSpec) -> None
     """The train table the profile gives agent `a` resolves, as planning will resolve it (the
     same merge: `train_layers`, `merged_train`); the error names the first override table
     (family, then agent) whose merge fails. The agent's own table was checked alone."""
-    from tram.agents.registry import agent_kinds
+    from tram.contract.agents import agent_kinds
 
     layers = train_layers(a, profile)
     kind = agent_kinds()[a.kind]
@@ -319,8 +319,8 @@ def _check_profile_train(path: Path, a: AgentSpec, profile: ProfileSpec) -> None
 
 def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
     """Validate a parsed TOML document; raise ConfigError on the first problem."""
-    from tram.agents.registry import agent_kinds, validate_agent
-    from tram.runner.envs import env_kinds, validate_scenario_params
+    from tram.contract.agents import agent_kinds, validate_agent
+    from tram.contract.envs import env_kinds, validate_scenario_params
 
     for key in data:
         if key not in TOP_LEVEL:
@@ -399,7 +399,7 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
     for a in agents.values():
         _check_weights(path, a, agents)
 
-    from tram.agents.registry import train_families
+    from tram.contract.agents import train_families
 
     families = train_families()
     for prof in profiles.values():
@@ -524,7 +524,7 @@ def load_experiments(path: str | Path) -> ExperimentsFile:
 def _check_threshold_range(path, where: str, axis: str, values: list, agents: list) -> None:
     """Numbers on a threshold axis lie in the range its agent kinds declare (qmdp_ie's
     zeta_threshold is a probability), so no evaluation of an impossible value is planned."""
-    from tram.agents.registry import agent_kinds
+    from tram.contract.agents import agent_kinds
 
     for a in agents:
         bad = agent_kinds()[a.kind].out_of_range(axis, values)
@@ -540,7 +540,7 @@ def _check_threshold_range(path, where: str, axis: str, values: list, agents: li
 def _check_threshold_words(path, where: str, axis: str, values: list, agents: list) -> None:
     """A word among a threshold axis's values (rpf's c_v_safe = "auto") must be one that an
     agent kind with that axis resolves at evaluation time (its `plan_thresholds`)."""
-    from tram.agents.registry import agent_kinds
+    from tram.contract.agents import agent_kinds
 
     words = [v for v in values if isinstance(v, str)]
     if not words:

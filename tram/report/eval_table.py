@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
+from tram.contract.envs import env_kinds
 from tram.report.labels import threshold_label
 from tram.report.render import _tex, compact_table
 from tram.report.stats import mean_and_spread, seed_spread, wilson_interval
@@ -29,7 +30,6 @@ from tram.report.tables import (
     build_outcome_table,
     resolved_thresholds,
 )
-from tram.runner.envs import env_kinds
 
 REFERENCE = (
     "reference: Paper C Fig. 7 (collisions and a_safe use against the surrounding "

@@ -12,8 +12,8 @@ matplotlib.use("Agg")  # files only; no display on the machines tram runs on
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from tram.contract.envs import OutcomeSpec  # noqa: E402
 from tram.report.tables import POINTS, build_outcome_table, rate_columns  # noqa: E402
-from tram.runner.envs import OutcomeSpec  # noqa: E402
 from tram.store.db import Store  # noqa: E402
 
 

@@ -5,12 +5,12 @@ it (the default of `tram report --experiment`) and a builder. The builder gets a
 `ReportContext` whose `eval_keys` are the evaluation runs of that experiment's plan under the
 chosen profile: a report never pools runs of an older config of the same agent name, because
 their keys are not in the plan. A paper adds its reports with `register_report(...)` calls in a
-module named in `PROVIDERS`; the CLI finds them by `--paper X --table N` / `--figure N`.
+module its plug-in names in `report_modules` (tram.contract.plugins); the CLI finds them by
+`--paper X --table N` / `--figure N`.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,10 +18,9 @@ from typing import Any
 
 import pandas as pd
 
+from tram.contract import plugins
 from tram.errors import TramError
 
-#: Modules that register reports when imported.
-PROVIDERS = ("tram.report.paper_d.reports", "tram.report.paper_c.reports")
 KINDS = ("table", "figure")
 
 
@@ -54,7 +53,7 @@ class ReportContext:
         return {a.name: a.paper_label for a in self.experiments.agents.values() if a.paper_label}
 
     def env_kind(self, scenario: str):
-        from tram.runner.envs import env_kinds
+        from tram.contract.envs import env_kinds
 
         return env_kinds()[self.experiments.scenarios[scenario].env]
 
@@ -87,7 +86,6 @@ class ReportSpec:
 
 
 REPORTS: dict[str, ReportSpec] = {}
-_loaded = False
 
 
 def register_report(spec: ReportSpec) -> ReportSpec:
@@ -102,11 +100,7 @@ def register_report(spec: ReportSpec) -> ReportSpec:
 
 def reports() -> list[ReportSpec]:
     """Every registered report, grouped by paper, tables before figures, by number."""
-    global _loaded
-    if not _loaded:
-        for module in PROVIDERS:
-            importlib.import_module(module)
-        _loaded = True
+    plugins.load("report")
 
     def order(r: ReportSpec):
         num = int(r.number) if r.number.isdigit() else 10**6

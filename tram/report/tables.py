@@ -21,10 +21,10 @@ from typing import Any
 import pandas as pd
 from sqlalchemy import func, select
 
-from tram.agents.registry import agent_kinds
+from tram.contract.agents import agent_kinds
+from tram.contract.envs import OutcomeSpec, env_kinds
 from tram.errors import TramError
 from tram.report.stats import seed_spread, wilson_interval
-from tram.runner.envs import OutcomeSpec, env_kinds
 from tram.store.db import Store
 from tram.store.models import Episode, Run, Sweep, SweepRun
 

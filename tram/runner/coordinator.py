@@ -13,6 +13,8 @@ or recomputed and no job stays `running`.
 from __future__ import annotations
 
 import contextlib
+import functools
+import importlib
 import os
 import signal
 import socket
@@ -52,18 +54,32 @@ class SweepSummary:
         return not (self.failed or self.blocked or self.skipped_failed or self.interrupted)
 
 
-def init_worker() -> None:
-    """A worker process: one thread, and every job's code loaded at start.
+def init_worker(preload: tuple[str, ...] = ()) -> None:
+    """A worker process: one thread, and the modules of the sweep's kinds loaded at start.
 
     Loading now, not at a worker's first job, makes the runs execute the code the coordinator
-    recorded as their code version, even if the tree changes mid-sweep.
+    recorded as their code version, even if the tree changes mid-sweep. Only what the jobs'
+    kinds declare (`AgentKind.preload`) and the plug-ins' env and agent modules are loaded: a
+    numpy-only paper's workers never import torch.
     """
     job_exec.single_thread()
-    import tram.agents.belief_agents  # noqa: F401
-    import tram.agents.dqn.train  # noqa: F401
-    import tram.agents.scripted  # noqa: F401
+    from tram.contract.agents import agent_kinds
+    from tram.contract.envs import env_kinds
 
-    job_exec.single_thread()  # torch is loaded now: one thread
+    agent_kinds(), env_kinds()
+    for module in preload:
+        importlib.import_module(module)
+    job_exec.single_thread()  # torch may be loaded now: one thread
+
+
+def preload_modules(jobs: list[Job]) -> tuple[str, ...]:
+    """What a worker of these jobs imports at start: their agent kinds' `preload`."""
+    from tram.contract.agents import agent_kinds
+
+    kinds = agent_kinds()
+    return tuple(
+        dict.fromkeys(m for j in jobs if j.agent_kind in kinds for m in kinds[j.agent_kind].preload)
+    )
 
 
 def execute(job: dict[str, Any], report: Callable[[str, int], None]) -> dict[str, Any]:
@@ -166,9 +182,9 @@ class _Heartbeat(threading.Thread):
         self.stopped.set()
 
 
-def make_executor(workers: int) -> Executor:
+def make_executor(workers: int, preload: tuple[str, ...] = ()) -> Executor:
     if workers > 0:
-        return LocalProcessExecutor(workers, execute, init=init_worker)
+        return LocalProcessExecutor(workers, execute, init=functools.partial(init_worker, preload))
     job_exec.single_thread()
     return InProcessExecutor(execute)
 
@@ -215,7 +231,7 @@ def run_jobs(
     rank = priorities(pending, model)
     pending.sort(key=lambda j: -rank[j.key])
 
-    executor = executor or make_executor(workers)
+    executor = executor or make_executor(workers, preload_modules(pending))
     settings = {  # to every payload
         "eval_batch": eval_batch,
         "snapshot_every": snapshot_every,
@@ -366,7 +382,7 @@ def _submit_ready(
 
 def _group_mates(j: Job, pending: list[Job], taken: set[str], ready, size: int) -> list[Job]:
     """Other ready train jobs of j's seed group, when its kind trains groups."""
-    from tram.agents.registry import agent_kinds
+    from tram.contract.agents import agent_kinds
 
     kind = agent_kinds().get(j.agent_kind)
     if j.kind != "train" or j.group is None or kind is None or kind.train_group is None:

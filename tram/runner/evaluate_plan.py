@@ -21,10 +21,10 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-from tram.agents.registry import agent_kinds
 from tram.config.experiments import ExperimentsFile
+from tram.contract.agents import agent_kinds
+from tram.contract.envs import env_kinds
 from tram.errors import TramError
-from tram.runner.envs import env_kinds
 from tram.runner.plan import Job, config_key, plan
 
 #: More values than this in one option is a typo (e.g. a step of 0.001), not an experiment.

@@ -8,10 +8,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from tram.agents.registry import agent_kinds
+from tram.contract.agents import agent_kinds
+from tram.contract.envs import env_kinds
+from tram.contract.rollout import evaluate
 from tram.errors import TramError
-from tram.runner.envs import env_kinds
-from tram.runner.rollout import evaluate
 
 
 def single_thread() -> None:

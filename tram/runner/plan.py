@@ -13,7 +13,6 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-from tram.agents.registry import agent_kinds
 from tram.config.experiments import (  # noqa: F401 (ENV_STEPS_KEY: planning's name for it)
     ENV_STEPS_KEY,
     AgentSpec,
@@ -24,8 +23,9 @@ from tram.config.experiments import (  # noqa: F401 (ENV_STEPS_KEY: planning's n
     merged_train,
     train_layers,
 )
+from tram.contract.agents import agent_kinds
+from tram.contract.envs import env_kinds
 from tram.errors import ConfigError
-from tram.runner.envs import env_kinds
 
 #: Evaluation episodes are drawn from a stream disjoint from any training seed, shared by
 #: every agent of the same seed so that agents are compared on the same episodes.

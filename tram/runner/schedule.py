@@ -53,7 +53,7 @@ class CostModel:
 
 def _prior_rate(job: Job) -> float:
     """Seconds per unit before any run of the job's agent kind was recorded."""
-    from tram.agents.registry import agent_kinds
+    from tram.contract.agents import agent_kinds
 
     kind = agent_kinds().get(job.agent_kind)
     if job.kind == "train" and kind is not None and kind.train_step_cost is not None:

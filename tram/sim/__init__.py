@@ -7,16 +7,18 @@ Public API (Paper D's simulator, and the shared layout): IntersectionParams, Out
 IntersectionVecEnv (native gymnasium VectorEnv), IntersectionEnv (single env),
 ObservationLayout / split_observation, IntersectionSim (the array core), ReferenceVecEnv
 (per-env Python loop, for tests and benchmarks).
-The gymnasium ids ("tram/PaperD-Intersection-v0", ...) are registered by `import tram`
-(tram/sim/registration.py). Names load on first use, so that importing tram.sim.registration
-(as `import tram` does) runs no simulator module.
+The gymnasium ids ("tram/PaperD-Intersection-v0", ...) are registered by `import tram` from the
+plug-ins' declarations (tram/sim/registration.py). Names load on first use, so that importing
+tram.sim.registration (as `import tram` does) runs no simulator module.
 """
 
 from __future__ import annotations
 
 import importlib
 
-from .registration import INTERSECTION_ID, OVERTAKE_ID, register
+from tram.plugins.paper_d import INTERSECTION_ID, OVERTAKE_ID
+
+from .registration import register
 
 _LAZY = {
     "IntersectionSim": ".paper_d.core",

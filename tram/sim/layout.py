@@ -19,14 +19,6 @@ class ObservationLayout:
     ego_names: tuple[str, ...]
     car_names: tuple[str, ...]
 
-    @classmethod
-    def for_mode(cls, mode: str, n_cars: int = 4) -> ObservationLayout:
-        """Paper D's layout of observation `mode` ("observed", "oracle", "true"; see
-        tram.sim.paper_d.observation.layout_for_mode, which builds it)."""
-        from tram.sim.paper_d.observation import layout_for_mode
-
-        return layout_for_mode(mode, n_cars)
-
     @property
     def dim(self) -> int:
         return self.ego_dim + self.n_cars * self.car_features

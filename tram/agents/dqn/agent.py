@@ -1,4 +1,4 @@
-"""The trained DQN as a batched `tram.agents.base.Agent`, with a self-describing checkpoint."""
+"""The trained DQN as a batched `tram.contract.agent.Agent`, with a self-describing checkpoint."""
 
 from __future__ import annotations
 

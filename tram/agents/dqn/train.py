@@ -10,7 +10,7 @@ The loop reads top to bottom; each batch step of `num_envs` environments in lock
 
 o' is info["final_obs"] (the last observation of a finished episode, not the next episode's
 first one). Only terminal outcomes cut the bootstrap; a timeout is a truncation and bootstraps.
-The environment comes from its env kind (tram.runner.envs.EnvKind): its factory, its scaler and
+The environment comes from its env kind (tram.contract.envs.EnvKind): its factory, its scaler and
 its outcome spec (learning-curve rates per outcome label). Paper D's Oracle DQN is
 observation="oracle" (D.11), the DQN without intention observation="observed" (D.12).
 """
@@ -30,13 +30,13 @@ import torch
 from tram.agents.dqn.agent import DQNAgent
 from tram.agents.dqn.config import DQNConfig
 from tram.agents.dqn.learner import DQNLearner
+from tram.agents.dqn.members import build_group, member
 from tram.agents.dqn.network import InputScaler, build_network
 from tram.agents.dqn.replay import ReplayBuffer
 from tram.agents.dqn.schedules import LinearSchedule
 from tram.agents.dqn.snapshot import Snapshot
-from tram.agents.grouped.members import build_group, member
-from tram.runner.envs import EnvKind, OutcomeSpec
-from tram.runner.rollout import EpisodeResults, evaluate
+from tram.contract.envs import EnvKind, OutcomeSpec
+from tram.contract.rollout import EpisodeResults, evaluate
 
 EnvFactory = Callable[[int, int, str], Any]  # (num_envs, seed, observation) -> vector env
 
@@ -151,7 +151,7 @@ def train_group(
     else:
         scaler = InputScaler.identity(layout.ego_dim, layout.car_features, layout.n_cars)
     # An environment may bring its own network and scaler for a non-flat observation (QPF's
-    # particle set, tram.belief.env.BeliefVecEnv): optional hooks, None keeps the defaults.
+    # particle set, tram.agents.paper_d.belief_env.BeliefVecEnv): optional hooks, None keeps the defaults.
     hook = getattr(env, "make_network", None)
 
     def make_network():  # member k: built right after torch.manual_seed(seeds[k])

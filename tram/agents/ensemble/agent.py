@@ -1,4 +1,4 @@
-"""The trained Ensemble RPF as a batched `tram.agents.base.Agent` (Paper C §2.3, eq. C.6),
+"""The trained Ensemble RPF as a batched `tram.contract.agent.Agent` (Paper C §2.3, eq. C.6),
 with a self-describing checkpoint (both member groups: trainable f and fixed prior p).
 
 Acting: every member's Q on the batch in one forward pass over the member axis, then the

@@ -118,7 +118,7 @@ def calibrate(
 
     from tram.agents.ensemble.agent import RPFAgent
     from tram.agents.ensemble.criterion import DEFAULT_CV_MEAN_FLOOR
-    from tram.runner.rollout import evaluate
+    from tram.contract.rollout import evaluate
 
     p, n = float(thresholds[AUTO_AXIS]), int(thresholds[AUTO_EPISODES])
     seed = int(episode_seed) + CALIBRATION_SEED_OFFSET

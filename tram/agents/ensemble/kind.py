@@ -1,4 +1,4 @@
-"""The `rpf` agent kind's functions (registered in tram.agents.registry): resolve, build, train.
+"""The `rpf` agent kind's functions (registered in tram.contract.agents): resolve, build, train.
 
 Params: `observation` (an env kind's variant, default "observed"). Thresholds (evaluation-time
 axes, one checkpoint evaluated at every value, never retrained): `c_v_safe` (default 0.2, inf =
@@ -85,7 +85,7 @@ def train(
 ):
     from tram.agents.ensemble.config import split
     from tram.agents.ensemble.train import train_rpf
-    from tram.agents.registry import TrainOutput
+    from tram.contract.agents import TrainOutput
 
     dqn, rpf, loop = split(train)
     result = train_rpf(

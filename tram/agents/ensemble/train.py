@@ -17,7 +17,7 @@ Shared with the DQN loop (`tram.agents.dqn.train`), not copied: the learner (`DQ
 update over the member axis, double-DQN target with Q_k^- = f_k^- + beta p_k, Huber loss,
 target copies), the ensemble and its replay (`tram.agents.grouped`: build_ensemble,
 BootstrapReplay, draw_acting_members, thompson_actions), the evaluation rollout
-(`tram.runner.rollout.evaluate`) and the learning-curve metrics (`outcome_metrics`).
+(`tram.contract.rollout.evaluate`) and the learning-curve metrics (`outcome_metrics`).
 """
 
 from __future__ import annotations
@@ -44,8 +44,8 @@ from tram.agents.grouped.rpf import (
     ensemble_q,
     thompson_actions,
 )
-from tram.runner.envs import EnvKind
-from tram.runner.rollout import evaluate
+from tram.contract.envs import EnvKind
+from tram.contract.rollout import evaluate
 
 
 def train_rpf(

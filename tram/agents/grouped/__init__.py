@@ -5,8 +5,8 @@ the K members of Paper C's ensemble are one network with a member axis (`members
 forward, one backward and one Adam step for all K (`tram.agents.dqn.DQNLearner` takes either).
 """
 
+from tram.agents.dqn.members import build_group, member, stack
 from tram.agents.grouped.bootstrap import BootstrapReplay
-from tram.agents.grouped.members import build_group, member, stack
 from tram.agents.grouped.rpf import (
     RandomizedPrior,
     RPFConfig,

@@ -22,8 +22,8 @@ import torch
 from torch import nn
 
 from tram.agents.dqn.config import DQNConfig
+from tram.agents.dqn.members import build_group
 from tram.agents.dqn.network import build_network
-from tram.agents.grouped.members import build_group
 from tram.validation import check_field_types
 
 

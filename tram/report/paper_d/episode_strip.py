@@ -1,7 +1,7 @@
 """A Fig. 6-like strip of one episode: the intersection at several decision steps and, per car,
 the filter's take-way / yield probabilities (Paper D section 5.2).
 
-`collect_episode` rolls one episode out with a belief agent (tram.agents.belief_agents) and
+`collect_episode` rolls one episode out with a belief agent (tram.agents.paper_d.belief_agents) and
 returns its frames; `render_episode(frames, path)` draws them (PNG or PDF by the suffix).
 Geometry as the simulator: ego drives left to right on the horizontal lane, the crossing cars
 top to bottom; positions are distances of the front bumper to the near edge of the zone.

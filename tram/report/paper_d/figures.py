@@ -50,10 +50,10 @@ def figure_episode(
     experiment: str = "paperD",
 ) -> Path:
     """Paper D Fig. 6: one evaluation episode of a belief agent, with its intention bars."""
-    from tram.agents.registry import agent_kinds
+    from tram.contract.agents import agent_kinds
+    from tram.contract.envs import env_kinds
     from tram.errors import TramError
     from tram.report.paper_d.episode_strip import collect_episode, render_episode
-    from tram.runner.envs import env_kinds
 
     with store.session() as s:
         run = s.scalars(

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from tram.runner.envs import EnvKind, EvalOverride, OutcomeSpec, register_env_kind
+from tram.contract.envs import EnvKind, EvalOverride, OutcomeSpec, register_env_kind
 
 from .outcomes import SUCCESS, TERMINAL, PaperCOutcome
 from .params import OOD_SPEED_RANGE, PaperCParams

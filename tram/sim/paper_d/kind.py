@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from tram.runner.envs import EnvKind, EvalOverride, OutcomeSpec, register_env_kind
+from tram.contract.envs import EnvKind, EvalOverride, OutcomeSpec, register_env_kind
 from tram.sim.paper_d.outcomes import SUCCESS, TABLE_ORDER, TERMINAL, Outcome
 
 OUTCOMES = OutcomeSpec(

@@ -31,7 +31,7 @@ _CAR_FEATURES = {
 
 
 def layout_for_mode(mode: str, n_cars: int = 4) -> ObservationLayout:
-    """The layout of observation `mode` with n_cars car slots (ObservationLayout.for_mode)."""
+    """Paper D's layout of observation `mode` ("observed", "oracle", "true") with n_cars slots."""
     if mode not in MODES:
         raise ValueError(f"observation must be one of {MODES}, got {mode!r}")
     names = _CAR_FEATURES[mode]

@@ -8,21 +8,19 @@ An env kind declares everything the runner, the store and the reports need to kn
 so none of them spells out one paper's names: its outcome labels and which count as success
 (`OutcomeSpec`), the extra per-episode values it reports, its observation variants and the
 scaler that normalises them, and the parameter overrides it accepts at evaluation time. A new
-paper registers its kind with one `register_env_kind(...)` call in a module named in
-`PROVIDERS` (imported on first use, so validating experiments.toml stays fast).
+paper registers its kind with one `register_env_kind(...)` call in a module its plug-in names
+in `env_modules` (tram.contract.plugins; imported on first use).
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-#: Modules that register the built-in env kinds when imported.
-PROVIDERS = ("tram.sim.paper_d.kind", "tram.sim.paper_c.kind")
+from tram.contract import plugins
 
 
 @dataclass(frozen=True)
@@ -69,6 +67,15 @@ class OutcomeSpec:
             out.append(name)
         return out
 
+    @property
+    def truncations(self) -> tuple[str, ...]:
+        """Labels that end an episode without a terminal state (time limits): they bootstrap."""
+        return tuple(lab for lab in self.labels if lab not in self.terminal)
+
+    @property
+    def truncation_codes(self) -> np.ndarray:
+        return np.array([c for c, lab in self.codes.items() if lab not in self.terminal], np.int64)
+
     def is_success(self, labels: Iterable[str]) -> list[bool]:
         return [lab in self.success for lab in labels]
 
@@ -101,6 +108,11 @@ class EvalOverride:
         return self.apply(dict(params), value)
 
 
+ACTION_KINDS = ("discrete", "box")
+OBSERVATION_FORMS = ("car_set", "flat")
+TIME_UNITS = ("s", "steps")
+
+
 @dataclass(frozen=True)
 class EnvKind:
     """What the generic layers know of one simulator family; see the module docstring."""
@@ -118,6 +130,29 @@ class EnvKind:
     #: names of the extra per-episode values the env reports in info["episode_values"]
     episode_values: tuple[str, ...] = ()
     eval_overrides: Mapping[str, EvalOverride] = field(default_factory=dict)
+    #: "discrete" (an int per environment) or "box" (a float vector per environment)
+    actions: str = "discrete"
+    #: how an observation is laid out: "car_set" (ego features then car slots of equal
+    #: features, `layout` a tram.sim.layout.ObservationLayout) or "flat" (a plain vector)
+    observation_form: str = "flat"
+    #: what episode time counts: "s" of simulated time, or "steps" (decisions) where the env
+    #: has no physics clock
+    time_unit: str = "s"
+    #: the caption of `tram eval`'s table for this kind (what its overrides reproduce)
+    eval_caption: str = ""
+    #: distributions whose versions every run on this kind records
+    packages: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.actions not in ACTION_KINDS:
+            raise ValueError(f"EnvKind.actions must be one of {ACTION_KINDS}, got {self.actions!r}")
+        if self.observation_form not in OBSERVATION_FORMS:
+            raise ValueError(
+                f"EnvKind.observation_form must be one of {OBSERVATION_FORMS}, "
+                f"got {self.observation_form!r}"
+            )
+        if self.time_unit not in TIME_UNITS:
+            raise ValueError(f"EnvKind.time_unit must be one of {TIME_UNITS}")
 
     def apply_overrides(
         self, params: dict[str, Any], overrides: Mapping[str, float]
@@ -134,7 +169,6 @@ class EnvKind:
 
 
 ENV_KINDS: dict[str, EnvKind] = {}
-_loaded = False
 
 
 def register_env_kind(kind: EnvKind) -> EnvKind:
@@ -146,11 +180,8 @@ def register_env_kind(kind: EnvKind) -> EnvKind:
 
 
 def env_kinds() -> dict[str, EnvKind]:
-    global _loaded
-    if not _loaded:
-        for module in PROVIDERS:
-            importlib.import_module(module)
-        _loaded = True
+    """Every env kind the plug-ins register (their env modules are imported on first call)."""
+    plugins.load("env")
     return ENV_KINDS
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tram.agents.base import Agent
+from tram.contract.agent import Agent
 
 
 @dataclass

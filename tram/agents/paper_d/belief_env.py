@@ -26,13 +26,17 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
+from tram.agents.paper_d.qpf_network import ParticleScaler, build_particle_network
+from tram.belief.observations import (
+    ParticleLayout,
+    estimate_observation,
+    qid_layout,
+    qpf_observation,
+)
+from tram.belief.params import FilterParams
+from tram.belief.particle_filter import ParticleFilter, episode_of
 from tram.sim.layout import split_observation
 from tram.sim.paper_d.vector_env import OBS_BOUND, IntersectionVecEnv
-
-from .networks import ParticleScaler, build_particle_network
-from .observations import ParticleLayout, estimate_observation, qid_layout, qpf_observation
-from .params import FilterParams
-from .particle_filter import ParticleFilter, episode_of
 
 MODES = ("qid", "qpf")
 _FRESH_ID = 1 << 62  # ids for cars the final-belief association could not match

@@ -8,7 +8,7 @@ environment (Algorithms 3-4, `tram.belief`) and acts greedily on a Q(b, .) compu
     QMDP     sum_m w_m Q_MDP(b_m, .) with the Oracle DQN's weights on every particle (D.20)
     QMDP-IE  Q_MDP([o, zeta^IE]) with the thresholded marginal (D.21, Fig. 4)
 
-QPF and QID are trained with the filter in the loop (`tram.belief.env.BeliefVecEnv` through the
+QPF and QID are trained with the filter in the loop (`tram.agents.paper_d.belief_env.BeliefVecEnv` through the
 DQN trainer); QMDP and QMDP-IE evaluate the Oracle DQN's checkpoint and train nothing.
 
 Agents also score their intention estimate against the simulator's ground truth
@@ -26,12 +26,13 @@ import numpy as np
 from tram.agents.checkpoint import load_checkpoint
 from tram.agents.dqn.agent import CHECKPOINT_FORMAT, DQNAgent
 from tram.agents.dqn.config import DQNConfig
+from tram.agents.paper_d.qpf_network import ParticleScaler, build_particle_network
 from tram.belief.metrics import IntentionScorer
-from tram.belief.networks import ParticleScaler, build_particle_network
 from tram.belief.observations import estimate_observation, particle_observations, qpf_observation
 from tram.belief.params import FilterParams
 from tram.belief.particle_filter import BeliefState, ParticleFilter, episode_of
 from tram.sim.layout import ObservationLayout, split_observation
+from tram.sim.paper_d.observation import layout_for_mode
 
 TAKE_WAY, YIELD = 0, 1
 DEFAULT_ZETA_THRESHOLD = 0.8  # Table 2
@@ -261,7 +262,7 @@ def _layout_of(layout: Any, env=None, env_params: dict | None = None) -> Observa
         return layout
     if env is not None:
         return env.layout(env_params or {}, "observed")
-    return ObservationLayout.for_mode("observed", getattr(layout, "n_cars", 4))
+    return layout_for_mode("observed", getattr(layout, "n_cars", 4))
 
 
 def _load_oracle(checkpoint) -> DQNAgent:
@@ -320,8 +321,8 @@ def train_belief_dqn(
     """Train QID or QPF: the DQN trainer on `BeliefVecEnv` (the filter in the loop, Alg. 5 l. 13)
     over the scenario's resolved params; `env` (the Paper D env kind) gives the outcomes."""
     from tram.agents.dqn.train import train as train_dqn
-    from tram.agents.registry import TrainOutput
-    from tram.belief.env import BeliefVecEnv
+    from tram.agents.paper_d.belief_env import BeliefVecEnv
+    from tram.contract.agents import TrainOutput
 
     fp = _filter_params(params, env_params)
     mode = kind
