@@ -371,6 +371,16 @@ def _gone(pid: int) -> bool:
     return state == "Z"
 
 
+def _running(url: str) -> int:
+    """Running jobs, 0 while the database or its tables are still being made."""
+    from sqlalchemy.exc import OperationalError
+
+    try:
+        return rows(url, "select count(*) from runs where status = 'running'")[0][0]
+    except OperationalError:
+        return 0
+
+
 def test_sigterm_stops_the_sweep_as_ctrl_c_does(tmp_path):
     exp = tmp_path / "experiments.toml"
     exp.write_text(toml(steps=200_000))  # a training far longer than the test
@@ -381,9 +391,7 @@ def test_sigterm_stops_the_sweep_as_ctrl_c_does(tmp_path):
     )
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline:
-        if (tmp_path / "tram.db").exists() and rows(
-            url, "select count(*) from runs where status = 'running'"
-        ) == [(1,)]:
+        if _running(url) == 1:
             break
         time.sleep(0.2)
     else:

@@ -419,6 +419,14 @@ def _print_plan(jobs, statuses, name: str, profile: str) -> None:
             str(get("failed")),
             str(get("running")),
         )
+    from tram.contract.agents import agent_kinds
+
+    kinds = agent_kinds()
+    online = sorted(
+        {j.agent for j in jobs if j.agent_kind in kinds and not kinds[j.agent_kind].evaluates}
+    )
+    if online:  # their train rows are their results
+        t.caption = f"learning online, the training is the result (no eval): {', '.join(online)}"
     console.print(t)
 
 
@@ -519,7 +527,7 @@ def report(
     from tram.report.registry import find_report
 
     if curves:
-        _report_curves(curves, output, db)
+        _report_curves(curves, output, db, fmt)
         return
     if belief:
         _report_belief(
@@ -618,10 +626,21 @@ def _check_figure_suffix(output: Path) -> None:
 
 
 def _emit_table(result, ctx, fmt, output, wide: bool = False) -> None:
+    """An OutcomeTable or a FrameTable (any other numbers), in every format."""
     from tram.report.render import to_csv, to_latex, to_markdown, to_rich
+    from tram.report.tables import FrameTable
 
+    framed = isinstance(result, FrameTable)
+    if framed and result.frame.empty:
+        err_console.print(
+            f"no rows: {result.title} has no finished runs of experiment {ctx.experiment!r} "
+            f"(profile {ctx.profile}) in {ctx.store.url} (run `tram sweep {ctx.experiment} "
+            f"--profile {ctx.profile}` first, or pick another --experiment)",
+            highlight=False,
+        )
+        raise typer.Exit(1)
     scenarios = ctx.experiments.experiment(ctx.experiment).scenarios
-    if not result.rows and result.scenario not in scenarios:
+    if not framed and not result.rows and result.scenario not in scenarios:
         having = sorted(
             n for n, e in ctx.experiments.experiments.items() if result.scenario in e.scenarios
         )
@@ -632,7 +651,7 @@ def _emit_table(result, ctx, fmt, output, wide: bool = False) -> None:
             if having
             else "add that scenario to an experiment of experiments.toml",
         )
-    if not result.rows:
+    if not framed and not result.rows:
         err_console.print(
             f"no finished evaluation runs of experiment {ctx.experiment!r} "
             f"(profile {ctx.profile}) on scenario {result.scenario!r} in "
@@ -646,7 +665,7 @@ def _emit_table(result, ctx, fmt, output, wide: bool = False) -> None:
         f"runs of experiment {ctx.experiment}'s plan (profile {ctx.profile}) only",
         *result.notes,
     ]
-    values = _values_table(result)
+    values = None if framed else _values_table(result)
     if fmt is Fmt.terminal and output is None:
         console.print(to_rich(result, wide=wide))
         if values is not None:
@@ -752,7 +771,9 @@ def _report_belief(scenario: str, fmt, output, db, experiments, experiment, prof
         console.print(t)
 
 
-def _report_curves(curves, output, db) -> None:
+def _report_curves(curves, output, db, fmt=None) -> None:
+    """The figure, and the numbers behind it in a CSV beside it (its step column named after
+    the runs' metric unit: env_steps or episodes); `-f csv` also prints them."""
     from tram.report import curves as C
 
     try:
@@ -769,6 +790,11 @@ def _report_curves(curves, output, db) -> None:
         _fail(exc)
     path = C.figure_curves(df, output or Path("results") / "figures" / "curves.png")
     console.print(f"wrote {path}")
+    numbers = C.curves_csv_frame(df)
+    numbers.to_csv(path.with_suffix(".csv"), index=False)
+    console.print(f"wrote {path.with_suffix('.csv')} (the numbers behind the figure)")
+    if fmt is Fmt.csv:
+        sys.stdout.write(numbers.to_csv(index=False))
 
 
 def _emit_figure(spec, result, fmt) -> None:
@@ -1152,9 +1178,11 @@ def forget(
             "rerun with --yes to delete them"
         )
         return
+    from tram.store.artifacts import remove_artifact
+
     files = store.forget(keys + dependents)
     for f in files:
-        Path(f).unlink(missing_ok=True)
+        remove_artifact(f)  # a file, or a directory (shutil.rmtree)
     console.print(
         f"forgot {_n(len(keys), 'run')}{also} and {_n(len(files), 'checkpoint file')}; "
         "the next sweep that plans them runs them again"

@@ -118,6 +118,7 @@ def toy_kind(outcomes: OutcomeSpec = PAPER_D_OUTCOMES) -> EnvKind:
         layout=lambda params, obs: ToyLayout(),
         outcomes=outcomes,
         observations={"observed": "c and a constant"},
+        observation_form="car_set",
     )
 
 

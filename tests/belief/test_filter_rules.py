@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from tram.belief import FilterParams, ParticleFilter
+from tram.belief import streams as pf_streams
 from tram.sim import rng as crng
 
 EGO_FAR = np.array([[60.0, 50.0, 5.0, 0.0]])  # ego far from the zone (never cleared)
@@ -124,7 +125,7 @@ def test_resampling_happens_exactly_below_the_threshold(margin, resampled, backe
     # systematic resampling by hand: particle k takes the first i with (u0 + k) / M < cum[i]
     w = PRIOR * np.exp(LL)
     cum = np.cumsum(w / w.sum())
-    u0 = float(crng.uniform(key, crng.T_PF_RESAMPLE, np.array([steps]), 0)[0])
+    u0 = float(crng.uniform(key, pf_streams.T_PF_RESAMPLE, np.array([steps]), 0)[0])
     expect = [P0[min(int(np.sum(cum <= (u0 + k) / 4)), 3)] for k in range(4)]
     np.testing.assert_array_equal(s.p[0, :, 0], expect)
     np.testing.assert_allclose(np.exp(s.logw[0]), 0.25, rtol=1e-12)  # uniform after resampling
@@ -139,15 +140,15 @@ def test_new_car_is_initialised_around_its_first_observation_half_and_half(backe
     cars = np.array([[[20.0, 3.0], [-1.0, -1.0]]])
     s = pf.update(cars, np.array([[11, -1]]), np.array([[True, False]]), EGO_FAR)
     b = np.arange(4, dtype=np.uint64) * np.uint64(2)  # coordinates m N + n for car n = 0
-    zp, zv = crng.normal_pair_icdf(key, crng.T_PF_INIT_PV, steps, b)
+    zp, zv = crng.normal_pair_icdf(key, pf_streams.T_PF_INIT_PV, steps, b)
     np.testing.assert_allclose(s.p[0, :, 0], 20.0 + 2.0 * zp, rtol=1e-12)
     np.testing.assert_allclose(s.v[0, :, 0], np.maximum(3.0 + 1.0 * zv, 0.0), rtol=1e-12)
-    u_vdes = crng.uniform(key, crng.T_PF_INIT_VDES, steps, b)
-    u_ab = crng.uniform(key, crng.T_PF_INIT_AB, steps, b)
+    u_vdes = crng.uniform(key, pf_streams.T_PF_INIT_VDES, steps, b)
+    u_ab = crng.uniform(key, pf_streams.T_PF_INIT_AB, steps, b)
     np.testing.assert_allclose(1.0 / s.inv_vdes[0, :, 0], 2.0 + 5.0 * u_vdes, rtol=1e-12)
     ab = 0.5 + 3.5 * u_ab
     np.testing.assert_allclose(s.k_ab[0, :, 0], 1.0 / (2.0 * np.sqrt(0.73 * ab)), rtol=1e-12)
-    u_order = crng.uniform(key, crng.T_PF_INIT_ORDER, steps, b)
+    u_order = crng.uniform(key, pf_streams.T_PF_INIT_ORDER, steps, b)
     # the two particles with the largest u_order yield, the other two take way
     np.testing.assert_array_equal(s.yld[0, :, 0], np.argsort(np.argsort(u_order)) >= 2)
     assert s.ids[0].tolist() == [11, -1] and s.age[0, 0] == 0

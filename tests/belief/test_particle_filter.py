@@ -14,6 +14,7 @@ from tram.belief import (
     intention_marginal,
     update_numpy,
 )
+from tram.belief import streams as pf_streams
 from tram.belief.particle_filter import BeliefState, predict, systematic_indices
 from tram.belief.reference import update_reference
 from tram.sim import rng as crng
@@ -313,11 +314,11 @@ def test_noise_is_the_counter_rng_at_documented_coordinates():
     nz = draw_noise(keys, steps, present, new, M)
     for e, m, n in [(0, 0, 0), (1, 5, 1), (2, 11, 2), (3, 7, 3), (4, 3, 2)]:
         k, a, b = int(keys[e]), int(steps[e]), m * H + n // 2
-        u = crng.uniform32_pair_scalar(k, crng.T_PF_FLIP, a, b)[n % 2]
-        z = crng.normal_pair_icdf_scalar(k, crng.T_PF_ACCEL, a, b)[n % 2]
+        u = crng.uniform32_pair_scalar(k, pf_streams.T_PF_FLIP, a, b)[n % 2]
+        z = crng.normal_pair_icdf_scalar(k, pf_streams.T_PF_ACCEL, a, b)[n % 2]
         assert nz.flip_u[e, m, n] == (np.float32(u) if present[e, n] else 0.0)
         assert nz.accel[e, m, n] == (np.float32(z) if present[e, n] else 0.0)
-        assert nz.resample_u[e] == crng.uniform_scalar(k, crng.T_PF_RESAMPLE, a, 0)
+        assert nz.resample_u[e] == crng.uniform_scalar(k, pf_streams.T_PF_RESAMPLE, a, 0)
     rows = [(int(e), int(n)) for e, n in zip(*np.nonzero(new))]
     assert nz.init.shape == (len(rows), M, 5)
     for r, (e, n) in enumerate(rows):
@@ -326,13 +327,13 @@ def test_noise_is_the_counter_rng_at_documented_coordinates():
             b = m * 4 + n
             np.testing.assert_allclose(
                 nz.init[r, m, :2],
-                crng.normal_pair_icdf_scalar(k, crng.T_PF_INIT_PV, a, b),
+                crng.normal_pair_icdf_scalar(k, pf_streams.T_PF_INIT_PV, a, b),
                 rtol=1e-15,
                 atol=1e-15,
             )
-            assert nz.init[r, m, 2] == crng.uniform_scalar(k, crng.T_PF_INIT_VDES, a, b)
-            assert nz.init[r, m, 3] == crng.uniform_scalar(k, crng.T_PF_INIT_AB, a, b)
-            assert nz.init[r, m, 4] == crng.uniform_scalar(k, crng.T_PF_INIT_ORDER, a, b)
+            assert nz.init[r, m, 2] == crng.uniform_scalar(k, pf_streams.T_PF_INIT_VDES, a, b)
+            assert nz.init[r, m, 3] == crng.uniform_scalar(k, pf_streams.T_PF_INIT_AB, a, b)
+            assert nz.init[r, m, 4] == crng.uniform_scalar(k, pf_streams.T_PF_INIT_ORDER, a, b)
 
 
 def test_noise_statistics():

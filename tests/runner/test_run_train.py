@@ -67,7 +67,13 @@ def test_run_train_writes_the_checkpoint_under_a_new_nested_root_and_records_it(
     assert progress == [(30, 30)]  # the coordinator's callback reaches the kind
     assert seen[0]["seed"] == 7 and "snapshot_path" not in seen[0]
     assert out["wall_time_s"] == 2.5 and out["metrics"] == [(30, "m", 1.0)]
-    assert out["summary"] == {"env_steps": 30, "grad_steps": 4, "train_time_s": 2.5, "extra": 1}
+    assert out["summary"] == {
+        "env_steps": 30,
+        "grad_steps": 4,
+        "train_time_s": 2.5,
+        "metric_unit": "env_steps",  # TrainOutput's default
+        "extra": 1,
+    }
     assert [c["path"] for c in out["checkpoints"]] == ["k1.pt"]
     assert out["checkpoints"][0]["bytes"] == len(b"weights")
 

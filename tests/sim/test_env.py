@@ -378,8 +378,11 @@ def test_numba_noise_matches_numpy_noise():
     u1, th = np.empty(s.p.shape), np.empty(s.p.shape)
     kn._noise_uniforms(rows, s.ep_key, s.steps, u1, th)
     from tram.sim import rng
+    from tram.sim.paper_d import streams
 
-    h = rng.bits(s.ep_key[:, None], rng.T_NOISE, s.steps[:, None], np.arange(s.p.shape[1])[None, :])
+    h = rng.bits(
+        s.ep_key[:, None], streams.T_NOISE, s.steps[:, None], np.arange(s.p.shape[1])[None, :]
+    )
     np.testing.assert_array_equal(u1, ((h >> np.uint64(32)).astype(np.float64) + 1.0) * 2.0**-32)
     np.testing.assert_array_equal(
         th, 2.0 * np.pi * ((h & np.uint64(0xFFFFFFFF)).astype(np.float64) * 2.0**-32)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from tram.sim import IntersectionParams, IntersectionSim, rng
+from tram.sim.paper_d import streams as d_streams
 from tram.sim.paper_d.kind import resolve
 
 # One physics substep per decision: one `step` is one substep of dt = 0.25 s.
@@ -101,7 +102,7 @@ def test_switches_are_the_T_SWITCH_uniforms_below_xi(all_backends):
     b = before
     u = np.array(
         [
-            [rng.uniform_scalar(int(b.ep_key[e]), rng.T_SWITCH, 0, j) for j in range(4)]
+            [rng.uniform_scalar(int(b.ep_key[e]), d_streams.T_SWITCH, 0, j) for j in range(4)]
             for e in range(E)
         ]
     )
@@ -140,13 +141,13 @@ def test_acceleration_noise_is_held_over_the_decision_step(sigma, backend):
     # of 0.25 s per decision, both with the same noise sigma z (z: T_ACCEL, step 0, slot 0)
     prm = IntersectionParams(n_cars=2, dt_decision=0.5, dt_physics=0.25, accel_noise=sigma)
     sim = _sim(prm, backend, [{"p": 30.0, "v": 4.0, "vdes": 1e9}])
-    z = rng.normal_pair_icdf_scalar(int(sim.state.ep_key[0]), rng.T_ACCEL, 0, 0)[0]
+    z = rng.normal_pair_icdf_scalar(int(sim.state.ep_key[0]), d_streams.T_ACCEL, 0, 0)[0]
     sim.step(np.array([1]))
     a = 0.73 + sigma * z
     assert sim.state.v[0, 0] == pytest.approx(4.0 + 2 * 0.25 * a, rel=1e-12)
     assert sim.state.p[0, 0] == pytest.approx(30.0 - (2 * 0.25 * 4.0 + 0.5 * a * 0.25), rel=1e-12)
     if sigma:  # the next decision step draws a new noise
-        z1 = rng.normal_pair_icdf_scalar(int(sim.state.ep_key[0]), rng.T_ACCEL, 1, 0)[0]
+        z1 = rng.normal_pair_icdf_scalar(int(sim.state.ep_key[0]), d_streams.T_ACCEL, 1, 0)[0]
         v0 = sim.state.v[0, 0]
         sim.step(np.array([1]))
         assert sim.state.v[0, 0] == pytest.approx(v0 + 2 * 0.25 * (0.73 + sigma * z1), rel=1e-9)

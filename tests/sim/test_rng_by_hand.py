@@ -9,10 +9,16 @@ from statistics import NormalDist
 import numpy as np
 import pytest
 
+from tram.belief import streams as pf_streams
 from tram.sim import rng
+from tram.sim.paper_d import streams as d_streams
 
 KEY = rng.episode_key_scalar(11, 3)
-COORDS = [(rng.T_PF_FLIP, 0, 0), (rng.T_PF_ACCEL, 2, 5), (rng.T_PF_INIT_PV, 7, 2**20 + 3)]
+COORDS = [
+    (pf_streams.T_PF_FLIP, 0, 0),
+    (pf_streams.T_PF_ACCEL, 2, 5),
+    (pf_streams.T_PF_INIT_PV, 7, 2**20 + 3),
+]
 # central branch |u - 1/2| <= 0.425, both tails, the tails' extremes and the branch edges
 U = [2.0**-33, 1e-9, 1e-4, 0.02, 0.074, 0.0751, 0.3, 0.5, 0.61, 0.9249, 0.926, 0.99, 1 - 2.0**-33]
 
@@ -54,7 +60,7 @@ def test_normal_pair_icdf_inverts_the_centred_halves(tag, a, b):
 
 
 def test_normal_pair_is_box_muller_of_the_two_halves():
-    tag, a, b = rng.T_NOISE, 4, 1
+    tag, a, b = d_streams.T_NOISE, 4, 1
     h = rng.bits_scalar(KEY, tag, a, b)
     u1, u2 = ((h >> 32) + 1) / 2.0**32, (h & 0xFFFFFFFF) / 2.0**32
     r = np.sqrt(-2.0 * np.log(u1))

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from tram.sim import IntersectionParams, Outcome, rng
+from tram.sim.paper_d import streams as d_streams
 
 
 def test_counter_rng_vector_matches_scalar_bits():
@@ -10,29 +11,31 @@ def test_counter_rng_vector_matches_scalar_bits():
         k = rng.episode_key_scalar(7, e)
         assert int(keys[e]) == k
         for a, b in [(0, 0), (3, 1), (2**20, 12345)]:
-            assert int(rng.bits(keys[e : e + 1], rng.T_V0, a, b)[0]) == rng.bits_scalar(
-                k, rng.T_V0, a, b
+            assert int(rng.bits(keys[e : e + 1], d_streams.T_V0, a, b)[0]) == rng.bits_scalar(
+                k, d_streams.T_V0, a, b
             )
-            assert rng.uniform(keys[e : e + 1], rng.T_V0, a, b)[0] == rng.uniform_scalar(
-                k, rng.T_V0, a, b
+            assert rng.uniform(keys[e : e + 1], d_streams.T_V0, a, b)[0] == rng.uniform_scalar(
+                k, d_streams.T_V0, a, b
             )
-            z = rng.normal_pair(keys[e : e + 1], rng.T_NOISE, a, b)
-            zs = rng.normal_pair_scalar(k, rng.T_NOISE, a, b)
+            z = rng.normal_pair(keys[e : e + 1], d_streams.T_NOISE, a, b)
+            zs = rng.normal_pair_scalar(k, d_streams.T_NOISE, a, b)
             np.testing.assert_allclose([z[0][0], z[1][0]], zs, rtol=1e-12, atol=1e-14)
 
 
 def test_counter_rng_distribution():
     key = rng.episode_key(1, np.arange(20000))
-    u = rng.uniform(key, rng.T_V0, 0, 0)
+    u = rng.uniform(key, d_streams.T_V0, 0, 0)
     assert 0.0 <= u.min() and u.max() < 1.0
     assert abs(u.mean() - 0.5) < 0.01
-    z1, z2 = rng.normal_pair(key, rng.T_NOISE, 3, 1)
+    z1, z2 = rng.normal_pair(key, d_streams.T_NOISE, 3, 1)
     for z in (z1, z2):
         assert abs(z.mean()) < 0.03 and abs(z.std() - 1.0) < 0.03
     assert abs(np.corrcoef(z1, z2)[0, 1]) < 0.03
     # different coordinates give different streams
-    assert not np.array_equal(u, rng.uniform(key, rng.T_V0, 0, 1))
-    assert not np.array_equal(u, rng.uniform(rng.episode_key(2, np.arange(20000)), rng.T_V0, 0, 0))
+    assert not np.array_equal(u, rng.uniform(key, d_streams.T_V0, 0, 1))
+    assert not np.array_equal(
+        u, rng.uniform(rng.episode_key(2, np.arange(20000)), d_streams.T_V0, 0, 0)
+    )
 
 
 def test_params_defaults_follow_table2():

@@ -16,6 +16,7 @@ import numpy as np
 
 from tram.sim import rng
 
+from . import streams
 from .params import FilterParams
 from .state import BeliefState, StepNoise, noise_pairs
 
@@ -194,13 +195,13 @@ def draw_noise_numba(
         noise.accel,
         noise.resample_u,
         noise.init,
-        rng.T_PF_FLIP,
-        rng.T_PF_ACCEL,
-        rng.T_PF_RESAMPLE,
-        rng.T_PF_INIT_PV,
-        rng.T_PF_INIT_VDES,
-        rng.T_PF_INIT_AB,
-        rng.T_PF_INIT_ORDER,
+        streams.T_PF_FLIP,
+        streams.T_PF_ACCEL,
+        streams.T_PF_RESAMPLE,
+        streams.T_PF_INIT_PV,
+        streams.T_PF_INIT_VDES,
+        streams.T_PF_INIT_AB,
+        streams.T_PF_INIT_ORDER,
     )
     return noise
 

@@ -40,6 +40,7 @@ from tram.sim import rng
 from tram.sim.idm import idm_free_pre, idm_interaction_pre
 from tram.sim.paper_d.dynamics import leaders
 
+from . import streams
 from .params import FilterParams
 from .state import BeliefState, StepNoise, noise_pairs
 
@@ -86,8 +87,8 @@ def draw_noise(
     E, N = present.shape
     M, H = int(n_particles), noise_pairs(N)
     k, a, b = keys[:, None], steps[:, None], np.arange(M * H, dtype=np.uint64)[None, :]
-    u_hi, u_lo = rng.uniform32_pair(k, rng.T_PF_FLIP, a, b)
-    z_c, z_s = rng.normal_pair_icdf(k, rng.T_PF_ACCEL, a, b)
+    u_hi, u_lo = rng.uniform32_pair(k, streams.T_PF_FLIP, a, b)
+    z_c, z_s = rng.normal_pair_icdf(k, streams.T_PF_ACCEL, a, b)
     pres = present[:, None, :]
     flip_u = np.stack([u_hi, u_lo], axis=2).reshape(E, M, 2 * H)[:, :, :N]
     accel = np.stack([z_c, z_s], axis=2).reshape(E, M, 2 * H)[:, :, :N]
@@ -96,14 +97,14 @@ def draw_noise(
     if e.size:
         k, a = keys[e][:, None], steps[e][:, None]
         b = np.arange(M, dtype=np.uint64)[None, :] * np.uint64(N) + n.astype(np.uint64)[:, None]
-        init[:, :, 0], init[:, :, 1] = rng.normal_pair_icdf(k, rng.T_PF_INIT_PV, a, b)
-        init[:, :, 2] = rng.uniform(k, rng.T_PF_INIT_VDES, a, b)
-        init[:, :, 3] = rng.uniform(k, rng.T_PF_INIT_AB, a, b)
-        init[:, :, 4] = rng.uniform(k, rng.T_PF_INIT_ORDER, a, b)
+        init[:, :, 0], init[:, :, 1] = rng.normal_pair_icdf(k, streams.T_PF_INIT_PV, a, b)
+        init[:, :, 2] = rng.uniform(k, streams.T_PF_INIT_VDES, a, b)
+        init[:, :, 3] = rng.uniform(k, streams.T_PF_INIT_AB, a, b)
+        init[:, :, 4] = rng.uniform(k, streams.T_PF_INIT_ORDER, a, b)
     return StepNoise(
         flip_u=np.where(pres, flip_u, 0.0).astype(np.float32),
         accel=np.where(pres, accel, 0.0).astype(np.float32),
-        resample_u=rng.uniform(keys, rng.T_PF_RESAMPLE, steps, 0).reshape(E),
+        resample_u=rng.uniform(keys, streams.T_PF_RESAMPLE, steps, 0).reshape(E),
         init=init,
     )
 

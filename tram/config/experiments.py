@@ -5,11 +5,23 @@ The file has four tables: `profiles` (budgets), `scenarios` (environment configu
 error names the file, the key and what would be valid, so a typo costs one line to fix.
 Pairings are checked too: an experiment's agent must support the env kind of each of its
 scenarios and consume one of that kind's observation variants, and `weights_from` belongs
-only to kinds that evaluate another agent's trained weights.
+only to kinds that evaluate another agent's trained weights. An agent's `train_from` names the
+trainings its own training starts from (transfer from source tasks):
+
+    [agents.transfer]
+    kind = "..."
+    train_from = { sources = [ { agent = "a", scenario = "task1" },
+                               { agent = "a", scenario = "task2" } ] }
+
+Each role (here `sources`) lists (agent, scenario) pairs; the training of (transfer, scenario,
+seed) depends on the training of each pair with the same seed and profile, and its kind's
+`train` receives their artifacts as sources={role: [path, ...]} in that order.
 """
 
 from __future__ import annotations
 
+import inspect
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,7 +55,13 @@ AGENT_FIELDS = {
     "paper_label": str,
     "description": str,
     "weights_from": str,
+    "train_from": dict,
 }
+#: Keys of one source in `agents.<name>.train_from.<role>`.
+SOURCE_FIELDS = {"agent": str, "scenario": str}
+#: A train_from role names what the sources are for; "weights" is an evaluation's checkpoint.
+ROLE_NAME = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
+RESERVED_ROLES = ("weights",)
 EXPERIMENT_FIELDS = {
     "agents": list,
     "scenarios": list,
@@ -87,6 +105,9 @@ class AgentSpec:
     paper_label: str | None = None
     weights_from: str | None = None
     description: str = ""
+    #: role -> ((source agent, source scenario), ...): trainings this agent's training starts
+    #: from, each of the same seed under the same profile
+    train_from: dict[str, tuple[tuple[str, str], ...]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -198,6 +219,127 @@ def _check_weights(path: Path, a: AgentSpec, agents: dict[str, AgentSpec]) -> No
         )
 
 
+def _parse_train_from(
+    path: Path, name: str, table: dict[str, Any]
+) -> dict[str, tuple[tuple[str, str], ...]]:
+    """`agents.<name>.train_from` as role -> ((agent, scenario), ...), its form checked."""
+    where = f"agents.{name}.train_from"
+    form = 'train_from = { <role> = [ { agent = "<agent>", scenario = "<scenario>" }, ... ] }'
+    out: dict[str, tuple[tuple[str, str], ...]] = {}
+    for role, sources in table.items():
+        if not ROLE_NAME.match(role) or role in RESERVED_ROLES:
+            raise ConfigError(
+                f"{path}: '{where}.{role}' is not a role name",
+                "name it in lower case letters, digits and _ (at most 32, not "
+                f"{', '.join(RESERVED_ROLES)}), e.g. sources",
+            )
+        if not isinstance(sources, list) or not sources:
+            raise ConfigError(
+                f"{path}: '{where}.{role}' must be a non-empty array of sources, got {sources!r}",
+                f"write {form}",
+            )
+        pairs = []
+        for i, src in enumerate(sources):
+            if not isinstance(src, dict):
+                raise ConfigError(
+                    f"{path}: '{where}.{role}[{i}]' must be a table, got {src!r}", f"write {form}"
+                )
+            _check_table(path, f"{where}.{role}[{i}]", src, SOURCE_FIELDS, ("agent", "scenario"))
+            pairs.append((src["agent"], src["scenario"]))
+        out[role] = tuple(pairs)
+    return out
+
+
+def _takes_sources(kind) -> bool:
+    """Whether a kind's `train` names a `sources` parameter (what train_from hands it)."""
+    try:
+        return "sources" in inspect.signature(kind.train).parameters
+    except (TypeError, ValueError):  # a callable without a signature: let it try
+        return True
+
+
+def _check_train_from(
+    path: Path,
+    a: AgentSpec,
+    agents: dict[str, AgentSpec],
+    scenarios: dict[str, ScenarioSpec],
+    observes: dict[str, str],
+) -> None:
+    """A training with `train_from` is of a kind that takes sources, and names trainings of
+    known agents of trainable kinds on known scenarios they can act in, each once."""
+    from tram.contract.agents import agent_kinds
+
+    if not a.train_from:
+        return
+    kinds = agent_kinds()
+    where = f"agents.{a.name}.train_from"
+    kind = kinds[a.kind]
+    if not kind.trainable:
+        raise ConfigError(
+            f"{path}: '{where}' is set, but agent kind '{a.kind}' does not train",
+            "remove it: only a training starts from other trainings",
+        )
+    if not _takes_sources(kind):
+        raise ConfigError(
+            f"{path}: '{where}' is set, but agent kind '{a.kind}' takes no sources "
+            "(its train names no `sources` parameter)",
+            "remove it, or use a kind that trains from other runs",
+        )
+    seen: set[tuple[str, str]] = set()
+    for role, pairs in a.train_from.items():
+        for i, (agent_name, scen_name) in enumerate(pairs):
+            at = f"{where}.{role}[{i}]"
+            if agent_name not in agents:
+                raise ConfigError(
+                    f"{path}: '{at}.agent' names unknown agent {agent_name!r}",
+                    f"valid: {', '.join(sorted(agents))}",
+                )
+            if scen_name not in scenarios:
+                raise ConfigError(
+                    f"{path}: '{at}.scenario' names unknown scenario {scen_name!r}",
+                    f"valid: {', '.join(sorted(scenarios)) or '(none defined)'}",
+                )
+            source = agents[agent_name]
+            if not kinds[source.kind].trainable:
+                raise ConfigError(
+                    f"{path}: '{at}.agent' names agent '{agent_name}' of kind "
+                    f"'{source.kind}', which trains nothing",
+                    "name an agent of a trainable kind",
+                )
+            if (agent_name, scen_name) in seen:
+                raise ConfigError(
+                    f"{path}: '{at}' names agent '{agent_name}' on scenario '{scen_name}' "
+                    "a second time",
+                    "list each source training once",
+                )
+            seen.add((agent_name, scen_name))
+            _check_pairing(path, at, source, scenarios[scen_name], agents, observes)
+
+
+def _check_train_from_cycles(path: Path, agents: dict[str, AgentSpec]) -> None:
+    """No training depends on itself through train_from. A source's own sources do not
+    depend on the scenario it is trained on, so a cycle of agents is a cycle of trainings."""
+    state: dict[str, int] = {}  # 1: on the current path, 2: finished
+
+    def visit(name: str, trail: list[str]) -> None:
+        state[name] = 1
+        for pairs in agents[name].train_from.values():
+            for src, _ in pairs:
+                if state.get(src) == 1:
+                    cycle = " -> ".join([*trail[trail.index(src) :], src])
+                    raise ConfigError(
+                        f"{path}: 'agents.{name}.train_from' makes a cycle: {cycle}",
+                        "a training cannot start from itself, directly or through others",
+                    )
+                if state.get(src) is None:
+                    visit(src, [*trail, src])
+        state[name] = 2
+
+    for name in agents:
+        if state.get(name) is None:
+            visit(name, [name])
+
+
 def _check_pairing(
     path: Path,
     where: str,
@@ -215,12 +357,18 @@ def _check_pairing(
     chain = [agent] + ([agents[agent.weights_from]] if agent.weights_from else [])
     for a in chain:
         kind = agent_kinds()[a.kind]
-        if scenario.env not in kind.env_kinds:
+        if not kind.supports(env):
+            supported = (
+                f"its env kinds: {', '.join(kind.env_kinds) or 'none'}"
+                if kind.env_kinds is not None
+                else f"it acts in env kinds with actions {', '.join(kind.actions)} and "
+                f"observation forms {', '.join(kind.observation_forms)}"
+            )
             raise ConfigError(
                 f"{path}: '{where}' pairs agent '{a.name}' (kind '{a.kind}') with "
                 f"scenario '{scenario.name}' of env kind '{scenario.env}', which "
                 f"kind '{a.kind}' does not support",
-                f"its env kinds: {', '.join(kind.env_kinds) or 'none'}",
+                supported,
             )
         if observes[a.name] not in env.observations:
             raise ConfigError(
@@ -395,9 +543,13 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
             paper_label=table.get("paper_label"),
             weights_from=table.get("weights_from"),
             description=table.get("description", ""),
+            train_from=_parse_train_from(path, name, table.get("train_from", {})),
         )
     for a in agents.values():
         _check_weights(path, a, agents)
+    for a in agents.values():
+        _check_train_from(path, a, agents, scenarios, observes)
+    _check_train_from_cycles(path, agents)
 
     from tram.contract.agents import train_families
 

@@ -1,8 +1,10 @@
 """The agent interface shared by scripted, learned and belief-based policies.
 
 Every agent acts on a *batch* of environments at once: observations arrive as an array of
-shape (E, obs_dim) and actions leave as an int array of shape (E,). Agents that keep state
-per environment (a particle filter, an LSTM) are told which slots started a new episode.
+shape (E, obs_dim) and actions leave as what the env kind's action space holds
+(`EnvKind.actions`): an int array of shape (E,) for "discrete", a float array of shape (E, m)
+for "box" (an LQR's or any controller's input vector). Agents that keep state per environment
+(a particle filter, an LSTM) are told which slots started a new episode.
 """
 
 from __future__ import annotations
@@ -34,4 +36,5 @@ class Agent(Protocol):
         """Forget per-environment state in the slots where `new_episode` (bool, (E,)) is set."""
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        """Return one action per environment, int64 of shape (E,)."""
+        """Return one action per environment: int64 (E,) for discrete actions, float (E, m)
+        for box actions."""

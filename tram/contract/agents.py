@@ -21,7 +21,12 @@ from tram.contract import plugins
 
 @dataclass
 class TrainOutput:
-    """What a training job hands back to the coordinator (workers never touch the database)."""
+    """What a training job hands back to the coordinator (workers never touch the database).
+
+    `checkpoint` is what the training wrote from the path it was handed (`checkpoint_path`): a
+    file at that path (recorded as `<key>.pt`), that path plus a suffix (`np.savez` adds
+    `.npz`: recorded as `<key>.npz`), or a directory (recorded as `<key><suffix>`).
+    """
 
     checkpoint: Path
     metrics: list[tuple[int, str, float]] = field(default_factory=list)
@@ -29,6 +34,10 @@ class TrainOutput:
     env_steps: int = 0
     grad_steps: int = 0
     summary: dict[str, Any] = field(default_factory=dict)
+    #: what the metrics' step counts: "env_steps" (the DQN family's evaluations every N env
+    #: steps) or "episodes" (an online learner's per-episode curve); recorded in the run's
+    #: summary, it labels the x axis of `tram report --curves`
+    metric_unit: str = "env_steps"
 
 
 @dataclass(frozen=True)
@@ -50,7 +59,9 @@ class AgentKind:
     #: against it when loaded, so a value out of range is never planned
     threshold_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
     #: (params, train, env=EnvKind, env_params=, seed=, total_env_steps=, checkpoint_path=,
-    #: on_progress=) -> TrainOutput
+    #: on_progress=) -> TrainOutput; a training whose agent says `train_from` (experiments.toml)
+    #: also gets sources={role: [artifact path of each source run, in the order listed]}, and
+    #: only a train that names a `sources` parameter may be given one
     train: Callable[..., TrainOutput] | None = None
     #: (params, train, env=, env_params=, seeds=[...], total_env_steps=, checkpoint_paths=[...],
     #: on_progress=) -> [TrainOutput per seed]: trains seeds in one execution over a member
@@ -89,6 +100,13 @@ class AgentKind:
     preload: tuple[str, ...] = ()
     #: distributions whose versions every run of this kind records (e.g. cvxpy, clarabel)
     packages: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.evaluates and not self.trainable:
+            raise ValueError(
+                f"agent kind {self.name!r}: evaluates=False (an online learner, whose result is "
+                "its training) needs trainable=True"
+            )
 
     def supports(self, env) -> bool:
         """Whether it can act in env kind `env` (a tram.contract.envs.EnvKind)."""

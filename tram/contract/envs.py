@@ -108,6 +108,32 @@ class EvalOverride:
         return self.apply(dict(params), value)
 
 
+@dataclass(frozen=True)
+class FlatLayout:
+    """The layout of a "flat" observation (EnvKind.observation_form): a plain vector of `dim`
+    features, no car slots. A flat kind's `layout` may return one, or just the int `dim`."""
+
+    dim: int
+    names: tuple[str, ...] = ()
+
+    n_cars = 0  # no car slots: what a layer written for car sets reads
+
+    def __post_init__(self) -> None:
+        if int(self.dim) < 1 or (self.names and len(self.names) != self.dim):
+            raise ValueError(f"FlatLayout needs dim >= 1 and one name per feature, got {self}")
+
+
+def observation_dim(layout: Any) -> int:
+    """The length of one observation of `layout`: an int (a flat kind's layout may be just its
+    dimension) or any layout with `dim` (FlatLayout, tram.sim.layout.ObservationLayout)."""
+    if isinstance(layout, (int, np.integer)):
+        return int(layout)
+    dim = getattr(layout, "dim", None)
+    if dim is None:
+        raise TypeError(f"an observation layout is an int or has `dim`, got {layout!r}")
+    return int(dim)
+
+
 ACTION_KINDS = ("discrete", "box")
 OBSERVATION_FORMS = ("car_set", "flat")
 TIME_UNITS = ("s", "steps")
@@ -133,7 +159,8 @@ class EnvKind:
     #: "discrete" (an int per environment) or "box" (a float vector per environment)
     actions: str = "discrete"
     #: how an observation is laid out: "car_set" (ego features then car slots of equal
-    #: features, `layout` a tram.sim.layout.ObservationLayout) or "flat" (a plain vector)
+    #: features, `layout` a tram.sim.layout.ObservationLayout) or "flat" (a plain vector,
+    #: `layout` a FlatLayout or just its int dimension; `observation_dim` reads either)
     observation_form: str = "flat"
     #: what episode time counts: "s" of simulated time, or "steps" (decisions) where the env
     #: has no physics clock

@@ -28,7 +28,7 @@ class EpisodeResults:
     outcome: np.ndarray  # int8, codes of the env kind's OutcomeSpec
     episode_return: np.ndarray  # float64
     steps: np.ndarray  # int64, decision steps
-    time: np.ndarray  # float64, seconds of simulated time at the end of the episode
+    time: np.ndarray  # float64, episode time at its end, in the env kind's time_unit (s, steps)
     wall_time_s: float = 0.0
     env_steps: int = 0
     #: extra per-episode values by name, float64 (NaN where an episode reported none)
@@ -48,7 +48,8 @@ def evaluate(
     """Roll `agent` out until episodes 0..n_episodes-1 have all finished.
 
     `env_factory(num_envs)` builds the native vector env (already seeded by the caller) for
-    the agent's observation variant.
+    the agent's observation variant. The agent's actions go to the env as they are: (E,) ints
+    or (E, m) floats, whatever its action space holds.
     """
     num_envs = max(1, min(batch_size, n_episodes))
     env = env_factory(num_envs)

@@ -3,7 +3,11 @@
 Any paper's learning-curve figure (Paper C Figs. 4-5) reads the plan's training jobs
 (`train_jobs`), their metrics (`metrics_frame`) and the mean and sd over seeds per step
 (`over_seeds`); `tram report --curves KEY` plots every metric of named train runs
-(`curves_frame`, `figure_curves`).
+(`curves_frame`, `figure_curves`, the numbers in `curves_csv_frame`).
+
+A metric's step counts what the run's training says (`TrainOutput.metric_unit`, in the run's
+summary): env steps for the DQN family, episodes for an online learner; a run recorded before
+it was recorded counts env steps.
 """
 
 from __future__ import annotations
@@ -69,8 +73,29 @@ def over_seeds(df: pd.DataFrame, names: tuple[str, ...]) -> pd.DataFrame:
 
 # --- `tram report --curves KEY`: every metric of named train runs ---------------------------
 
+#: TrainOutput.metric_unit -> the x axis's label (another unit: its name, "_" as spaces)
+UNIT_LABELS = {"env_steps": "environment steps", "episodes": "episodes"}
+
+
+def metric_unit(summary: dict | None) -> str:
+    """What a train run's metric steps count (its summary's `metric_unit`; default env steps,
+    as for every run recorded before the unit was)."""
+    return str((summary or {}).get("metric_unit") or "env_steps")
+
+
+def unit_label(unit: str) -> str:
+    return UNIT_LABELS.get(unit, unit.replace("_", " "))
+
+
+def curves_unit(df: pd.DataFrame) -> str:
+    """The one metric unit of a curves frame's runs (env steps for a frame without one)."""
+    units = sorted(df["unit"].unique()) if "unit" in df else []
+    return units[0] if units else "env_steps"
+
 
 def curves_frame(store: Store, run_keys: list[str]) -> pd.DataFrame:
+    """(run_key, step, name, value, label, agent, seed, unit) of the named train runs'
+    metrics; runs whose steps count different units (env steps, episodes) are refused."""
     with store.session() as s:
         runs = {}
         for prefix in run_keys:
@@ -81,6 +106,17 @@ def curves_frame(store: Store, run_keys: list[str]) -> pd.DataFrame:
                     "pass train-run keys listed by `tram runs --kind train`",
                 )
             runs[found[0].key] = found[0]
+        units = {k: metric_unit(r.summary) for k, r in runs.items()}
+        if len(set(units.values())) > 1:
+            raise TramError(
+                "the runs count their metrics' steps in different units ("
+                + "; ".join(
+                    f"{u}: {', '.join(k[:8] for k in sorted(runs) if units[k] == u)}"
+                    for u in sorted(set(units.values()))
+                )
+                + ")",
+                "plot runs of one unit per `tram report --curves` call",
+            )
         rows = s.execute(
             select(Metric.run_key, Metric.step, Metric.name, Metric.value).where(
                 Metric.run_key.in_(list(runs))
@@ -88,7 +124,18 @@ def curves_frame(store: Store, run_keys: list[str]) -> pd.DataFrame:
         ).all()
     df = pd.DataFrame(rows, columns=["run_key", "step", "name", "value"])
     df["label"] = df["run_key"].map(lambda k: f"{runs[k].agent} s{runs[k].seed} {k[:8]}")
+    df["agent"] = df["run_key"].map(lambda k: runs[k].agent)
+    df["seed"] = df["run_key"].map(lambda k: runs[k].seed)
+    df["unit"] = df["run_key"].map(units)
     return df
+
+
+def curves_csv_frame(df: pd.DataFrame) -> pd.DataFrame:
+    """The numbers behind `figure_curves`: one line per run, step and metric, the step column
+    named after the unit (env_steps | episodes)."""
+    unit = curves_unit(df)
+    out = df[["run_key", "agent", "seed", "step", "name", "value"]].rename(columns={"step": unit})
+    return out.sort_values(["run_key", "name", unit], kind="stable").reset_index(drop=True)
 
 
 def figure_curves(df: pd.DataFrame, output: Path) -> Path:
@@ -98,6 +145,7 @@ def figure_curves(df: pd.DataFrame, output: Path) -> Path:
     import matplotlib.pyplot as plt
 
     names = sorted(df["name"].unique())
+    xlabel = unit_label(curves_unit(df))
     cols = min(3, max(1, len(names)))
     rows = math.ceil(len(names) / cols) if names else 1
     fig, axes = plt.subplots(
@@ -107,7 +155,7 @@ def figure_curves(df: pd.DataFrame, output: Path) -> Path:
         for label, g in df[df["name"] == name].groupby("label"):
             g = g.sort_values("step")
             ax.plot(g["step"], g["value"], marker=".", label=label)
-        ax.set(title=name, xlabel="environment steps")
+        ax.set(title=name, xlabel=xlabel)
     for ax in list(axes.flat)[len(names) :]:
         ax.axis("off")
     if names:  # outside the panels: with many runs an inside legend hides the first curves

@@ -8,6 +8,8 @@ episode, e.g. Paper C's `fallback_steps`) the share of episodes where it is > 0 
 "criterion violated at least once": a_safe used) with its Wilson interval; for a continuous
 value (e.g. a mean c_v) its mean with the sd over seeds. The CSV has both for every value.
 The thesis gives Fig. 7 as a plot only, so there are no paper values to print beside ours.
+The caption under the table is the env kind's (`EnvKind.eval_caption`: what its overrides
+reproduce), or `GENERIC_CAPTION` for a kind that names none.
 """
 
 from __future__ import annotations
@@ -31,10 +33,8 @@ from tram.report.tables import (
     resolved_thresholds,
 )
 
-REFERENCE = (
-    "reference: Paper C Fig. 7 (collisions and a_safe use against the surrounding "
-    "vehicles' set speed); the thesis gives it as a plot, without values"
-)
+#: The caption under the table of an env kind with no `eval_caption` of its own.
+GENERIC_CAPTION = "outcomes at evaluation-time overrides; no paper values beside them"
 
 
 @dataclass
@@ -78,6 +78,8 @@ class EvalTable:
     share_values: frozenset[str] = frozenset()
     rows: list[EvalRow] = field(default_factory=list)
     unknown: dict[str, int] = field(default_factory=dict)  # labels the env kind does not know
+    #: the env kind's `eval_caption` (one per kind, where several), else GENERIC_CAPTION
+    caption: str = GENERIC_CAPTION
 
     @property
     def title(self) -> str:
@@ -97,7 +99,7 @@ class EvalTable:
                 f"unknown outcome {k!r}: {n} episodes (in the totals, in no column)"
                 for k, n in sorted(self.unknown.items())
             ),
-            REFERENCE,
+            self.caption,
         ]
 
 
@@ -116,6 +118,10 @@ def build_eval_table(store, plan) -> EvalTable:
     else:  # several: every label, in first-seen order
         table.outcomes = tuple(
             dict.fromkeys(lab for k in sorted(kinds) for lab in env_kinds()[k].outcomes.labels)
+        )
+    if kinds:
+        table.caption = "; ".join(
+            dict.fromkeys(env_kinds()[k].eval_caption or GENERIC_CAPTION for k in sorted(kinds))
         )
     names: dict[str, None] = {}
     configs = {j.key: j.config for j in plan.jobs}
@@ -363,7 +369,7 @@ def to_latex(table: EvalTable) -> str:
         r"\begin{table}",
         r"\centering",
         r"\small",
-        r"\caption{" + _tex(f"{table.title}. {LEGEND}. {REFERENCE}.") + "}",
+        r"\caption{" + _tex(f"{table.title}. {LEGEND}. {table.caption}.") + "}",
         r"\begin{tabular}{" + "l" * 3 + "r" * (len(cols) - 3) + "}",
         r"\toprule",
         " & ".join(_tex(c) for c in cols) + r" \\",

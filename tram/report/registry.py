@@ -6,7 +6,9 @@ it (the default of `tram report --experiment`) and a builder. The builder gets a
 chosen profile: a report never pools runs of an older config of the same agent name, because
 their keys are not in the plan. A paper adds its reports with `register_report(...)` calls in a
 module its plug-in names in `report_modules` (tram.contract.plugins); the CLI finds them by
-`--paper X --table N` / `--figure N`.
+`--paper X --table N` / `--figure N`. A table's builder returns outcome rates (an
+`OutcomeTable`) or any other numbers with a title and notes (a `FrameTable`, e.g. mean return
+or regret with its spread over seeds); both render in every format.
 """
 
 from __future__ import annotations
@@ -76,7 +78,8 @@ class ReportSpec:
     kind: str  # "table" | "figure"
     title: str
     experiment: str  # the experiment that defines it: default of --experiment
-    build: Callable[[ReportContext], Any]  # -> OutcomeTable (tables) | FigureReport
+    #: -> OutcomeTable or FrameTable (tables: tram.report.tables) | FigureReport (figures)
+    build: Callable[[ReportContext], Any]
     scenario: str | None = None  # its scenario, where it has one
     options: dict[str, str] = field(default_factory=dict)  # extra CLI options it reads
 

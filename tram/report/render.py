@@ -1,9 +1,15 @@
-"""Render outcome tables to the terminal (rich), Markdown, LaTeX and CSV."""
+"""Render outcome tables to the terminal (rich), Markdown, LaTeX and CSV.
+
+Every renderer also takes a `FrameTable` (a table of any other numbers, e.g. mean return with
+its spread over seeds): its frame's columns as they are, the paper's rows after ours labelled
+as the paper's, as in outcome tables.
+"""
 
 from __future__ import annotations
 
 import io
 import math
+import numbers
 
 import pandas as pd
 from rich import box
@@ -12,7 +18,7 @@ from rich.table import Table
 from rich.text import Text
 
 from tram.report.labels import threshold_label
-from tram.report.tables import OutcomeTable, Row
+from tram.report.tables import FrameTable, OutcomeTable, Row
 
 HEAD = {
     "goal": "Goal reached %",
@@ -149,6 +155,8 @@ def to_rich(table: OutcomeTable, wide: bool = False) -> Table:
     """The terminal table. By default the thesis table's columns, each rate over three lines
     (value, Wilson interval, sd over seeds), with profile, thresholds, episodes and seeds under
     the agent's name: 80 columns hold it. `wide` shows every outcome and field a column each."""
+    if isinstance(table, FrameTable):
+        return _frame_rich(table)
     if wide:
         return _to_rich_wide(table)
     shown = _terminal_outcomes(table)
@@ -222,7 +230,9 @@ def _to_rich_wide(table: OutcomeTable) -> Table:
     return t
 
 
-def to_markdown(table: OutcomeTable) -> str:
+def to_markdown(table: OutcomeTable | FrameTable) -> str:
+    if isinstance(table, FrameTable):
+        return _frame_markdown(table)
     cols, rows = display_rows(table)
     out = [
         f"**{table.spec.title}** (scenario `{table.scenario}`)",
@@ -251,7 +261,9 @@ def _tex(s: str) -> str:
     return s
 
 
-def to_latex(table: OutcomeTable) -> str:
+def to_latex(table: OutcomeTable | FrameTable) -> str:
+    if isinstance(table, FrameTable):
+        return _frame_latex(table)
     cols, rows = display_rows(table)
     lines = [
         r"\begin{table}",
@@ -272,8 +284,10 @@ def to_latex(table: OutcomeTable) -> str:
     return "\n".join(lines) + "\n"
 
 
-def to_frame(table: OutcomeTable) -> pd.DataFrame:
+def to_frame(table: OutcomeTable | FrameTable) -> pd.DataFrame:
     """Tidy numbers for machines: one line per row, ours and the paper's."""
+    if isinstance(table, FrameTable):
+        return _frame_frame(table)
     recs = []
     for r in table.rows:
         rec = {
@@ -333,7 +347,145 @@ def to_frame(table: OutcomeTable) -> pd.DataFrame:
     return df
 
 
-def to_csv(table: OutcomeTable) -> str:
+def to_csv(table: OutcomeTable | FrameTable) -> str:
     buf = io.StringIO()
     to_frame(table).to_csv(buf, index=False)
     return buf.getvalue()
+
+
+# --- FrameTable: any frame, the paper's rows labelled as such -------------------------------
+
+PAPER_ROWS = "'paper:' rows are the thesis's values"
+
+
+def _frame_columns(table: FrameTable) -> list[str]:
+    """Our columns in the frame's order, then any only the paper's frame has."""
+    cols = [str(c) for c in table.frame.columns]
+    if table.paper is not None:
+        cols += [str(c) for c in table.paper.columns if str(c) not in cols]
+    return cols
+
+
+def _frame_records(table: FrameTable) -> list[tuple[str, dict]]:
+    """(source, record) rows: ours in order, each of the paper's after our last row with the
+    same first column (and the paper's rows before it), else at the end."""
+    out = [("ours", {str(k): v for k, v in r.items()}) for r in table.frame.to_dict("records")]
+    if table.paper is None:
+        return out
+    cols = _frame_columns(table)
+    first = cols[0] if cols else None
+    for rec in table.paper.to_dict("records"):
+        rec = {str(k): v for k, v in rec.items()}
+        same = [i for i, (_, r) in enumerate(out) if first in r and r[first] == rec.get(first)]
+        out.insert(same[-1] + 1 if same else len(out), ("paper", rec))
+    return out
+
+
+def _is_missing(v) -> bool:
+    try:
+        return v is None or bool(pd.isna(v))
+    except (TypeError, ValueError):  # a list or array: a value
+        return False
+
+
+def _value(v) -> str:
+    """A cell: numbers to 4 significant digits (whole digits of large ones), NaN as —."""
+    if _is_missing(v):
+        return "—"
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        return str(v)
+    if isinstance(v, numbers.Integral):
+        return str(int(v))
+    text = f"{v:.4g}"
+    return f"{v:.0f}" if "e" in text and abs(v) >= 1 else text
+
+
+def _frame_cells(table: FrameTable) -> tuple[list[str], list[tuple[str, list[str]]]]:
+    cols = _frame_columns(table)
+    rows = []
+    for source, rec in _frame_records(table):
+        cells = [_value(rec.get(c)) for c in cols]
+        if source == "paper" and cells:
+            cells[0] = "paper: " + ("" if _is_missing(rec.get(cols[0])) else cells[0])
+        rows.append((source, cells))
+    return cols, rows
+
+
+def _numeric(table: FrameTable, col: str) -> bool:
+    frames = [f for f in (table.frame, table.paper) if f is not None and col in f.columns]
+    return bool(frames) and all(pd.api.types.is_numeric_dtype(f[col]) for f in frames)
+
+
+def _frame_legend(table: FrameTable) -> str:
+    return PAPER_ROWS if table.paper is not None and not table.paper.empty else ""
+
+
+def _frame_rich(table: FrameTable) -> Table:
+    cols, rows = _frame_cells(table)
+    legend = _frame_legend(table)
+    t = compact_table(  # Text: brackets in a title are not markup
+        title=Text(table.title), caption=Text(legend) if legend else None, show_lines=False
+    )
+    for c in cols:
+        t.add_column(c, justify="right" if _numeric(table, c) else "left", overflow="fold")
+    for source, cells in rows:
+        t.add_row(*(Text(c) for c in cells), style="dim italic" if source == "paper" else None)
+    return t
+
+
+def _md(cell: str) -> str:
+    return cell.replace("|", "\\|")  # a bar would end the cell
+
+
+def _frame_markdown(table: FrameTable) -> str:
+    cols, rows = _frame_cells(table)
+    out = [
+        f"**{table.title}**",
+        "",
+        "| " + " | ".join(map(_md, cols)) + " |",
+        "|" + "---|" * len(cols),
+    ]
+    for source, cells in rows:
+        cells = [f"*{_md(c)}*" if source == "paper" and c else _md(c) for c in cells]
+        out.append("| " + " | ".join(cells) + " |")
+    if _frame_legend(table):
+        out += ["", f"_{_frame_legend(table)}_"]
+    return "\n".join(out) + "\n"
+
+
+def _frame_latex(table: FrameTable) -> str:
+    cols, rows = _frame_cells(table)
+    legend = _frame_legend(table)
+    caption = table.title + (f". {legend}." if legend else "")
+    lines = [
+        r"\begin{table}",
+        r"\centering",
+        r"\small",
+        r"\caption{" + _tex(caption) + "}",
+        r"\begin{tabular}{" + "".join("r" if _numeric(table, c) else "l" for c in cols) + "}",
+        r"\toprule",
+        " & ".join(_tex(c) for c in cols) + r" \\",
+        r"\midrule",
+    ]
+    for source, cells in rows:
+        cells = [_tex(c) for c in cells]
+        if source == "paper":
+            cells = [r"\textit{" + c + "}" if c else c for c in cells]
+        lines.append(" & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"
+
+
+def _frame_frame(table: FrameTable) -> pd.DataFrame:
+    """`source` (ours | paper), then every column; the numbers as they are."""
+    cols = _frame_columns(table)
+    recs = [{"source": source, **rec} for source, rec in _frame_records(table)]
+    df = pd.DataFrame.from_records(recs, columns=["source", *cols])
+    for c in cols:  # whole-number columns stay whole where the paper's rows have none
+        frames = [f for f in (table.frame, table.paper) if f is not None and c in f.columns]
+        if any(pd.api.types.is_integer_dtype(f[c]) for f in frames):
+            try:
+                df[c] = df[c].astype("Int64")
+            except (TypeError, ValueError):  # the other frame's values are not whole
+                pass
+    return df

@@ -1,4 +1,5 @@
-"""Outcome tables (e.g. Paper D Tables 3 and 4) built from the runs and episodes tables.
+"""Outcome tables (e.g. Paper D Tables 3 and 4) built from the runs and episodes tables, and
+tables of any other numbers (`FrameTable`).
 
 One row per (agent, profile, thresholds): episodes pooled over seeds give each rate and its
 Wilson 95 % interval; per-seed rates give the spread over seeds. The paper's row, where the
@@ -101,6 +102,21 @@ class OutcomeTable:
             f"unknown outcome {label!r}: {n} episodes (in the totals, in no column)"
             for label, n in sorted(self.unknown.items())
         ]
+
+
+@dataclass
+class FrameTable:
+    """A table that is not outcome rates (e.g. mean return or regret with its spread over
+    seeds): any frame, one line per row, its columns in the frame's order. `paper` holds the
+    paper's values, where the thesis gives any: a frame of the same columns (or some of them),
+    whose rows follow ours labelled as the paper's (after our last row with the same first
+    column, else at the end). A `--table` builder may return it instead of an `OutcomeTable`;
+    `tram.report.render` renders both in every format."""
+
+    title: str
+    frame: pd.DataFrame
+    notes: tuple[str, ...] = ()
+    paper: pd.DataFrame | None = None
 
 
 def rate_columns(rates: dict[str, Rate], seed_sd: bool = False) -> dict[str, float]:

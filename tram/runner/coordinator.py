@@ -30,7 +30,7 @@ from tram.errors import TramError
 from tram.runner import jobs as job_exec
 from tram.runner.executors import Executor, Finished, InProcessExecutor, LocalProcessExecutor
 from tram.runner.plan import Job
-from tram.runner.provenance import provenance
+from tram.runner.provenance import provenance, run_provenance
 from tram.runner.schedule import cost_model, priorities, remaining_seconds
 from tram.store.db import DEFAULT_LEASE_TIMEOUT_S, LeaseLost, Store
 
@@ -92,6 +92,11 @@ def execute(job: dict[str, Any], report: Callable[[str, int], None]) -> dict[str
             last[0] = done
 
         job_exec.verify_checkpoints(job.get("checkpoints", {}), job.get("checkpoint_sha256", {}))
+        sources, source_sha = job.get("sources") or {}, job.get("source_sha256") or {}
+        job_exec.verify_checkpoints(
+            {f"{r}[{i}]": p for r, ps in sources.items() for i, p in enumerate(ps)},
+            {f"{r}[{i}]": h for r, hs in source_sha.items() for i, h in enumerate(hs) if h},
+        )
         if job["kind"] == "train_group":
             results = job_exec.run_train_group(
                 [m["config"] for m in job["members"]],
@@ -110,6 +115,7 @@ def execute(job: dict[str, Any], report: Callable[[str, int], None]) -> dict[str
                 on_progress=progress,
                 snapshot_every=job.get("snapshot_every", 0),
                 attempt=job.get("attempt"),
+                **({"sources": sources} if sources else {}),  # train_from only
             )
         else:
             result = job_exec.run_eval(
@@ -404,6 +410,24 @@ def _payload(store: Store, members: list[Job], settings: dict[str, Any]) -> dict
             **settings,
         }
     (j,) = members
+    if j.kind == "train" and j.deps:  # train_from: role -> the sources' checkpoints, in order
+        sources: dict[str, list] = {}
+        for role, dep in j.deps:
+            sources.setdefault(role, []).append(store.checkpoint_of(dep))
+        return {
+            "key": j.key,
+            "kind": j.kind,
+            "config": j.config,
+            **settings,
+            "artifact_root": str(store.artifact_root),
+            "sources": {
+                r: [str(store.artifact_path(ck.path)) if ck else None for ck in cks]
+                for r, cks in sources.items()
+            },
+            "source_sha256": {
+                r: [ck.sha256 if ck else None for ck in cks] for r, cks in sources.items()
+            },
+        }
     recorded = {role: store.checkpoint_of(dep) for role, dep in j.deps}
     checkpoints = {r: store.artifact_path(ck.path) if ck else None for r, ck in recorded.items()}
     weights = checkpoints.get("weights")
@@ -421,6 +445,7 @@ def _payload(store: Store, members: list[Job], settings: dict[str, Any]) -> dict
 
 def _record(store, j, outcome, prov, owner, summary, emit, n_running) -> None:
     """Commit one job's outcome. A failure while recording fails that job, never the sweep."""
+    prov = run_provenance(prov, j.agent_kind, (j.config.get("env") or {}).get("kind"))
     try:
         if outcome["ok"]:
             store.record_result(j.key, outcome["result"], prov, owner=owner)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import os
 import sys
 from pathlib import Path
@@ -12,6 +11,12 @@ from tram.contract.agents import agent_kinds
 from tram.contract.envs import env_kinds
 from tram.contract.rollout import evaluate
 from tram.errors import TramError
+from tram.store.artifacts import (  # noqa: F401 (file_sha256: the workers' name for it)
+    artifact_bytes,
+    file_sha256,
+    remove_artifact,
+    replace_artifact,
+)
 
 
 def single_thread() -> None:
@@ -23,24 +28,22 @@ def single_thread() -> None:
         torch.set_num_threads(1)
 
 
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+#: The suffix of a checkpoint a kind writes as one file at exactly the path it is handed
+#: (torch.save): `<key>.pt`, as every checkpoint was named before artifacts had other shapes.
+DEFAULT_SUFFIX = ".pt"
 
 
 def verify_checkpoints(paths: dict[str, str | None], sha256s: dict[str, str]) -> None:
-    """Every checkpoint a job loads must be the file its run recorded: a swapped or damaged
-    file fails the job with both hashes named, instead of being evaluated silently."""
+    """Every checkpoint a job loads must be the file (or directory) its run recorded: a
+    swapped or damaged one fails the job with both hashes named, instead of being used
+    silently."""
     for role, path in paths.items():
         want = sha256s.get(role)
         if path is None or want is None or not Path(path).exists():
             continue  # a missing file is the job's own, clearer error
         got = file_sha256(Path(path))
         if got != want:
-            run = Path(path).name.split(".")[0][:12]  # checkpoints are named <run key>.pt
+            run = Path(path).name.split(".")[0][:12]  # named <run key><suffix>
             raise TramError(
                 f"checkpoint {path} ({role}) is not the file run {run} recorded: "
                 f"sha256 {got} on disk, {want} recorded",
@@ -49,11 +52,46 @@ def verify_checkpoints(paths: dict[str, str | None], sha256s: dict[str, str]) ->
             )
 
 
-def staged_name(key: str, attempt: str | None) -> str:
-    """An attempt's own checkpoint file: the coordinator moves it to `<key>.pt` only while it
+def staged_name(key: str, attempt: str | None, suffix: str = DEFAULT_SUFFIX) -> str:
+    """An attempt's own checkpoint: the coordinator moves it to `<key><suffix>` only while it
     records the result under the job's lease, so an attempt whose lease was taken over never
     replaces the file the new owner recorded."""
-    return f"{key}.pt" if attempt is None else f"{key}.{attempt}.pt"
+    return f"{key}{suffix}" if attempt is None else f"{key}.{attempt}{suffix}"
+
+
+def partial_path(root: Path, key: str, attempt: str | None) -> Path:
+    """The path a training is handed to write its checkpoint at (a file there, there plus a
+    suffix, or a directory); leftovers of an earlier try of the same attempt go first."""
+    partial = root / (staged_name(key, attempt, "") + ".partial")
+    for old in root.glob(partial.name + "*"):
+        remove_artifact(old)
+    return partial
+
+
+def take_checkpoint(kind: str, partial: Path, written, key: str, attempt: str | None) -> Path:
+    """Move what a training wrote from `partial` to the attempt's staged name, keeping its
+    suffix: a file at `partial` itself gets DEFAULT_SUFFIX, `partial` plus a suffix keeps it
+    (`np.savez`: `.npz`), a directory at `partial` gets none. Returns the staged path."""
+    written = Path(written)
+    suffix = written.name[len(partial.name) :]
+    mine = written.parent == partial.parent and written.name.startswith(partial.name)
+    if not mine or (suffix and (not suffix.startswith(".") or len(suffix) < 2)):
+        raise TramError(
+            f"agent kind '{kind}' reports checkpoint {written}, which is neither the path it "
+            f"was handed ({partial}) nor that path plus a suffix such as .npz",
+            "write the checkpoint at checkpoint_path (or there plus a suffix) and report it "
+            "as TrainOutput.checkpoint",
+        )
+    if not (written.exists() or written.is_symlink()):
+        raise TramError(
+            f"agent kind '{kind}' reports checkpoint {written}, which it did not write",
+            "write the checkpoint before returning TrainOutput",
+        )
+    if not suffix and not written.is_dir():
+        suffix = DEFAULT_SUFFIX
+    staged = partial.parent / staged_name(key, attempt, suffix)
+    replace_artifact(written, staged)  # atomic for a file: whole or absent
+    return staged
 
 
 def _snapshot_kwargs(kind, root: Path, key: str, snapshot_every: int) -> dict:
@@ -63,6 +101,33 @@ def _snapshot_kwargs(kind, root: Path, key: str, snapshot_every: int) -> dict:
     return {"snapshot_path": root / f"{key}.resume.pt", "snapshot_every": snapshot_every}
 
 
+def _sources_kwargs(config: dict[str, Any], sources: dict[str, list] | None) -> dict:
+    """sources={role: [Path, ...]} for a training with train_from (its checkpoints checked
+    present), else nothing: a kind without train_from keeps its signature."""
+    wanted = config.get("train_from") or {}
+    if not wanted:
+        return {}
+    sources = sources or {}
+    out: dict[str, list[Path]] = {}
+    for role, keys in wanted.items():
+        paths = list(sources.get(role) or [])
+        if len(paths) != len(keys):
+            raise TramError(
+                f"training needs {len(keys)} source checkpoint(s) for role {role!r}, "
+                f"got {len(paths)}",
+                "run it through `tram sweep`, which hands it its sources' checkpoints",
+            )
+        for dep, p in zip(keys, paths, strict=True):
+            if p is None or not Path(p).exists():
+                raise TramError(
+                    f"checkpoint of source run {dep[:12]} ({role}) is missing ({p})",
+                    "rerun the sweep with --retry-failed after restoring it, or "
+                    f"`tram forget --key {dep[:12]} --yes` and sweep again to retrain it",
+                )
+        out[role] = [Path(p) for p in paths]
+    return {"sources": out}
+
+
 def run_train(
     config: dict[str, Any],
     key: str,
@@ -70,9 +135,12 @@ def run_train(
     on_progress=None,
     snapshot_every: int = 0,
     attempt: str | None = None,
+    sources: dict[str, list] | None = None,
 ) -> dict:
-    """Train; the checkpoint goes to `<artifact_root>/<key>.pt`, recorded relative to the root
-    (with `attempt`, to the attempt's own file first: `staged_name`).
+    """Train; the checkpoint goes to `<artifact_root>/<key><suffix>` (a file or directory: see
+    `take_checkpoint`), recorded relative to the root (with `attempt`, to the attempt's own
+    name first: `staged_name`). A training with train_from gets `sources` (role -> the source
+    runs' checkpoint paths, in its config's order).
 
     A resumable kind saves its state every `snapshot_every` env steps to `<key>.resume.pt` and
     goes on from there when the job is run again after a kill; the file goes when the job ends.
@@ -81,8 +149,8 @@ def run_train(
     kind = agent_kinds()[agent["kind"]]
     root = Path(artifact_root)
     root.mkdir(parents=True, exist_ok=True)
-    final = root / staged_name(key, attempt)
-    partial = final.with_name(final.name + ".partial")
+    extra = _sources_kwargs(config, sources)
+    partial = partial_path(root, key, attempt)
     snap = _snapshot_kwargs(kind, root, key, snapshot_every)
     out = kind.train(
         agent["params"],
@@ -94,11 +162,12 @@ def run_train(
         checkpoint_path=partial,
         on_progress=on_progress,
         **snap,
+        **extra,
     )
-    os.replace(partial, final)  # atomic: a checkpoint file is either whole or absent
+    staged = take_checkpoint(kind.name, partial, out.checkpoint, key, attempt)
     if snap:
         snap["snapshot_path"].unlink(missing_ok=True)
-    return _train_result(out, final, key)
+    return _train_result(out, staged, key, attempt)
 
 
 def run_train_group(
@@ -116,8 +185,7 @@ def run_train_group(
     kind = agent_kinds()[agent["kind"]]
     root = Path(artifact_root)
     root.mkdir(parents=True, exist_ok=True)
-    finals = [root / staged_name(k, attempt) for k in keys]
-    partials = [f.with_name(f.name + ".partial") for f in finals]
+    partials = [partial_path(root, k, attempt) for k in keys]
     # A group resumes only as the same group: its snapshot is named after its first member
     # and records every member's seed.
     snap = _snapshot_kwargs(kind, root, keys[0], snapshot_every)
@@ -133,9 +201,9 @@ def run_train_group(
         **snap,
     )
     results = {}
-    for key, partial, final, out in zip(keys, partials, finals, outs, strict=True):
-        os.replace(partial, final)
-        results[key] = _train_result(out, final, key)
+    for key, partial, out in zip(keys, partials, outs, strict=True):
+        staged = take_checkpoint(kind.name, partial, out.checkpoint, key, attempt)
+        results[key] = _train_result(out, staged, key, attempt)
         # Provenance: trained beside len(keys) - 1 other seeds (equal up to float roundoff).
         results[key]["summary"]["seed_group"] = len(keys)
     if snap:
@@ -143,10 +211,11 @@ def run_train_group(
     return results
 
 
-def _train_result(out, final: Path, key: str) -> dict:
-    ck = {"path": f"{key}.pt", "sha256": file_sha256(final), "bytes": final.stat().st_size}
-    if final.name != ck["path"]:
-        ck["staged"] = final.name  # moved into place when the result is recorded
+def _train_result(out, staged: Path, key: str, attempt: str | None) -> dict:
+    suffix = staged.name[len(staged_name(key, attempt, "")) :]
+    ck = {"path": f"{key}{suffix}", "sha256": file_sha256(staged), "bytes": artifact_bytes(staged)}
+    if staged.name != ck["path"]:
+        ck["staged"] = staged.name  # moved into place when the result is recorded
     return {
         "wall_time_s": out.wall_time_s,
         "metrics": out.metrics,
@@ -155,6 +224,7 @@ def _train_result(out, final: Path, key: str) -> dict:
             "env_steps": out.env_steps,
             "grad_steps": out.grad_steps,
             "train_time_s": out.wall_time_s,
+            "metric_unit": out.metric_unit,
             **out.summary,
         },
     }

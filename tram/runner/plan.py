@@ -3,6 +3,9 @@
 Train jobs produce checkpoints; eval jobs consume them. A threshold axis (zeta_threshold,
 c_v_safe) multiplies eval jobs only: one checkpoint is evaluated at many thresholds and never
 retrained for one. Two experiments that need the same job share its key, hence its result.
+A training whose agent says `train_from` depends on its source trainings (same seed, same
+profile; of any scenario): their keys are in its config under "train_from", so in its key. An
+online learner (`AgentKind.evaluates` False) gets no evaluation: its training is its result.
 """
 
 from __future__ import annotations
@@ -56,7 +59,7 @@ class Job:
     config: dict[str, Any]
     thresholds: dict[str, float] = field(default_factory=dict)
     #: (role, key) of every job this one needs done first; role "weights" is the checkpoint an
-    #: evaluation loads. Transfer from several source tasks adds more roles.
+    #: evaluation loads; a training's train_from roles name the trainings it starts from.
     deps: tuple[tuple[str, str], ...] = ()
     #: Train jobs that differ only in seed share a group: the coordinator may train them in one
     #: execution (one learner over a member axis) when their kind can. Not part of the key.
@@ -115,6 +118,13 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
     def train_job(agent: AgentSpec, scenario: ScenarioSpec, seed: int) -> Job:
         source = file.scenarios[scenario.trained_on] if scenario.trained_on else scenario
         resolved, env_steps = _resolved_agent(agent, prof)
+        deps: list[tuple[str, str]] = []
+        train_from: dict[str, list[str]] = {}
+        for role, pairs in agent.train_from.items():  # validated acyclic at load
+            for src_agent, src_scenario in pairs:
+                dep = train_job(file.agents[src_agent], file.scenarios[src_scenario], seed)
+                train_from.setdefault(role, []).append(dep.key)
+                deps.append((role, dep.key))
         config = {
             "job": "train",
             "agent": resolved,
@@ -122,7 +132,10 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
             "seed": seed,
             "total_env_steps": env_steps,
         }
-        group = config_key({**config, "seed": None})
+        if train_from:  # only then: every other training keeps its key
+            config["train_from"] = train_from
+        # A training from sources is one of a kind per seed (its sources differ): no group.
+        group = None if train_from else config_key({**config, "seed": None})
         job = Job(
             key=config_key(config),
             kind="train",
@@ -132,6 +145,7 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
             scenario=source.name,
             seed=seed,
             config=config,
+            deps=tuple(deps),
             group=group,
         )
         return train_jobs.setdefault(job.key, job)
@@ -145,6 +159,9 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
                 f"{file.path}: agent '{agent.name}' of kind '{agent.kind}' needs 'weights_from'",
                 "name the trained agent whose weights it uses",
             )
+        if not kind.evaluates:  # an online learner: its training's metrics are the result
+            train_job(agent, scenario, seed)
+            continue
         needs_weights = kind.trainable or kind.uses_weights_from
         dep = train_job(weights_agent, scenario, seed) if needs_weights else None
         axes = [ax for ax in kind.thresholds if ax in exp.thresholds]

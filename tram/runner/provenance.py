@@ -1,4 +1,8 @@
-"""Where a number came from: code version, dirty flag, package versions, host."""
+"""Where a number came from: code version, dirty flag, package versions, host.
+
+The packages recorded are tram's own list (`PACKAGES`), every plug-in's `Plugin.packages`, and
+per run the `packages` its agent kind and env kind declare (`run_provenance`).
+"""
 
 from __future__ import annotations
 
@@ -25,23 +29,37 @@ def _git(*args: str) -> str | None:
 
 @functools.cache
 def code_version() -> tuple[str, bool]:
-    """(commit sha or 'unknown', whether the tracked tree has uncommitted changes)."""
+    """(commit sha or 'unknown', whether the tree differs from it: uncommitted changes to
+    tracked files, or files under tram/ that git does not track nor ignore, such as a new
+    plug-in not yet committed)."""
     sha = _git("rev-parse", "HEAD")
     if sha is None:
         return "unknown", False
     status = _git("status", "--porcelain", "--untracked-files=no")
-    return sha, bool(status)
+    untracked = _git("ls-files", "--others", "--exclude-standard", "--", "tram")
+    return sha, bool(status) or bool(untracked)
+
+
+def _versions(names) -> dict[str, str]:
+    versions = {}
+    for name in names:
+        try:
+            versions[name] = metadata.version(name)
+        except (metadata.PackageNotFoundError, ValueError):
+            continue  # not installed (or not a distribution name): nothing to record
+    return versions
 
 
 @functools.cache
 def package_versions() -> dict[str, str]:
-    versions = {"python": platform.python_version()}
-    for name in PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            continue
-    return versions
+    """python, tram's PACKAGES and every plug-in's `Plugin.packages`."""
+    from tram.contract import plugins
+
+    return {
+        "python": platform.python_version(),
+        **_versions(PACKAGES),
+        **_versions(plugins.packages()),
+    }
 
 
 def provenance() -> dict:
@@ -52,3 +70,19 @@ def provenance() -> dict:
         "packages": package_versions(),
         "host": socket.gethostname(),
     }
+
+
+def kind_packages(agent_kind: str | None, env_kind: str | None) -> dict[str, str]:
+    """Versions of the distributions an agent kind and an env kind declare (`packages`)."""
+    from tram.contract.agents import agent_kinds
+    from tram.contract.envs import env_kinds
+
+    agent, env = agent_kinds().get(agent_kind or ""), env_kinds().get(env_kind or "")
+    names = (*(agent.packages if agent else ()), *(env.packages if env else ()))
+    return _versions(dict.fromkeys(names))
+
+
+def run_provenance(prov: dict, agent_kind: str | None, env_kind: str | None) -> dict:
+    """`prov` (a sweep's `provenance()`) with the packages one run's kinds declare added."""
+    extra = kind_packages(agent_kind, env_kind)
+    return {**prov, "packages": {**prov["packages"], **extra}} if extra else prov

@@ -8,6 +8,11 @@ aligned with it. The episode bookkeeping is written once, here: the episode coun
 episode is a function of (seed, episode index) only; slot i starts episode i, finished slots
 take the next indices in slot order), the autoreset of finished slots within the step, the
 final observation of a finished episode, and the per-episode info of the step it ended.
+
+Nothing here assumes a driving simulator: actions are whatever the action space holds (an int
+per environment for `Discrete`, a float vector for `Box`), episode time is simulated seconds
+where the parameters have a physics step `dt_physics` and decision steps otherwise, and the
+outcomes that are truncations are the env's to name (`truncations`).
 """
 
 from __future__ import annotations
@@ -26,8 +31,9 @@ from gymnasium.vector.utils import batch_space
 class EpisodeState(Protocol):
     """The (E,) arrays of a simulator state that the wrappers read (both papers' states)."""
 
-    substep: np.ndarray  # int64, physics steps since reset (time = substep * dt_physics)
-    steps: np.ndarray  # int64, decision steps since reset
+    substep: np.ndarray  # int64, physics steps since reset (time = substep * dt_physics); only
+    # read where the parameters have a dt_physics
+    steps: np.ndarray  # int64, decision steps since reset (the time where there is no dt_physics)
     ep_index: np.ndarray  # int64, episode index
     ep_return: np.ndarray  # float64, undiscounted return so far
 
@@ -35,7 +41,7 @@ class EpisodeState(Protocol):
 class BatchSim(Protocol):
     """A batch of E environments as arrays (tram.sim.paper_d.core.IntersectionSim, PaperCSim)."""
 
-    params: Any  # frozen parameters with dt_physics, to_dict and from_dict
+    params: Any  # frozen parameters with to_dict and from_dict (and dt_physics, s, if timed)
     num_envs: int
     seed: int
     layout: Any
@@ -49,6 +55,32 @@ class BatchSim(Protocol):
     def reset_slots(self, env: np.ndarray, episodes: np.ndarray) -> None: ...
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def episode_time(params: Any, state: EpisodeState, idx: Any = slice(None)) -> np.ndarray:
+    """Episode time of the rows `idx`: simulated seconds (substep * dt_physics) where `params`
+    has a physics step, else decision steps (EnvKind.time_unit "steps"), as float64."""
+    dt = getattr(params, "dt_physics", None)
+    if dt is None:
+        return state.steps[idx].astype(np.float64)
+    return state.substep[idx] * dt
+
+
+def truncation_codes(
+    outcomes: type[IntEnum], truncations: tuple[IntEnum, ...] | None
+) -> np.ndarray:
+    """The int codes of the outcomes that truncate (`truncations`; None: the TIMEOUT member
+    where the enum has one, else none)."""
+    if truncations is None:
+        timeout = getattr(outcomes, "TIMEOUT", None)
+        truncations = () if timeout is None else (timeout,)
+    return np.array([int(o) for o in truncations], np.int64)
+
+
+def outcome_label(outcome: IntEnum) -> str:
+    """An outcome member's report name: its `label`, or its name in lower case."""
+    label = getattr(outcome, "label", None)
+    return label if isinstance(label, str) else outcome.name.lower()
 
 
 def params_from(cls: Any, params: Any, overrides: Mapping[str, Any]) -> Any:
@@ -66,13 +98,17 @@ class BatchVecEnv(gym.vector.VectorEnv):
     """E environments of one simulator stepped together, finished ones reset in the same step.
 
     A subclass names its parts (`params_type`, `sim_type`, `outcomes`, `episode_values`,
-    `final_keys`) and implements `single_spaces` and `observe`. Returned info (arrays with
-    leading axis E): outcome, episode_index, episode_time (s), episode_return, episode_steps
-    and every name of `episode_values` (also gathered in info["episode_values"]): of the
-    episode this step belonged to; what `observe` adds, and next_episode_index: aligned with
-    the returned observation; final_obs and final_<key> for each of `final_keys`: the
-    transition's next observation (the final one where the episode ended, else equal to the
-    returned one); _final_obs / new_episode: where it ended. The timeout is a truncation.
+    `final_keys`, `truncations`) and implements `single_spaces` and `observe`. Actions are
+    what the action space holds: (E,) ints for `Discrete`, (E, m) floats for `Box`
+    (`check_actions` validates them). Returned info (arrays with leading axis E): outcome,
+    episode_index, episode_time (s, or decision steps where the params have no dt_physics),
+    episode_return, episode_steps and every name of `episode_values` (also gathered in
+    info["episode_values"]): of the episode this step belonged to; what `observe` adds, and
+    next_episode_index: aligned with the returned observation; final_obs and final_<key> for
+    each of `final_keys`: the transition's next observation (the final one where the episode
+    ended, else equal to the returned one); _final_obs / new_episode: where it ended. The
+    outcomes of `truncations` are truncations (truncated True, terminated False), every other
+    non-zero one terminal.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -81,7 +117,10 @@ class BatchVecEnv(gym.vector.VectorEnv):
     }
     params_type: ClassVar[type]
     sim_type: ClassVar[type[BatchSim]]
-    outcomes: ClassVar[type[IntEnum]]  # NONE = 0 while running; TIMEOUT is the truncation
+    outcomes: ClassVar[type[IntEnum]]  # NONE = 0 while running
+    #: the outcome members that truncate an episode (a time limit, a horizon) rather than end
+    #: it in a terminal state; None: the TIMEOUT member of `outcomes` where there is one
+    truncations: ClassVar[tuple[IntEnum, ...] | None] = None
     #: state fields (E,) reported per finished episode, beside the common episode values
     episode_values: ClassVar[tuple[str, ...]] = ()
     #: keys of `observe`'s info that also come as final_<key> with final_obs
@@ -107,13 +146,14 @@ class BatchVecEnv(gym.vector.VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._next_episode = 0
         self._needs_reset = True
+        self._truncation_codes = truncation_codes(self.outcomes, self.truncations)
 
     @property
     def backend(self) -> str:
         return self.sim.backend
 
     # --- the paper's parts ----------------------------------------------------------------
-    def single_spaces(self) -> tuple[spaces.Space, spaces.Discrete]:
+    def single_spaces(self) -> tuple[spaces.Space, spaces.Space]:
         """(observation space, action space) of one environment."""
         raise NotImplementedError
 
@@ -176,7 +216,7 @@ class BatchVecEnv(gym.vector.VectorEnv):
         episode = {
             "outcome": outcome,
             "episode_index": ep_index,
-            "episode_time": s.substep * self.params.dt_physics,
+            "episode_time": episode_time(self.params, s),
             "episode_return": s.ep_return.copy(),
             "episode_steps": s.steps.copy(),
             **self._values({k: getattr(s, k).copy() for k in self.episode_values}),
@@ -192,7 +232,7 @@ class BatchVecEnv(gym.vector.VectorEnv):
             finals["final_obs"][idx] = f_obs
             for k in self.final_keys:
                 finals[f"final_{k}"][idx] = f_info[k]
-        truncated = outcome == self.outcomes.TIMEOUT
+        truncated = np.isin(outcome, self._truncation_codes)
         terminated = done & ~truncated
         info.update(
             {
@@ -211,7 +251,8 @@ class BatchOfOneEnv(gym.Env):
 
     reset(seed=s) restarts the episode counter at 0; successive resets run episodes 0, 1, ...
     of that seed (options={"episode_index": k} runs episode k), so episode k here equals
-    episode k of the vector env with the same seed. info: outcome and outcome_label,
+    episode k of the vector env with the same seed. An action is one element of the action
+    space: an int for `Discrete`, a float vector for `Box`. info: outcome and outcome_label,
     episode_index, episode_time, episode_return, episode_steps, the vector env's episode
     values and its `observe` info, of this one environment.
     """
@@ -238,9 +279,9 @@ class BatchOfOneEnv(gym.Env):
         s = self.sim.state
         info = {
             "outcome": int(outcome),
-            "outcome_label": self.vec.outcomes(outcome).label,
+            "outcome_label": outcome_label(self.vec.outcomes(outcome)),
             "episode_index": int(s.ep_index[0]),
-            "episode_time": float(s.substep[0] * self.params.dt_physics),
+            "episode_time": float(episode_time(self.params, s, 0)),
             "episode_return": float(s.ep_return[0]),
             "episode_steps": int(s.steps[0]),
             **{k: getattr(s, k)[0].item() for k in self.vec.episode_values},
@@ -262,13 +303,22 @@ class BatchOfOneEnv(gym.Env):
         obs, seen = self.vec.observe()
         return obs[0], self._info(0, seen)
 
+    def _batch(self, action: Any) -> np.ndarray:
+        """One action as the vector env's batch of one: (1,) int for a discrete space, else
+        (1, *shape) in the space's dtype (floats are never rounded)."""
+        if isinstance(self.action_space, spaces.Discrete):
+            return np.array([int(action)])
+        space = self.action_space
+        a = np.asarray(action, dtype=space.dtype)
+        return a[None] if space.shape is None else a.reshape((1, *space.shape))
+
     def step(self, action):
         if self._done:
             raise RuntimeError("episode finished: call reset()")
-        outcome, reward = self.sim.step(self.vec.check_actions(np.array([int(action)])))
+        outcome, reward = self.sim.step(self.vec.check_actions(self._batch(action)))
         out = int(outcome[0])
         self._done = out != 0
         obs, seen = self.vec.observe()
-        truncated = out == self.vec.outcomes.TIMEOUT
+        truncated = out in self.vec._truncation_codes
         terminated = out != 0 and not truncated
         return obs[0], float(reward[0]), bool(terminated), bool(truncated), self._info(out, seen)

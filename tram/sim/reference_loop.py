@@ -20,14 +20,16 @@ class ScalarEnv:
     """What every reference environment shares: its parameters, seed and car slots (a list
     of `car_type`, `getattr(prm, slots)` long), and the episode's counter-RNG draws.
 
-    A subclass implements reset(episode) (sets `ep`, `key`, `substep`), step(action) ->
-    (outcome, reward) and observe(mode) -> (observation, extras ...)."""
+    A subclass implements reset(episode) (sets `ep`, `key`, `substep` or `steps`),
+    step(action) -> (outcome, reward) and observe(mode) -> (observation, extras ...). Episode
+    time is substep * dt_physics where the parameters have a physics step, else `steps`."""
 
     car_type: ClassVar[type]
     slots: ClassVar[str] = "n_cars"  # the parameter that gives the number of car slots
     ep: int  # index of the running episode
     key: int  # counter-RNG key of (seed, ep)
-    substep: int  # physics steps since reset
+    substep: int  # physics steps since reset (read where the parameters have dt_physics)
+    steps: int  # decision steps since reset (the episode time where they have none)
 
     def __init__(self, prm: Any, seed: int) -> None:
         self.prm, self.seed = prm, seed
@@ -39,7 +41,7 @@ class ScalarEnv:
     def reset(self, episode: int) -> None:
         raise NotImplementedError
 
-    def step(self, action: int) -> tuple[int, float]:
+    def step(self, action: Any) -> tuple[int, float]:
         raise NotImplementedError
 
     def observe(self, mode: str) -> tuple[list, ...]:
@@ -51,13 +53,15 @@ class ReferenceLoop:
     the vectorised VectorEnv (slot i starts episode i; finished slots take the next indices in
     slot order).
 
-    A subclass names its parts: `env_type(params, seed)`, `outcomes` (TIMEOUT truncates),
+    A subclass names its parts: `env_type(params, seed)`, `outcomes`, `truncations` (the
+    outcome members that truncate; None: the TIMEOUT member where `outcomes` has one),
     `observed`: the info names and dtypes of observe()'s extras after the observation, and
     `episode_fields`: (info name, env attribute, dtype) read after each step.
     """
 
     env_type: ClassVar[type[ScalarEnv]]
     outcomes: ClassVar[type[IntEnum]]
+    truncations: ClassVar[tuple[IntEnum, ...] | None] = None
     observed: ClassVar[tuple[tuple[str, Any], ...]] = ()
     episode_fields: ClassVar[tuple[tuple[str, str, Any], ...]] = ()
 
@@ -66,6 +70,12 @@ class ReferenceLoop:
     ) -> None:
         self.prm, self.num_envs, self.seed, self.mode = params, num_envs, seed, observation
         self.envs: list[ScalarEnv] = [self.env_type(params, seed) for _ in range(num_envs)]
+
+    def _truncation_codes(self) -> list[int]:
+        if self.truncations is not None:
+            return [int(o) for o in self.truncations]
+        timeout = getattr(self.outcomes, "TIMEOUT", None)
+        return [] if timeout is None else [int(timeout)]
 
     def _pack(self, seen: list[tuple[list, ...]]) -> tuple[np.ndarray, dict[str, Any]]:
         info = {
@@ -93,10 +103,13 @@ class ReferenceLoop:
         values = {name: np.zeros(E, dtype=dtype) for name, _, dtype in self.episode_fields}
         final_obs: list[Any] = [None] * E
         seen = []
+        actions = np.asarray(actions)
+        discrete = actions.ndim == 1  # an int per env; (E, m): a vector per env (Box)
+        dt = getattr(self.prm, "dt_physics", None)
         for i, e in enumerate(self.envs):
-            out, r = e.step(int(actions[i]))
+            out, r = e.step(int(actions[i]) if discrete else actions[i])
             outcome[i], reward[i], ep_index[i] = out, r, e.ep
-            ep_time[i] = e.substep * self.prm.dt_physics
+            ep_time[i] = e.steps if dt is None else e.substep * dt
             for name, attr, _ in self.episode_fields:
                 values[name][i] = getattr(e, attr)
             if out != 0:
@@ -114,5 +127,5 @@ class ReferenceLoop:
                 "final_obs": final_obs,
             }
         )
-        trunc = outcome == self.outcomes.TIMEOUT
+        trunc = np.isin(outcome, self._truncation_codes())
         return obs, reward, (outcome != 0) & ~trunc, trunc, info

@@ -4,10 +4,12 @@ A variate is ``hash(seed, episode, tag, a, b)`` with a splitmix64 finaliser, so 
 can be regenerated from (run seed, episode index) alone, whatever the batch size or the slot
 that ran it, and a whole batch is drawn with a handful of vectorised uint64 operations.
 
-Coordinates: ``tag`` names the quantity (below); for car quantities ``a`` is the car slot and
-``b`` its spawn generation; for observation noise ``a`` is the decision step and ``b`` the
-car slot. The numpy functions take arrays, the ``*_scalar`` twins take Python ints and are used
-by the reference implementation; both give bit-identical bits (and identical uniforms).
+Coordinates: ``tag`` names the stream (a quantity of one paper: the tags are reserved per
+plug-in, see TAG_BITS); ``a`` and ``b`` are 24 and 32 bits that the paper's stream module
+documents (Paper D: car slot and spawn generation for car quantities, decision step and car
+slot for observation noise). The numpy functions take arrays, the ``*_scalar`` twins take
+Python ints and are used by the reference implementations; both give bit-identical bits (and
+identical uniforms).
 """
 
 from __future__ import annotations
@@ -21,37 +23,12 @@ GOLDEN = 0x9E3779B97F4A7C15
 M1 = 0xBF58476D1CE4E5B9
 M2 = 0x94D049BB133111EB
 
-# tags (8 bits)
-T_INIT_P = 1  # initial position
-T_V0 = 2  # initial speed
-T_VDES = 3  # desired speed
-T_ALPHA_B = 4  # IDM deceleration parameter
-T_YIELD = 5  # intention
-T_DELAY = 6  # respawn delay before this generation enters
-T_CONFLICT = 7  # which initial car is the conflict car
-T_NOISE = 8  # observation noise (D.13, D.14): one hash gives the (position, velocity) pair
-# rules of the simulated cars drawn per decision step: ``a`` = decision step, ``b`` = car slot
-T_SWITCH = 9  # intention switch uniform (intention_switch)
-T_ACCEL = 10  # acceleration noise: the high half's normal by inversion (accel_noise)
-# particle filter of the belief agents (tram/belief); keyed like the simulator by (filter seed,
-# episode index), ``a`` = decision step within the episode (updates since the episode's first
-# observation), ``b`` = particle / car coordinate (see tram.belief.particle_filter.draw_noise)
-T_PF_FLIP = 16  # intention switch uniforms: the two 32-bit halves serve two cars
-T_PF_ACCEL = 17  # acceleration noise: one Box-Muller pair serves two cars
-T_PF_RESAMPLE = 18  # systematic-resampling offset (b = 0)
-T_PF_INIT_PV = 19  # Algorithm 3: (position, velocity) normal pair of a new car's particle
-T_PF_INIT_VDES = 20  # Algorithm 3: desired-speed uniform
-T_PF_INIT_AB = 21  # Algorithm 3: alpha_b uniform
-T_PF_INIT_ORDER = 22  # Algorithm 3: uniform whose rank picks the take-way half
-# Paper C intersection (tram/sim/paper_c), keyed by (seed, episode index); ``a`` = car slot,
-# ``b`` = generation (a car moved back to its road's start is generation + 1), else 0
-T_C_SCENARIO = 32  # single or bidirectional crossing
-T_C_NCARS = 33  # number of cars N
-T_C_EGO_P = 34  # ego's initial distance
-T_C_CAR_P = 35  # a car's initial distance (uniform ranked within its lane)
-T_C_LANE = 36  # a car's lane (top or bottom road) in the bidirectional crossing
-T_C_VDES = 37  # a car's desired speed
-T_C_STOP = 38  # a car's intention to stop at the intersection
+#: A tag is 8 bits: 256 streams, in blocks of 16 that the plug-ins claim in their declarations
+#: (`Plugin.rng_blocks`, checked unique across plug-ins); each paper names the streams of its
+#: blocks with `tram.contract.plugins.rng_tags` in its own module (Paper D's simulator:
+#: tram/sim/paper_d/streams.py, its particle filter: tram/belief/streams.py, Paper C:
+#: tram/sim/paper_c/streams.py), so no tag is picked by hand and two papers never share one.
+TAG_BITS = 8
 
 _U64 = np.uint64
 _S30, _S27, _S31, _S32, _S11 = _U64(30), _U64(27), _U64(31), _U64(32), _U64(11)

@@ -28,6 +28,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from tram.errors import EmptyDatabase, StoreError, TramError
 from tram.store import schema
+from tram.store.artifacts import remove_artifact, replace_artifact
 from tram.store.faults import fault_error
 from tram.store.models import Checkpoint, Episode, Meta, Metric, Run, RunDependency, Sweep, SweepRun
 
@@ -354,11 +355,11 @@ class Store:
         """Commit a job's episodes, metrics, checkpoint and done status in one transaction.
 
         With `owner`, the job must still be running under that lease, or nothing is written
-        (LeaseLost). An attempt's staged checkpoint file (`staged`) is moved to its recorded
-        path inside that transaction, after the lease check, which is the transaction's last
-        statement: the row lock it takes keeps any other owner from recording (or moving its
-        file) until this one commits. Staged
-        files that are not moved are removed.
+        (LeaseLost). An attempt's staged checkpoint (`staged`: a file or a directory) is moved
+        to its recorded path, replacing what is there, inside that transaction, after the lease
+        check, which is the transaction's last statement: the row lock it takes keeps any other
+        owner from recording (or moving its file) until this one commits. Staged checkpoints
+        that are not moved are removed.
         """
         checkpoints = result.get("checkpoints", [])
         try:
@@ -401,11 +402,13 @@ class Store:
                 s.flush()  # the database's refusals come now, before any file moves
                 for ck in checkpoints:
                     if ck.get("staged"):
-                        os.replace(self.artifact_path(ck["staged"]), self.artifact_path(ck["path"]))
+                        replace_artifact(
+                            self.artifact_path(ck["staged"]), self.artifact_path(ck["path"])
+                        )
         finally:
             for ck in checkpoints:
                 if ck.get("staged"):
-                    self.artifact_path(ck["staged"]).unlink(missing_ok=True)
+                    remove_artifact(self.artifact_path(ck["staged"]))
 
     def dependents(self, keys: Iterable[str]) -> list[str]:
         """Runs that depend on any of `keys`, directly or through others (run_deps), in key
@@ -428,7 +431,8 @@ class Store:
     def forget(self, keys: list[str]) -> list[Path]:
         """Delete runs with their episodes, metrics and checkpoint rows, in one transaction.
 
-        Returns the checkpoint files the runs owned (the caller removes them). The next sweep
+        Returns the checkpoints the runs owned, files or directories (the caller removes them
+        with `tram.store.artifacts.remove_artifact`). The next sweep
         that plans these runs computes them again: the way to redo work after a code fix.
         """
         files: list[str] = []

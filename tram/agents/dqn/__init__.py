@@ -2,55 +2,48 @@
 Q-masking, Huber loss, dropout, pooling over cars) cover the variants used in the thesis.
 
 Oracle DQN = `train(..., observation="oracle")`; DQN without intention = `observation="observed"`.
+
+Names load on first use: registering the `dqn` kind (tram.agents.dqn.kinds, imported with every
+plug-in's agent modules) imports neither torch nor a simulator, so a numpy-only paper's workers
+stay free of both.
 """
 
-from tram.agents.dqn.agent import DQNAgent
-from tram.agents.dqn.config import DQNConfig
-from tram.agents.dqn.learner import DQNLearner, masked_argmax, td_targets
-from tram.agents.dqn.network import (
-    MLP,
-    CarPool,
-    CarSetNet,
-    Dense,
-    DepthMean,
-    EgoEncoder,
-    InputScaler,
-    QHead,
-    SharedCarEncoder,
-    build_network,
-)
-from tram.agents.dqn.replay import ReplayBatch, ReplayBuffer
-from tram.agents.dqn.schedules import LinearSchedule
+from __future__ import annotations
 
-__all__ = [
-    "CarPool",
-    "CarSetNet",
-    "DQNAgent",
-    "DQNConfig",
-    "DQNLearner",
-    "DepthMean",
-    "Dense",
-    "EgoEncoder",
-    "InputScaler",
-    "MLP",
-    "TrainResult",
-    "train",
-    "LinearSchedule",
-    "QHead",
-    "ReplayBatch",
-    "ReplayBuffer",
-    "SharedCarEncoder",
-    "build_network",
-    "masked_argmax",
-    "td_targets",
-]
+import importlib
+
+_LAZY = {
+    "DQNAgent": "agent",
+    "DQNConfig": "config",
+    "DQNLearner": "learner",
+    "masked_argmax": "learner",
+    "td_targets": "learner",
+    "MLP": "network",
+    "CarPool": "network",
+    "CarSetNet": "network",
+    "Dense": "network",
+    "DepthMean": "network",
+    "EgoEncoder": "network",
+    "FlatNet": "network",
+    "InputScaler": "network",
+    "QHead": "network",
+    "SharedCarEncoder": "network",
+    "build_flat_network": "network",
+    "build_network": "network",
+    "ReplayBatch": "replay",
+    "ReplayBuffer": "replay",
+    "LinearSchedule": "schedules",
+    "TrainResult": "train",
+    "train": "train",
+}
+
+__all__ = sorted(_LAZY)
 
 
-def __getattr__(
-    name: str,
-):  # train imports the simulator lazily; keep `import tram.agents.dqn` light
-    if name in ("train", "TrainResult"):
-        from tram.agents.dqn import train as _train
-
-        return getattr(_train, name)
-    raise AttributeError(name)
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+        if name != "train":  # the function `train` would shadow the submodule tram.agents.dqn.train
+            globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -10,9 +10,18 @@ import torch
 
 from tram.agents.checkpoint import load_checkpoint
 from tram.agents.dqn.config import DQNConfig
-from tram.agents.dqn.network import CarSetNet, InputScaler, build_network
+from tram.agents.dqn.network import (
+    CarSetNet,
+    FlatNet,
+    InputScaler,
+    build_flat_network,
+    build_network,
+)
 
 CHECKPOINT_FORMAT = "tram.dqn/1"
+#: "layout" of a checkpoint of a flat observation's FlatNet (a car-set one has none: the
+#: checkpoints written before flat observations existed load as they are)
+FLAT_FORM = "flat"
 
 
 class DQNAgent:
@@ -24,7 +33,7 @@ class DQNAgent:
 
     def __init__(
         self,
-        network: CarSetNet,
+        network: CarSetNet | FlatNet,
         config: DQNConfig,
         observation: str = "observed",
         name: str | None = None,
@@ -38,9 +47,7 @@ class DQNAgent:
                 f"observation must name an env kind's observation variant, got {observation!r}"
             )
         self.network = network  # may be the learner's online network: its mode is left alone
-        self.scaler = scaler or InputScaler.identity(
-            network.ego_dim, network.car_features, network.n_cars
-        )
+        self.scaler = scaler or identity_scaler(network)
         self.config = config
         self.observation = observation
         self.name = name or ("oracle-dqn" if observation == "oracle" else "dqn")
@@ -85,6 +92,15 @@ class DQNAgent:
     def save(self, path: str | Path) -> None:
         """torch.save of a dict: config, observation layout, observation kind, weights."""
         net = self.network
+        if isinstance(net, FlatNet):
+            layout = {"form": FLAT_FORM, "obs_dim": net.obs_dim, "n_actions": net.n_actions}
+        else:
+            layout = {
+                "ego_dim": net.ego_dim,
+                "n_cars": net.n_cars,
+                "car_features": net.car_features,
+                "n_actions": net.n_actions,
+            }
         torch.save(
             {
                 "format": CHECKPOINT_FORMAT,
@@ -92,12 +108,7 @@ class DQNAgent:
                 "observation": self.observation,
                 "config": self.config.to_dict(),
                 "scaler": self.scaler.to_dict(),
-                "layout": {
-                    "ego_dim": net.ego_dim,
-                    "n_cars": net.n_cars,
-                    "car_features": net.car_features,
-                    "n_actions": net.n_actions,
-                },
+                "layout": layout,
                 "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
             },
             Path(path),
@@ -110,9 +121,12 @@ class DQNAgent:
             raise ValueError(f"{path}: not a {CHECKPOINT_FORMAT} checkpoint")
         config = DQNConfig.from_dict({**ckpt["config"], "device": device})
         lay = ckpt["layout"]
-        net = build_network(
-            config, lay["ego_dim"], lay["car_features"], lay["n_cars"], lay["n_actions"]
-        )
+        if lay.get("form") == FLAT_FORM:
+            net = build_flat_network(config, lay["obs_dim"], lay["n_actions"])
+        else:
+            net = build_network(
+                config, lay["ego_dim"], lay["car_features"], lay["n_cars"], lay["n_actions"]
+            )
         net.load_state_dict(ckpt["state_dict"])
         net.eval()
         scaler = InputScaler.from_dict(ckpt["scaler"])
@@ -124,6 +138,13 @@ class DQNAgent:
             epsilon=epsilon,
             scaler=scaler,
         )
+
+
+def identity_scaler(network: CarSetNet | FlatNet) -> InputScaler:
+    """The scaler that leaves `network`'s observations as they are (float32)."""
+    if isinstance(network, FlatNet):
+        return InputScaler.identity(network.obs_dim, 0, 0)
+    return InputScaler.identity(network.ego_dim, network.car_features, network.n_cars)
 
 
 class _threads:

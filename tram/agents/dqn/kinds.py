@@ -1,5 +1,8 @@
 """The `dqn` agent kind (double DQN, Paper D Alg. 5 with the Fig. 2 network; Paper C's
-learner settings by its `train` table): resolve, build, train one seed or a seed group."""
+learner settings by its `train` table): resolve, build, train one seed or a seed group.
+
+It acts in every env kind with discrete actions: the Fig. 2 network on a car-set observation
+(Papers C, D), a plain MLP on a flat one (tram.agents.dqn.network.FlatNet)."""
 
 from __future__ import annotations
 
@@ -138,7 +141,9 @@ DQN = register_agent_kind(
         resolve=_dqn_resolve,
         build=_dqn_build,
         observation=lambda params: params.get("observation", "observed"),
-        env_kinds=("paperD", "paperC"),
+        env_kinds=None,  # any env kind with discrete actions, car-set or flat observations
+        actions=("discrete",),
+        observation_forms=("car_set", "flat"),
         train=_dqn_train,
         train_group=_dqn_train_group,
         train_family="dqn",

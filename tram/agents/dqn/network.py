@@ -5,6 +5,10 @@
                                  -> CarPool (flatten = CONCAT | max | mean)
     concat -> joint FC layers (ReLU) -> QHead (plain or dueling)     -> (.., n_actions)
 
+A flat observation (an env kind whose `observation_form` is "flat": a plain vector, no car
+slots) goes through `FlatNet` instead: the same network without its car branch, fully connected
+layers (`ego_hidden`, then `joint_hidden`) and the Q head.
+
 Every block works on arbitrary leading axes, so the same network evaluates a batch (B, ...),
 a batch of particle sets (B, Z, ...) for QPF / QMDP (followed by `DepthMean`, the depth-reducing
 layer of Fig. 3), or an ensemble member of Paper C. The per-car encoder applies one set of weights
@@ -342,6 +346,43 @@ def _write_grad(p: torch.Tensor, op, *args) -> None:
         p.grad = op(*args)
     else:
         op(*args, out=p.grad)
+
+
+class FlatNet(nn.Module):
+    """Q(obs) of a flat observation (.., obs_dim) for any leading axes: fully connected ReLU
+    layers and a plain or dueling Q head (a CarSetNet with no car branch). All its parameters
+    live in `Dense` layers, so seed groups stack it like the car-set network."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        n_actions: int = 2,
+        *,
+        hidden: Sequence[int] = (16, 64),
+        dueling: bool = False,
+        dropout: float = 0.0,
+    ):
+        super().__init__()
+        if obs_dim < 1:
+            raise ValueError(f"a flat observation needs at least one feature, got {obs_dim}")
+        self.obs_dim, self.n_actions = int(obs_dim), int(n_actions)
+        self.body = MLP(self.obs_dim, hidden, dropout)
+        self.head = QHead(self.body.out_dim, self.n_actions, dueling)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.head(self.body(obs))
+
+
+def build_flat_network(config: DQNConfig, obs_dim: int, n_actions: int = 2) -> FlatNet:
+    """The FlatNet that `config` describes: its ego widths then its joint widths (the pooling
+    and empty-car options have nothing to act on)."""
+    return FlatNet(
+        obs_dim,
+        n_actions,
+        hidden=(*config.ego_hidden, *config.joint_hidden),
+        dueling=config.dueling,
+        dropout=config.dropout,
+    )
 
 
 def build_network(

@@ -9,10 +9,13 @@ The loop reads top to bottom; each batch step of `num_envs` environments in lock
     evaluate  every `eval_every` env steps: greedy, fixed episodes
 
 o' is info["final_obs"] (the last observation of a finished episode, not the next episode's
-first one). Only terminal outcomes cut the bootstrap; a timeout is a truncation and bootstraps.
-The environment comes from its env kind (tram.contract.envs.EnvKind): its factory, its scaler and
-its outcome spec (learning-curve rates per outcome label). Paper D's Oracle DQN is
-observation="oracle" (D.11), the DQN without intention observation="observed" (D.12).
+first one). Only terminal outcomes cut the bootstrap: the outcomes the env kind's OutcomeSpec
+names truncations (a timeout, a horizon: `truncation_codes`) bootstrap.
+The environment comes from its env kind (tram.contract.envs.EnvKind): its factory, its scaler,
+its outcome spec (learning-curve rates per outcome label, truncations) and its observation
+form: the Fig. 2 car-set network for "car_set", a plain MLP (`FlatNet`) for "flat". Paper D's
+Oracle DQN is observation="oracle" (D.11), the DQN without intention observation="observed"
+(D.12).
 """
 
 from __future__ import annotations
@@ -31,11 +34,11 @@ from tram.agents.dqn.agent import DQNAgent
 from tram.agents.dqn.config import DQNConfig
 from tram.agents.dqn.learner import DQNLearner
 from tram.agents.dqn.members import build_group, member
-from tram.agents.dqn.network import InputScaler, build_network
+from tram.agents.dqn.network import InputScaler, build_flat_network, build_network
 from tram.agents.dqn.replay import ReplayBuffer
 from tram.agents.dqn.schedules import LinearSchedule
 from tram.agents.dqn.snapshot import Snapshot
-from tram.contract.envs import EnvKind, OutcomeSpec
+from tram.contract.envs import EnvKind, OutcomeSpec, observation_dim
 from tram.contract.rollout import EpisodeResults, evaluate
 
 EnvFactory = Callable[[int, int, str], Any]  # (num_envs, seed, observation) -> vector env
@@ -65,6 +68,27 @@ def outcome_metrics(res: EpisodeResults, outcomes: OutcomeSpec) -> dict[str, flo
     success = np.isin(res.outcome, outcomes.success_codes)
     out["success_time"] = float(np.mean(res.time[success])) if success.any() else float("nan")
     return out
+
+
+def is_flat(env_kind: EnvKind, layout: Any) -> bool:
+    """Whether the DQN sees `layout` as a plain vector (FlatNet): a "flat" env kind, or a car
+    set without car slots or car features (which the car-set network cannot split)."""
+    if env_kind.observation_form == "flat":
+        return True
+    return getattr(layout, "n_cars", 1) == 0 or getattr(layout, "car_features", 1) == 0
+
+
+def split_done(
+    terminated: np.ndarray, truncated: np.ndarray, infos: Sequence[dict], codes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(terminated, truncated) of one batch step (K, E), the truncations being the finished
+    episodes whose info["outcome"] is one of the outcome spec's truncation `codes`; an env
+    that reports no outcome keeps its own flags."""
+    if not all("outcome" in i for i in infos):
+        return terminated, truncated
+    done = terminated | truncated
+    truncated = done & np.isin(np.stack([np.asarray(i["outcome"]) for i in infos]), codes)
+    return done & ~truncated, truncated
 
 
 def train(
@@ -145,9 +169,14 @@ def train_group(
     envs = [make_env(cfg.num_envs, s, observation) for s in seeds]
     env = envs[0]
     layout = env.layout
+    flat = is_flat(env_kind, layout)
+    obs_dim = observation_dim(layout)
     n_actions = int(env.single_action_space.n)
+    truncation_codes = env_kind.outcomes.truncation_codes
     if cfg.normalize and env_kind.scaler is not None:
         scaler = env_kind.scaler(env_params, layout)
+    elif flat:
+        scaler = InputScaler.identity(obs_dim, 0, 0)
     else:
         scaler = InputScaler.identity(layout.ego_dim, layout.car_features, layout.n_cars)
     # An environment may bring its own network and scaler for a non-flat observation (QPF's
@@ -155,15 +184,18 @@ def train_group(
     hook = getattr(env, "make_network", None)
 
     def make_network():  # member k: built right after torch.manual_seed(seeds[k])
-        network = build_network(cfg, layout.ego_dim, layout.car_features, layout.n_cars, n_actions)
+        if flat:
+            network = build_flat_network(cfg, obs_dim, n_actions)
+        else:
+            network = build_network(
+                cfg, layout.ego_dim, layout.car_features, layout.n_cars, n_actions
+            )
         return (hook(cfg, n_actions) if hook is not None else None) or network
 
     if hook is not None:
         scaler = env.make_scaler(env_params, cfg.normalize) or scaler
     learner = DQNLearner(cfg, build_group(make_network, seeds))
-    replay = ReplayBuffer(
-        cfg.replay_size, layout.dim, n_actions if cfg.q_masking else None, members=K
-    )
+    replay = ReplayBuffer(cfg.replay_size, obs_dim, n_actions if cfg.q_masking else None, members=K)
     # the same schedule for every member: they all step in lockstep
     epsilon = LinearSchedule(cfg.eps_start, cfg.eps_end, cfg.eps_decay_steps)
     eval_factory = lambda n: make_env(n, cfg.eval_seed, observation)  # fixed episodes
@@ -273,7 +305,10 @@ def train_group(
         # --- store (line 14): o' is the final observation where an episode ended ---
         t2 = time.perf_counter()
         next_n = np.stack([scaler(i["final_obs"]) for i in infos])
-        terminated, truncated = np.asarray(terminated), np.asarray(truncated)
+        # terminal or truncation as the env kind's outcome spec says (truncations bootstrap)
+        terminated, truncated = split_done(
+            np.asarray(terminated), np.asarray(truncated), infos, truncation_codes
+        )
         # drop_truncated (Paper C §3.5): a timed-out episode's last transition is not stored
         keep = ~truncated[0] if cfg.drop_truncated else slice(None)
         stored_mask = masks(infos, "final_action_mask", "action_mask")

@@ -65,8 +65,10 @@ PAPER_C = register_env_kind(
         layout=layout,
         outcomes=OUTCOMES,
         observations=OBSERVATIONS,
+        observation_form="car_set",
         scaler=None,
         episode_values=EPISODE_VALUES,
+        eval_caption="reference: Paper C Fig. 7 (collisions and a_safe use against the surrounding vehicles' set speed); the thesis gives it as a plot, without values",  # noqa: E501
         eval_overrides={
             "ood_speed": EvalOverride(
                 "every surrounding car's desired (and initial) speed",

@@ -23,6 +23,7 @@ from tram.sim.reference_idm import (
 )
 from tram.sim.reference_loop import ReferenceLoop, ScalarEnv
 
+from . import streams
 from .outcomes import PaperCOutcome
 from .params import PaperCParams
 
@@ -51,11 +52,13 @@ class PaperCRefEnv(ScalarEnv):
         prm, u, W = self.prm, self._u, self.prm.lane_width
         self.ep, self.key = episode, rng.episode_key_scalar(self.seed, episode)
         C = prm.n_obs_cars
-        self.bidir = u(rng.T_C_SCENARIO, 0, 0) < prm.p_bidirectional
+        self.bidir = u(streams.T_C_SCENARIO, 0, 0) < prm.p_bidirectional
         span_n = prm.n_cars_max - prm.n_cars_min + 1
-        n_cars = prm.n_cars_min + min(int(u(rng.T_C_NCARS, 0, 0) * span_n), span_n - 1)
-        lanes = [int(self.bidir and u(rng.T_C_LANE, j, 0) < prm.p_lane_bottom) for j in range(C)]
-        us = [u(rng.T_C_CAR_P, j, 0) for j in range(C)]
+        n_cars = prm.n_cars_min + min(int(u(streams.T_C_NCARS, 0, 0) * span_n), span_n - 1)
+        lanes = [
+            int(self.bidir and u(streams.T_C_LANE, j, 0) < prm.p_lane_bottom) for j in range(C)
+        ]
+        us = [u(streams.T_C_CAR_P, j, 0) for j in range(C)]
         spacing = prm.car_length + prm.d0
         rows = []
         for j in range(n_cars):
@@ -65,10 +68,10 @@ class PaperCRefEnv(ScalarEnv):
             p_c = prm.car_p_min + us[j] * span + rank * spacing
             if prm.ood_speed is None:
                 dv = prm.v_desired_max - prm.v_desired_min
-                vdes = prm.v_desired_min + dv * u(rng.T_C_VDES, j, 0)
+                vdes = prm.v_desired_min + dv * u(streams.T_C_VDES, j, 0)
             else:
                 vdes = prm.ood_speed
-            rows.append((p_c, j, lanes[j], vdes, u(rng.T_C_STOP, j, 0) < prm.p_stop))
+            rows.append((p_c, j, lanes[j], vdes, u(streams.T_C_STOP, j, 0) < prm.p_stop))
         rows.sort(key=lambda r: (r[0], r[1]))
         for j, car in enumerate(self.cars):
             car.__init__()
@@ -77,7 +80,7 @@ class PaperCRefEnv(ScalarEnv):
                 car.alive, car.lane, car.p, car.stop = True, lane, p_c - 0.5 * W, stop
                 car.v = car.vdes = vdes
             car.pend_stop = self._pending_stop(j, car)
-        ego_pc = prm.ego_p_min + (prm.ego_p_max - prm.ego_p_min) * u(rng.T_C_EGO_P, 0, 0)
+        ego_pc = prm.ego_p_min + (prm.ego_p_max - prm.ego_p_min) * u(streams.T_C_EGO_P, 0, 0)
         self.ego_p, self.ego_v, self.ego_a = ego_pc - 0.5 * W, prm.ego_v0, 0.0
         self.substep = self.steps = self.fallback_steps = 0
         self.ret = 0.0
@@ -85,7 +88,7 @@ class PaperCRefEnv(ScalarEnv):
     def _pending_stop(self, j: int, car: RefCar) -> bool:
         if not self.prm.redraw_stop_on_respawn:
             return car.stop
-        return self._u(rng.T_C_STOP, j, car.gen + 1) < self.prm.p_stop
+        return self._u(streams.T_C_STOP, j, car.gen + 1) < self.prm.p_stop
 
     # --- dynamics -------------------------------------------------------------------------
     def _car_acc(self, i: int) -> float:

@@ -10,6 +10,7 @@ import numpy as np
 
 from tram.sim import rng
 
+from . import streams
 from .params import PaperCParams
 from .state import PaperCState
 
@@ -22,7 +23,7 @@ def _scaled(u: np.ndarray, lo: float, hi: float) -> np.ndarray:
 
 def draw_stop(key: np.ndarray, slot: np.ndarray, gen: np.ndarray, prm: PaperCParams) -> np.ndarray:
     """Whether car (slot, gen) stops at the intersection: probability p_stop (Sect. 3.1)."""
-    return rng.uniform(key, rng.T_C_STOP, slot, gen) < prm.p_stop
+    return rng.uniform(key, streams.T_C_STOP, slot, gen) < prm.p_stop
 
 
 def draw_pending(s: PaperCState, env: np.ndarray, slot: np.ndarray, prm: PaperCParams) -> None:
@@ -62,20 +63,22 @@ def reset_slots(
     key = rng.episode_key(seed, episodes)
     kc = key[:, None]
     j = np.broadcast_to(np.arange(C), (n, C))
-    bidir = rng.uniform(key, rng.T_C_SCENARIO, 0, 0) < prm.p_bidirectional
+    bidir = rng.uniform(key, streams.T_C_SCENARIO, 0, 0) < prm.p_bidirectional
     span_n = prm.n_cars_max - prm.n_cars_min + 1
-    u_n = rng.uniform(key, rng.T_C_NCARS, 0, 0)
+    u_n = rng.uniform(key, streams.T_C_NCARS, 0, 0)
     n_cars = prm.n_cars_min + np.minimum((u_n * span_n).astype(np.int64), span_n - 1)
     alive = j < n_cars[:, None]
-    bottom = rng.uniform(kc, rng.T_C_LANE, j, 0) < prm.p_lane_bottom
+    bottom = rng.uniform(kc, streams.T_C_LANE, j, 0) < prm.p_lane_bottom
     lane = (bidir[:, None] & bottom).astype(np.int64)
-    u = rng.uniform(kc, rng.T_C_CAR_P, j, 0)
+    u = rng.uniform(kc, streams.T_C_CAR_P, j, 0)
     rank, in_lane = lane_ranks(u, lane, alive)
     spacing = prm.car_length + prm.d0
     span = (prm.car_p_max - prm.car_p_min) - (in_lane - 1) * spacing
     p_c = prm.car_p_min + u * span + rank * spacing
     if prm.ood_speed is None:
-        vdes = _scaled(rng.uniform(kc, rng.T_C_VDES, j, 0), prm.v_desired_min, prm.v_desired_max)
+        vdes = _scaled(
+            rng.uniform(kc, streams.T_C_VDES, j, 0), prm.v_desired_min, prm.v_desired_max
+        )
     else:
         vdes = np.full((n, C), prm.ood_speed)
     stop = draw_stop(kc, j, np.zeros((n, C), dtype=np.int64), prm)
@@ -83,7 +86,7 @@ def reset_slots(
     order = np.argsort(np.where(alive, p_c, np.inf), axis=1, kind="stable")
     take = lambda a: np.take_along_axis(a, order, axis=1)
     p_c, lane, vdes, stop = take(p_c), take(lane), take(vdes), take(stop)
-    ego_pc = _scaled(rng.uniform(key, rng.T_C_EGO_P, 0, 0), prm.ego_p_min, prm.ego_p_max)
+    ego_pc = _scaled(rng.uniform(key, streams.T_C_EGO_P, 0, 0), prm.ego_p_min, prm.ego_p_max)
 
     s.ego_p[env] = ego_pc - 0.5 * W
     s.ego_v[env] = prm.ego_v0

@@ -14,6 +14,7 @@ from tram.sim import rng
 from tram.sim.idm import idm_free_pre, idm_interaction_pre, inv_two_sqrt_ab
 from tram.sim.kinematics import integrate, zone_interval
 
+from . import streams
 from .outcomes import Outcome
 from .params import IntersectionParams
 from .state import SimState
@@ -215,7 +216,7 @@ def switch_intentions(s: SimState, prm: IntersectionParams) -> SimState:
     if prm.intention_switch <= 0.0:
         return s
     slots = np.arange(s.p.shape[1])[None, :]
-    u = rng.uniform(s.ep_key[:, None], rng.T_SWITCH, s.steps[:, None], slots)
+    u = rng.uniform(s.ep_key[:, None], streams.T_SWITCH, s.steps[:, None], slots)
     can_stop = s.p - s.v * s.v / (2.0 * prm.b_max) > prm.d0
     ok = s.alive & ~s.released & ~s.overtaker & (s.p > 0.0) & (s.yld | can_stop)
     return s.replace(yld=s.yld ^ (ok & (u < prm.intention_switch)))
@@ -228,7 +229,7 @@ def accel_noise(s: SimState, prm: IntersectionParams) -> np.ndarray | None:
     if prm.accel_noise <= 0.0:
         return None
     slots = np.arange(s.p.shape[1])[None, :]
-    z, _ = rng.normal_pair_icdf(s.ep_key[:, None], rng.T_ACCEL, s.steps[:, None], slots)
+    z, _ = rng.normal_pair_icdf(s.ep_key[:, None], streams.T_ACCEL, s.steps[:, None], slots)
     return prm.accel_noise * z
 
 

@@ -19,6 +19,7 @@ import numpy as np
 from tram.sim import rng as _rng
 from tram.sim.kernel_common import idm_free, idm_inter, zone_interval
 
+from . import streams
 from .dynamics import accel_noise, reward_table, switch_intentions
 from .outcomes import Outcome
 from .params import IntersectionParams
@@ -36,14 +37,14 @@ _TWO_M53, _TWO_M32, _TWO_PI = 2.0**-53, 2.0**-32, 2.0 * math.pi
 _T_INIT_P, _T_V0, _T_VDES, _T_AB, _T_YIELD, _T_DELAY, _T_CONFLICT, _T_NOISE = (
     np.uint64(t)
     for t in (
-        _rng.T_INIT_P,
-        _rng.T_V0,
-        _rng.T_VDES,
-        _rng.T_ALPHA_B,
-        _rng.T_YIELD,
-        _rng.T_DELAY,
-        _rng.T_CONFLICT,
-        _rng.T_NOISE,
+        streams.T_INIT_P,
+        streams.T_V0,
+        streams.T_VDES,
+        streams.T_ALPHA_B,
+        streams.T_YIELD,
+        streams.T_DELAY,
+        streams.T_CONFLICT,
+        streams.T_NOISE,
     )
 )
 

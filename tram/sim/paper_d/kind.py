@@ -102,7 +102,9 @@ PAPER_D = register_env_kind(
         layout=layout,
         outcomes=OUTCOMES,
         observations=OBSERVATIONS,
+        observation_form="car_set",
         scaler=scaler,
+        eval_caption="no thesis counterpart: Paper D evaluates in distribution only; ood_speed tests other cars' desired speeds as Paper C Sect. 4.2 does (docs/assumptions.md)",  # noqa: E501
         eval_overrides={
             "ood_speed": EvalOverride(
                 "every surrounding car's desired speed (v_desired_min = v_desired_max)",

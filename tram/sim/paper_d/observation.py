@@ -14,6 +14,7 @@ import numpy as np
 from tram.sim import rng
 from tram.sim.layout import ObservationLayout
 
+from . import streams
 from .params import IntersectionParams
 from .state import SimState
 
@@ -50,7 +51,7 @@ def noisy_cars(s: SimState, prm: IntersectionParams):
     j = np.arange(C)[None, :]
     t = s.steps[:, None]
     key = s.ep_key[:, None]
-    zp, zv = rng.normal_pair(key, rng.T_NOISE, t, j)
+    zp, zv = rng.normal_pair(key, streams.T_NOISE, t, j)
     return s.p + prm.sigma_p * zp, s.v + prm.sigma_v * zv
 
 

@@ -21,6 +21,7 @@ from tram.sim.reference_idm import (
 )
 from tram.sim.reference_loop import ReferenceLoop, ScalarEnv
 
+from . import streams
 from .observation import layout_for_mode
 from .outcomes import Outcome
 from .params import IntersectionParams
@@ -59,15 +60,15 @@ class RefEnv(ScalarEnv):
     # --- draws ----------------------------------------------------------------------------
     def _car_values(self, j: int, g: int):
         prm, u = self.prm, self._u
-        v0 = prm.v0_min + (prm.v0_max - prm.v0_min) * u(rng.T_V0, j, g)
-        vdes = prm.v_desired_min + (prm.v_desired_max - prm.v_desired_min) * u(rng.T_VDES, j, g)
-        ab = prm.alpha_b_min + (prm.alpha_b_max - prm.alpha_b_min) * u(rng.T_ALPHA_B, j, g)
-        return v0, vdes, ab, u(rng.T_YIELD, j, g) < prm.p_yield
+        v0 = prm.v0_min + (prm.v0_max - prm.v0_min) * u(streams.T_V0, j, g)
+        vdes = prm.v_desired_min + (prm.v_desired_max - prm.v_desired_min) * u(streams.T_VDES, j, g)
+        ab = prm.alpha_b_min + (prm.alpha_b_max - prm.alpha_b_min) * u(streams.T_ALPHA_B, j, g)
+        return v0, vdes, ab, u(streams.T_YIELD, j, g) < prm.p_yield
 
     def _delay(self, j: int, g: int) -> float:
         prm = self.prm
         return prm.respawn_delay_min + (prm.respawn_delay_max - prm.respawn_delay_min) * self._u(
-            rng.T_DELAY, j, g
+            streams.T_DELAY, j, g
         )
 
     # --- reset ----------------------------------------------------------------------------
@@ -77,8 +78,8 @@ class RefEnv(ScalarEnv):
         C = prm.n_cars
         spacing = prm.car_length + prm.d0
         span = prm.p_lim - prm.p_spawn_min - (C - 1) * spacing
-        xs = sorted(self._u(rng.T_INIT_P, j, 0) * span for j in range(C))
-        c = min(int(self._u(rng.T_CONFLICT, 0, 0) * C), C - 1)
+        xs = sorted(self._u(streams.T_INIT_P, j, 0) * span for j in range(C))
+        c = min(int(self._u(streams.T_CONFLICT, 0, 0) * C), C - 1)
         for j, car in enumerate(self.cars):
             car.alive, car.p, car.gen, car.timer, car.overtaker = (
                 True,
@@ -200,7 +201,7 @@ class RefEnv(ScalarEnv):
                 x = prm.p_lim
                 if prm.respawn_position == "uniform":
                     x = prm.p_spawn_min + (prm.p_lim - prm.p_spawn_min) * self._u(
-                        rng.T_INIT_P, j, g
+                        streams.T_INIT_P, j, g
                     )
                 if self._room(j, x, v0):
                     car.alive, car.p, car.v, car.vdes, car.ab, car.yld = True, x, v0, vdes, ab, yld
@@ -237,10 +238,10 @@ class RefEnv(ScalarEnv):
                 can_stop = car.p - car.v * car.v / (2.0 * prm.b_max) > prm.d0
                 ok = car.alive and not car.released and not car.overtaker and car.p > 0.0
                 if ok and (car.yld or can_stop):
-                    if self._u(rng.T_SWITCH, self.steps, j) < prm.intention_switch:
+                    if self._u(streams.T_SWITCH, self.steps, j) < prm.intention_switch:
                         car.yld = not car.yld
             if prm.accel_noise > 0.0:
-                z = rng.normal_pair_icdf_scalar(self.key, rng.T_ACCEL, self.steps, j)[0]
+                z = rng.normal_pair_icdf_scalar(self.key, streams.T_ACCEL, self.steps, j)[0]
                 self.noise[j] = prm.accel_noise * z
 
     def step(self, action: int) -> tuple[int, float]:
@@ -276,7 +277,7 @@ class RefEnv(ScalarEnv):
         for j, c in enumerate(self.cars):
             if not c.alive:
                 continue
-            zp, zv = rng.normal_pair_scalar(self.key, rng.T_NOISE, self.steps, j)
+            zp, zv = rng.normal_pair_scalar(self.key, streams.T_NOISE, self.steps, j)
             ph, vh = c.p + prm.sigma_p * zp, c.v + prm.sigma_v * zv
             k = ph if mode == "observed" else c.p
             rows.append((k, j, ph, vh, c))

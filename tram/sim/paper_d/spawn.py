@@ -10,6 +10,7 @@ import numpy as np
 
 from tram.sim import rng
 
+from . import streams
 from .params import IntersectionParams
 from .state import SimState
 
@@ -20,10 +21,12 @@ def _scaled(u: np.ndarray, lo: float, hi: float) -> np.ndarray:
 
 def draw_car(key: np.ndarray, slot: np.ndarray, gen: np.ndarray, prm: IntersectionParams):
     """Initial speed, desired speed, alpha_b and intention of car (slot, gen); Table 2 ranges."""
-    v0 = _scaled(rng.uniform(key, rng.T_V0, slot, gen), prm.v0_min, prm.v0_max)
-    vdes = _scaled(rng.uniform(key, rng.T_VDES, slot, gen), prm.v_desired_min, prm.v_desired_max)
-    ab = _scaled(rng.uniform(key, rng.T_ALPHA_B, slot, gen), prm.alpha_b_min, prm.alpha_b_max)
-    yld = rng.uniform(key, rng.T_YIELD, slot, gen) < prm.p_yield
+    v0 = _scaled(rng.uniform(key, streams.T_V0, slot, gen), prm.v0_min, prm.v0_max)
+    vdes = _scaled(
+        rng.uniform(key, streams.T_VDES, slot, gen), prm.v_desired_min, prm.v_desired_max
+    )
+    ab = _scaled(rng.uniform(key, streams.T_ALPHA_B, slot, gen), prm.alpha_b_min, prm.alpha_b_max)
+    yld = rng.uniform(key, streams.T_YIELD, slot, gen) < prm.p_yield
     return v0, vdes, ab, yld
 
 
@@ -32,7 +35,7 @@ def draw_delay(
 ) -> np.ndarray:
     """Respawn delay (s) before generation `gen` of `slot` enters at p_lim."""
     return _scaled(
-        rng.uniform(key, rng.T_DELAY, slot, gen), prm.respawn_delay_min, prm.respawn_delay_max
+        rng.uniform(key, streams.T_DELAY, slot, gen), prm.respawn_delay_min, prm.respawn_delay_max
     )
 
 
@@ -42,7 +45,7 @@ def draw_entry(
     """Entry position of generation `gen` >= 1 of `slot` for respawn_position = "uniform": a new
     p_n^0 uniform in [p_spawn_min, p_lim] (sec. 4.1). Tag T_INIT_P at gen >= 1 (the initial
     positions use gen 0)."""
-    return _scaled(rng.uniform(key, rng.T_INIT_P, slot, gen), prm.p_spawn_min, prm.p_lim)
+    return _scaled(rng.uniform(key, streams.T_INIT_P, slot, gen), prm.p_spawn_min, prm.p_lim)
 
 
 def draw_pending(s: SimState, env: np.ndarray, slot: np.ndarray, prm: IntersectionParams) -> None:
@@ -67,7 +70,7 @@ def initial_positions(key: np.ndarray, prm: IntersectionParams) -> np.ndarray:
     j = np.arange(C)
     spacing = prm.car_length + prm.d0
     span = prm.p_lim - prm.p_spawn_min - (C - 1) * spacing
-    x = np.sort(rng.uniform(key[:, None], rng.T_INIT_P, j[None, :], 0) * span, axis=1)
+    x = np.sort(rng.uniform(key[:, None], streams.T_INIT_P, j[None, :], 0) * span, axis=1)
     return prm.p_spawn_min + x + j * spacing
 
 
@@ -89,7 +92,7 @@ def reset_slots(
     g0 = np.zeros((n, C), dtype=np.int64)
     p = initial_positions(key, prm)
     v0, vdes, ab, yld = draw_car(key[:, None], j, g0, prm)
-    c = np.minimum((rng.uniform(key, rng.T_CONFLICT, 0, 0) * C).astype(np.int64), C - 1)
+    c = np.minimum((rng.uniform(key, streams.T_CONFLICT, 0, 0) * C).astype(np.int64), C - 1)
     rows = np.arange(n)
     tti = p[rows, c] / v0[rows, c]
     overtaker = np.zeros((n, C), dtype=bool)
