@@ -8,6 +8,28 @@ from typer.testing import CliRunner
 
 from tram.cli import app
 
+#: Three scripted agents on a two-car Paper D scenario: a sweep of seconds for runner and store
+#: tests (format with episodes, seeds and eval_batch).
+SCRIPTED_TOML = """
+[profiles.tiny]
+eval_episodes = {episodes}
+eval_batch = {eval_batch}
+[scenarios.s]
+env = "paperD"
+params = {{ n_cars = 2 }}
+[agents.yield]
+kind = "always_yield"
+[agents.go]
+kind = "always_take_way"
+[agents.gap]
+kind = "time_gap"
+[experiments.e]
+agents = ["yield", "go", "gap"]
+scenarios = ["s"]
+seeds = {seeds}
+profile = "tiny"
+"""
+
 
 def tram(*args, columns: int | None = None):
     """`tram ARGS` in this process (paths and numbers are passed as text); `columns` sets the

@@ -8,32 +8,12 @@ import sys
 import time
 from pathlib import Path
 
-from cli_helpers import tram
-
-SWEEP_TOML = """
-[profiles.tiny]
-eval_episodes = {episodes}
-eval_batch = 32
-[scenarios.s]
-env = "paperD"
-params = {{ n_cars = 2 }}
-[agents.yield]
-kind = "always_yield"
-[agents.go]
-kind = "always_take_way"
-[agents.gap]
-kind = "time_gap"
-[experiments.e]
-agents = ["yield", "go", "gap"]
-scenarios = ["s"]
-seeds = {seeds}
-profile = "tiny"
-"""
+from cli_helpers import SCRIPTED_TOML, tram
 
 
 def write(tmp_path, episodes=8, seeds="[0, 1]"):
     p = tmp_path / "experiments.toml"
-    p.write_text(SWEEP_TOML.format(episodes=episodes, seeds=seeds))
+    p.write_text(SCRIPTED_TOML.format(episodes=episodes, seeds=seeds, eval_batch=32))
     return p
 
 

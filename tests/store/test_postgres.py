@@ -10,7 +10,7 @@ import subprocess
 import sys
 
 import pytest
-from cli_helpers import tram
+from cli_helpers import SCRIPTED_TOML, tram
 from sqlalchemy import create_engine, text
 from store_rows import RUN_ROW
 
@@ -18,26 +18,6 @@ from tram.errors import EmptyDatabase
 from tram.store import SCHEMA_VERSION, open_store
 from tram.store.db import read_revision, upgrade_database
 from tram.store.schema import head_revision
-
-TOML = """
-[profiles.tiny]
-eval_episodes = {episodes}
-eval_batch = 50
-[scenarios.s]
-env = "paperD"
-params = {{ n_cars = 2 }}
-[agents.yield]
-kind = "always_yield"
-[agents.go]
-kind = "always_take_way"
-[agents.gap]
-kind = "time_gap"
-[experiments.e]
-agents = ["yield", "go", "gap"]
-scenarios = ["s"]
-seeds = {seeds}
-profile = "tiny"
-"""
 
 
 @pytest.fixture(autouse=True)
@@ -125,7 +105,7 @@ def test_sweeps_started_together_on_a_new_database_run_each_job_once(tmp_path, p
     3 used to end in IntegrityError on runs_pkey): all exit 0, each job ran once."""
     seeds = list(range(4))
     exp = tmp_path / "experiments.toml"
-    exp.write_text(TOML.format(episodes=50, seeds=seeds))
+    exp.write_text(SCRIPTED_TOML.format(eval_batch=50, episodes=50, seeds=seeds))
     cmd = [sys.executable, "-m", "tram.cli", "sweep", "e", "-e", exp, "--db", pg_url, "-w", "1"]
     procs = [
         subprocess.Popen(
@@ -160,7 +140,7 @@ def _tables(url: str) -> list[str]:
 
 def test_dry_run_on_an_empty_server_database_prints_the_plan_and_creates_nothing(tmp_path, pg_url):
     exp = tmp_path / "experiments.toml"
-    exp.write_text(TOML.format(episodes=8, seeds=[0, 1]))
+    exp.write_text(SCRIPTED_TOML.format(eval_batch=50, episodes=8, seeds=[0, 1]))
     r = tram("sweep", "e", "-e", exp, "--db", pg_url, "--dry-run")
     assert r.exit_code == 0, r.output
     assert "6 jobs" in r.output and "yield" in r.output
@@ -232,7 +212,7 @@ def test_migrations_create_and_bring_a_server_database_forward(pg_url, sql):
 def test_a_new_server_database_needs_an_absolute_artifact_root(tmp_path, pg_url, monkeypatch):
     monkeypatch.delenv("TRAM_ARTIFACTS")
     exp = tmp_path / "experiments.toml"
-    exp.write_text(TOML.format(episodes=8, seeds=[0]))
+    exp.write_text(SCRIPTED_TOML.format(eval_batch=50, episodes=8, seeds=[0]))
     r = tram("sweep", "e", "-e", exp, "--db", pg_url, "--workers", "0")
     assert r.exit_code == 2, r.output
     line = r.output.strip()
