@@ -4,7 +4,9 @@ from tram.contract.plugins import Plugin
 
 PLUGIN = Plugin(
     name="paperE",
-    description="Paper E: MLEMTRL's task families (Chain, CartPole, LQR) as env kinds",
+    description="Paper E: model-transfer RL (MLEMTRL, Meta-MLEMTRL, PSRL) on Chain, CartPole, LQR",
     env_modules=("tram.sim.paper_e.kind",),
+    agent_modules=("tram.agents.paper_e.kinds",),
+    packages=("cvxpy", "clarabel", "scipy"),
     rng_blocks=(3,),  # tags 48-51
 )

@@ -24,7 +24,11 @@ from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
-from scipy.optimize import linprog, minimize
+from scipy.optimize import minimize
+
+from tram.sim.convex import in_convex_hull, project_simplex, realisability_gap
+
+__all__ = ["in_convex_hull", "realisability_gap"]  # re-exported: the hull is the sim layer's
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
 # Clarabel's defaults (1e-8) leave w off by ~1e-5 on a flat likelihood; 1e-12 makes the optimum
@@ -43,13 +47,25 @@ CLARABEL_OPTIONS = {
 }
 
 
+#: Clarabel's own defaults: the retry when the tight tolerances stall (a rare "failed" on
+#: near-degenerate counts, e.g. weights on a face of the simplex)
+CLARABEL_RETRY: dict[str, float] = {}
+
+
 def _solve_clarabel(problem: cp.Problem, w: cp.Variable) -> np.ndarray:
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-        problem.solve(solver=cp.CLARABEL, **CLARABEL_OPTIONS)
-    if w.value is None or problem.status not in ("optimal", "optimal_inaccurate"):
-        raise RuntimeError(f"Clarabel did not solve the MLE: {problem.status}")
-    return _project_simplex(np.asarray(w.value))
+    for options in (CLARABEL_OPTIONS, CLARABEL_RETRY):
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            try:
+                # cvxpy 1.9 warm-starts Clarabel by updating the last solver in place, and
+                # such a re-solve can fail outright ("Solver 'CLARABEL' failed") where a
+                # fresh one succeeds (the same counts: 1 of 20 without, 20 of 20 with this)
+                problem.solve(solver=cp.CLARABEL, warm_start=False, **options)
+            except cp.error.SolverError:
+                continue
+        if w.value is not None and problem.status in ("optimal", "optimal_inaccurate"):
+            return project_simplex(np.asarray(w.value))
+    raise RuntimeError(f"Clarabel did not solve the MLE: {problem.status}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -156,11 +172,6 @@ def _check_simplex_start(w0, k: int) -> np.ndarray:
     return w0 / w0.sum()
 
 
-def _project_simplex(w: np.ndarray) -> np.ndarray:
-    w = np.clip(w, 0.0, None)
-    return w / w.sum()
-
-
 def _slsqp(fun_grad, w0: np.ndarray) -> np.ndarray:
     k = len(w0)
     res = minimize(
@@ -172,7 +183,7 @@ def _slsqp(fun_grad, w0: np.ndarray) -> np.ndarray:
         constraints=[{"type": "eq", "fun": lambda w: np.sum(w) - 1.0, "jac": lambda w: np.ones(k)}],
         options={"ftol": 1e-14, "maxiter": 2000},
     )
-    return _project_simplex(res.x)
+    return project_simplex(res.x)
 
 
 # --------------------------------------------------------------------------------------------
@@ -364,39 +375,3 @@ class LinearGaussianMLE:
             return fun(w), -g * scale
 
         return _slsqp(fun_grad, start)
-
-
-# --------------------------------------------------------------------------------------------
-# realisability (Section 4.2)
-# --------------------------------------------------------------------------------------------
-
-
-def realisability_gap(target, sources) -> tuple[float, np.ndarray]:
-    """min_{w in simplex} |target - sum_k w_k sources_k|_1 and its w, by a linear program.
-
-    The thesis's realisability gap (Section 4.2: the L1 norm over the models' parameters,
-    e.g. all transition probabilities). Variables [w (K), t (D)]: minimise sum t subject to
-    -t <= X w - target <= t, sum w = 1, w >= 0.
-    """
-    X = np.asarray(sources, dtype=float)
-    k = X.shape[0]
-    X = X.reshape(k, -1).T  # (D, K)
-    y = np.asarray(target, dtype=float).reshape(-1)
-    if y.shape[0] != X.shape[0]:
-        raise ValueError(f"target has {y.shape[0]} entries, each source {X.shape[0]}")
-    d = X.shape[0]
-    c = np.concatenate([np.zeros(k), np.ones(d)])
-    eye = np.eye(d)
-    A_ub = np.block([[X, -eye], [-X, -eye]])
-    b_ub = np.concatenate([y, -y])
-    A_eq = np.concatenate([np.ones(k), np.zeros(d)])[None, :]
-    res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=[1.0], bounds=[(0, None)] * (k + d))
-    if res.status != 0:
-        raise RuntimeError(f"linprog failed: {res.message}")
-    return float(res.fun), _project_simplex(res.x[:k])
-
-
-def in_convex_hull(target, sources, atol: float = 1e-8) -> bool:
-    """Whether the target model lies in the convex hull of the sources (the realisable case)."""
-    gap, _ = realisability_gap(target, sources)
-    return gap <= atol * max(1.0, float(np.abs(np.asarray(target)).sum()))

@@ -107,6 +107,31 @@ def dynamics(params: CartPoleParams, state: tuple, force: np.ndarray) -> tuple:
     return x, x_dot, theta, theta_dot
 
 
+def linearize(params: CartPoleParams) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the Euler step linearised at the upright rest state: x' ~ A x + B u, with
+    the force u * force_mag (u = -1 for action 0, +1 for action 1). Paper E's linear-Gaussian
+    model class for CartPole (docs/assumptions.md); exact for `dynamics` to first order."""
+    p = params
+    total = p.masspole + p.masscart
+    denom = p.length * (4.0 / 3.0 - p.masspole / total)
+    dth_dtheta = p.gravity / denom  # d thetaacc / d theta at theta = 0
+    dth_dforce = -1.0 / (total * denom)
+    k = p.masspole * p.length / total
+    dx_dtheta = -k * dth_dtheta  # xacc = F / M - (m l / M) thetaacc at theta = 0
+    dx_dforce = 1.0 / total - k * dth_dforce
+    t = p.tau
+    A = np.array(
+        [
+            [1.0, t, 0.0, 0.0],
+            [0.0, 1.0, t * dx_dtheta, 0.0],
+            [0.0, 0.0, 1.0, t],
+            [0.0, 0.0, t * dth_dtheta, 1.0],
+        ]
+    )
+    B = np.array([[0.0], [t * dx_dforce], [0.0], [t * dth_dforce]]) * p.force_mag
+    return A, B
+
+
 class CartPoleSim:
     """E cart-poles of one task as float64 arrays."""
 

@@ -2,8 +2,10 @@
 
 A scenario's `params` name one task of a family (Chain's slip, CartPole's physical constants,
 the LQR's stiffness vector or the task seed that draws it); `resolve` writes out every default,
-so the run key names the task. Every kind has one observation variant, "state" (flat), and
-counts episode time in decisions.
+so the run key names the task. A target scenario's params add `target = {setting, sources}`
+(targets.py): the run's seed then names one novel task inside or outside the sources' hull,
+drawn when the env is made (`task_params`). Every kind has one observation variant, "state"
+(flat), and counts episode time in decisions.
 """
 
 from __future__ import annotations
@@ -18,6 +20,12 @@ from .chain import ChainOutcome, ChainParams, ChainVecEnv
 from .chain import layout as chain_layout
 from .lqr import LqrOutcome, LqrParams, LqrVecEnv
 from .lqr import layout as lqr_layout
+from .targets import draw_target, resolve_target
+
+
+def task_params(kind: str, params: dict[str, Any], seed: int) -> dict[str, Any]:
+    """The task a scenario's params name for a run of `seed` (a target scenario's draw)."""
+    return draw_target(kind, params, seed)[0] if "target" in params else params
 
 
 def _codes(outcomes) -> dict[int, str]:
@@ -26,12 +34,17 @@ def _codes(outcomes) -> dict[int, str]:
 
 def _kind(name, description, params_type, vec_type, layout, outcomes, terminal, actions, obs):
     def resolve(params: dict[str, Any]) -> dict[str, Any]:
+        if "target" in params:
+            return resolve_target(name, params)
         return params_type.from_dict(params).to_dict()
 
     def make_vec(params: dict[str, Any], num_envs: int, seed: int, observation: str):
-        return vec_type(
-            params_type.from_dict(params), num_envs=num_envs, seed=seed, observation=observation
-        )
+        task = params_type.from_dict(task_params(name, params, seed))
+        return vec_type(task, num_envs=num_envs, seed=seed, observation=observation)
+
+    def task_layout(params: dict[str, Any], observation: str):
+        base = {k: v for k, v in params.items() if k != "target"}
+        return layout(params_type.from_dict(base))
 
     return register_env_kind(
         EnvKind(
@@ -39,7 +52,7 @@ def _kind(name, description, params_type, vec_type, layout, outcomes, terminal, 
             description=description,
             resolve=resolve,
             make_vec=make_vec,
-            layout=lambda params, observation: layout(params_type.from_dict(params)),
+            layout=task_layout,
             outcomes=OutcomeSpec(codes=_codes(outcomes), success=(), terminal=terminal),
             observations={"state": obs},
             observation_form="flat",

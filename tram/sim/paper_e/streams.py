@@ -11,8 +11,13 @@ from __future__ import annotations
 
 from tram.contract.plugins import rng_tags
 
-_TAGS = rng_tags("paperE", 3, ("chain_slip", "cartpole_init", "lqr_init", "lqr_stiffness"))
+_TAGS = rng_tags(
+    "paperE", 3, ("chain_slip", "cartpole_init", "lqr_init", "lqr_stiffness", "target")
+)
 T_E_CHAIN_SLIP = _TAGS["chain_slip"]  # whether a Chain decision slips (the other action)
 T_E_CARTPOLE_INIT = _TAGS["cartpole_init"]  # CartPole's initial (x, x_dot, theta, theta_dot)
 T_E_LQR_INIT = _TAGS["lqr_init"]  # LQR's initial positions (a direction on the sphere)
 T_E_LQR_STIFFNESS = _TAGS["lqr_stiffness"]  # a task's joint stiffness from its task seed
+#: a target task drawn from a run's seed: keyed by (seed, episode 0), a = the attempt
+#: (rejection sampling), b = the component
+T_E_TARGET = _TAGS["target"]

@@ -1,0 +1,1 @@
+"""Paper E's learners: source models, MLEMTRL, Meta-MLEMTRL and PSRL (kinds.py)."""
