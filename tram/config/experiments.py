@@ -15,7 +15,10 @@ trainings its own training starts from (transfer from source tasks):
 
 Each role (here `sources`) lists (agent, scenario) pairs; the training of (transfer, scenario,
 seed) depends on the training of each pair with the same seed and profile, and its kind's
-`train` receives their artifacts as sources={role: [path, ...]} in that order.
+`train` receives their artifacts as sources={role: [path, ...]} in that order. A scenario may
+say the same (`[scenarios.target] train_from = {...}`): then every training on it by a kind
+that takes sources starts from those (Paper E: a target task's source models, whatever the
+transfer algorithm); an agent's own role of the same name wins.
 """
 
 from __future__ import annotations
@@ -36,6 +39,9 @@ PROFILE_FIELDS: dict[str, tuple[type, Any]] = {
     "eval_batch": (int, 256),  # environments stepped in lockstep during evaluation
     "train_env_steps": (int, 10_000),  # environment steps per training run
     "max_seeds": (int, 0),  # 0 = all seeds of the experiment; n = the first n
+    # max_seeds for named experiments: { paperE = 0 } runs all ten of Paper E's novel tasks
+    # (its seeds) under a profile that runs 3 seeds of the others
+    "experiment_max_seeds": (dict, {}),
     # train up to this many seeds of one agent in one execution (a member axis), where the
     # agent kind can; every seed stays its own run, with the result it would have alone
     "seed_group": (int, 1),
@@ -47,7 +53,13 @@ PROFILE_FIELDS: dict[str, tuple[type, Any]] = {
     "agent_train": (dict, {}),  # per-agent overrides on top: { agent-name = { key = value } }
 }
 
-SCENARIO_FIELDS = {"env": str, "params": dict, "trained_on": str, "description": str}
+SCENARIO_FIELDS = {
+    "env": str,
+    "params": dict,
+    "trained_on": str,
+    "description": str,
+    "train_from": dict,
+}
 AGENT_FIELDS = {
     "kind": str,
     "params": dict,
@@ -69,6 +81,7 @@ EXPERIMENT_FIELDS = {
     "profile": str,
     "thresholds": dict,
     "description": str,
+    "include": list,
 }
 TOP_LEVEL = ("profiles", "scenarios", "agents", "experiments")
 
@@ -81,6 +94,7 @@ class ProfileSpec:
     eval_batch: int = 256
     train_env_steps: int = 10_000
     max_seeds: int = 0
+    experiment_max_seeds: dict[str, int] = field(default_factory=dict)
     seed_group: int = 1
     snapshot_every: int = 50_000
     train: dict[str, Any] = field(default_factory=dict)
@@ -94,6 +108,9 @@ class ScenarioSpec:
     params: dict[str, Any]
     trained_on: str | None = None
     description: str = ""
+    #: role -> ((source agent, source scenario), ...): what every training on this scenario
+    #: by a kind that takes sources starts from (an agent's own train_from role wins)
+    train_from: dict[str, tuple[tuple[str, str], ...]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -120,6 +137,9 @@ class ExperimentSpec:
     #: numbers, or words an agent kind resolves at evaluation time (c_v_safe = "auto")
     thresholds: dict[str, list[float | str]] = field(default_factory=dict)
     description: str = ""
+    #: other experiments whose grids this one also runs (under its profile): one sweep and
+    #: one report context for a paper made of several grids (Paper E's ablation)
+    include: list[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -220,10 +240,11 @@ def _check_weights(path: Path, a: AgentSpec, agents: dict[str, AgentSpec]) -> No
 
 
 def _parse_train_from(
-    path: Path, name: str, table: dict[str, Any]
+    path: Path, name: str, table: dict[str, Any], table_of: str = "agents"
 ) -> dict[str, tuple[tuple[str, str], ...]]:
-    """`agents.<name>.train_from` as role -> ((agent, scenario), ...), its form checked."""
-    where = f"agents.{name}.train_from"
+    """`agents.<name>.train_from` (or `scenarios.<name>.train_from`) as role ->
+    ((agent, scenario), ...), its form checked."""
+    where = f"{table_of}.{name}.train_from"
     form = 'train_from = { <role> = [ { agent = "<agent>", scenario = "<scenario>" }, ... ] }'
     out: dict[str, tuple[tuple[str, str], ...]] = {}
     for role, sources in table.items():
@@ -250,7 +271,7 @@ def _parse_train_from(
     return out
 
 
-def _takes_sources(kind) -> bool:
+def takes_sources(kind) -> bool:
     """Whether a kind's `train` names a `sources` parameter (what train_from hands it)."""
     try:
         return "sources" in inspect.signature(kind.train).parameters
@@ -279,14 +300,30 @@ def _check_train_from(
             f"{path}: '{where}' is set, but agent kind '{a.kind}' does not train",
             "remove it: only a training starts from other trainings",
         )
-    if not _takes_sources(kind):
+    if not takes_sources(kind):
         raise ConfigError(
             f"{path}: '{where}' is set, but agent kind '{a.kind}' takes no sources "
             "(its train names no `sources` parameter)",
             "remove it, or use a kind that trains from other runs",
         )
+    _check_sources(path, where, a.train_from, agents, scenarios, observes)
+
+
+def _check_sources(
+    path: Path,
+    where: str,
+    train_from: dict[str, tuple[tuple[str, str], ...]],
+    agents: dict[str, AgentSpec],
+    scenarios: dict[str, ScenarioSpec],
+    observes: dict[str, str],
+) -> None:
+    """Every source of a train_from names a known trainable agent on a known scenario it can
+    act in, each once."""
+    from tram.contract.agents import agent_kinds
+
+    kinds = agent_kinds()
     seen: set[tuple[str, str]] = set()
-    for role, pairs in a.train_from.items():
+    for role, pairs in train_from.items():
         for i, (agent_name, scen_name) in enumerate(pairs):
             at = f"{where}.{role}[{i}]"
             if agent_name not in agents:
@@ -484,6 +521,13 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
         for k in ("eval_episodes", "eval_batch", "train_env_steps", "seed_group"):
             if k in table and table[k] <= 0:
                 raise ConfigError(f"{path}: 'profiles.{name}.{k}' must be positive, got {table[k]}")
+        for exp_name, n in table.get("experiment_max_seeds", {}).items():
+            if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+                raise ConfigError(
+                    f"{path}: 'profiles.{name}.experiment_max_seeds.{exp_name}' must be a "
+                    f"whole number >= 0, got {n!r}",
+                    "0 runs every seed of that experiment, n the first n",
+                )
         profiles[name] = ProfileSpec(name=name, **table)
 
     scenarios: dict[str, ScenarioSpec] = {}
@@ -504,6 +548,7 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
             params=dict(table.get("params", {})),
             trained_on=table.get("trained_on"),
             description=table.get("description", ""),
+            train_from=_parse_train_from(path, name, table.get("train_from", {}), "scenarios"),
         )
     for s in scenarios.values():
         if s.trained_on is not None and s.trained_on not in scenarios:
@@ -550,6 +595,10 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
     for a in agents.values():
         _check_train_from(path, a, agents, scenarios, observes)
     _check_train_from_cycles(path, agents)
+    for sc in scenarios.values():
+        if sc.train_from:
+            where = f"scenarios.{sc.name}.train_from"
+            _check_sources(path, where, sc.train_from, agents, scenarios, observes)
 
     from tram.contract.agents import train_families
 
@@ -643,10 +692,37 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
                 k: [x if isinstance(x, str) else float(x) for x in v] for k, v in thresholds.items()
             },
             description=table.get("description", ""),
+            include=list(table.get("include", [])),
         )
+    _check_includes(path, experiments)
     return ExperimentsFile(
         path=path, profiles=profiles, scenarios=scenarios, agents=agents, experiments=experiments
     )
+
+
+def _check_includes(path: Path, experiments: dict[str, ExperimentSpec]) -> None:
+    """An experiment's `include` names other known experiments, with no cycle."""
+    for exp in experiments.values():
+        for inc in exp.include:
+            if not isinstance(inc, str) or inc not in experiments or inc == exp.name:
+                raise ConfigError(
+                    f"{path}: 'experiments.{exp.name}.include' names {inc!r}, not another "
+                    "experiment",
+                    f"valid: {', '.join(sorted(set(experiments) - {exp.name}))}",
+                )
+
+    def visit(name: str, trail: list[str]) -> None:
+        for inc in experiments[name].include:
+            if inc in trail:
+                raise ConfigError(
+                    f"{path}: 'experiments.{name}.include' makes a cycle: "
+                    f"{' -> '.join([*trail[trail.index(inc) :], inc])}",
+                    "an experiment cannot include itself, directly or through others",
+                )
+            visit(inc, [*trail, inc])
+
+    for name in experiments:
+        visit(name, [name])
 
 
 def load_experiments(path: str | Path) -> ExperimentsFile:

@@ -24,6 +24,7 @@ from tram.config.experiments import (  # noqa: F401 (ENV_STEPS_KEY: planning's n
     ScenarioSpec,
     check_env_steps,
     merged_train,
+    takes_sources,
     train_layers,
 )
 from tram.contract.agents import agent_kinds
@@ -111,16 +112,29 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
     """All jobs of an experiment under a profile, train jobs first, in a stable order."""
     exp = file.experiment(experiment)
     prof = file.profile(profile or exp.profile)
-    seeds = exp.seeds[: prof.max_seeds] if prof.max_seeds else exp.seeds
+    n_seeds = prof.experiment_max_seeds.get(exp.name, prof.max_seeds)
+    seeds = exp.seeds[:n_seeds] if n_seeds else exp.seeds
     train_jobs: dict[str, Job] = {}
     eval_jobs: list[Job] = []
+
+    visiting: list[tuple[str, str]] = []
 
     def train_job(agent: AgentSpec, scenario: ScenarioSpec, seed: int) -> Job:
         source = file.scenarios[scenario.trained_on] if scenario.trained_on else scenario
         resolved, env_steps = _resolved_agent(agent, prof)
         deps: list[tuple[str, str]] = []
         train_from: dict[str, list[str]] = {}
-        for role, pairs in agent.train_from.items():  # validated acyclic at load
+        node = (agent.name, source.name)
+        if node in visiting:  # through a scenario's train_from (agents' own: checked at load)
+            cycle = " -> ".join(f"{a}@{s}" for a, s in [*visiting[visiting.index(node) :], node])
+            raise ConfigError(
+                f"{file.path}: train_from makes a cycle of trainings: {cycle}",
+                "a training cannot start from itself, directly or through others",
+            )
+        visiting.append(node)
+        roles = dict(source.train_from) if takes_sources(agent_kinds()[agent.kind]) else {}
+        roles.update(agent.train_from)  # the agent's own role wins
+        for role, pairs in roles.items():
             for src_agent, src_scenario in pairs:
                 dep = train_job(file.agents[src_agent], file.scenarios[src_scenario], seed)
                 train_from.setdefault(role, []).append(dep.key)
@@ -132,6 +146,7 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
             "seed": seed,
             "total_env_steps": env_steps,
         }
+        visiting.pop()
         if train_from:  # only then: every other training keeps its key
             config["train_from"] = train_from
         # A training from sources is one of a kind per seed (its sources differ): no group.
@@ -194,4 +209,13 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
                 )
             )
     unique_evals = list({j.key: j for j in eval_jobs}.values())
-    return list(train_jobs.values()) + unique_evals
+    jobs = list(train_jobs.values()) + unique_evals
+    for inc in exp.include:  # their jobs too, under this profile, each job once
+        seen = {j.key for j in jobs}
+        more = [j for j in plan(file, inc, prof.name) if j.key not in seen]
+        jobs = (
+            [j for j in jobs if j.kind == "train"]
+            + [j for j in more if j.kind == "train"]
+            + [j for j in jobs + more if j.kind == "eval"]
+        )
+    return jobs
