@@ -28,6 +28,8 @@ RUNS = {
         "--goal-budget",
         "64",
     ],
+    # exits non-zero if the compiled cvxpy problem recompiled (its own check)
+    "bench_mle_weights.py": ["--quick"],
 }
 
 

@@ -117,3 +117,30 @@ def test_lqr_not_stabilisable_is_refused():
     K, _ = lqr_gain(A, B, Q, R)
     K_it, _ = riccati_iteration(A, B, Q, R)
     assert np.allclose(K, K_it, rtol=1e-5, atol=1e-8)
+
+
+def test_lqr_gain_beats_every_perturbed_gain_in_a_brute_force_rollout():
+    """The DARE gain's cost, summed along a long rollout from x0, is x0' P x0 and no random
+    perturbation of K does better (brute force, not the Riccati algebra)."""
+    rng = np.random.default_rng(7)
+    A = np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.1], [0.05, 0.0, 0.98]])
+    B = np.array([[0.0], [0.0], [0.1]])
+    Q, R = np.diag([1.0, 0.5, 0.1]), np.array([[0.2]])
+    K, P = lqr_gain(A, B, Q, R)
+
+    def cost(G, x0, steps=3000):
+        x, total = x0.copy(), 0.0
+        for _ in range(steps):
+            u = -G @ x
+            total += x @ Q @ x + u @ R @ u
+            x = A @ x + B @ u
+        return total
+
+    for _ in range(5):
+        x0 = rng.standard_normal(3)
+        best = cost(K, x0)
+        assert best == pytest.approx(x0 @ P @ x0, rel=1e-8)
+        for scale in (1e-3, 1e-2, 1e-1):
+            G = K + scale * rng.standard_normal(K.shape)
+            if np.max(np.abs(np.linalg.eigvals(A - B @ G))) < 1:
+                assert cost(G, x0) >= best - 1e-9

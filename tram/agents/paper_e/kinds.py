@@ -187,51 +187,57 @@ def _sources(env, mc, sources: dict[str, list], declared: list[dict] | None) -> 
     return models
 
 
-def _train_online(algo: str):
-    def train(
-        params,
-        train,
-        *,
-        env,
-        env_params,
-        seed,
-        total_env_steps,
-        checkpoint_path,
-        on_progress=None,
-        sources=None,
-        **_,
-    ):
-        start = time.perf_counter()
-        task, rec = _target(env, env_params, seed)
-        mc = model_class(env.name, task, train)
-        rng = np.random.default_rng([int(seed), 3])
-        if algo == "psrl":
-            learner: Any = Psrl(mc, _posterior(mc, train), rng)
-            source_models = None
-        else:
-            declared = env_params["target"]["sources"] if "target" in env_params else None
-            source_models = _sources(env, mc, sources or {}, declared)
-            prior_p = train["prior_p"] if algo == "meta_mlemtrl" else 1.0
-            learner = Mlem(mc, source_models, train["optimizer"], prior_p, rng)
-        metrics, summary, (stats, policy, oracle) = run_online(
-            mc, learner, _vec_factory(env, task, seed), seed, total_env_steps, train, on_progress
-        )
-        summary.update(_diagnostics(mc, learner, source_models, stats, policy))
-        summary.update(rec)
-        summary["algorithm"] = algo
-        state = {f"w_{i}": w for i, w in enumerate(getattr(learner, "w", []))}
-        path = Path(str(checkpoint_path) + ".npz")
-        np.savez(path, policy=np.asarray(policy), **state)
-        return TrainOutput(
-            checkpoint=path,
-            metrics=metrics,
-            wall_time_s=time.perf_counter() - start,
-            env_steps=total_env_steps,
-            summary=summary,
-            metric_unit="steps",
-        )
+def _learn(algo, train, env, env_params, seed, total_env_steps, checkpoint_path, progress, sources):
+    start = time.perf_counter()
+    task, rec = _target(env, env_params, seed)
+    mc = model_class(env.name, task, train)
+    rng = np.random.default_rng([int(seed), 3])
+    if algo == "psrl":
+        learner: Any = Psrl(mc, _posterior(mc, train), rng)
+        source_models = None
+    else:
+        declared = env_params["target"]["sources"] if "target" in env_params else None
+        source_models = _sources(env, mc, sources or {}, declared)
+        prior_p = train["prior_p"] if algo == "meta_mlemtrl" else 1.0
+        learner = Mlem(mc, source_models, train["optimizer"], prior_p, rng)
+    metrics, summary, (stats, policy, oracle) = run_online(
+        mc, learner, _vec_factory(env, task, seed), seed, total_env_steps, train, progress
+    )
+    summary.update(_diagnostics(mc, learner, source_models, stats, policy))
+    summary.update(rec)
+    summary["algorithm"] = algo
+    state = {f"w_{i}": w for i, w in enumerate(getattr(learner, "w", []))}
+    path = Path(str(checkpoint_path) + ".npz")
+    np.savez(path, policy=np.asarray(policy), **state)
+    return TrainOutput(
+        checkpoint=path,
+        metrics=metrics,
+        wall_time_s=time.perf_counter() - start,
+        env_steps=total_env_steps,
+        summary=summary,
+        metric_unit="steps",
+    )
+
+
+def _train_transfer(algo: str):
+    """MLEMTRL's train: it takes `sources` (train_from), the source models' artifacts."""
+
+    def train(params, train, *, env, env_params, seed, total_env_steps, checkpoint_path,
+              on_progress=None, sources=None, **_):  # fmt: skip
+        return _learn(
+            algo, train, env, env_params, seed, total_env_steps, checkpoint_path, on_progress,
+            sources,
+        )  # fmt: skip
 
     return train
+
+
+def _train_psrl(params, train, *, env, env_params, seed, total_env_steps, checkpoint_path,
+                on_progress=None, **_):  # fmt: skip
+    """PSRL's train: from scratch, so no `sources` (a scenario's train_from passes it by)."""
+    return _learn(
+        "psrl", train, env, env_params, seed, total_env_steps, checkpoint_path, on_progress, None
+    )
 
 
 def _posterior(mc, train):
@@ -346,20 +352,20 @@ MLEMTRL = _kind(
     "mlemtrl",
     "Paper E Algorithm 6: ML weights over source models (cvxpy + Clarabel), then planning",
     MLEM,
-    _train_online("mlemtrl"),
+    _train_transfer("mlemtrl"),
     "mlemtrl",
 )
 META_MLEMTRL = _kind(
     "meta_mlemtrl",
     "Paper E Algorithm 7: MLEMTRL's model or the empirical one, by posterior with prior p",
     META,
-    _train_online("meta_mlemtrl"),
+    _train_transfer("meta_mlemtrl"),
     "mlemtrl",
 )
 PSRL_KIND = _kind(
     "psrl",
     "Paper E's baseline: posterior sampling RL from scratch (Dirichlet / Normal-Gamma, MNIW)",
     PSRL,
-    _train_online("psrl"),
+    _train_psrl,
     "psrl",
 )
