@@ -147,6 +147,10 @@ class BatchVecEnv(gym.vector.VectorEnv):
         self._next_episode = 0
         self._needs_reset = True
         self._truncation_codes = truncation_codes(self.outcomes, self.truncations)
+        # outcome code -> truncated?, a lookup instead of np.isin's sort on every step
+        # (int8 codes; a negative one indexes from the end, which is its own slot too)
+        self._is_truncation = np.zeros(256, dtype=bool)
+        self._is_truncation[self._truncation_codes] = True
 
     @property
     def backend(self) -> str:
@@ -232,7 +236,7 @@ class BatchVecEnv(gym.vector.VectorEnv):
             finals["final_obs"][idx] = f_obs
             for k in self.final_keys:
                 finals[f"final_{k}"][idx] = f_info[k]
-        truncated = np.isin(outcome, self._truncation_codes)
+        truncated = self._is_truncation[outcome.astype(np.int64)]
         terminated = done & ~truncated
         info.update(
             {
