@@ -67,6 +67,7 @@ def test_mlemtrl_weights_converge_to_a_realisable_lqr_targets_draw(tmp_path):
     assert s["total_deviation_l1"] < 1e-6 and s["kl_best_proxy"] < 1e-12
     # it plays the oracle's gain from the first re-plans on (step 1 plans on uniform weights)
     assert abs(s["cumulative_regret"]) < 0.01
+    assert abs(s["cumulative_cost_regret"]) < 0.01  # the same in the quadratic cost
 
 
 def test_on_a_realisable_chain_mlemtrl_learns_faster_than_psrl(tmp_path):
@@ -131,6 +132,24 @@ def test_the_oracles_episode_returns_are_the_same_seeds_episodes(tmp_path):
         obs, r, *_ = vec.step(a)
         total += r[0]
     assert G[5] == total
+
+
+def test_cartpoles_cost_regret_sees_what_its_saturated_reward_does_not(tmp_path):
+    """Non-realisable CartPole: MLEMTRL balances as long as the oracle (reward regret 0) but
+    with the proxy's gain, so its quadratic cost exceeds the oracle's on the same episodes."""
+    sources = [
+        {"length": 0.4, "masspole": 0.1},
+        {"length": 0.6, "masspole": 0.2},
+        {"length": 0.5, "masscart": 1.5},
+    ]
+    srcs = _sources("cartpole", {}, sources, tmp_path, fit="true")
+    target = _target({}, sources, "non_realisable", min_gap=0.05)
+    s = _train("mlemtrl", "cartpole", target, tmp_path, "m", 3000, 0, srcs).summary
+    assert s["cumulative_regret"] == 0.0
+    assert s["cumulative_cost_regret"] > 1.0
+    assert "cumulative_cost_regret" not in _train(
+        "psrl", "chain", _target({}, CHAIN_SOURCES, "realisable"), tmp_path, "p", 200
+    ).summary  # tabular: rewards only
 
 
 def test_replan_schedule_doubles_then_keeps_its_period():

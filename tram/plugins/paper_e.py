@@ -7,6 +7,7 @@ PLUGIN = Plugin(
     description="Paper E: model-transfer RL (MLEMTRL, Meta-MLEMTRL, PSRL) on Chain, CartPole, LQR",
     env_modules=("tram.sim.paper_e.kind",),
     agent_modules=("tram.agents.paper_e.kinds",),
+    report_modules=("tram.report.paper_e.reports",),
     packages=("cvxpy", "clarabel", "scipy"),
     rng_blocks=(3,),  # tags 48-51
 )

@@ -112,6 +112,8 @@ class TabularClass:
     def log_likelihood(self, model: dict, stats: dict, noise=None) -> float:
         return tabular_log_likelihood(model["P"], stats["counts"])
 
+    cost = None  # rewards only: no quadratic cost to compare
+
     # --- planning and acting ----------------------------------------------------------
     def plan(self, model: dict, previous=None) -> np.ndarray:
         return value_iteration(model["P"][None], model["R"][None], gamma=self.gamma).policy[0]
@@ -208,6 +210,12 @@ class LinearClass:
             return dict(prior)
         F, _ = empirical_linear(stats)
         return {"A": F[:, : self.ds], "B": F[:, self.ds :], "Sigma": prior["Sigma"]}
+
+    def cost(self, next_obs: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The planner's quadratic cost x'^T Q x' + u^T R u per row (the LQR's is its reward's:
+        1 - cost; CartPole's reward saturates at one per step, its cost does not)."""
+        x = np.asarray(next_obs, float)
+        return np.einsum("ei,ij,ej->e", x, self.Q, x) + np.einsum("ei,ij,ej->e", u, self.R, u)
 
     def log_likelihood(self, model: dict, stats: LinearGaussianStats, noise=None) -> float:
         sigma = model["Sigma"] if noise is None else noise

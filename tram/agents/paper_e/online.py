@@ -9,7 +9,9 @@ is fixed, so a step is one lookup (tabular) or one matrix-vector product (linear
 Regret (§4.1, R = V* - V^pi) is measured per episode with common random numbers: the oracle
 (the same planner on the true target model; `Oracle`) plays episode e of the same seed, whose
 initial state and slips are functions of (seed, e) alone, and episode e's regret is its
-return minus the agent's. The oracle's episodes run as one batch per chunk.
+return minus the agent's. The oracle's episodes run as one batch per chunk. For the linear
+classes the same comparison of the planner's quadratic cost is the "cost regret": CartPole's
+reward (one per step) saturates once both balance, its cost does not (Fig. 3).
 """
 
 from __future__ import annotations
@@ -42,24 +44,30 @@ class Oracle:
         self.make_vec, self.mc, self.seed, self.chunk = make_vec, mc, int(seed), int(chunk)
         self.policy = mc.plan(mc.true_model())
         self.returns = np.zeros(0)
+        self.costs = np.zeros(0)  # per-episode quadratic cost (linear classes), else zeros
 
     def upto(self, n: int) -> np.ndarray:
         while len(self.returns) < n:
-            self.returns = np.concatenate([self.returns, self._run(len(self.returns))])
+            G, C = self._run(len(self.returns))
+            self.returns = np.concatenate([self.returns, G])
+            self.costs = np.concatenate([self.costs, C])
         return self.returns
 
-    def _run(self, first: int) -> np.ndarray:
+    def _run(self, first: int) -> tuple[np.ndarray, np.ndarray]:
         vec = self.make_vec(self.chunk)
         obs, _ = vec.reset(seed=self.seed, options={"episode_start": first})
-        G = np.zeros(self.chunk)
+        G, C, running = np.zeros(self.chunk), np.zeros(self.chunk), np.zeros(self.chunk)
         done = np.zeros(self.chunk, bool)
         while not done.all():
-            a, _ = self.mc.act(self.policy, obs)
+            a, u = self.mc.act(self.policy, obs)
             obs, _, term, trunc, info = vec.step(a)
+            if self.mc.cost is not None:
+                running += np.where(done, 0.0, self.mc.cost(info["final_obs"], u))
             ended = (term | trunc) & ~done
             G[ended] = info["episode_return"][ended]
+            C[ended] = running[ended]
             done |= term | trunc
-        return G
+        return G, C
 
 
 # --- learners: update(new transitions, all statistics) -> policy ---------------------------
@@ -173,6 +181,7 @@ def run_online(
     policy = mc.plan(learner.model)
     last = 0
     cum_reward, regret, episodes = 0.0, 0.0, 0
+    cost_regret, ep_cost = 0.0, 0.0
     metrics: list[tuple[int, str, float]] = []
     for t in range(steps):
         noise = noise_sd * noise_rng.standard_normal((1, mc.input_dim())) if noise_sd else None
@@ -185,9 +194,13 @@ def run_online(
         buf.action[t], buf.u[t], buf.reward[t] = a[0], u[0], r[0]
         buf.next_obs[t] = info["final_obs"][0]
         cum_reward += float(r[0])
+        if mc.cost is not None:
+            ep_cost += float(mc.cost(info["final_obs"], u)[0])
         if term[0] or trunc[0]:
             e = int(info["episode_index"][0])
             regret += float(oracle.upto(e + 1)[e] - info["episode_return"][0])
+            cost_regret += ep_cost - float(oracle.costs[e])
+            ep_cost = 0.0
             episodes += 1
         obs = next_obs
         n = t + 1
@@ -202,6 +215,8 @@ def run_online(
                 (n, "cumulative_regret", regret),
                 (n, "episodes", float(episodes)),
             ]
+            if mc.cost is not None:
+                metrics.append((n, "cumulative_cost_regret", cost_regret))
             metrics += [(n, k, v) for k, v in learner.metrics().items()]
             if on_progress is not None:
                 on_progress(n, steps)
@@ -211,6 +226,7 @@ def run_online(
         "cumulative_reward": cum_reward,
         "cumulative_regret": regret,
         "episodes": episodes,
+        **({"cumulative_cost_regret": cost_regret} if mc.cost is not None else {}),
         "replans": len([t for t in replans if t <= steps]),
     }
     return metrics, summary, (stats, policy, oracle)
