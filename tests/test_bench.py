@@ -16,6 +16,7 @@ BENCH = Path(__file__).resolve().parents[1] / "bench"
 RUNS = {
     "bench_env.py": ["--sizes", "2", "--repeats", "1", "--seconds", "0.001"],
     "bench_env_c.py": ["--sizes", "2", "--repeats", "1", "--seconds", "0.001"],
+    "bench_env_stg.py": ["--sizes", "2", "--repeats", "1", "--seconds", "0.001"],
     "bench_dqn.py": [
         "--repeats",
         "1",
@@ -28,6 +29,7 @@ RUNS = {
         "--goal-budget",
         "64",
     ],
+    "bench_drqn.py": ["--repeats", "1", "--grad-steps", "2", "--warmup", "1", "--replay", "512"],
     # exits non-zero if the compiled cvxpy problem recompiled (its own check)
     "bench_mle_weights.py": ["--quick"],
 }

@@ -1,5 +1,5 @@
-"""Paper A: learning negotiation in intersections with short-term-goal actions (the STG env;
-Paper B reuses it). Agents and reports come with later items of issue 18."""
+"""Paper A: learning negotiation in intersections with short-term-goal actions (the STG env,
+which Paper B reuses; DQN and DRQN on the network of eqs. A.9-A.14)."""
 
 from tram.contract.plugins import GymId, Plugin
 
@@ -7,8 +7,9 @@ STG_ID = "tram/PaperA-STG-v0"  # single crossing by default; params: crossings, 
 
 PLUGIN = Plugin(
     name="paperA",
-    description="Paper A: the short-term-goal intersection and its sliding-mode controller",
+    description="Paper A: short-term-goal actions through a sliding-mode controller, DQN and DRQN",
     env_modules=("tram.sim.stg.kind",),
+    agent_modules=("tram.agents.paper_a.kinds",),
     gym_ids=(GymId(STG_ID, "tram.sim.stg.env:STGEnv", "tram.sim.stg.vector_env:STGVecEnv"),),
     rng_blocks=(4,),  # tags 64-70
 )

@@ -16,6 +16,11 @@ its outcome spec (learning-curve rates per outcome label, truncations) and its o
 form: the Fig. 2 car-set network for "car_set", a plain MLP (`FlatNet`) for "flat". Paper D's
 Oracle DQN is observation="oracle" (D.11), the DQN without intention observation="observed"
 (D.12).
+
+A kind of the family may replace the network, the learner, the replay memory and the agent it
+saves (`Recipe`; Paper A's DRQN: its LSTM network, sequence learner and sequence replay) and
+keep this loop. A learner or replay with `episodes_done(done)` is told after every step which
+environments' episodes ended (a recurrent learner resets their acting state there).
 """
 
 from __future__ import annotations
@@ -42,6 +47,22 @@ from tram.contract.envs import EnvKind, OutcomeSpec, observation_dim
 from tram.contract.rollout import EpisodeResults, evaluate
 
 EnvFactory = Callable[[int, int, str], Any]  # (num_envs, seed, observation) -> vector env
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """The parts of a DQN-family training a kind may replace; each default is the DQN's."""
+
+    #: (config, layout, n_actions) -> one network; None: the Fig. 2 CarSetNet (FlatNet for a
+    #: flat observation). An env's own `make_network` hook (QPF's) still wins over it.
+    network: Callable[[DQNConfig, Any, int], torch.nn.Module] | None = None
+    #: (config, network group) -> the learner: `act`, `update(replay.sample(...))`, `online`
+    learner: Callable[[DQNConfig, torch.nn.Module], DQNLearner] = DQNLearner
+    #: (config, obs_dim, n_actions or None (no masks stored), members, num_envs) -> the replay
+    #: memory: `add_batch`, `sample`, `state_dict`; None: ReplayBuffer(config.replay_size, ..)
+    replay: Callable[[DQNConfig, int, int | None, int, int], Any] | None = None
+    #: (network, config, observation, scaler=) -> the agent evaluated and saved (`save(path)`)
+    agent: Callable[..., Any] = DQNAgent
 
 
 @dataclass
@@ -103,6 +124,7 @@ def train(
     on_progress: Callable[[int, int], None] | None = None,
     env_factory: EnvFactory | None = None,
     snapshot: Snapshot | None = None,
+    recipe: Recipe | None = None,
 ) -> TrainResult:
     """Train one DQN on `env_kind` with resolved `env_params`; deterministic given `seed`
     (torch, numpy and environment seeds). `env_factory` replaces the kind's factory (belief
@@ -118,6 +140,7 @@ def train(
         on_progress=on_progress,
         env_factory=env_factory,
         snapshot=snapshot,
+        recipe=recipe,
     )[0]
 
 
@@ -133,6 +156,7 @@ def train_group(
     on_progress: Callable[[int, int], None] | None = None,
     env_factory: EnvFactory | None = None,
     snapshot: Snapshot | None = None,
+    recipe: Recipe | None = None,
 ) -> list[TrainResult]:
     """Train K DQNs that differ only in seed, as one network with a member axis
     (tram.agents.grouped): one forward, one backward and one Adam step serve all K.
@@ -148,6 +172,7 @@ def train_group(
     killed mid-way repeats at most one interval of work.
     """
     cfg = config
+    recipe = recipe or Recipe()
     K = len(seeds)
     if K < 1 or len(checkpoint_paths) != K:
         raise ValueError(
@@ -184,7 +209,9 @@ def train_group(
     hook = getattr(env, "make_network", None)
 
     def make_network():  # member k: built right after torch.manual_seed(seeds[k])
-        if flat:
+        if recipe.network is not None:
+            network = recipe.network(cfg, layout, n_actions)
+        elif flat:
             network = build_flat_network(cfg, obs_dim, n_actions)
         else:
             network = build_network(
@@ -194,14 +221,20 @@ def train_group(
 
     if hook is not None:
         scaler = env.make_scaler(env_params, cfg.normalize) or scaler
-    learner = DQNLearner(cfg, build_group(make_network, seeds))
-    replay = ReplayBuffer(cfg.replay_size, obs_dim, n_actions if cfg.q_masking else None, members=K)
+    learner = recipe.learner(cfg, build_group(make_network, seeds))
+    stored_actions = n_actions if cfg.q_masking else None  # masks are stored for Q-masking
+    if recipe.replay is not None:
+        replay = recipe.replay(cfg, obs_dim, stored_actions, K, cfg.num_envs)
+    else:
+        replay = ReplayBuffer(cfg.replay_size, obs_dim, stored_actions, members=K)
+    # told which episodes ended after every step (a recurrent learner's acting state)
+    on_done = [f for f in (getattr(x, "episodes_done", None) for x in (learner, replay)) if f]
     # the same schedule for every member: they all step in lockstep
     epsilon = LinearSchedule(cfg.eps_start, cfg.eps_end, cfg.eps_decay_steps)
     eval_factory = lambda n: make_env(n, cfg.eval_seed, observation)  # fixed episodes
 
     def agent_of(k: int) -> DQNAgent:  # member k as a single-network agent (a copy of its weights)
-        return DQNAgent(member(learner.online, k), cfg, observation, scaler=scaler)
+        return recipe.agent(member(learner.online, k), cfg, observation, scaler=scaler)
 
     metrics: list[list[tuple[int, str, float]]] = [[] for _ in range(K)]
     timing = {"simulate": 0.0, "act": 0.0, "learn": 0.0, "store": 0.0, "evaluate": 0.0}
@@ -321,6 +354,8 @@ def train_group(
             None if stored_mask is None else stored_mask[:, keep],
         )
         done = terminated | truncated
+        for f in on_done:
+            f(done)
         episodes += done.sum(1)
         obs_n = np.stack([n if not d.any() else scaler(o) for n, d, o in zip(next_n, done, obs)])
         mask = masks(infos, "action_mask")
