@@ -147,9 +147,12 @@ def test_cartpoles_cost_regret_sees_what_its_saturated_reward_does_not(tmp_path)
     s = _train("mlemtrl", "cartpole", target, tmp_path, "m", 3000, 0, srcs).summary
     assert s["cumulative_regret"] == 0.0
     assert s["cumulative_cost_regret"] > 1.0
-    assert "cumulative_cost_regret" not in _train(
-        "psrl", "chain", _target({}, CHAIN_SOURCES, "realisable"), tmp_path, "p", 200
-    ).summary  # tabular: rewards only
+    assert (
+        "cumulative_cost_regret"
+        not in _train(
+            "psrl", "chain", _target({}, CHAIN_SOURCES, "realisable"), tmp_path, "p", 200
+        ).summary
+    )  # tabular: rewards only
 
 
 def test_replan_schedule_doubles_then_keeps_its_period():
