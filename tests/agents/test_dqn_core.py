@@ -363,3 +363,15 @@ def test_agent_protocol():
     for bad in ("", None):
         with pytest.raises(ValueError):
             DQNAgent(build_network(cfg, 4, 2, 4), cfg, observation=bad)
+
+
+def test_the_fig2_networks_functional_dropout_is_off_when_acting():
+    """The MLP drops out with F.dropout, not an nn.Dropout module: the learner must still act
+    (and take the double-DQN argmax) in eval mode, deterministically."""
+    net = CarSetNet(4, 2, 4, dropout=0.5)
+    learner = DQNLearner(DQNConfig(), net)
+    assert learner._stochastic
+    obs = np.random.default_rng(0).standard_normal((8, 4 + 2 * 4)).astype(np.float32)
+    assert np.array_equal(learner.q_values(obs), learner.q_values(obs))
+    assert learner.online.training  # and back to training mode for the updates
+    assert not DQNLearner(DQNConfig(), CarSetNet(4, 2, 4))._stochastic

@@ -123,7 +123,12 @@ class DQNLearner:
         else:
             self.optimizer = torch.optim.Adam(self.params, lr=config.learning_rate)
         # dropout makes the online network stochastic: then Q(s', .) for the argmax is taken in eval mode
-        self._stochastic = any(isinstance(m, nn.Dropout) and m.p > 0 for m in self.online.modules())
+        # dropout as a module (nn.Dropout) or as the Fig. 2 MLP's functional F.dropout: either
+        # way acting and the double-DQN argmax must run in eval mode, without the noise
+        self._stochastic = any(
+            (isinstance(m, nn.Dropout) and m.p > 0) or float(getattr(m, "dropout", 0.0) or 0.0) > 0
+            for m in self.online.modules()
+        )
         self.grad_steps = 0
         # one online pass over [s; s'] saves per-op overhead on small networks; an arithmetic-bound
         # network (QPF's particle set) sets concat_double_forward = False to skip the s' backward
