@@ -261,7 +261,7 @@ def swept(tmp_path_factory):
 @pytest.fixture(scope="module")
 def stored(swept):
     """(agent, scenario, seed) -> summary of every finished learner run."""
-    from conftest import sql_rows
+    from tests.conftest import sql_rows
 
     _tmp, _exp, url = swept
     rows = sql_rows(
@@ -363,7 +363,7 @@ def test_figure_4_is_the_ablation_over_p(swept, stored):
 
 
 def test_table_1_regret_and_rules_from_the_stored_curves(swept, stored):
-    from conftest import sql_rows
+    from tests.conftest import sql_rows
 
     rows = _table(swept, "1")
     assert len(rows) == 3 * 2 * 3  # envs x settings x learners
