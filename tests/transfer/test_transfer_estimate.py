@@ -191,3 +191,29 @@ def test_convex_hull_in_and_out():
     # a point: 1-D hull [0, 1]
     assert in_convex_hull([0.5], [[0.0], [1.0]]) and not in_convex_hull([1.5], [[0.0], [1.0]])
     assert realisability_gap([1.5], [[0.0], [1.0]])[0] == pytest.approx(0.5)
+
+
+def test_a_failed_clarabel_solve_falls_back_to_slsqp_and_is_counted(monkeypatch):
+    """cvxpy/Clarabel can fail outright on near-degenerate data (seen at 1e5 Chain steps):
+    the estimator then answers with SLSQP from its last weights instead of ending the run."""
+    import tram.transfer.estimate as E
+
+    rng = np.random.default_rng(3)
+    P = rng.dirichlet(np.ones(4), size=(3, 4, 2))  # (K, S, A, S)
+    counts = rng.integers(0, 20, size=(4, 2, 4)).astype(float)
+    A = rng.standard_normal((3, 2, 2)) * 0.3
+    B = rng.standard_normal((3, 2, 1))
+    x = rng.standard_normal((50, 2))
+    u = rng.standard_normal((50, 1))
+    stats = LinearGaussianStats.from_transitions(x, u, x @ A[0].T + u @ B[0].T)
+    want_t = TabularMLE(P, method="slsqp").solve(counts)
+    want_l = LinearGaussianMLE(A, B, np.eye(2), method="slsqp").solve(stats)
+
+    def fail(problem, w):
+        raise E.ClarabelFailed("Clarabel did not solve the MLE (last status: optimal)")
+
+    monkeypatch.setattr(E, "_solve_clarabel", fail)
+    tab = TabularMLE(P)
+    lin = LinearGaussianMLE(A, B, np.eye(2))
+    assert np.allclose(tab.solve(counts), want_t, atol=1e-8) and tab.fallbacks == 1
+    assert np.allclose(lin.solve(stats), want_l, atol=1e-8) and lin.fallbacks == 1

@@ -65,7 +65,12 @@ def _solve_clarabel(problem: cp.Problem, w: cp.Variable) -> np.ndarray:
                 continue
         if w.value is not None and problem.status in ("optimal", "optimal_inaccurate"):
             return project_simplex(np.asarray(w.value))
-    raise RuntimeError(f"Clarabel did not solve the MLE: {problem.status}")
+    raise ClarabelFailed(f"Clarabel did not solve the MLE (last status: {problem.status})")
+
+
+class ClarabelFailed(RuntimeError):
+    """Both Clarabel attempts failed: the estimators fall back to SLSQP from the last weights
+    and count it (`fallbacks`), so a run goes on with the paper's own optimiser."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -212,6 +217,7 @@ class TabularMLE:
         self._support = np.flatnonzero(flat.max(axis=0) > 0)
         self._X = flat[:, self._support].T  # (E, K)
         self.w = np.full(self.k, 1.0 / self.k)
+        self.fallbacks = 0  # solves where Clarabel failed and SLSQP answered (ClarabelFailed)
         if method == "clarabel":
             self._wvar = cp.Variable(self.k, nonneg=True)
             self._n = cp.Parameter(len(self._support), nonneg=True)
@@ -244,10 +250,14 @@ class TabularMLE:
             self.w = _check_simplex_start(w0, self.k) if w0 is not None else self.w
             return self.w.copy()
         nn = n / total
+        w = None
         if self.method == "clarabel":
             self._n.value = nn
-            w = _solve_clarabel(self._problem, self._wvar)
-        else:
+            try:
+                w = _solve_clarabel(self._problem, self._wvar)
+            except ClarabelFailed:
+                self.fallbacks += 1
+        if w is None:
             seen = nn > 0
             X, c = self._X[seen], nn[seen]
 
@@ -306,6 +316,7 @@ class LinearGaussianMLE:
         self.sigma = sigma
         self.method = method
         self.w = np.full(self.k, 1.0 / self.k)
+        self.fallbacks = 0  # solves where Clarabel failed and SLSQP answered (ClarabelFailed)
         if not self.per_source:
             self._si = np.linalg.inv(sigma)
             self._W = np.linalg.cholesky(self._si).T  # W'W = Si
@@ -346,11 +357,15 @@ class LinearGaussianMLE:
         else:
             b, M = self._quadratic(stats)
             scale = 1.0 / stats.n  # the argmax is unchanged; keeps the solver well scaled
+            w = None
             if self.method == "clarabel":
                 self._b.value = b * scale
                 self._M.value = M * np.sqrt(scale)
-                w = _solve_clarabel(self._problem, self._wvar)
-            else:
+                try:
+                    w = _solve_clarabel(self._problem, self._wvar)
+                except ClarabelFailed:
+                    self.fallbacks += 1
+            if w is None:
                 G = (M.T @ M) * scale
                 bs = b * scale
                 w = _slsqp(lambda w: (-(bs @ w) + 0.5 * w @ G @ w, -bs + G @ w), start)

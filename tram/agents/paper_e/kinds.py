@@ -271,6 +271,8 @@ def _diagnostics(mc, learner, sources, stats, policy) -> dict[str, Any]:
             estimation_error_l1=float(np.abs(mc.vector(est) - mc.vector(proxy["model"])).sum()),
             kl_best_proxy=_kl(mc, true, proxy["model"], stats),
         )
+        # solves where Clarabel failed and SLSQP (the paper's optimiser) answered
+        out["clarabel_fallbacks"] = int(learner.estimator.fallbacks)
         if getattr(learner, "chose_mlem", None):
             out["meta_chose_mlem_fraction"] = float(np.mean(learner.chose_mlem))
         if mc.name == "tabular":
