@@ -10,6 +10,7 @@ PLUGIN = Plugin(
     description="Paper A: short-term-goal actions through a sliding-mode controller, DQN and DRQN",
     env_modules=("tram.sim.stg.kind",),
     agent_modules=("tram.agents.paper_a.kinds",),
+    report_modules=("tram.report.paper_a.reports",),
     gym_ids=(GymId(STG_ID, "tram.sim.stg.env:STGEnv", "tram.sim.stg.vector_env:STGVecEnv"),),
     rng_blocks=(4,),  # tags 64-70
 )
