@@ -134,3 +134,15 @@ STG_DRQN = _kind(
     "Paper A's DRQN (eqs. A.9-A.14): an LSTM trained on sequences of 4, loss on the last",
     8.0e-3,
 )
+
+
+# Scripted baselines on the STG intersection: what a fixed rule reaches (tram's calibration).
+from tram.agents.scripted_kind import scripted_kind  # noqa: E402
+
+for _name, _cls, _what in (
+    ("stg_keep_speed", "KeepSpeed", "always keep the set speed (alpha_1), whatever crosses"),
+    ("stg_time_gap", "TimeGap", "stop for a car whose arrival is within `margin` s of ego's"),
+):
+    register_agent_kind(
+        scripted_kind(_name, f"tram.agents.paper_a.scripted.{_cls}", _what, env_kinds=("stg",))
+    )
