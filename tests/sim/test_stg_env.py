@@ -300,8 +300,25 @@ def test_double_crossing_spawns_cars_on_both_roads():
     assert 0.3 < lane.mean() < 0.7
 
 
+def test_room_to_stop_puts_ego_at_least_its_braking_distance_before_the_line():
+    env = STGVecEnv(P.replace(ego_room_to_stop=True), 512, seed=0)
+    env.reset()
+    s = env.sim.state
+    braking = s.ego_v**2 / (2 * P.a_max)
+    assert (s.ego_p >= braking + P.ego_p_min - 1e-9).all()
+    assert (s.ego_p <= braking + P.ego_p_max + 1e-9).all()
+    # without it, Paper B's ranges: ego cannot stop before the line in most episodes
+    plain = STGVecEnv(P, 512, seed=0)
+    plain.reset()
+    start = (P.lane_width + P.car_length) / 2
+    can_stop = plain.sim.state.ego_v**2 / (2 * P.a_max) <= plain.sim.state.ego_p - start
+    assert 0.2 < can_stop.mean() < 0.45
+
+
 # --- the scalar reference, parameters, kind, gymnasium -----------------------------------
-@pytest.mark.parametrize("changes", [{}, {"crossings": 2, "d_cross": 4.0, "phi": 0.0}])
+@pytest.mark.parametrize(
+    "changes", [{}, {"crossings": 2, "d_cross": 4.0, "phi": 0.0}, {"ego_room_to_stop": True}]
+)
 def test_the_vectorised_env_equals_the_per_env_reference(changes):
     prm = P.replace(**changes)
     vec, ref = STGVecEnv(prm, 16, seed=4), STGReferenceVecEnv(prm, 16, seed=4)

@@ -65,6 +65,10 @@ class STGParams:
     ego_p_max: float = 55.0
     ego_v_min: float = 10.0  # m/s, initial speed (Paper B §5.3)
     ego_v_max: float = 30.0
+    #: add ego's braking distance v0^2 / (2 a_max) to its drawn p0, so that every episode leaves
+    #: room to stop before the intersection (False: Paper B §5.3's ranges as they are, where
+    #: that holds for only a third of the spawns; docs/results/paperA-quick.md)
+    ego_room_to_stop: bool = False
     v_max: float = 30.0  # m/s, ego's set speed of A.1 and the observation's speed scale
     follow_distance: float = 8.0  # m, distance alpha_3-alpha_6 keep to their car (A.2's d)
 

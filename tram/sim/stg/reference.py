@@ -79,6 +79,8 @@ class STGRefEnv(ScalarEnv):
         dp, dv = prm.ego_p_max - prm.ego_p_min, prm.ego_v_max - prm.ego_v_min
         self.ego_p = prm.ego_p_min + dp * u(streams.T_A_EGO_P, 0, 0)
         self.ego_v = prm.ego_v_min + dv * u(streams.T_A_EGO_V, 0, 0)
+        if prm.ego_room_to_stop:
+            self.ego_p += self.ego_v * self.ego_v / (2.0 * prm.a_max)
         self.ego_a = 0.0
         self.substep = self.steps = self.invalid_actions = 0
         self.ret = 0.0

@@ -76,8 +76,11 @@ def reset_slots(
     take = lambda a: np.take_along_axis(a, order, axis=1)
     p0, lane, v0, intention = take(p0), take(lane), take(v0), take(intention)
 
-    s.ego_p[env] = _scaled(rng.uniform(key, streams.T_A_EGO_P, 0, 0), prm.ego_p_min, prm.ego_p_max)
-    s.ego_v[env] = _scaled(rng.uniform(key, streams.T_A_EGO_V, 0, 0), prm.ego_v_min, prm.ego_v_max)
+    ego_p = _scaled(rng.uniform(key, streams.T_A_EGO_P, 0, 0), prm.ego_p_min, prm.ego_p_max)
+    ego_v = _scaled(rng.uniform(key, streams.T_A_EGO_V, 0, 0), prm.ego_v_min, prm.ego_v_max)
+    if prm.ego_room_to_stop:
+        ego_p = ego_p + ego_v * ego_v / (2.0 * prm.a_max)
+    s.ego_p[env], s.ego_v[env] = ego_p, ego_v
     s.ego_a[env] = 0.0
     s.substep[env] = 0
     s.steps[env] = 0
