@@ -31,10 +31,14 @@ def posterior_mlem(ll_mlem: float, ll_empirical: float, p: float) -> float:
     return float(np.exp(a - np.logaddexp(a, b)))
 
 
+def choose_mlem(q: float, rng) -> bool:
+    """True with probability q (drawing nothing when q is 0 or 1)."""
+    return bool(rng.random() < q) if 0.0 < q < 1.0 else q == 1.0
+
+
 def meta_select(mlem_model, empirical_model, ll_mlem, ll_empirical, p, rng):
     """Algorithm 7, line 8: (model, True if MLEMTRL's) drawn by the posterior with prior p."""
-    q = posterior_mlem(ll_mlem, ll_empirical, p)
-    chose_mlem = bool(rng.random() < q) if 0.0 < q < 1.0 else q == 1.0
+    chose_mlem = choose_mlem(posterior_mlem(ll_mlem, ll_empirical, p), rng)
     return (mlem_model if chose_mlem else empirical_model), chose_mlem
 
 

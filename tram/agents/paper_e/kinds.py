@@ -166,15 +166,16 @@ def _sources(env, mc, sources: dict[str, list], declared: list[dict] | None) -> 
     paths = sources.get("sources") or []
     if len(paths) < 2:
         raise ValueError("MLEMTRL needs at least two source models: train_from.sources")
-    models = []
+    models, metas = [], []
     for p in paths:
         model, meta = load_model(p)
         if meta.get("env") != env.name:
             raise ValueError(f"source model {Path(p).name} is of env {meta.get('env')!r}")
         models.append(model)
+        metas.append(meta)
     if declared is not None:
         wanted = [model_class(env.name, s, {}) for s in declared]
-        fitted = [model_class(env.name, load_model(p)[1]["task"], {}) for p in paths]
+        fitted = [model_class(env.name, meta["task"], {}) for meta in metas]
         same = len(wanted) == len(fitted) and all(
             np.allclose(mc.vector(a.true_model()), mc.vector(b.true_model()), atol=1e-12)
             for a, b in zip(wanted, fitted)

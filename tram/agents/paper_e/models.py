@@ -118,8 +118,9 @@ class TabularClass:
     def plan(self, model: dict, previous=None) -> np.ndarray:
         return value_iteration(model["P"][None], model["R"][None], gamma=self.gamma).policy[0]
 
-    def act(self, policy: np.ndarray, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(env actions, model inputs) of a batch of observations."""
+    def act(self, policy: np.ndarray, obs: np.ndarray, noise=None):
+        """(env actions, model inputs) of a batch of observations (discrete actions: no
+        control noise to add)."""
         a = policy[self.states(obs)]
         return a, a.astype(np.float64)[:, None]
 

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from tram.transfer.meta import meta_select, posterior_mlem
+from tram.transfer.meta import choose_mlem, posterior_mlem
 
 from .models import Transitions
 
@@ -100,7 +100,8 @@ class Mlem:
             ll_m = self.mc.log_likelihood(mu, stats)
             ll_e = self.mc.log_likelihood(emp, stats, noise=mu.get("Sigma"))
             self.q = posterior_mlem(ll_m, ll_e, self.prior_p)
-            model, chose = meta_select(mu, emp, ll_m, ll_e, self.prior_p, self.rng)
+            chose = choose_mlem(self.q, self.rng)  # Algorithm 7 line 8, q computed once
+            model = mu if chose else emp
             self.chose_mlem.append(chose)
         self.model = model
         return self.mc.plan(model, previous)
@@ -185,7 +186,7 @@ def run_online(
     metrics: list[tuple[int, str, float]] = []
     for t in range(steps):
         noise = noise_sd * noise_rng.standard_normal((1, mc.input_dim())) if noise_sd else None
-        a, u = mc.act(policy, obs, noise) if noise is not None else mc.act(policy, obs)
+        a, u = mc.act(policy, obs, noise)
         if eps and noise_rng.random() < eps:  # epsilon-greedy (discrete kinds only)
             a = noise_rng.integers(0, 2, size=1)
             u = (2.0 * a - 1.0)[:, None] if mc.name == "linear" else a.astype(float)[:, None]
