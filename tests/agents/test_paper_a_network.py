@@ -115,6 +115,18 @@ def test_dropout_is_on_in_training_mode_only():
     assert torch.equal(n(o), n(o))
 
 
+def test_dropout_sits_in_the_sub_networks_and_in_h3_only_with_dropout_joint():
+    def rates(m):
+        return [s.drop.p if s.drop is not None else 0.0 for s in (m.car, m.ego, m.joint)]
+
+    assert rates(net(dropout=0.2)) == [0.2, 0.2, 0.0]  # A.9-A.11 only
+    assert rates(net(dropout=0.2, dropout_joint=True)) == [0.2, 0.2, 0.2]
+    fc = net(dropout=0.2, shared=False)
+    assert fc.body.drop.p == 0.2 and fc.joint.drop is None
+    built = build_paper_a_network(PaperAConfig(dropout=0.3, dropout_joint=True), LAYOUT, A)
+    assert rates(built) == [0.3, 0.3, 0.3]
+
+
 def test_lstm_reset_makes_the_output_independent_of_the_steps_before():
     torch.manual_seed(0)
     lstm = LSTMLayer(5, 7)

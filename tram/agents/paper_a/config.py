@@ -26,10 +26,18 @@ class PaperAConfig(DQNConfig):
 
     # --- inherited fields with Paper A defaults (assumptions: the paper gives no table) ---
     batch_size: int = 32  # mini-batch size (assumed: Mnih et al.'s 32; Lample & Chaplot's)
+    # Paper D's 1e-4, 0.95 and a copy every 1,000 steps left the learners at the keep-speed
+    # rule's level after 30k env steps; these learned (docs/results/paperA-quick.md)
+    learning_rate: float = 5e-4  # Adam (assumed; measured against Paper D's 1e-4)
+    gamma: float = 0.99  # per 0.2 s decision: a ~20 s horizon, an episode's length (assumed)
+    target_update: int = 250  # gradient steps between hard target copies (assumed)
     car_hidden: tuple[int, ...] = (32, 32)  # widths of the shared car layers W1, W2 (A.9, A.10)
     ego_hidden: tuple[int, ...] = (16,)  # width of the ego layer W1^(ego) (A.11)
     joint_hidden: tuple[int, ...] = (64,)  # width of h^(3) (A.12), then any further tanh layers
-    dropout: float = 0.2  # dropout after every hidden layer (§5.3; the rate is assumed); 0 = off
+    dropout: float = 0.2  # dropout after the sub-networks' layers (§5.3; rate assumed); 0 = off
+    #: dropout after the joint layer h3 (A.12) too; off: with it there, next to the Q head, the
+    #: DQN stayed at the keep-speed rule's level, without it learned (docs/results/paperA-quick.md)
+    dropout_joint: bool = False
     # --- Paper A's switches ---
     #: shared per-car layers W1, W2 with per-car W_3i (eqs. A.9-A.12, Fig. 3); False: one fully
     #: connected network over the whole observation (the ablation of Fig. 7)

@@ -18,7 +18,8 @@ as the shared network's N copies of each car layer, then the joint layers.
 
 Every parameter lives in a `tram.agents.dqn.network.Dense` layer (the LSTM's gates too), so
 seed groups stack these networks like the Fig. 2 one (`tram.agents.dqn.members`); dropout
-(§5.3) is `nn.Dropout` after every hidden tanh layer, which the DQN learner detects (its
+(§5.3) is `nn.Dropout` after every hidden tanh layer of the per-car, ego and fully connected
+sub-networks (A.9-A.11; after h3 too with `dropout_joint`), which the DQN learner detects (its
 argmax over Q(s', .) is then taken without dropout noise).
 """
 
@@ -73,6 +74,7 @@ class PaperANet(nn.Module):
         shared: bool = True,
         car_ego_dim: int = -1,
         dropout: float = 0.0,
+        dropout_joint: bool = False,
         dueling: bool = False,
     ):
         super().__init__()
@@ -102,7 +104,10 @@ class PaperANet(nn.Module):
         else:  # Fig. 7's fully connected network: the car layers' units, over the whole o
             self.body = TanhStack(self.obs_dim, [n_cars * int(w) for w in car_hidden], dropout)
             joint_in = self.body.out_dim
-        self.joint = TanhStack(joint_in, joint_hidden, dropout)  # A.12 (and any further layers)
+        # A.12 (and any further layers); with dropout there too, next to the Q head, the DQN
+        # stayed at the keep-speed rule's level (docs/results/paperA-quick.md): off unless
+        # dropout_joint
+        self.joint = TanhStack(joint_in, joint_hidden, dropout if dropout_joint else 0.0)
         self.out_dim = self.joint.out_dim
         self.head = self.make_head(self.out_dim, dueling)
 
@@ -291,6 +296,7 @@ def build_paper_a_network(config, layout, n_actions: int) -> PaperANet:
         shared=config.shared,
         car_ego_dim=config.car_ego_dim,
         dropout=config.dropout,
+        dropout_joint=config.dropout_joint,
         dueling=config.dueling,
     )
     dims = (int(layout.ego_dim), int(layout.car_features), int(layout.n_cars), int(n_actions))

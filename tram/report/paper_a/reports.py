@@ -22,8 +22,7 @@ fully connected DRQN"). All are built from the runs of the `paperA` experiment's
 
 from __future__ import annotations
 
-from tram.errors import TramError
-from tram.report.builders import figure_path, scenario_of
+from tram.report.builders import check_scenario, figure_path, no_runs
 from tram.report.paper_a import data as D
 from tram.report.registry import FigureReport, ReportContext, ReportSpec, register_report
 from tram.report.tables import FrameTable
@@ -31,19 +30,6 @@ from tram.report.tables import FrameTable
 EXPERIMENT = "paperA"
 DRQN, DQN = "drqn-a", "dqn-a"
 NO_REPLAY, NO_DROPOUT, FULLY_CONNECTED = "drqn-a-noreplay", "drqn-a-nodropout", "drqn-a-fc"
-
-
-def _no_runs(ctx: ReportContext, what: str, report: str) -> TramError:
-    return TramError(
-        f"no {what} in the plan of experiment {ctx.experiment!r} (profile {ctx.profile}) "
-        f"for {report}",
-        f"run `tram sweep {ctx.experiment} --profile {ctx.profile}` first, or pass --experiment",
-    )
-
-
-def _check_scenario(ctx: ReportContext) -> None:
-    if ctx.scenario is not None:
-        scenario_of(ctx, ctx.scenario)  # a one-line error naming the valid ones
 
 
 def _schedule(ctx: ReportContext) -> str:
@@ -80,7 +66,7 @@ TABLE_1_NOTES = (
 
 
 def _table1(ctx: ReportContext) -> FrameTable:
-    _check_scenario(ctx)
+    check_scenario(ctx)
     frame = D.results_frame(ctx, D.plan_scenarios(ctx, "eval"))
     return FrameTable(
         title=TABLE_1.title,
@@ -99,12 +85,12 @@ def _figure(number: str, agents: tuple[str, ...], metrics: tuple[str, ...], colo
     def build(ctx: ReportContext) -> FigureReport:
         from tram.report.paper_a.figures import figure_learning
 
-        _check_scenario(ctx)
+        check_scenario(ctx)
         trained = {j.scenario for j in ctx.jobs if j.kind == "train" and j.agent in agents}
         scenarios = [s for s in D.plan_scenarios(ctx, "train") if s in trained]
         df = D.curves_frame(ctx, agents, scenarios)
         if df.empty:
-            raise _no_runs(
+            raise no_runs(
                 ctx, f"finished trainings of {' or '.join(map(repr, agents))}", f"figure {number}"
             )
         spec = FIGURES[number]
