@@ -246,6 +246,30 @@ def physics_step(
     return n, out
 
 
+class Decoded(NamedTuple):
+    """A decision's actions as the controllers take them (`decode_actions`), each (E,)."""
+
+    car: np.ndarray  # the slot alpha_{3+j} names (clipped into range for the other actions)
+    invalid: np.ndarray  # bool: keep distance to a car that is not there (`visible`)
+    follow: np.ndarray  # bool: a valid keep-distance action
+    act: np.ndarray  # the action run: an invalid one runs alpha_1, keep set speed
+    target_offset: np.ndarray  # m, the followed car's crossing point past the first
+
+
+def decode_actions(s: STGState, action: np.ndarray, visible: np.ndarray, prm: STGParams) -> Decoded:
+    """Which car each action follows and whether it is there (Paper A §6.2, Paper B §5.2)."""
+    rows = np.arange(action.shape[0])
+    car = np.clip(action - FOLLOW_FIRST, 0, s.p.shape[1] - 1)
+    invalid = (action >= FOLLOW_FIRST) & ~visible[rows, car]
+    return Decoded(
+        car=car,
+        invalid=invalid,
+        follow=(action >= FOLLOW_FIRST) & ~invalid,
+        act=np.where(invalid, KEEP_SPEED, action),
+        target_offset=s.lane[rows, car] * prm.d_cross,
+    )
+
+
 def decision_step(
     s: STGState, action: np.ndarray, visible: np.ndarray, prm: STGParams, ctl: SlidingModeParams
 ) -> tuple[STGState, np.ndarray, np.ndarray, np.ndarray]:
@@ -260,13 +284,8 @@ def decision_step(
     of ego's acceleration over the decision divided by dtau; plus r_invalid.
     Returns (state, outcome (E,) int8, reward (E,), invalid (E,) bool).
     """
-    E, C = s.p.shape
-    rows = np.arange(E)
-    car = np.clip(action - FOLLOW_FIRST, 0, C - 1)
-    invalid = (action >= FOLLOW_FIRST) & ~visible[rows, car]
-    follow = (action >= FOLLOW_FIRST) & ~invalid
-    act = np.where(invalid, KEEP_SPEED, action)
-    target_offset = s.lane[rows, car] * prm.d_cross
+    E = s.p.shape[0]
+    car, invalid, follow, act, target_offset = decode_actions(s, action, visible, prm)
     tr = traffic(s, prm)
     a_start = s.ego_a
     outcome = np.zeros(E, dtype=np.int8)
