@@ -6,7 +6,8 @@ import shutil  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
-from pg_server import pg_server, pg_url  # noqa: E402, F401  (a PostgreSQL server)
+from pg_server import pg_server, pg_url, store_url  # noqa: E402, F401  (a PostgreSQL server)
+from ray_cluster import ray_address, ray_cluster  # noqa: E402, F401  (a local Ray cluster)
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -4,8 +4,10 @@
 (initdb, pg_ctl: on PATH or in /usr/lib/postgresql/*/bin) in a temp folder, listening on
 127.0.0.1 only, on a free port, with fsync off; it is stopped (immediate mode) and its folder
 removed when the session ends. `pg_url` gives each test a fresh empty database as a
-postgresql+psycopg:// URL. PostgreSQL refuses to run as root: run as root, the server runs as
-the `postgres` system user. Where the binaries, that user or psycopg are missing, or the server
+postgresql+psycopg:// URL, and `store_url` runs a test once on each backend: an SQLite file
+(conftest's `db_url`) and such a database, its checkpoints in the same folder either way
+(`results/checkpoints` under the test's tmp_path). PostgreSQL refuses to run as root: run as
+root, the server runs as the `postgres` system user. Where the binaries, that user or psycopg are missing, or the server
 does not start, the tests that use it are skipped with the reason (TRAM_REQUIRE_PG=1 makes that
 a failure instead, for a CI that has PostgreSQL).
 """
@@ -163,3 +165,14 @@ def pg_server():
 def pg_url(pg_server: PgServer) -> str:
     """A fresh empty database on the test server, as an SQLAlchemy URL."""
     return pg_server.new_database()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def store_url(request, tmp_path, monkeypatch) -> str:
+    """The test's database on SQLite, then on PostgreSQL (skipped, saying why, where no server
+    can start; a failure under TRAM_REQUIRE_PG=1). A server database records its artifact root
+    from $TRAM_ARTIFACTS: the folder an SQLite file of `db_url` has beside it."""
+    if request.param == "sqlite":
+        return request.getfixturevalue("db_url")
+    monkeypatch.setenv("TRAM_ARTIFACTS", str(tmp_path / "results" / "checkpoints"))
+    return request.getfixturevalue("pg_url")

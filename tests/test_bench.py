@@ -32,6 +32,12 @@ RUNS = {
     "bench_drqn.py": ["--repeats", "1", "--grad-steps", "2", "--warmup", "1", "--replay", "512"],
     # exits non-zero if the compiled cvxpy problem recompiled (its own check)
     "bench_mle_weights.py": ["--quick"],
+    # exits non-zero if a job did not run exactly once; PostgreSQL where a server can start
+    "bench_coordinator_scale.py": ["--quick"],
+    # exits non-zero if the compiled MPC problem recompiled or the batched statuses differ
+    "bench_mpc.py": ["--quick"],
+    # DRQN + MPC against DRQN + SM on a few hundred env steps (the 3x target's ratio)
+    "bench_paper_b_train.py": ["--smoke"],
 }
 
 

@@ -109,8 +109,8 @@ def _staged_result(root: Path, tag: str, content: bytes) -> dict:
     return {"wall_time_s": 1.0, "summary": {}, "checkpoints": [ck]}
 
 
-def test_an_attempt_whose_lease_was_taken_over_never_replaces_the_recorded_file(db_url):
-    store = open_store(db_url)
+def test_an_attempt_whose_lease_was_taken_over_never_replaces_the_recorded_file(store_url):
+    store = open_store(store_url)
     store.add_sweep("e", "p", "sha", "abc", [{**RUN_ROW, "kind": "train", "key": KEY}])
     root = store.artifact_root
     root.mkdir(parents=True)

@@ -152,6 +152,11 @@ def _cpu_count() -> int:
         return os.cpu_count() or 1
 
 
+class ExecutorKind(str, Enum):
+    local = "local"
+    ray = "ray"
+
+
 @app.command()
 @_machine_faults
 def sweep(
@@ -166,7 +171,20 @@ def sweep(
         "--workers",
         "-w",
         min=0,
-        help="Worker processes (default: one per core; 0 = run in this process)",
+        help="Worker processes (default: one per core; 0 = run in this process); "
+        "with --executor ray: the most jobs at once (default: the cluster's CPUs)",
+    ),
+    executor: ExecutorKind = typer.Option(
+        ExecutorKind.local,
+        "--executor",
+        help="Where jobs compute: a local process pool, or a Ray cluster (pip install 'tram[ray]'; "
+        "every node mounts the artifact root at the same path)",
+    ),
+    address: Optional[str] = typer.Option(
+        None,
+        "--address",
+        help="With --executor ray: the cluster, `auto` or HOST:PORT of its head "
+        "(default: $RAY_ADDRESS, else a cluster started here, else a new local one)",
     ),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
     artifacts: Optional[Path] = typer.Option(None, "--artifacts", help=ARTIFACTS_HELP),
@@ -206,6 +224,15 @@ def sweep(
     from tram.config import load_experiments
     from tram.runner.plan import plan
 
+    on_ray = executor is ExecutorKind.ray
+    if on_ray and workers == 0:
+        _fail(
+            TramError(
+                "--workers 0 runs the jobs in this process", "leave it out with --executor ray"
+            )
+        )
+    if address is not None and not on_ray:
+        _fail(TramError("--address names a Ray cluster", "add --executor ray"))
     try:
         file = load_experiments(experiments)  # validated before the database is touched
         jobs = plan(file, name, profile)
@@ -233,12 +260,14 @@ def sweep(
         name,
         prof.name,
         jobs,
-        workers,
+        (workers or 0) if on_ray else workers,  # Ray: 0 is no cap, as many as the cluster's CPUs
         eval_batch or prof.eval_batch,
         retry_failed,
         lease_timeout,
         seed_group=seed_group or prof.seed_group,
         snapshot_every=prof.snapshot_every if snapshot_every is None else snapshot_every,
+        executor_kind=executor.value,
+        address=address,
     )
 
 
@@ -274,9 +303,12 @@ def _record_and_run(
         deps=[d for j in jobs for d in j.dep_rows()],
     )
     n_workers = _cpu_count() if workers is None else max(workers, 0)
-    summary = _run_with_progress(
-        store, jobs, n_workers, eval_batch, retry_failed, lease_timeout, out=out, **run_options
-    )
+    try:
+        summary = _run_with_progress(
+            store, jobs, n_workers, eval_batch, retry_failed, lease_timeout, out=out, **run_options
+        )
+    except TramError as exc:  # no executor to run on (no Ray cluster): nothing was claimed
+        _fail(exc)
     _print_summary(summary, store.url, out=out)
     if summary.interrupted:  # 128 + the signal's number, as a shell reports it
         raise typer.Exit(143 if summary.signal == "SIGTERM" else 130)
@@ -294,6 +326,8 @@ def _run_with_progress(
     seed_group=1,
     out=None,
     snapshot_every=0,
+    executor_kind="local",
+    address=None,
 ):
     """Run `jobs` with a progress bar on `out` (default stdout; `tram eval` keeps stdout for
     its table)."""
@@ -376,6 +410,8 @@ def _run_with_progress(
             group_size=seed_group,
             snapshot_every=snapshot_every,
             events=events,
+            executor_kind=executor_kind,
+            address=address,
         )
 
 
@@ -515,6 +551,13 @@ def report(
     curves: Optional[list[str]] = typer.Option(
         None, "--curves", help="Plot learning curves of these train runs"
     ),
+    all_reports: bool = typer.Option(
+        False,
+        "--all",
+        help="Every table and figure into --out: index.html, report.md, the figures' PNGs "
+        "(default --experiment: thesis)",
+    ),
+    out: Path = typer.Option(Path("results") / "report", "--out", help="Folder of --all's report"),
     db: Optional[str] = typer.Option(None, "--db", help=DB_HELP),
     experiments: Path = typer.Option(
         Path("experiments.toml"), "--experiments", "-e", help=EXP_HELP
@@ -523,9 +566,12 @@ def report(
     """Regenerate a thesis table or figure from the database, beside the paper's values.
 
     Built from the runs of one experiment's plan, with intervals. `--table 3` is Paper D's
-    Table 3 (`--paper D`)."""
+    Table 3 (`--paper D`); `--all --out DIR` writes every one into one HTML page."""
     from tram.report.registry import find_report
 
+    if all_reports:
+        _report_all(experiments, experiment or "thesis", profile, db, out)
+        return
     if curves:
         _report_curves(curves, output, db, fmt)
         return
@@ -557,7 +603,7 @@ def report(
             episode=episode,
             output=output,
         )
-        planned = ctx.experiments.experiment(ctx.experiment).agents
+        planned = list(dict.fromkeys(j.agent for j in ctx.jobs))  # its includes' too
         if agent is not None and agent not in planned:
             raise TramError(
                 f"experiment {ctx.experiment!r} has no agent {agent!r}",
@@ -584,6 +630,39 @@ def _report_context(experiments: Path, experiment: str, profile: str | None, db,
     store = _open_store(db, create=False)
     return ReportContext(
         store=store, experiments=file, experiment=experiment, profile=prof, jobs=jobs, **options
+    )
+
+
+def _report_all(experiments: Path, experiment: str, profile: str | None, db, out: Path) -> None:
+    """`tram report --all`: every registered report into one page (tram.report.site)."""
+    from tram.config import load_experiments
+    from tram.report.site import write_site
+
+    try:
+        file = load_experiments(experiments)
+        file.profile(profile or file.experiment(experiment).profile)  # one line if unknown
+        if out.exists() and not out.is_dir():
+            raise TramError(f"--out {out} is a file", "pass a folder for index.html and the rest")
+        store = _open_store(db, create=False)
+    except TramError as exc:
+        _fail(exc)
+    columns = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn()]
+    with Progress(*columns, TimeElapsedColumn(), console=console) as bar:
+        task = bar.add_task("reports", total=None)
+
+        def step(name: str, done: int, total: int) -> None:
+            bar.update(task, description=f"report {name}", completed=done, total=total)
+
+        site = write_site(store, file, experiment, profile, out, progress=step)
+        bar.update(task, description="reports", completed=len(site.sections))
+    if site.not_shown:  # each with its reason in the page's "Not shown" list
+        ids = ", ".join(sec.spec.id for sec in site.not_shown)
+        console.print(f"[yellow]not shown[/] (reasons in the report): {ids}", highlight=False)
+    shown = len(site.sections) - len(site.not_shown)
+    console.print(
+        f"{shown} of {len(site.sections)} reports shown; {site.runs[site.experiment].line()} "
+        f"· wrote {site.index} and {site.markdown}",
+        highlight=False,
     )
 
 
@@ -639,7 +718,7 @@ def _emit_table(result, ctx, fmt, output, wide: bool = False) -> None:
             highlight=False,
         )
         raise typer.Exit(1)
-    scenarios = ctx.experiments.experiment(ctx.experiment).scenarios
+    scenarios = list(dict.fromkeys(j.scenario for j in ctx.jobs))  # its includes' too
     if not framed and not result.rows and result.scenario not in scenarios:
         having = sorted(
             n for n, e in ctx.experiments.experiments.items() if result.scenario in e.scenarios
@@ -1341,13 +1420,14 @@ def db_upgrade(
 
     Every command also does this when it opens an older database."""
     from tram.store import schema
-    from tram.store.db import default_url, upgrade_database
+    from tram.store.db import default_url, shown_url, upgrade_database
 
     url = db or default_url()
     try:
         before, after = upgrade_database(url, artifacts)
     except TramError as exc:
         _fail(exc)
+    url = shown_url(url)  # a server's password is never printed
     if before == after:
         console.print(
             f"{url}: schema version {schema.schema_version_of(after)}, up to date", highlight=False
@@ -1394,13 +1474,14 @@ def db_artifacts(
 def db_current(db: Optional[str] = typer.Option(None, "--db", help=DB_HELP)) -> None:
     """Print the database's schema version and this tram's, without changing anything."""
     from tram.store import schema
-    from tram.store.db import default_url, read_revision
+    from tram.store.db import default_url, read_revision, shown_url
 
     url = db or default_url()
     try:
         rev = read_revision(url)  # a missing file is an error, never created
     except TramError as exc:
         _fail(exc)
+    url = shown_url(url)  # a server's password is never printed
     head = schema.schema_version_of(schema.head_revision())
     have = "none (empty)" if rev is None else schema.schema_version_of(rev)
     console.print(f"{url}: schema version {have}; this tram writes version {head}", highlight=False)

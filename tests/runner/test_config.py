@@ -1,6 +1,7 @@
 """experiments.toml validation: one-line errors naming file, key and the valid choices."""
 
 import dataclasses
+import re
 from pathlib import Path
 
 import pytest
@@ -162,3 +163,65 @@ def test_agent_paired_with_an_unsupported_env_kind_fails_at_load(tmp_path, other
     # The same scenario without the experiment is fine: only pairings are checked.
     f = load_experiments(write(tmp_path, text.split("[experiments.e]")[0]))
     assert f.scenarios["s"].env == "paperX"
+
+
+# --- an experiment of includes only (`thesis`) -------------------------------------------------
+
+INCLUDES = (
+    BASE
+    + """
+[scenarios.chain]
+env = "chain"
+[agents.p]
+kind = "psrl"
+[experiments.f]
+agents = ["p"]
+scenarios = ["chain"]
+seeds = [0, 1]
+profile = "smoke"
+[experiments.all]
+include = ["e", "f"]
+profile = "smoke"
+"""
+)
+
+
+def test_an_experiment_of_includes_only_plans_the_union_of_their_grids(tmp_path):
+    from tram.runner.plan import plan
+
+    f = load_experiments(write(tmp_path, INCLUDES))
+    both = f.experiments["all"]
+    assert (both.agents, both.scenarios, both.seeds) == ([], [], [])
+    jobs = plan(f, "all")
+    e, g = plan(f, "e", "smoke"), plan(f, "f", "smoke")
+    # two env kinds in one plan, each job under its own experiment's name and key
+    assert [(j.key, j.experiment) for j in jobs] == [
+        (j.key, j.experiment) for j in [*e, *g] if j.kind == "train"
+    ] + [(j.key, j.experiment) for j in [*e, *g] if j.kind == "eval"]
+    assert {j.config["env"]["kind"] for j in jobs} == {"paperD", "chain"}
+
+
+@pytest.mark.parametrize(
+    "table, expect",
+    [
+        ('include = ["e", "f"]\nseeds = [0]', "missing key 'experiments.all.agents'"),
+        ("include = []", "missing key 'experiments.all.agents'"),
+        ('include = "e"', "'experiments.all.include' must be a array"),
+    ],
+)
+def test_a_grid_needs_agents_scenarios_and_seeds_unless_it_only_includes(tmp_path, table, expect):
+    path = write(tmp_path, INCLUDES.replace('include = ["e", "f"]', table))
+    with pytest.raises(ConfigError, match=re.escape(expect)):
+        load_experiments(path)
+
+
+def test_the_thesis_experiment_is_every_papers_grids_with_their_keys():
+    from tram.runner.plan import plan
+
+    f = load_experiments(ROOT / "experiments.toml")
+    papers = ["paperA", "paperB", "paperC", "paperD", "density", "paperE"]
+    assert f.experiments["thesis"].include == papers
+    for profile in ("smoke", "quick"):
+        keys = [j.key for j in plan(f, "thesis", profile)]
+        assert len(keys) == len(set(keys))
+        assert set(keys) == {j.key for p in papers for j in plan(f, p, profile)}

@@ -116,8 +116,18 @@ def test_a_sweep_with_nothing_running_still_estimates_before_it_stops(tmp_path, 
     assert estimate["seconds"] >= 0
 
 
-def test_a_job_another_coordinator_finishes_is_counted_done_elsewhere(tmp_path, db_url):
+def test_a_job_whose_dependency_failed_is_counted_blocked_once(tmp_path, db_url):
     store, jobs = _setup(tmp_path, db_url)
+    dep, job = jobs
+    store.record_failure(dep.key, "boom", PROV)
+    waits = dataclasses.replace(job, deps=(("weights", dep.key),))
+    summary, seen = _run(store, [waits])
+    assert [j.key for j in summary.blocked] == [waits.key]
+    assert [n for n, _ in seen].count("blocked") == 1
+
+
+def test_a_job_another_coordinator_finishes_is_counted_done_elsewhere(tmp_path, store_url):
+    store, jobs = _setup(tmp_path, store_url)
     mine, theirs = jobs
     assert store.claim(theirs.key, "other:1:x", "other")  # running under another live lease
     result = {"wall_time_s": 1.0, "summary": {}, "episodes": None}

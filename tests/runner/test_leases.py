@@ -70,28 +70,28 @@ def write(tmp_path, episodes=8, seeds="[0, 1]"):
 # --- the store's claim and lease rules --------------------------------------------------
 
 
-def test_a_job_is_claimed_once(db_url):
-    store = open_store(db_url)
+def test_a_job_is_claimed_once(store_url):
+    store = open_store(store_url)
     store.add_sweep("e", "p", "sha", "abc", [ROW])
     assert store.claim(ROW["key"], "h:1:a", "h")
     assert not store.claim(ROW["key"], "h:2:b", "h")  # already running under a lease
     assert not store.claim(ROW["key"], "h:2:b", "h", retry_failed=True)
 
 
-def test_recording_under_a_lost_lease_writes_nothing(db_url, sql):
-    store = open_store(db_url)
+def test_recording_under_a_lost_lease_writes_nothing(store_url, sql):
+    store = open_store(store_url)
     store.add_sweep("e", "p", "sha", "abc", [ROW])
     assert store.claim(ROW["key"], "h:1:a", "h")
     with pytest.raises(LeaseLost):
         store.record_result(ROW["key"], RESULT, PROV, owner="h:2:b")
-    assert sql(db_url, "select count(*) from episodes") == [(0,)]
-    assert sql(db_url, "select status, lease_owner from runs") == [("running", "h:1:a")]
+    assert sql(store_url, "select count(*) from episodes") == [(0,)]
+    assert sql(store_url, "select status, lease_owner from runs") == [("running", "h:1:a")]
     store.record_result(ROW["key"], RESULT, PROV, owner="h:1:a")
-    assert sql(db_url, "select status, lease_owner from runs") == [("done", None)]
+    assert sql(store_url, "select status, lease_owner from runs") == [("done", None)]
 
 
-def test_only_an_expired_lease_is_released(db_url):
-    store = open_store(db_url)
+def test_only_an_expired_lease_is_released(store_url):
+    store = open_store(store_url)
     store.add_sweep("e", "p", "sha", "abc", [ROW])
     # Another host's coordinator: its pid means nothing here, only its lease's expiry counts.
     assert store.claim(ROW["key"], "elsewhere:1:a", "elsewhere", lease_timeout_s=1.0)
@@ -103,7 +103,7 @@ def test_only_an_expired_lease_is_released(db_url):
     time.sleep(0.5)
     assert store.release_stale(host="here") == 1  # no heartbeat for > 1 s
     assert store.statuses([ROW["key"]]) == {ROW["key"]: "pending"}
-    assert sql_rows(db_url, "select lease_owner, lease_expires_at from runs") == [(None, None)]
+    assert sql_rows(store_url, "select lease_owner, lease_expires_at from runs") == [(None, None)]
 
 
 def test_a_lease_keeps_the_timeout_its_owner_gave_it(db_url):
@@ -127,8 +127,8 @@ def _seconds(stamp) -> float:
     return (stamp if isinstance(stamp, datetime) else datetime.fromisoformat(stamp)).timestamp()
 
 
-def test_a_live_coordinator_on_this_host_keeps_its_lease(db_url):
-    store = open_store(db_url)
+def test_a_live_coordinator_on_this_host_keeps_its_lease(store_url):
+    store = open_store(store_url)
     store.add_sweep("e", "p", "sha", "abc", [ROW])
     assert store.claim(ROW["key"], f"h:{os.getpid()}:a", "h", lease_timeout_s=3600)
     assert store.release_stale(host="h") == 0
@@ -193,27 +193,27 @@ def test_a_nan_metric_is_stored_and_the_rerun_goes_on(tmp_path, sql, db_url):
     assert r.exit_code == 0 and "2 already done, 0 ran" in r.output
 
 
-def test_a_failure_while_recording_fails_that_job_only(tmp_path, sql, db_url, monkeypatch):
+def test_a_failure_while_recording_fails_that_job_only(tmp_path, sql, store_url, monkeypatch):
     from tram.store.db import Store
 
     real = Store.record_result
 
     def refuse_gap(self, key, result, *a, **k):
-        (agent,) = sql(db_url, f"select agent from runs where key = '{key}'")[0]
+        (agent,) = sql(store_url, f"select agent from runs where key = '{key}'")[0]
         if agent == "gap":
             raise ValueError("the database refused a value")
         return real(self, key, result, *a, **k)
 
     monkeypatch.setattr(Store, "record_result", refuse_gap)
     exp = write(tmp_path)
-    r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
+    r = tram("sweep", "e", "-e", exp, "--db", store_url, "--workers", "0")
     assert r.exit_code == 1
-    assert dict(sql(db_url, "select status, count(*) from runs group by status")) == {
+    assert dict(sql(store_url, "select status, count(*) from runs group by status")) == {
         "done": 4,
         "failed": 2,
     }
-    errors = [e for (e,) in sql(db_url, "select error from runs where status = 'failed'")]
+    errors = [e for (e,) in sql(store_url, "select error from runs where status = 'failed'")]
     assert all(
         "recording the result failed" in e and "Traceback" in e and "refused" in e for e in errors
     )
-    assert sql(db_url, "select count(*) from episodes")[0][0] == 4 * 8
+    assert sql(store_url, "select count(*) from episodes")[0][0] == 4 * 8

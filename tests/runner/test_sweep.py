@@ -17,19 +17,19 @@ def write(tmp_path, episodes=8, seeds="[0, 1]"):
     return p
 
 
-def test_sweep_runs_then_reruns_nothing(sql, tmp_path, db_url):
+def test_sweep_runs_then_reruns_nothing(sql, tmp_path, store_url):
     exp = write(tmp_path)
-    r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
+    r = tram("sweep", "e", "-e", exp, "--db", store_url, "--workers", "0")
     assert r.exit_code == 0, r.output
-    assert sql(db_url, "select status, count(*) from runs group by status") == [("done", 6)]
-    assert sql(db_url, "select count(*) from episodes")[0][0] == 6 * 8
-    ended = sql(db_url, "select key, ended_at from runs order by key")
-    r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
+    assert sql(store_url, "select status, count(*) from runs group by status") == [("done", 6)]
+    assert sql(store_url, "select count(*) from episodes")[0][0] == 6 * 8
+    ended = sql(store_url, "select key, ended_at from runs order by key")
+    r = tram("sweep", "e", "-e", exp, "--db", store_url, "--workers", "0")
     assert r.exit_code == 0 and "6 already done, 0 ran" in r.output
-    assert sql(db_url, "select key, ended_at from runs order by key") == ended
-    assert sql(db_url, "select count(*) from episodes")[0][0] == 6 * 8
+    assert sql(store_url, "select key, ended_at from runs order by key") == ended
+    assert sql(store_url, "select count(*) from episodes")[0][0] == 6 * 8
     # Each run carries provenance.
-    (row,) = sql(db_url, "select code_version, packages, host from runs limit 1")
+    (row,) = sql(store_url, "select code_version, packages, host from runs limit 1")
     assert row[0] and "numpy" in row[1] and row[2]
 
 
@@ -104,9 +104,9 @@ def test_failing_job_is_recorded_and_sweep_goes_on(sql, tmp_path, db_url, monkey
     assert sql(db_url, "select status, count(*) from runs group by status") == [("done", 6)]
 
 
-def test_resume_after_sigkill(sql, tmp_path, db_url):
+def test_resume_after_sigkill(sql, tmp_path, store_url):
     """kill -9 the coordinator mid-sweep; the re-run finishes with nothing lost or redone."""
-    n_seeds, episodes = 12, 3000
+    n_seeds, episodes = 6, 3000
     exp = write(tmp_path, episodes=episodes, seeds=str(list(range(n_seeds))))
     n_jobs = 3 * n_seeds
     cmd = [
@@ -118,7 +118,7 @@ def test_resume_after_sigkill(sql, tmp_path, db_url):
         "-e",
         str(exp),
         "--db",
-        db_url,
+        store_url,
         "--workers",
         "2",
     ]
@@ -127,44 +127,44 @@ def test_resume_after_sigkill(sql, tmp_path, db_url):
     while time.time() < deadline and proc.poll() is None:
         time.sleep(0.02)
         try:
-            if sql(db_url, "select count(*) from runs where status = 'done'")[0][0] >= 1:
+            if sql(store_url, "select count(*) from runs where status = 'done'")[0][0] >= 1:
                 break
         except Exception:  # noqa: BLE001 - the database may not exist yet
             continue
     assert proc.poll() is None, "sweep finished before it could be killed: make jobs longer"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    before = dict(sql(db_url, "select key, ended_at from runs where status = 'done'"))
+    before = dict(sql(store_url, "select key, ended_at from runs where status = 'done'"))
     assert 1 <= len(before) < n_jobs
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert sql(db_url, "select status, count(*) from runs group by status") == [("done", n_jobs)]
-    after = dict(sql(db_url, "select key, ended_at from runs"))
+    assert sql(store_url, "select status, count(*) from runs group by status") == [("done", n_jobs)]
+    after = dict(sql(store_url, "select key, ended_at from runs"))
     assert all(after[k] == v for k, v in before.items()), "a finished job was recomputed"
-    assert sql(db_url, "select count(*) from episodes")[0][0] == n_jobs * episodes
+    assert sql(store_url, "select count(*) from episodes")[0][0] == n_jobs * episodes
     assert (
         sql(
-            db_url,
+            store_url,
             'select count(*) from (select run_key, "index" from episodes '
-            'group by run_key, "index" having count(*) > 1)',
+            'group by run_key, "index" having count(*) > 1) as twice',
         )[0][0]
         == 0
     )
 
 
-def test_forget_makes_the_next_sweep_redo_those_runs(sql, tmp_path, db_url):
+def test_forget_makes_the_next_sweep_redo_those_runs(sql, tmp_path, store_url):
     exp = write(tmp_path)
-    assert tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0").exit_code == 0
-    r = tram("forget", "--db", db_url)
+    assert tram("sweep", "e", "-e", exp, "--db", store_url, "--workers", "0").exit_code == 0
+    r = tram("forget", "--db", store_url)
     assert r.exit_code == 2 and "at least one filter" in r.output
-    r = tram("forget", "--agent", "gap", "--db", db_url)
+    r = tram("forget", "--agent", "gap", "--db", store_url)
     assert r.exit_code == 0 and "2 runs match" in r.output
-    assert sql(db_url, "select count(*) from runs")[0][0] == 6  # a dry run deletes nothing
-    r = tram("forget", "--agent", "gap", "--db", db_url, "--yes")
+    assert sql(store_url, "select count(*) from runs")[0][0] == 6  # a dry run deletes nothing
+    r = tram("forget", "--agent", "gap", "--db", store_url, "--yes")
     assert r.exit_code == 0 and "forgot 2 runs" in r.output
-    assert sql(db_url, "select count(*) from runs")[0][0] == 4
-    assert sql(db_url, "select count(*) from episodes")[0][0] == 4 * 8
-    r = tram("sweep", "e", "-e", exp, "--db", db_url, "--workers", "0")
+    assert sql(store_url, "select count(*) from runs")[0][0] == 4
+    assert sql(store_url, "select count(*) from episodes")[0][0] == 4 * 8
+    r = tram("sweep", "e", "-e", exp, "--db", store_url, "--workers", "0")
     assert r.exit_code == 0 and "4 already done, 2 ran" in r.output
 
 

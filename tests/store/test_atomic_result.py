@@ -84,13 +84,13 @@ def _fail_on(engine, prefix: str):
 @pytest.mark.parametrize(
     "where", ["INSERT INTO METRICS", "INSERT INTO CHECKPOINTS", "UPDATE RUNS", "COMMIT"]
 )
-def test_failure_after_the_episode_inserts_leaves_nothing_of_the_job(db_url, sql, where):
-    store = open_store(db_url)
+def test_failure_after_the_episode_inserts_leaves_nothing_of_the_job(store_url, sql, where):
+    store = open_store(store_url)
     store.add_sweep("e", "smoke", "sha", "abc", [{**ROW, "key": KEY}, {**ROW, "key": OTHER}])
     _start(store, OTHER)
     store.record_result(OTHER, _result(2), PROV)  # a finished neighbour must stay as it is
     _start(store, KEY)
-    before = _run_row(sql, db_url, KEY)
+    before = _run_row(sql, store_url, KEY)
     assert before[0] == "running" and before[1] == 1
     seen, remove = _fail_on(store.engine, where)
     try:
@@ -99,14 +99,14 @@ def test_failure_after_the_episode_inserts_leaves_nothing_of_the_job(db_url, sql
     finally:
         remove()
     assert any(s.startswith("INSERT INTO EPISODES") for s in seen)  # it failed after them
-    assert _counts(sql, db_url, KEY) == {"episodes": 0, "metrics": 0, "checkpoints": 0}
-    assert _run_row(sql, db_url, KEY) == before  # still running, same attempt, no result
-    assert _counts(sql, db_url, OTHER) == {"episodes": 2, "metrics": 2, "checkpoints": 1}
-    assert _run_row(sql, db_url, OTHER)[0] == "done"
+    assert _counts(sql, store_url, KEY) == {"episodes": 0, "metrics": 0, "checkpoints": 0}
+    assert _run_row(sql, store_url, KEY) == before  # still running, same attempt, no result
+    assert _counts(sql, store_url, OTHER) == {"episodes": 2, "metrics": 2, "checkpoints": 1}
+    assert _run_row(sql, store_url, OTHER)[0] == "done"
 
 
-def test_the_same_result_recorded_after_the_failure_is_whole(db_url, sql):
-    store = open_store(db_url)
+def test_the_same_result_recorded_after_the_failure_is_whole(store_url, sql):
+    store = open_store(store_url)
     store.add_sweep("e", "smoke", "sha", "abc", [{**ROW, "key": KEY}])
     _start(store, KEY)
     _, remove = _fail_on(store.engine, "UPDATE RUNS")
@@ -114,9 +114,9 @@ def test_the_same_result_recorded_after_the_failure_is_whole(db_url, sql):
         store.record_result(KEY, _result(3), PROV)
     remove()
     store.record_result(KEY, _result(3), PROV)
-    assert _counts(sql, db_url, KEY) == {"episodes": 3, "metrics": 2, "checkpoints": 1}
-    status, attempts, ended_at, error, _, wall, code = _run_row(sql, db_url, KEY)
+    assert _counts(sql, store_url, KEY) == {"episodes": 3, "metrics": 2, "checkpoints": 1}
+    status, attempts, ended_at, error, _, wall, code = _run_row(sql, store_url, KEY)
     assert (status, attempts, error, wall, code) == ("done", 1, None, 1.5, "abc")
     assert ended_at is not None
     q = f"select sum(steps), min(seed) from episodes where run_key = '{KEY}'"
-    assert sql(db_url, q)[0] == (15, 7)
+    assert sql(store_url, q)[0] == (15, 7)

@@ -30,10 +30,10 @@ def _row(key, kind, agent="a"):
 
 
 @pytest.fixture
-def store(tmp_path):
+def store(store_url):
     """A train run with a checkpoint file, two evaluations of it, a run that depends on one
-    evaluation (a chain), and an unrelated run; all done."""
-    st = open_store(f"sqlite:///{tmp_path / 'tram.db'}")
+    evaluation (a chain), and an unrelated run; all done. On SQLite and on PostgreSQL."""
+    st = open_store(store_url)
     rows = [_row(TRAIN, "train"), _row(EVAL, "eval"), _row(EVAL2, "eval"), _row(FIG, "eval")]
     rows.append(_row(OTHER, "train", agent="b"))
     deps = [(EVAL, TRAIN, "weights"), (EVAL2, TRAIN, "weights"), (FIG, EVAL, "reference")]

@@ -266,3 +266,21 @@ def test_a_lease_keeps_its_owners_timeout_on_postgresql(pg_url):
     time.sleep(1.0)
     assert store.release_stale(host="here") == 1
     store.close()
+
+
+def test_a_server_url_is_printed_without_its_password_and_a_refusal_is_one_line(pg_url):
+    """Issue 22: a password in --db never reaches the terminal; psycopg's multi-line refusal
+    (no server at that port) is one line, exit 2."""
+    open_store(pg_url).close()
+    with_pw = pg_url.replace("postgres@", "postgres:s3cret@")  # the server trusts: any password
+    for args in (("runs",), ("db", "current"), ("db", "upgrade")):
+        r = tram(*args, "--db", with_pw)
+        assert r.exit_code == 0, r.output
+        assert "s3cret" not in r.output and "postgres:***@" in " ".join(r.output.split())
+    closed = with_pw.rsplit(":", 1)[0] + ":1/nothing"  # port 1: nothing listens there
+    r = tram("runs", "--db", closed)
+    assert r.exit_code == 2
+    line = r.output.strip()
+    assert (
+        "\n" not in line and line.startswith("error: cannot open database") and "s3cret" not in line
+    )

@@ -65,8 +65,8 @@ def test_report_does_not_create_a_database(tmp_path):
         open_store(f"sqlite:///{tmp_path / 'none.db'}", create=False)
 
 
-def test_record_result_is_idempotent_per_run(db_url):
-    store = open_store(db_url)
+def test_record_result_is_idempotent_per_run(store_url):
+    store = open_store(store_url)
     store.add_sweep("e", "smoke", "sha", "abc", [ROW])
     store.add_sweep("e", "smoke", "sha", "abc", [ROW])  # a re-planned sweep adds no run
     assert store.claim(ROW["key"], "h:1:a", "h")
@@ -79,8 +79,8 @@ def test_record_result_is_idempotent_per_run(db_url):
         assert run.status == "done" and run.code_version == "abc" and run.attempts == 1
 
 
-def test_failed_result_rolls_back_whole_job(db_url):
-    store = open_store(db_url)
+def test_failed_result_rolls_back_whole_job(store_url):
+    store = open_store(store_url)
     store.add_sweep("e", "smoke", "sha", "abc", [ROW])
     bad = result(3)
     bad["episodes"]["index"] = [0, 0, 1]  # duplicate episode index violates the unique index
@@ -91,8 +91,8 @@ def test_failed_result_rolls_back_whole_job(db_url):
         assert s.get(Run, ROW["key"]).status == "pending"
 
 
-def test_release_stale_running(db_url):
-    store = open_store(db_url)
+def test_release_stale_running(store_url):
+    store = open_store(store_url)
     store.add_sweep("e", "smoke", "sha", "abc", [ROW])
     # A coordinator on this host whose process is gone: released at once.
     assert store.claim(ROW["key"], f"h:{2**22 + 12345}:a", "h", lease_timeout_s=3600)

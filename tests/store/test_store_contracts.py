@@ -109,8 +109,8 @@ def test_episodes_keep_success_flags_and_values(db_url, sql):
     assert [r[0] for r in rows] == [None, None] and all(r[1] in (None, "null") for r in rows)
 
 
-def test_claims_retries_and_dependencies(db_url, sql):
-    store = open_store(db_url)
+def test_claims_retries_and_dependencies(store_url, sql):
+    store = open_store(store_url)
     store.add_sweep(
         "e",
         "p",
@@ -122,25 +122,27 @@ def test_claims_retries_and_dependencies(db_url, sql):
     assert store.dependencies(KEY) == {"weights": DEP} and store.dependencies(DEP) == {}
     assert store.claim(KEY, "h:1:a", "h")
     assert not store.claim(KEY, "h:2:b", "h")  # running: nobody else takes it
-    started, attempts = sql(db_url, f"select started_at, attempts from runs where key = '{KEY}'")[0]
+    started, attempts = sql(
+        store_url, f"select started_at, attempts from runs where key = '{KEY}'"
+    )[0]
     assert started is not None and attempts == 1
     store.record_failure(KEY, "boom", PROV, owner="h:1:a")
     assert not store.claim(KEY, "h:2:b", "h")  # a failed run waits for --retry-failed
     assert store.claim(KEY, "h:2:b", "h", retry_failed=True)
-    assert sql(db_url, f"select attempts, lease_owner from runs where key = '{KEY}'") == [
+    assert sql(store_url, f"select attempts, lease_owner from runs where key = '{KEY}'") == [
         (2, "h:2:b")
     ]
 
 
-def test_forget_returns_the_checkpoint_files_it_owned(db_url, sql):
-    store = open_store(db_url)
+def test_forget_returns_the_checkpoint_files_it_owned(store_url, sql):
+    store = open_store(store_url)
     store.add_sweep("e", "p", "sha", "c", [{**ROW, "key": KEY}, {**ROW, "key": DEP}])
     res = {**_eps(), "checkpoints": [{"path": "checkpoints/k.pt", "sha256": "f" * 64, "bytes": 1}]}
     store.record_result(KEY, res, PROV)
     files = store.forget([KEY])
     assert files == [store.artifact_path("checkpoints/k.pt")] and files[0].is_absolute()
-    assert sql(db_url, "select key from runs") == [(DEP,)]
-    assert sql(db_url, "select count(*) from episodes") == [(0,)]
+    assert sql(store_url, "select key from runs") == [(DEP,)]
+    assert sql(store_url, "select count(*) from episodes") == [(0,)]
 
 
 def test_now_is_utc_whatever_the_local_time_zone(monkeypatch):
@@ -164,8 +166,8 @@ def test_retry_failed_claims_pending_runs_too(db_url):
     store.close()
 
 
-def test_a_result_under_a_lost_lease_names_the_problem_and_the_fix(db_url, sql):
-    store = open_store(db_url)
+def test_a_result_under_a_lost_lease_names_the_problem_and_the_fix(store_url, sql):
+    store = open_store(store_url)
     store.add_sweep("e", "p", "sha", "c", [{**ROW, "key": KEY}])
     assert store.claim(KEY, "h:1:a", "h")
     with pytest.raises(LeaseLost) as err:
@@ -174,7 +176,7 @@ def test_a_result_under_a_lost_lease_names_the_problem_and_the_fix(db_url, sql):
         f"run {KEY[:12]} is no longer leased by this coordinator",
         "another sweep took it over after a missed heartbeat; it will record that run",
     )
-    assert sql(db_url, "select count(*) from episodes") == [(0,)]  # nothing written
+    assert sql(store_url, "select count(*) from episodes") == [(0,)]  # nothing written
     store.close()
 
 

@@ -51,15 +51,15 @@ def test_which_files_count_as_an_existing_database(tmp_path):
     assert database_exists("sqlite:///:memory:")
 
 
-def test_release_returns_only_the_given_running_jobs(db_url, sql):
-    store = open_store(db_url)
+def test_release_returns_only_the_given_running_jobs(store_url, sql):
+    store = open_store(store_url)
     a, b, c = _key(1), _key(2), _key(3)
     store.add_sweep("e", "p", "sha", "c", [{**ROW, "key": k} for k in (a, b, c)])
     assert store.claim(a, "h:1:x", "h") and store.claim(b, "h:1:x", "h")
     assert store.claim(c, "h:1:x", "h")
     store.record_result(c, {"wall_time_s": 1.0, "summary": {}}, PROV, owner="h:1:x")
     store.release([a, c])  # c is done: it stays done
-    assert dict(sql(db_url, "select key, status from runs")) == {
+    assert dict(sql(store_url, "select key, status from runs")) == {
         a: "pending",
         b: "running",
         c: "done",
@@ -67,8 +67,8 @@ def test_release_returns_only_the_given_running_jobs(db_url, sql):
     store.close()
 
 
-def test_dependents_follow_every_chunk_of_a_wide_frontier(db_url):
-    store = open_store(db_url)
+def test_dependents_follow_every_chunk_of_a_wide_frontier(store_url):
+    store = open_store(store_url)
     root = _key(0, "r")
     kids = [_key(i, "c") for i in range(501)]  # over one 500-key chunk
     grand = [_key(i, "g") for i in range(501)]

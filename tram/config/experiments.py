@@ -138,7 +138,8 @@ class ExperimentSpec:
     thresholds: dict[str, list[float | str]] = field(default_factory=dict)
     description: str = ""
     #: other experiments whose grids this one also runs (under its profile): one sweep and
-    #: one report context for a paper made of several grids (Paper E's ablation)
+    #: one report context for a paper made of several grids (Paper E's ablation); an
+    #: experiment of includes only has no agents, scenarios or seeds of its own (`thesis`)
     include: list[str] = field(default_factory=list)
 
 
@@ -629,9 +630,13 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
     experiments: dict[str, ExperimentSpec] = {}
     for name, table in data.get("experiments", {}).items():
         where = f"experiments.{name}"
-        _check_table(
-            path, where, table, EXPERIMENT_FIELDS, required=("agents", "scenarios", "seeds")
-        )
+        # An experiment of includes only (`thesis`: every paper's grids) has no grid of its
+        # own; one that names any of agents, scenarios and seeds needs all three.
+        grid = ("agents", "scenarios", "seeds")
+        own_grid = not table.get("include") or any(k in table for k in grid)
+        _check_table(path, where, table, EXPERIMENT_FIELDS, required=grid if own_grid else ())
+        if not own_grid:
+            table = {**table, "agents": [], "scenarios": [], "seeds": []}
         _check_names(path, f"{where}.agents", table["agents"], agents, "agent")
         _check_names(path, f"{where}.scenarios", table["scenarios"], scenarios, "scenario")
         for agent_name in table["agents"]:
@@ -639,8 +644,11 @@ def parse_experiments(data: dict[str, Any], path: Path) -> ExperimentsFile:
                 _check_pairing(
                     path, where, agents[agent_name], scenarios[scen_name], agents, observes
                 )
-        if not table["seeds"] or not all(
-            isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in table["seeds"]
+        if own_grid and (
+            not table["seeds"]
+            or not all(
+                isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in table["seeds"]
+            )
         ):
             raise ConfigError(
                 f"{path}: '{where}.seeds' must be a non-empty array of "

@@ -27,6 +27,23 @@ def scenario_of(ctx: ReportContext, default: str) -> str:
     return scenario
 
 
+def check_scenario(ctx: ReportContext) -> None:
+    """A `--scenario` that the plan's experiments do not know is a one-line error naming the
+    valid ones (reports that take every scenario of their runs)."""
+    if ctx.scenario is not None:
+        scenario_of(ctx, ctx.scenario)
+
+
+def no_runs(ctx: ReportContext, what: str, report: str) -> TramError:
+    """The one-line error of a report whose runs are not in the plan yet, with the sweep that
+    makes them."""
+    return TramError(
+        f"no {what} in the plan of experiment {ctx.experiment!r} (profile {ctx.profile}) "
+        f"for {report}",
+        f"run `tram sweep {ctx.experiment} --profile {ctx.profile}` first, or pass --experiment",
+    )
+
+
 def figure_path(ctx: ReportContext, stem: str) -> Path:
     """`--output`, else results/figures/<stem>.png (e.g. stem paperD-fig5)."""
     return ctx.output or Path("results") / "figures" / f"{stem}.png"

@@ -1,4 +1,4 @@
-"""Render outcome tables to the terminal (rich), Markdown, LaTeX and CSV.
+"""Render outcome tables to the terminal (rich), Markdown, LaTeX, CSV and HTML.
 
 Every renderer also takes a `FrameTable` (a table of any other numbers, e.g. mean return with
 its spread over seeds): its frame's columns as they are, the paper's rows after ours labelled
@@ -7,6 +7,7 @@ as the paper's, as in outcome tables.
 
 from __future__ import annotations
 
+import html
 import io
 import math
 import numbers
@@ -489,3 +490,35 @@ def _frame_frame(table: FrameTable) -> pd.DataFrame:
             except (TypeError, ValueError):  # the other frame's values are not whole
                 pass
     return df
+
+
+# --- HTML: the same cells as Markdown, for `tram report --all` ------------------------------
+
+
+def _html_table(caption: str, cols: list[str], rows, right: set[int], legend: str) -> str:
+    esc = html.escape
+    out = [f'<table class="report"><caption>{esc(caption)}</caption>', "<thead><tr>"]
+    out += [f"<th>{esc(c)}</th>" for c in cols]
+    out.append("</tr></thead><tbody>")
+    for source, cells in rows:
+        tds = "".join(
+            f'<td class="num">{esc(c)}</td>' if i in right else f"<td>{esc(c)}</td>"
+            for i, c in enumerate(cells)
+        )
+        out.append(f'<tr class="{"paper" if source == "paper" else "ours"}">{tds}</tr>')
+    out.append("</tbody></table>")
+    if legend:
+        out.append(f'<p class="legend">{esc(legend)}</p>')
+    return "".join(out) + "\n"
+
+
+def to_html(table: OutcomeTable | FrameTable) -> str:
+    """An HTML table of the Markdown table's cells (`display_rows`, or a FrameTable's own
+    columns): the paper's rows after ours, class `paper`; numeric columns class `num`."""
+    if isinstance(table, FrameTable):
+        cols, rows = _frame_cells(table)
+        right = {i for i, c in enumerate(cols) if _numeric(table, c)}
+        return _html_table(table.title, cols, rows, right, _frame_legend(table))
+    cols, rows = display_rows(table)
+    caption = f"{table.spec.title} (scenario {table.scenario})"
+    return _html_table(caption, cols, rows, set(range(3, len(cols))), LEGEND)

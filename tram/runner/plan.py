@@ -10,6 +10,8 @@ online learner (`AgentKind.evaluates` False) gets no evaluation: its training is
 
 from __future__ import annotations
 
+import copy
+import functools
 import hashlib
 import itertools
 import json
@@ -116,12 +118,23 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
     seeds = exp.seeds[:n_seeds] if n_seeds else exp.seeds
     train_jobs: dict[str, Job] = {}
     eval_jobs: list[Job] = []
+    # Resolved once per agent and per scenario (a plan of many seeds would resolve the same
+    # ones for each); every job gets its own copy.
+    agent_of = functools.cache(lambda a: _resolved_agent(file.agents[a], prof))
+    env_of = functools.cache(lambda sc: _resolved_env(file.scenarios[sc]))
+
+    def resolved_agent(a: AgentSpec) -> tuple[dict[str, Any], int]:
+        config, env_steps = agent_of(a.name)
+        return copy.deepcopy(config), env_steps
+
+    def resolved_env(sc: ScenarioSpec) -> dict[str, Any]:
+        return copy.deepcopy(env_of(sc.name))
 
     visiting: list[tuple[str, str]] = []
 
     def train_job(agent: AgentSpec, scenario: ScenarioSpec, seed: int) -> Job:
         source = file.scenarios[scenario.trained_on] if scenario.trained_on else scenario
-        resolved, env_steps = _resolved_agent(agent, prof)
+        resolved, env_steps = resolved_agent(agent)
         deps: list[tuple[str, str]] = []
         train_from: dict[str, list[str]] = {}
         node = (agent.name, source.name)
@@ -142,7 +155,7 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
         config = {
             "job": "train",
             "agent": resolved,
-            "env": _resolved_env(source),
+            "env": resolved_env(source),
             "seed": seed,
             "total_env_steps": env_steps,
         }
@@ -186,8 +199,8 @@ def plan(file: ExperimentsFile, experiment: str, profile: str | None = None) -> 
                 thresholds = kind.plan_thresholds(thresholds, prof.eval_episodes)
             config = {
                 "job": "eval",
-                "agent": _resolved_agent(agent, prof)[0],
-                "env": _resolved_env(scenario),
+                "agent": resolved_agent(agent)[0],
+                "env": resolved_env(scenario),
                 "seed": seed,
                 "episode_seed": eval_seed(seed),
                 "episodes": prof.eval_episodes,

@@ -7,6 +7,7 @@ per run the `packages` its agent kind and env kind declare (`run_provenance`).
 from __future__ import annotations
 
 import functools
+import os
 import platform
 import socket
 import subprocess
@@ -62,13 +63,23 @@ def package_versions() -> dict[str, str]:
     }
 
 
+def host_name() -> str:
+    """The name of the host this coordinator runs on: $TRAM_HOSTNAME, else the system's.
+
+    Read here only. Lease owners ("host:pid:nonce"), runs.host and the rule that releases at
+    once the leases of a coordinator on this host whose process is gone all use it: set it
+    where machines that share a database also share a host name (containers with one
+    hostname), never to one another machine uses; tests set it to simulate two hosts."""
+    return os.environ.get("TRAM_HOSTNAME") or socket.gethostname()
+
+
 def provenance() -> dict:
     sha, dirty = code_version()
     return {
         "code_version": sha,
         "code_dirty": dirty,
         "packages": package_versions(),
-        "host": socket.gethostname(),
+        "host": host_name(),
     }
 
 

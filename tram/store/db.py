@@ -20,7 +20,7 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import create_engine, event, insert, select, update
+from sqlalchemy import bindparam, create_engine, delete, event, insert, select, update
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import ArgumentError, DatabaseError, IntegrityError, OperationalError
@@ -29,7 +29,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from tram.errors import EmptyDatabase, StoreError, TramError
 from tram.store import schema
 from tram.store.artifacts import remove_artifact, replace_artifact
-from tram.store.faults import fault_error
+from tram.store.faults import fault_error, one_line, shown_url
 from tram.store.models import Checkpoint, Episode, Meta, Metric, Run, RunDependency, Sweep, SweepRun
 
 DEFAULT_DB_PATH = Path("results") / "tram.db"
@@ -103,7 +103,7 @@ def _engine(url: str, create: bool = False) -> Engine:
         engine = create_engine(_read_only_url(url, path) if not create else url, future=True)
     except (ArgumentError, ImportError) as exc:
         raise StoreError(
-            f"cannot use database URL {url!r}: {exc}",
+            f"cannot use database URL {shown_url(url)!r}: {one_line(exc)}",
             "pass an SQLAlchemy URL such as sqlite:///results/tram.db",
         ) from None
     if engine.dialect.name == "sqlite":
@@ -130,7 +130,7 @@ class Store:
 
     def __init__(self, engine: Engine, url: str):
         self.engine = engine
-        self.url = url
+        self.url = shown_url(url)  # as messages print it: a password hidden (engine has it)
         self.sessions = sessionmaker(engine, expire_on_commit=False)
 
     # --- artifacts ------------------------------------------------------------------
@@ -268,22 +268,59 @@ class Store:
         is now running under `owner`'s lease, which expires `lease_timeout_s` after each of
         the owner's heartbeats."""
         claimable = ("pending", "failed") if retry_failed else ("pending",)
-        t = now()
         with self.sessions.begin() as s:
             res = s.execute(
                 update(Run)
                 .where(Run.key == key, Run.status.in_(claimable))
-                .values(
-                    status="running",
-                    lease_owner=owner,
-                    heartbeat_at=t,
-                    lease_expires_at=t + timedelta(seconds=lease_timeout_s),
-                    host=host,
-                    started_at=t,
-                    attempts=Run.attempts + 1,
-                )
+                .values(_claimed(owner, host, lease_timeout_s))
             )
             return res.rowcount == 1
+
+    def claim_many(
+        self,
+        keys: Iterable[str],
+        owner: str,
+        host: str,
+        retry_failed: bool = False,
+        lease_timeout_s: float = DEFAULT_LEASE_TIMEOUT_S,
+    ) -> set[str]:
+        """`claim` for several jobs in one transaction: the keys now running under `owner`'s
+        lease. Each row goes from claimable to running in one UPDATE whose WHERE re-checks
+        its status, as `claim`'s does, so a job is claimed by one coordinator only. On
+        PostgreSQL the rows are locked first with SKIP LOCKED: a row another coordinator is
+        claiming meanwhile is left to it (never waited on, so two batch claims cannot
+        deadlock). Without UPDATE ... RETURNING (other databases), one `claim` per key."""
+        keys = sorted(set(keys))
+        if not keys:
+            return set()
+        if not self.engine.dialect.update_returning:
+            return {k for k in keys if self.claim(k, owner, host, retry_failed, lease_timeout_s)}
+        claimable = ("pending", "failed") if retry_failed else ("pending",)
+        values = _claimed(owner, host, lease_timeout_s)
+        got: set[str] = set()
+        runs = Run.__table__
+        # SQLite would walk the status index (every pending run) rather than look up the keys:
+        # `status || ''` is no indexed column, so the primary key is used.
+        status = Run.status + "" if self.engine.dialect.name == "sqlite" else Run.status
+        with self.engine.begin() as c:
+            for chunk in _chunks(keys, 500):
+                which = Run.key.in_(chunk)
+                if self.engine.dialect.name == "postgresql":
+                    free = runs.alias("free")
+                    which = Run.key.in_(
+                        select(free.c.key)
+                        .where(free.c.key.in_(chunk), free.c.status.in_(claimable))
+                        .with_for_update(skip_locked=True)
+                    )
+                got.update(
+                    c.scalars(
+                        update(Run)
+                        .where(which, status.in_(claimable))
+                        .values(values)
+                        .returning(Run.key)
+                    )
+                )
+        return got
 
     def heartbeat(self, owner: str, lease_timeout_s: float = DEFAULT_LEASE_TIMEOUT_S) -> int:
         """Refresh every lease `owner` holds for another `lease_timeout_s`; returns how many."""
@@ -315,7 +352,7 @@ class Store:
                         Run.lease_owner.startswith(f"{host}:", autoescape=True),
                     )
                 ).all()
-                dead = [o for o in owners if not _pid_alive(int(o.split(":")[1]))]
+                dead = [o for o in owners if _on_host_and_gone(o, host)]
                 stale = stale | Run.lease_owner.in_(dead)
             return s.execute(
                 update(Run)
@@ -410,6 +447,88 @@ class Store:
                 if ck.get("staged"):
                     remove_artifact(self.artifact_path(ck["staged"]))
 
+    def record_results(
+        self,
+        items: list[tuple[str, dict[str, Any], dict[str, Any]]],
+        owner: str | None = None,
+    ) -> None:
+        """`record_result` for several jobs, (key, result, provenance) each, in one
+        transaction: a few statements for all of them instead of a transaction per job.
+
+        All or nothing: each job's episodes, metrics, checkpoint rows and `done` status commit
+        together, since the whole batch does. Any failure (a value the database refuses, a
+        lease lost by any of them: LeaseLost) rolls back every job of the batch and raises;
+        the caller then records each alone with `record_result`, so that a failure fails only
+        the job that causes it. Results with staged checkpoint files are refused (ValueError):
+        their files move inside their own transaction, by `record_result`.
+        """
+        if not items:
+            return
+        if any(ck.get("staged") for _, r, _ in items for ck in r.get("checkpoints", [])):
+            raise ValueError("a result with staged checkpoints is recorded by record_result")
+        keys = [k for k, _, _ in items]
+        if len(set(keys)) != len(keys):
+            raise ValueError("a batch records each run once")
+        prov_columns = tuple(items[0][2])  # what record_result would set: the same columns
+        if any(tuple(p) != prov_columns for _, _, p in items):
+            raise ValueError("a batch's provenances name the same columns")
+        t = now()
+        episodes = [
+            row
+            for k, r, _ in items
+            if r.get("episodes") is not None
+            for row in _episode_rows(k, r["episodes"])
+        ]
+        metrics = [
+            {"run_key": k, "step": int(st), "name": n, "value": _finite_or_none(v)}
+            for k, r, _ in items
+            for st, n, v in r.get("metrics", [])
+        ]
+        checkpoints = [
+            {"run_key": k, "path": ck["path"], "sha256": ck["sha256"], "bytes": ck["bytes"]}
+            | {"created_at": t}
+            for k, r, _ in items
+            for ck in r.get("checkpoints", [])
+        ]
+        finish = update(Run).where(Run.key == bindparam("b_key"))
+        if owner is not None:
+            finish = finish.where(Run.lease_owner == owner, Run.status == "running")
+        finish = finish.values(
+            status="done",
+            error=None,
+            lease_owner=None,
+            lease_expires_at=None,
+            ended_at=t,
+            **{c: bindparam(f"b_{c}") for c in ("wall_time_s", "summary", *prov_columns)},
+        )
+        rows = [
+            {
+                "b_key": k,
+                "b_wall_time_s": r.get("wall_time_s"),
+                "b_summary": r.get("summary"),
+                **{f"b_{c}": p[c] for c in prov_columns},
+            }
+            for k, r, p in items
+        ]
+        with self.engine.begin() as c:
+            for chunk in _chunks(keys, 500):  # a retried job replaces what an attempt left
+                for model in (Episode, Metric, Checkpoint):
+                    c.execute(delete(model).where(model.run_key.in_(chunk)))
+            for model, values in (
+                (Episode, episodes),
+                (Metric, metrics),
+                (Checkpoint, checkpoints),
+            ):
+                for chunk in _chunks(values, 5000):
+                    c.execute(insert(model), chunk)
+            held = c.execute(finish, rows).rowcount
+            if held != len(items):  # some lease was taken over: nothing of the batch is kept
+                raise LeaseLost(
+                    f"{len(items) - held} of {len(items)} runs are no longer leased by this "
+                    "coordinator",
+                    "record them one by one: those others took over are theirs to record",
+                )
+
     def dependents(self, keys: Iterable[str]) -> list[str]:
         """Runs that depend on any of `keys`, directly or through others (run_deps), in key
         order, `keys` themselves excluded: an evaluation of forgotten weights must go too."""
@@ -472,6 +591,16 @@ class Store:
                 select(Checkpoint).where(Checkpoint.run_key == key).order_by(Checkpoint.id.desc())
             ).first()
 
+    def checkpoints_of(self, keys: Iterable[str]) -> dict[str, Checkpoint]:
+        """`checkpoint_of` of several runs in one read: key -> its latest checkpoint (runs that
+        recorded none are left out)."""
+        out: dict[str, Checkpoint] = {}
+        with self.sessions() as s:
+            for chunk in _chunks(sorted(set(keys)), 500):
+                q = select(Checkpoint).where(Checkpoint.run_key.in_(chunk)).order_by(Checkpoint.id)
+                out.update((ck.run_key, ck) for ck in s.scalars(q))  # the last id wins
+        return out
+
     def checkpoint_file(self, key: str) -> Path | None:
         """The absolute path of a run's latest checkpoint, or None if it recorded none."""
         ck = self.checkpoint_of(key)
@@ -532,6 +661,15 @@ def _episode_rows(key: str, eps: dict[str, Any]):
             "success_time_s": float(t) if success[j] else None,
             "values": {v: _finite_or_none(values[v][j]) for v in names} or None,
         }
+
+
+def _on_host_and_gone(owner: str, host: str) -> bool:
+    """Whether lease owner "host:pid:nonce" ran on `host` (exactly: a host name may hold a
+    colon) and its process is gone."""
+    parts = owner.rsplit(":", 2)
+    if len(parts) != 3 or parts[0] != host or not parts[1].isdigit():
+        return False
+    return not _pid_alive(int(parts[1]))
 
 
 def _pid_alive(pid: int) -> bool:
@@ -601,7 +739,10 @@ def open_store(
     engine = _engine(url, create=create)
     try:
         schema.upgrade(
-            engine, url, create=create, artifact_root=creation_artifact_root(url, artifacts)
+            engine,
+            shown_url(url),
+            create=create,
+            artifact_root=creation_artifact_root(url, artifacts),
         )
     except DatabaseError as exc:
         engine.dispose()
@@ -615,13 +756,14 @@ def open_store(
 def _unopenable(url: str, exc: DatabaseError) -> StoreError:
     if (fault := fault_error(exc, url)) is not None:  # read-only, disk full, ...
         return fault
+    url = shown_url(url)
     if not isinstance(exc, OperationalError) and "not a database" in str(exc.orig):
         return StoreError(
-            f"{url} is not an SQLite database file ({exc.orig})",
+            f"{url} is not an SQLite database file ({one_line(exc.orig)})",
             "point --db / TRAM_DB at a tram database or a path where none exists yet",
         )
     return StoreError(
-        f"cannot open database {url}: {exc.orig}",
+        f"cannot open database {url}: {one_line(exc.orig)}",
         "check the path or URL passed with --db / TRAM_DB",
     )
 
@@ -635,7 +777,7 @@ def read_revision(url: str | None = None) -> str | None:
     engine = _engine(url)
     try:
         with engine.connect() as conn:
-            return schema.database_revision(conn, url)
+            return schema.database_revision(conn, shown_url(url))
     except DatabaseError as exc:
         raise _unopenable(url, exc) from None
     finally:
@@ -650,9 +792,26 @@ def upgrade_database(
     engine = _engine(url, create=True)
     try:
         return schema.upgrade(
-            engine, url, create=True, artifact_root=creation_artifact_root(url, artifacts)
+            engine,
+            shown_url(url),
+            create=True,
+            artifact_root=creation_artifact_root(url, artifacts),
         )
     except DatabaseError as exc:
         raise _unopenable(url, exc) from None
     finally:
         engine.dispose()
+
+
+def _claimed(owner: str, host: str, lease_timeout_s: float) -> dict[str, Any]:
+    """The columns a claim sets: running under `owner`'s lease from now, one attempt more."""
+    t = now()
+    return {
+        "status": "running",
+        "lease_owner": owner,
+        "heartbeat_at": t,
+        "lease_expires_at": t + timedelta(seconds=lease_timeout_s),
+        "host": host,
+        "started_at": t,
+        "attempts": Run.attempts + 1,
+    }

@@ -21,7 +21,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from tram.errors import TramError
-from tram.report.builders import figure_path
+from tram.report.builders import figure_path, no_runs
 from tram.report.paper_e import data as D
 from tram.report.registry import FigureReport, ReportContext, ReportSpec, register_report
 from tram.report.tables import FrameTable
@@ -32,14 +32,6 @@ FIG_2_ENVS = ("chain", "lqr21", "lqr62")
 
 def _output(ctx: ReportContext, number: str) -> Path:
     return figure_path(ctx, f"paperE-fig{number}")
-
-
-def _no_runs(ctx: ReportContext, what: str, report: str) -> TramError:
-    return TramError(
-        f"no {what} in the plan of experiment {ctx.experiment!r} (profile {ctx.profile}) "
-        f"for {report}",
-        f"run `tram sweep {ctx.experiment} --profile {ctx.profile}` first, or pass --experiment",
-    )
 
 
 def _label(ctx: ReportContext, agent: str) -> str:
@@ -55,7 +47,7 @@ def _fig2(ctx: ReportContext) -> FigureReport:
     jobs = D.learner_jobs(ctx.jobs, D.LEARNERS, FIG_2_ENVS)
     curves = D.curve_frame(ctx.store, jobs)
     if curves.empty:
-        raise _no_runs(ctx, "finished MLEMTRL, Meta-MLEMTRL or PSRL runs", "figure 2")
+        raise no_runs(ctx, "finished MLEMTRL, Meta-MLEMTRL or PSRL runs", "figure 2")
     df = D.ordered(D.mean_curves(curves), D.LEARNERS, then=("step",))
     envs = [D.ENVS[e] for e in FIG_2_ENVS]
     path = figure_rewards(df, _output(ctx, "2"), FIG_2.title, envs, D.LEARNERS, ctx.paper_labels)
@@ -77,7 +69,7 @@ def _fig3(ctx: ReportContext) -> FigureReport:
     jobs = D.learner_jobs(ctx.jobs, [agent], ["cartpole"])
     summaries = D.run_summaries(ctx.store, jobs)
     if not summaries:
-        raise _no_runs(ctx, f"finished CartPole runs of {agent!r}", "figure 3")
+        raise no_runs(ctx, f"finished CartPole runs of {agent!r}", "figure 3")
     df = D.regret_kl_frame(summaries, jobs)
     shown = df[df["shown"]]
     slope, intercept = D.loglog_fit(shown["kl"], shown["regret"])
@@ -101,7 +93,7 @@ def _fig4(ctx: ReportContext) -> FigureReport:
     }
     curves = D.curve_frame(ctx.store, jobs)
     if curves.empty:
-        raise _no_runs(ctx, "finished Meta-MLEMTRL or MLEMTRL runs on Chain", "figure 4")
+        raise no_runs(ctx, "finished Meta-MLEMTRL or MLEMTRL runs on Chain", "figure 4")
     curves["p"] = curves["key"].map(lambda k: D.prior_p(jobs[k]))
     df = D.over_tasks(curves, ["setting", "p", "agent", "step"], "cumulative_reward")
     df = D.ordered(df, then=("p", "step"))
