@@ -56,7 +56,6 @@ import argparse
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import time
 import warnings
@@ -73,6 +72,7 @@ import cvxpy as cp
 import numpy as np
 import scipy
 from cvxpy.reductions.solvers.solving_chain import SolvingChain
+from machine import cpu_name  # bench/ is on sys.path
 
 from tram.sim.paper_e.lqr import LqrParams, linear_model
 from tram.transfer import estimate
@@ -88,18 +88,6 @@ from tram.transfer.estimate import (
 METHODS = ("compiled", "slsqp", "rebuilt")
 #: the fallback options of tram's _solve_clarabel, if this estimate.py has one
 CLARABEL_RETRY: dict | None = getattr(estimate, "CLARABEL_RETRY", None)
-
-
-def cpu_name() -> str:
-    """lscpu's model name (and core count), else what `platform` knows."""
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=5).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name:"):
-                return f"{line.split(':', 1)[1].strip()} ({os.cpu_count()} CPUs)"
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return f"{platform.processor() or platform.machine()} ({os.cpu_count()} CPUs)"
 
 
 # --------------------------------------------------------------------------------------------

@@ -34,7 +34,6 @@ import argparse
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import time
 
@@ -44,6 +43,7 @@ import clarabel  # noqa: E402
 import cvxpy as cp  # noqa: E402
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
+from machine import cpu_name  # noqa: E402  (bench/ is on sys.path)
 
 from tram.control.mpc import (  # noqa: E402
     MPCParams,
@@ -53,18 +53,6 @@ from tram.control.mpc import (  # noqa: E402
     solve_reference,
     stg_action_kinds,
 )
-
-
-def cpu_name() -> str:
-    """lscpu's model name (and core count), else what `platform` knows."""
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=5).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name:"):
-                return f"{line.split(':', 1)[1].strip()} ({os.cpu_count()} CPUs)"
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return f"{platform.processor() or platform.machine()} ({os.cpu_count()} CPUs)"
 
 
 def scenes(E: int, seed: int, prm: MPCParams):

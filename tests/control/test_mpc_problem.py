@@ -74,3 +74,18 @@ def test_solver_errors_are_failed_not_raised(monkeypatch):
     )
     assert plan.status.tolist() == [FAILED]
     np.testing.assert_array_equal(plan.a, fallback_plan(np.array([[0.0, 10.0, 0.0]]), PRM)[2])
+
+
+def test_no_bound_reaches_clarabel_as_infinite():
+    """A "none" bound (+-inf, or |b| >= BIG) is Clarabel's infinity in the compiled data, so
+    its presolve drops the row; real bounds pass unchanged."""
+    from tram.control.mpc.params import BIG
+    from tram.control.mpc.problem import CLARABEL_INF
+
+    prob = MPCProblem(PRM)
+    prob.set([0.0, 12.0, 0.0], 20.0, NONE_LO, np.full(N, 30.0))
+    b = prob.problem.get_problem_data(cp.CLARABEL)[0]["b"]
+    none_limits = sum(abs(v) >= BIG for v in PRM.limits().values())
+    assert none_limits >= 1  # v_max and the jerk limits are "none" by default
+    assert np.sum(np.abs(b) >= CLARABEL_INF) == N * (1 + none_limits)  # p_lo and those
+    assert np.sum(np.isclose(b, 30.0)) == N  # p_hi as given

@@ -20,9 +20,9 @@ import numpy as np
 
 from tram.validation import check_field_types
 
-#: |value| at or above which a bound is "none": the Parameter problem gets +-BIG instead of
-#: +-inf (cvxpy Parameters and Clarabel take finite numbers only), the batched solver skips it.
-#: 1e4 m (m/s, m/s^2, m/s^3) is out of reach of any 3.3 s plan.
+#: |value| at or above which a bound is "none": the batched solver skips it, the Parameter
+#: problem gets Clarabel's infinity (problem.CLARABEL_INF; an inf Parameter value makes Clarabel
+#: fail). 1e4 m (m/s, m/s^2, m/s^3) is out of reach of any 3.3 s plan.
 BIG = 1e4
 
 BOUND_RULES = ("per_car", "extreme")

@@ -20,6 +20,12 @@ import scipy.sparse as sp
 from .params import BIG, MPCParams
 from .solution import FAILED, INFEASIBLE, OPTIMAL, MPCPlan, fallback_plan
 
+#: what the Parameter problem takes for "no bound": Clarabel reads a bound of 1e20 or more as
+#: infinite and its presolve drops the row (cvxpy passes it through; an inf Parameter makes
+#: Clarabel fail). Against +-BIG rows kept in the KKT system: ~40 % fewer rows on Paper B's
+#: scenes, the same statuses and optima to the solver's tolerance (bench/bench_mpc.py)
+CLARABEL_INF = 1e20
+
 _STATUS = {
     cp.OPTIMAL: OPTIMAL,
     cp.OPTIMAL_INACCURATE: OPTIMAL,
@@ -30,7 +36,7 @@ _STATUS = {
 
 class MPCProblem:
     """B.5 with Parameters x0 (3,), v_ref (N,), p_lo / p_hi (N,) (the position bounds of
-    x_1..x_N from bounds.py), and the scalar limits a_min .. j_max (+-BIG for none).
+    x_1..x_N from bounds.py), and the scalar limits a_min .. j_max (+-CLARABEL_INF for none).
 
     One flat variable z = [x_1, .., x_N, u_0, .., u_{N-1}] (states interleaved p, v, a) with
     a diagonal quadratic form: written this way cvxpy hands Clarabel the 4N variables and no
@@ -77,7 +83,7 @@ class MPCProblem:
         ]
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         for name, value in prm.limits().items():
-            self.lim[name].value = value
+            self.lim[name].value = float(_no_bound_infinite(np.array(value)))
 
     @property
     def x(self) -> np.ndarray | None:
@@ -105,8 +111,8 @@ class MPCProblem:
         n = self.prm.horizon
         self.x0.value = np.asarray(x0, dtype=np.float64)
         self.v_ref.value = np.broadcast_to(np.asarray(v_ref, dtype=np.float64), (n,)).copy()
-        self.p_lo.value = np.clip(np.asarray(p_lo, dtype=np.float64), -BIG, BIG)
-        self.p_hi.value = np.clip(np.asarray(p_hi, dtype=np.float64), -BIG, BIG)
+        self.p_lo.value = _no_bound_infinite(np.asarray(p_lo, dtype=np.float64))
+        self.p_hi.value = _no_bound_infinite(np.asarray(p_hi, dtype=np.float64))
 
     def solve_one(
         self, x0: np.ndarray, v_ref: np.ndarray, p_lo: np.ndarray, p_hi: np.ndarray, **options
@@ -154,6 +160,11 @@ def solve_reference(
         if st == OPTIMAL:
             p[e], v[e], a[e], j[e], cost[e] = x[0], x[1], x[2], u, c
     return MPCPlan(status, p, v, a, j, cost, np.full(E, np.nan), iterations)
+
+
+def _no_bound_infinite(bound: np.ndarray) -> np.ndarray:
+    """A bound with "none" (|b| >= BIG, inf included) as +-CLARABEL_INF, the rest as it is."""
+    return np.where(np.abs(bound) >= BIG, np.sign(bound) * CLARABEL_INF, bound)
 
 
 def _per_step(v_ref, E: int, n: int) -> np.ndarray:

@@ -230,10 +230,7 @@ def physics_step(
     dt = prm.dt_physics if every else np.where(active, prm.dt_physics, 0.0)
     ego_p1, ego_v1 = integrate(s.ego_p, s.ego_v, a_e, dt)
     p1, v1 = integrate(s.p, s.v, a_c, dt if every else dt[:, None])
-    hit = active & collisions(s.ego_p, ego_p1, s, p1, tr.offset, prm)
-    goal = active & (ego_p1 <= prm.goal_position)
-    out = np.where(hit, np.int8(STGOutcome.COLLISION), np.int8(0))
-    out[goal & ~hit] = STGOutcome.SUCCESS
+    out = step_outcome(s, ego_p1, p1, active, tr, prm)
     n = s.replace(
         ego_p=ego_p1,
         ego_v=ego_v1,
@@ -244,6 +241,23 @@ def physics_step(
         a=a_c if every else np.where(active[:, None], a_c, s.a),
     )
     return n, out
+
+
+def step_outcome(
+    s: STGState,
+    ego_p1: np.ndarray,
+    p1: np.ndarray,
+    active: np.ndarray,
+    tr: Traffic,
+    prm: STGParams,
+) -> np.ndarray:
+    """Each active environment's outcome of the step from `s` to ego at ego_p1 and the cars at
+    p1: COLLISION, else SUCCESS once ego is past the goal, else NONE ((E,) int8)."""
+    hit = active & collisions(s.ego_p, ego_p1, s, p1, tr.offset, prm)
+    goal = active & (ego_p1 <= prm.goal_position)
+    out = np.where(hit, np.int8(STGOutcome.COLLISION), np.int8(0))
+    out[goal & ~hit] = STGOutcome.SUCCESS
+    return out
 
 
 class Decoded(NamedTuple):

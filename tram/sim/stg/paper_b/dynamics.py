@@ -33,10 +33,10 @@ from tram.sim.kinematics import integrate
 from tram.sim.stg.dynamics import (
     Traffic,
     car_accelerations,
-    collisions,
     decode_actions,
     ego_acceleration,
     ego_to_crossing,
+    step_outcome,
     stop_line,
     traffic,
     visible_cars,
@@ -135,10 +135,7 @@ def physics_step(
         a_e = ego_acceleration(s, act, follow, car, target_offset, prm, ctl)
         ego_p1, ego_v1 = integrate(s.ego_p, s.ego_v, a_e, dt)
     p1, v1 = integrate(s.p, s.v, a_c, dt[:, None])
-    hit = active & collisions(s.ego_p, ego_p1, s, p1, tr.offset, prm)
-    goal = active & (ego_p1 <= prm.goal_position)
-    out = np.where(hit, np.int8(STGOutcome.COLLISION), np.int8(0))
-    out[goal & ~hit] = STGOutcome.SUCCESS
+    out = step_outcome(s, ego_p1, p1, active, tr, prm)
     n = s.replace(
         ego_p=ego_p1,
         ego_v=ego_v1,
