@@ -19,11 +19,18 @@ Prints per E the median over --repeats of solves/s (CPU time of this process, an
 the ratios (c)/(b), (c)/(a), (b)/(a); exits non-zero if (b) recompiled (the cached
 parametrised program replaced) or if (c)'s statuses differ from (b)'s.
 
-Measured on the shared 2-core AMD EPYC (KVM) this was written on, at a load average of ~8
-from other jobs (CPU times ran high and noisy), median of 3, solves/s by CPU time:
-    E = 1      (a) 24, (b) 80  (12.5 ms per solve), (c) 241
-    E = 64     (a) 16, (b) 100 (10.0 ms),           (c) 4,079   (c)/(b) 41x
-    E = 1024   (a) 24, (b) 118 (8.5 ms),            (c) 4,897   (c)/(b) 42x, (c)/(a) 208x
+Measured on the shared 2-core AMD EPYC (KVM), median of 3, solves/s by CPU time. With "no
+bound" sent to Clarabel as its infinity (problem.CLARABEL_INF, dropped by its presolve), at a
+load average of ~1.8:
+    E = 1      (a) 33, (b) 182 (5.50 ms per solve), (c) 300
+    E = 64     (a) 32, (b) 196 (5.09 ms),           (c) 6,416   (c)/(b) 33x
+    E = 1024   (a) 33, (b) 185 (5.40 ms),           (c) 6,144   (c)/(b) 33x, (c)/(a) 185x
+Before, with +-1e4 rows kept in the KKT system, at a load of ~8: (b) 8.5-12.5 ms ((c) does
+not use the Parameter problem; its 4,079 and 4,897 then were the load's). Where (b)'s ~5 ms go (load ~1.6, 200 instances): Clarabel's setup and solve
+~3.3 ms (7-9 interior-point iterations on 400 variables and 300 + 800 rows; ~1.7 ms with
+iterative refinement off, which the reference leaves on), cvxpy's mapping of the Parameter
+values into the compiled program (ParamConeProg.apply_parameters) ~1.0 ms, the rest of
+cvxpy's solve ~0.8 ms. The issue's 2 ms target is not met: Clarabel alone takes more.
 About half the instances are infeasible, and most of those are settled by the bound check
 without the kernel; (c) at E = 1 pays for its 8 lanes (LANES) with one instance in them.
 """
