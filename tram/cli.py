@@ -656,7 +656,7 @@ def _report_all(experiments: Path, experiment: str, profile: str | None, db, out
         site = write_site(store, file, experiment, profile, out, progress=step)
         bar.update(task, description="reports", completed=len(site.sections))
     if site.not_shown:  # each with its reason in the page's "Not shown" list
-        ids = ", ".join(sec.spec.id for sec in site.not_shown)
+        ids = ", ".join(f"{sec.spec.kind} {sec.spec.id}" for sec in site.not_shown)
         console.print(f"[yellow]not shown[/] (reasons in the report): {ids}", highlight=False)
     shown = len(site.sections) - len(site.not_shown)
     console.print(

@@ -212,7 +212,8 @@ def test_missing_and_failed_runs_and_errors_are_listed(site):
             "<code>", "`"
         ).replace("</code>", "`")
     assert "| later | 3 | 0 | 0 | 0 | 1 | 2 |" in site.md
-    assert "not shown (reasons in the report):" in site.output and "Dboom" in site.output
+    assert "not shown (reasons in the report):" in site.output
+    assert re.search(r"(table|figure)\s+Dboom", site.output)  # E2 the table, E2 the figure
 
 
 def test_provenance_counts_the_runs_per_record(site, sql):
