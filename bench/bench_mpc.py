@@ -26,7 +26,8 @@ load average of ~1.8:
     E = 64     (a) 32, (b) 196 (5.09 ms),           (c) 6,416   (c)/(b) 33x
     E = 1024   (a) 33, (b) 185 (5.40 ms),           (c) 6,144   (c)/(b) 33x, (c)/(a) 185x
 Before, with +-1e4 rows kept in the KKT system, at a load of ~8: (b) 8.5-12.5 ms ((c) does
-not use the Parameter problem; its 4,079 and 4,897 then were the load's). Where (b)'s ~5 ms go (load ~1.6, 200 instances): Clarabel's setup and solve
+not use the Parameter problem; its 4,079 and 4,897 then were the load's). Where (b)'s ~5 ms
+go (load ~1.6, 200 instances): Clarabel's setup and solve
 ~3.3 ms (7-9 interior-point iterations on 400 variables and 300 + 800 rows; ~1.7 ms with
 iterative refinement off, which the reference leaves on), cvxpy's mapping of the Parameter
 values into the compiled program (ParamConeProg.apply_parameters) ~1.0 ms, the rest of
